@@ -1,0 +1,789 @@
+"""sims.py: three swarm simulators that make SwarmNet's training data, and the episode file format.
+
+    python sims.py boids  --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out boids.npz
+    python sims.py social --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out social.npz
+    python sims.py chaser --episodes 1000 --agents 5 --seed 0 --out chaser.npz
+    python sims.py show boids.npz --episode 0 --out boids.png      (or .gif for an animation)
+    python sims.py bench
+
+Models (paper, "Swarm Data Sets"; numbers from the authors' code, see shared/design.md §3):
+  boids   Reynolds' flocking towards a goal around spherical obstacles.
+  social  Helbing, Farkas & Vicsek's (2000) social-force model: goal-driven, repulsive only.
+  chaser  agents on a circle, each steering towards the agent(s) before it in a random ring.
+
+Every model is vectorised over episodes *and* agents (arrays like (E, N, N, 2)), updates all agents
+from the same snapshot, and integrates with semi-implicit Euler: clip the acceleration, v += a*dt,
+clip the speed, x += v*dt. Each model's rule is a plain function from the current states to the
+agents' accelerations (`boids_acceleration`, `social_force_acceleration`, `chaser_acceleration`),
+so other code can use the original rules as controllers.
+
+What we changed from the authors' code, and why: the authors never applied the acceleration limit
+and let boids fly through obstacles; we apply the limit, add a braking term to the obstacle
+avoidance, and make obstacles solid (an agent that would end a step inside one is put back on its
+surface with the inward part of its velocity removed), so no trajectory passes through an obstacle.
+All agents are updated from one snapshot (the authors' chaser updated them one after another).
+"""
+import argparse
+import dataclasses
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+# Shape legend: E episodes, T recorded steps, N nodes (context first, then agents), A agents,
+# K obstacles, D state (4: x, y, vx, vy).
+
+# ---- 1. The episode format ----------------------------------------------------------------------
+
+AGENT, GOAL, OBSTACLE = 0, 1, 2                        # node_kind values
+NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE = 0, 1, 2, 3  # edge_type values: who influences an agent
+FORMAT_VERSION = 1
+
+
+class DatasetError(ValueError):
+    """An episode file (or the arrays for one) is not in the format; the message says what and where."""
+
+
+def edge_types(node_kind):
+    """The directed graph of who influences whom: edge_type[src, dst] for one node layout.
+
+    node_kind (N,) -> (N, N). Context nodes (goal, obstacles) send to every agent, every agent sends
+    to every other agent, nothing is sent to a context node (it is not predicted) or to itself.
+    """
+    node_kind = np.asarray(node_kind)
+    is_agent = node_kind == AGENT
+    types = np.zeros((len(node_kind), len(node_kind)), dtype=np.int8)   # (N, N)
+    for kind, edge in ((GOAL, GOAL_EDGE), (OBSTACLE, OBSTACLE_EDGE), (AGENT, AGENT_EDGE)):
+        types[np.ix_(node_kind == kind, is_agent)] = edge
+    np.fill_diagonal(types, NO_EDGE)
+    return types
+
+
+def _fail(key, found, expected):
+    raise DatasetError(f"'{key}': found {found}; expected {expected}")
+
+
+def validate(data):
+    """Check an episode dict against the format and return it with `meta` parsed to a dict.
+
+    Checks every key, shape, dtype and value, and raises DatasetError naming the key, what was found
+    and what was expected. Nothing is reshaped or converted behind the user's back.
+    """
+    for key in ("states", "node_kind", "edge_type", "dt"):
+        if key not in data:
+            _fail(key, f"no such key (keys: {sorted(data)})", "the keys states, node_kind, edge_type, dt "
+                  "(and optionally meta)")
+    states = np.asarray(data["states"])
+    if states.ndim != 4 or states.shape[-1] != 4:
+        _fail("states", f"shape {states.shape}", "shape (E, T, N, 4): episodes, steps, nodes, [x, y, vx, vy]")
+    if not np.issubdtype(states.dtype, np.floating):
+        _fail("states", f"dtype {states.dtype}", "a floating-point dtype (float32 or float64)")
+    E, T, N, _ = states.shape
+    if E < 1 or T < 2 or N < 1:
+        _fail("states", f"shape {states.shape}", "at least 1 episode, 2 steps and 1 node")
+    if not np.isfinite(states).all():
+        bad = np.argwhere(~np.isfinite(states))[0]
+        _fail("states", f"a non-finite value at [episode, step, node, component] = {bad.tolist()}",
+              "finite numbers only")
+
+    node_kind = np.asarray(data["node_kind"])
+    if node_kind.shape not in ((N,), (E, N)):
+        _fail("node_kind", f"shape {node_kind.shape}", f"({N},) or ({E}, {N}) to match states {states.shape}")
+    if not np.issubdtype(node_kind.dtype, np.integer):
+        _fail("node_kind", f"dtype {node_kind.dtype}", "an integer dtype")
+    if not np.isin(node_kind, (AGENT, GOAL, OBSTACLE)).all():
+        _fail("node_kind", f"values {np.unique(node_kind).tolist()}", "0 (agent), 1 (goal) or 2 (obstacle)")
+    kinds = np.broadcast_to(node_kind, (E, N))          # (E, N), a view
+    if not (kinds == AGENT).any(axis=1).all():
+        _fail("node_kind", f"episode {int(np.argmin((kinds == AGENT).any(axis=1)))} without agents",
+              "at least one agent (0) in every episode")
+
+    edge_type = np.asarray(data["edge_type"])
+    if edge_type.shape not in ((N, N), (E, N, N)):
+        _fail("edge_type", f"shape {edge_type.shape}", f"({N}, {N}) or ({E}, {N}, {N}) to match states {states.shape}")
+    if not np.issubdtype(edge_type.dtype, np.integer):
+        _fail("edge_type", f"dtype {edge_type.dtype}", "an integer dtype")
+    if not np.isin(edge_type, (NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE)).all():
+        _fail("edge_type", f"values {np.unique(edge_type).tolist()}",
+              "0 (none), 1 (goal->agent), 2 (obstacle->agent), 3 (agent->agent)")
+    edges = np.broadcast_to(edge_type, (E, N, N))       # (E, N, N)
+    if np.diagonal(edges, axis1=1, axis2=2).any():
+        _fail("edge_type", "an edge from a node to itself", "0 on the diagonal (no self-loops)")
+    src_kind = {GOAL_EDGE: GOAL, OBSTACLE_EDGE: OBSTACLE, AGENT_EDGE: AGENT}
+    for edge, kind in src_kind.items():
+        e, src, dst = np.nonzero(edges == edge)
+        wrong = (kinds[e, src] != kind) | (kinds[e, dst] != AGENT)
+        if wrong.any():
+            i = int(np.argmax(wrong))
+            _fail("edge_type", f"type {edge} on edge {src[i]}->{dst[i]} of episode {e[i]} between a "
+                  f"node of kind {kinds[e[i], src[i]]} and a node of kind {kinds[e[i], dst[i]]}",
+                  f"type {edge} only from a node of kind {kind} to an agent (kind 0)")
+
+    dt = np.asarray(data["dt"])
+    if dt.shape != () or not np.issubdtype(dt.dtype, np.number) or not (np.isfinite(dt) and dt > 0):
+        _fail("dt", f"{dt!r}", "one positive finite number (seconds between recorded steps)")
+
+    meta = data.get("meta", "{}")
+    if isinstance(meta, np.ndarray):
+        meta = meta.item() if meta.shape == () else meta
+    if isinstance(meta, str):
+        try:
+            meta = json.loads(meta)
+        except json.JSONDecodeError as err:
+            _fail("meta", f"text that is not JSON ({err})", "a JSON string")
+    if not isinstance(meta, dict):
+        _fail("meta", f"{type(meta).__name__}", "a JSON object (a dict) or a JSON string of one")
+    return {**data, "states": states, "node_kind": node_kind, "edge_type": edge_type,
+            "dt": float(dt), "meta": meta}
+
+
+def save(path, data):
+    """Write an episode dict to `path` (.npz, readable with numpy.load alone), atomically.
+
+    The file is written next to its final place and renamed into it, so an interrupted save leaves
+    either the old file or none, never half a file.
+    """
+    data = validate(data)
+    if not str(path).endswith(".npz"):
+        raise DatasetError(f"output '{path}': expected a file name ending in .npz")
+    arrays = {key: np.asarray(value) for key, value in data.items() if key != "meta"}
+    arrays["meta"] = np.array(json.dumps(data["meta"], sort_keys=True))
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".partial-", suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def load(path):
+    """Read and validate an episode file; returns a dict with `meta` as a dict."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {key: npz[key] for key in npz.files}
+    except FileNotFoundError:
+        raise DatasetError(f"'{path}': no such file") from None
+    except (OSError, ValueError) as err:   # not a zip, truncated, or holds pickled objects
+        raise DatasetError(f"'{path}': not a readable .npz episode file ({err})") from None
+    try:
+        return validate(data)
+    except DatasetError as err:
+        raise DatasetError(f"'{path}': {err}") from None
+
+
+# ---- 2. Model parameters ------------------------------------------------------------------------
+# Arena units: the arena is [-100, 100]^2, time in seconds, recorded every dt = 0.3 (authors).
+
+@dataclasses.dataclass(frozen=True)
+class BoidsParams:
+    """Boids with a goal and obstacles; defaults are the authors' (design.md §3)."""
+    size: float = 3.0                 # separation acts between agents closer than this
+    vision: float = math.inf          # neighbours are the agents closer than this (authors: all)
+    max_speed: float = 10.0
+    max_acceleration: float = 5.0
+    cohesion: float = 0.2
+    separation: float = 2.0
+    alignment: float = 0.2
+    obstacle_avoidance: float = 2.0
+    goal_seeking: float = 0.5
+    arrive_radius: float = 20.0       # goal seeking slows down linearly inside this distance
+    obstacle_radius: float = 8.0
+    start_spread: float = 80.0        # start positions U(-80, 80)^2
+    start_speed: float = 15.0         # start velocities U(-15, 15)^2, then clipped to max_speed
+    goal_spread: float = 40.0         # goal U(-40, 40)^2
+
+
+@dataclasses.dataclass(frozen=True)
+class SocialParams:
+    """Helbing, Farkas & Vicsek (2000) in arena units.
+
+    Their per-mass constants (A/m = 25 m/s^2, B = 0.08 m, k/m = 1.5e3 /s^2, kappa/m = 3e3 /(m s)) make
+    agents touch before they repel; at the arena's scale that is invisible and needs sub-steps of
+    a millisecond. These softer constants make agents keep a visible gap of about one body radius
+    from each other, the obstacles and the walls, and are stable with sub-steps of 0.03 s.
+    """
+    radius: float = 3.0               # body radius r_i
+    desired_speed: float = 8.0        # v0
+    relaxation_time: float = 0.5      # tau
+    repulsion: float = 20.0           # A, per unit mass
+    repulsion_range: float = 2.0      # B
+    body_force: float = 120.0         # k, per unit mass
+    friction: float = 5.0             # kappa, per unit mass
+    arrive_radius: float = 20.0       # the desired speed falls off linearly inside this distance to the goal
+    max_speed: float = 10.0
+    max_acceleration: float = 40.0
+    max_substep: float = 0.03         # the integrator sub-steps every dt into steps no longer than this
+    wall: float = 100.0               # walls at x, y = +-wall
+    obstacle_radius: float = 8.0
+    start_spread: float = 80.0
+    start_speed: float = 2.0
+    goal_spread: float = 40.0
+
+
+@dataclasses.dataclass(frozen=True)
+class ChaserParams:
+    """The authors' chaser: a = sum over targets of (x_target - x)."""
+    targets: int = 1                  # how many agents each agent chases (the ones before it in a random ring)
+    circle_radius: float = 20.0
+    start_speed: float = 2.0          # start velocities U(-2, 2)^2
+    max_speed: float = 10.0
+    max_acceleration: float = 10.0
+
+
+# ---- 3. The rules: current states -> accelerations ----------------------------------------------
+# Every rule takes positions and velocities of the agents (E, A, 2), and the context, and returns the
+# accelerations (E, A, 2) before clipping. Distances are floored before dividing.
+
+EPS = 1e-6
+
+
+def _norm(v, floor=EPS):
+    """Length of vectors along the last axis, floored so that it can be divided by."""
+    return np.maximum(np.sqrt((v * v).sum(-1)), floor)
+
+
+def clip_norm(v, max_norm):
+    """Scale every vector longer than max_norm down to max_norm, keeping its direction."""
+    length = _norm(v)[..., None]
+    return v * np.minimum(1.0, max_norm / length)
+
+
+def arrive(pos, vel, goal, max_speed, arrive_radius):
+    """Reynolds' 'arrive': the velocity change that heads for the goal, slowing down near it."""
+    offset = goal[:, None, :] - pos                              # (E, A, 2)
+    dist = _norm(offset)[..., None]                              # (E, A, 1)
+    target_speed = max_speed * np.minimum(1.0, dist / arrive_radius)
+    return target_speed * offset / dist - vel
+
+
+def _pairwise(pos):
+    """offset[e, i, j] = x_j - x_i and its length, with i's own entry masked out."""
+    offset = pos[:, None, :, :] - pos[:, :, None, :]             # (E, A, A, 2)
+    dist = _norm(offset)                                         # (E, A, A)
+    other = ~np.eye(pos.shape[1], dtype=bool)                    # (A, A)
+    return offset, dist, other
+
+
+def boids_acceleration(pos, vel, goal, obstacles, p=BoidsParams()):
+    """Boids' steering: 0.2 cohesion + 2 separation + 0.2 alignment + 2 avoidance + 0.5 goal seeking.
+
+    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> acceleration (E, A, 2).
+    """
+    offset, dist, other = _pairwise(pos)
+    neighbour = other & (dist < p.vision)                        # (E, A, A)
+    count = np.maximum(neighbour.sum(-1), 1)[..., None]          # (E, A, 1)
+    has_neighbours = neighbour.any(-1)[..., None]
+    # cohesion: mean neighbour position - x; alignment: mean neighbour velocity - v.
+    cohesion = np.where(has_neighbours, (neighbour[..., None] * offset).sum(2) / count, 0.0)
+    mean_velocity = (neighbour[..., None] * vel[:, None, :, :]).sum(2) / count
+    alignment = np.where(has_neighbours, mean_velocity - vel, 0.0)
+    # separation: sum of (x - x_j) / d^2 over neighbours closer than `size`.
+    close = neighbour & (dist < p.size)
+    d = np.maximum(dist, 0.01)
+    separation = -(close[..., None] * offset / (d * d)[..., None]).sum(2)
+    acc = (p.cohesion * cohesion + p.separation * separation + p.alignment * alignment
+           + p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius))
+    if obstacles.shape[1]:
+        acc += p.obstacle_avoidance * obstacle_avoidance(pos, vel, obstacles, p)
+    return acc
+
+
+def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
+    """Steer around obstacles. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2).
+
+    The turn is the authors': for the nearest obstacle in front whose surface the velocity ray passes
+    within `size` of, sideways and away from its centre, stronger the more the ray is obstructed. A
+    lateral turn alone cannot always clear an obstacle within the acceleration limit, and goal
+    seeking pulls agents into an obstacle that stands before the goal, so we add two terms: a brake,
+    the deceleration v_r^2 / 2s that stops the approach (speed v_r towards the centre) before the
+    surface (distance s), and a stand-off push away from every obstacle closer than `size`.
+    """
+    to_centre = obstacles[:, None, :, :] - pos[:, :, None, :]    # (E, A, K, 2)
+    centre_dist = _norm(to_centre)                               # (E, A, K)
+    surface_dist = centre_dist - p.obstacle_radius
+    towards = to_centre / centre_dist[..., None]                 # unit vectors to the centres
+    standoff = -(towards * (2 * p.max_acceleration * np.clip(1 - surface_dist / p.size, 0, 1))[..., None]).sum(2)
+
+    speed = _norm(vel)[..., None]                                # (E, A, 1)
+    heading = vel / speed                                        # (E, A, 2)
+    cos = (heading[:, :, None, :] * towards).sum(-1)             # (E, A, K)
+    nearest = np.argmin(np.where(cos > 0, surface_dist, np.inf), axis=2)[..., None]   # (E, A, 1)
+    pick = lambda a: np.take_along_axis(a, nearest, axis=2)[:, :, 0]
+    cos, centre_dist, surface_dist = pick(cos), pick(centre_dist), pick(surface_dist)  # (E, A)
+    towards = np.take_along_axis(towards, nearest[..., None], axis=2)[:, :, 0]         # (E, A, 2)
+    sin = np.sqrt(np.maximum(0.0, 1.0 - cos * cos))
+    ray_gap = centre_dist * sin - p.obstacle_radius              # closest approach of the ray to the surface
+    on_course = (cos > 0) & (ray_gap < p.size)
+    # Sideways, away from the centre; head-on (sin = 0) has no side, so turn left.
+    side = heading * cos[..., None] - towards
+    left = np.stack([-heading[..., 1], heading[..., 0]], axis=-1)
+    side = np.where(sin[..., None] > 1e-3, side / np.maximum(sin, 1e-3)[..., None], left)
+    turn = side * ((p.size - ray_gap) ** 2 / np.maximum(surface_dist, p.size))[..., None]
+    approach = speed[..., 0] * cos                               # speed towards the centre
+    brake = -towards * (approach * approach / (2 * np.maximum(surface_dist, 0.5)))[..., None]
+    return np.where(on_course[..., None], turn + brake, 0.0) + standoff
+
+
+def social_force_acceleration(pos, vel, goal, obstacles, p=SocialParams()):
+    """Helbing's social force per unit mass: driving + agents + obstacles + walls.
+
+    Driving (v0 e - v) / tau towards the goal (v0 falling off inside `arrive_radius`). Against
+    another agent, an obstacle or a wall at distance d (to its surface for obstacles and walls) with
+    overlap g = max(r - d, 0): repulsion A exp((r - d)/B) n + body force k g n + sliding friction
+    kappa g (dv . t) t, where n points away from it and t is the tangent.
+    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2).
+    """
+    acc = arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time
+    # Agents: touching distance r_ij = 2r.
+    offset, dist, other = _pairwise(pos)
+    away = -offset / dist[..., None]                             # n_ij, from j to i  (E, A, A, 2)
+    sliding = (vel[:, None, :, :] - vel[:, :, None, :])          # v_j - v_i          (E, A, A, 2)
+    acc += (other[..., None] * _contact(away, 2 * p.radius - dist, sliding, p)).sum(2)
+    # Obstacles: distance to their surface, the obstacle does not move.
+    if obstacles.shape[1]:
+        to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]  # (E, A, K, 2)
+        centre_dist = _norm(to_agent)
+        away = to_agent / centre_dist[..., None]
+        overlap = p.radius - (centre_dist - p.obstacle_radius)
+        acc += _contact(away, overlap, -vel[:, :, None, :], p).sum(2)
+    # Walls at +-wall on both axes: normals point into the arena.
+    normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])        # (4, 2)
+    wall_dist = p.wall + (pos[:, :, None, :] * normals).sum(-1)   # (E, A, 4)
+    away = np.broadcast_to(normals, wall_dist.shape + (2,))
+    acc += _contact(away, p.radius - wall_dist, -vel[:, :, None, :], p).sum(2)
+    return acc
+
+
+def _contact(away, overlap, relative_velocity, p):
+    """Helbing's interaction along unit normals `away` (..., 2) for overlaps r - d (...)."""
+    touching = np.maximum(overlap, 0.0)[..., None]
+    tangent = np.stack([-away[..., 1], away[..., 0]], axis=-1)
+    slide = (relative_velocity * tangent).sum(-1, keepdims=True)
+    push = p.repulsion * np.exp(np.minimum(overlap / p.repulsion_range, 50.0))[..., None] + p.body_force * touching
+    return push * away + p.friction * touching * slide * tangent
+
+
+def chaser_acceleration(pos, chase):
+    """Each agent accelerates towards its targets: a_i = sum over targets j of (x_j - x_i).
+
+    pos (E, A, 2); chase (E, A, A) with chase[e, j, i] = 1 when agent i chases agent j (the same
+    src -> dst orientation as edge_type) -> (E, A, 2).
+    """
+    offset = pos[:, :, None, :] - pos[:, None, :, :]             # x_j - x_i at [e, j, i]  (E, A, A, 2)
+    return (chase[..., None] * offset).sum(1)
+
+
+# ---- 4. Integration -----------------------------------------------------------------------------
+
+def integrate(pos, vel, acc, dt, max_speed, max_acceleration):
+    """Semi-implicit Euler with limits: clip a, v += a*dt, clip v, x += v*dt. Returns (pos, vel)."""
+    vel = clip_norm(vel + clip_norm(acc, max_acceleration) * dt, max_speed)
+    return pos + vel * dt, vel
+
+
+def keep_out_of_obstacles(pos, vel, obstacles, radius):
+    """Solid obstacles: put an agent that ended inside one back on its surface, minus its inward speed.
+
+    Returns (pos, vel, how many agent-obstacle contacts there were).
+    """
+    contacts = 0
+    for k in range(obstacles.shape[1]):                          # K is small; agents are vectorised
+        out = pos - obstacles[:, None, k, :]                     # (E, A, 2)
+        dist = _norm(out)[..., None]
+        inside = dist < radius
+        contacts += int(inside.sum())
+        normal = out / dist
+        inward = np.minimum((vel * normal).sum(-1, keepdims=True), 0.0)
+        pos = np.where(inside, obstacles[:, None, k, :] + normal * radius, pos)
+        vel = np.where(inside, vel - inward * normal, vel)
+    return pos, vel, contacts
+
+
+# ---- 5. Episodes --------------------------------------------------------------------------------
+# Random numbers come in blocks of BLOCK episodes, block b from Generator([seed, b]); so episode i of
+# a seed is the same whatever the number of episodes, the chunking or the number of workers.
+
+BLOCK = 1024
+MODELS = {"boids": BoidsParams, "social": SocialParams, "chaser": ChaserParams}
+
+
+def _block_draws(model, p, agents, obstacles, seed, block):
+    """Initial conditions of the BLOCK episodes of block `block`, as a dict of arrays (BLOCK, ...)."""
+    rng = np.random.default_rng([seed, block])
+    shape = (BLOCK, agents, 2)
+    if model == "chaser":
+        angle = rng.uniform(0, 2 * np.pi, (BLOCK, agents))
+        pos = p.circle_radius * np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+        vel = rng.uniform(-p.start_speed, p.start_speed, shape)
+        # The authors' ring, in a random order: the agent at place i of a random cyclic order chases
+        # the agents at places i-1, ..., i-targets (so never itself, and every agent is chased).
+        ring = np.argsort(rng.random((BLOCK, agents)), axis=1)            # (BLOCK, A): agent at each place
+        chase = np.zeros((BLOCK, agents, agents), dtype=np.int8)          # [target, chaser]
+        episode = np.arange(BLOCK)[:, None]
+        for back in range(1, p.targets + 1):
+            chase[episode, np.roll(ring, back, axis=1), ring] = 1
+        return {"pos": pos, "vel": clip_norm(vel, p.max_speed), "chase": chase}
+    pos = rng.uniform(-p.start_spread, p.start_spread, shape)
+    if model == "social":   # bodies must not start overlapping: redraw the ones that do
+        for _ in range(100):
+            offset, dist, other = _pairwise(pos)
+            crowded = (other & (dist < 2 * p.radius + 1.0)).any(-1)      # (BLOCK, A)
+            if not crowded.any():
+                break
+            pos[crowded] = rng.uniform(-p.start_spread, p.start_spread, (int(crowded.sum()), 2))
+    vel = clip_norm(rng.uniform(-p.start_speed, p.start_speed, shape), p.max_speed)
+    goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
+    # An agent that starts inside an obstacle (or in touch with it) starts on its edge instead.
+    margin = p.size if model == "boids" else p.radius
+    obstacle_pos = _obstacles_on_the_way(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius, 4 * margin)
+    pos, vel, _ = keep_out_of_obstacles(pos, vel, obstacle_pos, p.obstacle_radius + margin)
+    return {"pos": pos, "vel": vel, "goal": goal, "obstacles": obstacle_pos}
+
+
+def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
+    """Obstacle centres (E, K, 2) between the flock's centre and the goal (as the authors placed them).
+
+    Along the segment from the goal: U(2 + r, length - r); sideways: U(-2r, 2r). An obstacle closer
+    than `gap` to an earlier one's surface is redrawn, in a region that widens with every attempt
+    (a short segment has no room for many obstacles), so that an agent fits between any two.
+    """
+    E = len(goal)
+    along = flock - goal                                          # (E, 2)
+    length = _norm(along)
+    unit = along / length[:, None]
+    side = np.stack([-unit[:, 1], unit[:, 0]], axis=-1)
+    centres = np.zeros((E, count, 2))
+    for k in range(count):
+        todo = np.ones(E, dtype=bool)
+        for attempt in range(1000):
+            n, widen = int(todo.sum()), 1 + attempt / 10
+            far = np.maximum(length[todo] - radius, 2 + radius) + (widen - 1) * 2 * radius
+            a = rng.uniform(2 + radius, far, n)
+            s = rng.uniform(-2 * radius * widen, 2 * radius * widen, n)
+            centres[todo, k] = goal[todo] + a[:, None] * unit[todo] + s[:, None] * side[todo]
+            if k == 0:
+                break
+            closest = _norm(centres[:, :k] - centres[:, k:k + 1]).min(axis=1)   # (E,)
+            todo = closest < 2 * radius + gap
+            if not todo.any():
+                break
+    return centres
+
+
+def _initial_conditions(model, p, agents, obstacles, seed, start, stop):
+    """Initial conditions of episodes start..stop-1, cut from their blocks."""
+    parts = []
+    for block in range(start // BLOCK, (stop - 1) // BLOCK + 1):
+        draws = _block_draws(model, p, agents, obstacles, seed, block)
+        lo, hi = max(start - block * BLOCK, 0), min(stop - block * BLOCK, BLOCK)
+        parts.append({key: value[lo:hi] for key, value in draws.items()})
+    return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
+
+
+def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop):
+    """Simulate episodes start..stop-1: returns (agent states (E, T, A, 4), context, contacts)."""
+    init = _initial_conditions(model, p, agents, obstacles, seed, start, stop)
+    pos, vel = init["pos"], init["vel"]
+    record = np.empty((stop - start, steps, agents, 4))           # (E, T, A, 4)
+    contacts = 0
+    substeps = math.ceil(dt / p.max_substep - 1e-9) if model == "social" else 1
+    for t in range(steps):
+        record[:, t, :, :2], record[:, t, :, 2:] = pos, vel
+        if t == steps - 1:
+            break
+        for _ in range(substeps):
+            if model == "boids":
+                acc = boids_acceleration(pos, vel, init["goal"], init["obstacles"], p)
+            elif model == "social":
+                acc = social_force_acceleration(pos, vel, init["goal"], init["obstacles"], p)
+            else:
+                acc = chaser_acceleration(pos, init["chase"])
+            pos, vel = integrate(pos, vel, acc, dt / substeps, p.max_speed, p.max_acceleration)
+            if model != "chaser":
+                pos, vel, hits = keep_out_of_obstacles(pos, vel, init["obstacles"], p.obstacle_radius)
+                contacts += hits
+    return record, init, contacts
+
+
+def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers):
+    """Fail at once, with what was wrong and what was expected, before any work is done."""
+    if model not in MODELS:
+        raise ValueError(f"model '{model}': expected one of {', '.join(MODELS)}")
+    for name, value, low in (("episodes", episodes, 1), ("agents", agents, 2), ("obstacles", obstacles, 0),
+                             ("steps", steps, 2), ("seed", seed, 0), ("workers", workers, 1)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ValueError(f"{name} = {value!r}: expected a whole number >= {low}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt = {dt!r}: expected a positive finite number of seconds")
+    if model == "chaser" and obstacles:
+        raise ValueError(f"obstacles = {obstacles}: the chaser model has no obstacles; expected 0")
+    if not isinstance(params, MODELS[model]):
+        raise ValueError(f"params: expected a {MODELS[model].__name__} for model '{model}', "
+                         f"found {type(params).__name__}")
+    for field in dataclasses.fields(params):
+        value = getattr(params, field.name)
+        if field.name == "vision" and value == math.inf:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ValueError(f"{field.name} = {value!r}: expected a finite number >= 0")
+    if model == "chaser" and not 1 <= params.targets <= agents - 1:
+        raise ValueError(f"targets = {params.targets}: expected 1 to agents - 1 = {agents - 1}")
+    positive = [f for f in ("max_speed", "max_acceleration", "obstacle_radius", "arrive_radius",
+                            "relaxation_time", "repulsion_range", "max_substep", "radius", "wall")
+                if hasattr(params, f) and getattr(params, f) <= 0]
+    if positive:
+        raise ValueError(f"{positive[0]} = {getattr(params, positive[0])}: expected a number > 0")
+
+
+def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed=0, params=None,
+             workers=1, chunk=2048, progress=None):
+    """Generate `episodes` episodes of `model` and return them as an episode dict (the file format).
+
+    obstacles defaults to 1 (boids, social) or 0 (chaser, which has none); steps to the authors' 60
+    (boids, social) or 50 (chaser). params defaults to the model's
+    dataclass of defaults. workers > 1 simulates chunks in parallel processes; the result is
+    bit-identical for any chunk and any number of workers. progress(done, total) is called per chunk.
+    """
+    params = MODELS[model]() if params is None and model in MODELS else params
+    steps = (50 if model == "chaser" else 60) if steps is None else steps
+    obstacles = (0 if model == "chaser" else 1) if obstacles is None else obstacles
+    _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers)
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"chunk = {chunk!r}: expected a whole number >= 1")
+    K = obstacles
+    context = 0 if model == "chaser" else 1 + K
+    states = np.zeros((episodes, steps, context + agents, 4), dtype=np.float32)   # (E, T, N, 4)
+    extra = {}
+    if model == "chaser":
+        extra["chase_graph"] = np.zeros((episodes, agents, agents), dtype=np.int8)
+    ranges = [(s, min(s + chunk, episodes)) for s in range(0, episodes, chunk)]
+    jobs = [(model, params, agents, K, steps, dt, seed, s, e) for s, e in ranges]
+    contacts = done = 0
+
+    def store(start, result):
+        nonlocal contacts, done
+        record, init, hits = result
+        stop = start + len(record)
+        states[start:stop, :, context:] = record
+        if model == "chaser":
+            extra["chase_graph"][start:stop] = init["chase"]
+        else:
+            states[start:stop, :, 0, :2] = init["goal"][:, None, :]
+            states[start:stop, :, 1:context, :2] = init["obstacles"][:, None, :, :]
+        contacts += hits
+        done += len(record)
+        if progress:
+            progress(done, episodes)
+
+    if workers == 1:
+        for job in jobs:
+            store(job[-2], _simulate_chunk(*job))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for job, result in zip(jobs, pool.map(_simulate_chunk, *zip(*jobs))):
+                store(job[-2], result)
+
+    node_kind = np.array([GOAL] * (context > 0) + [OBSTACLE] * K + [AGENT] * agents, dtype=np.int8)
+    meta = {"simulator": model, "format_version": FORMAT_VERSION, "params": dataclasses.asdict(params),
+            "episodes": episodes, "agents": agents, "obstacles": K, "steps": steps, "dt": dt, "seed": seed,
+            "obstacle_contacts": contacts,
+            "versions": {"python": platform.python_version(), "numpy": np.__version__}}
+    if model == "social":
+        meta["substeps"] = math.ceil(dt / params.max_substep - 1e-9)
+    return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
+            "dt": np.float64(dt), "meta": meta, **extra}
+
+
+# ---- 6. Pictures --------------------------------------------------------------------------------
+
+def _context_radii(data):
+    """Radius to draw each obstacle with: from meta when the simulator wrote it, else 1."""
+    params = data["meta"].get("params", {})
+    return params.get("obstacle_radius", 1.0)
+
+
+def draw_episode(ax, data, episode, upto=None, predicted=None):
+    """Draw one episode's agent trajectories (lines, a dot at the start, an arrow at the end), the
+    goal (star) and the obstacles (circles) on a Matplotlib axes. `upto` cuts the episode at a step.
+    `predicted` (T', A, 4), if given, is drawn dashed over the truth."""
+    import matplotlib.pyplot as plt
+    states = data["states"][episode]                              # (T, N, 4)
+    kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
+    T = len(states) if upto is None else upto
+    colours = plt.get_cmap("tab10")
+    agents = np.flatnonzero(kinds == AGENT)
+    for i, node in enumerate(agents):
+        path = states[:T, node, :2]
+        c = colours(i % 10)
+        ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.5)
+        ax.plot(path[0, 0], path[0, 1], "o", color=c, ms=4)
+        if T >= 2:
+            ax.annotate("", path[-1], path[-2], arrowprops=dict(arrowstyle="->", color=c, lw=1.5))
+    radius = _context_radii(data)
+    for node in np.flatnonzero(kinds == OBSTACLE):
+        x, y = states[min(T, len(states)) - 1, node, :2]
+        ax.add_patch(plt.Circle((x, y), radius, color="0.3", alpha=0.6))
+    for node in np.flatnonzero(kinds == GOAL):
+        x, y = states[min(T, len(states)) - 1, node, :2]
+        ax.plot(x, y, "*", color="gold", mec="k", ms=14)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+
+
+def show(data, episode, out, fps=10):
+    """Write a picture of one episode: .png for the trajectories, .gif for an animation."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    E = len(data["states"])
+    if not 0 <= episode < E:
+        raise ValueError(f"episode {episode}: expected 0 to {E - 1} (the file has {E} episodes)")
+    if not str(out).endswith((".png", ".gif")):
+        raise ValueError(f"output '{out}': expected a file name ending in .png or .gif")
+    states = data["states"][episode]
+    low, high = states[..., :2].min(axis=(0, 1)), states[..., :2].max(axis=(0, 1))
+    pad = 0.08 * (high - low).max() + _context_radii(data)
+    title = f"{data['meta'].get('simulator', 'episodes')}: episode {episode}"
+    fig, ax = plt.subplots(figsize=(6, 6))
+
+    def frame(t):
+        ax.clear()
+        draw_episode(ax, data, episode, upto=t)
+        ax.set_xlim(low[0] - pad, high[0] + pad)
+        ax.set_ylim(low[1] - pad, high[1] + pad)
+        ax.set_title(f"{title}, step {t}/{len(states)}" if t < len(states) else title)
+
+    if str(out).endswith(".png"):
+        frame(len(states))
+        fig.savefig(out, dpi=110, bbox_inches="tight")
+    else:
+        FuncAnimation(fig, frame, frames=range(2, len(states) + 1)).save(out, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+
+
+# ---- 7. Speed -----------------------------------------------------------------------------------
+
+def bench(episodes=2000, seconds=2.0, out=sys.stdout):
+    """Print simulator throughput in agent-steps per second for every model (5 agents, 1 obstacle)."""
+    print(f"{'model':8} {'episodes':>9} {'agents':>6} {'steps':>5} {'seconds':>8} {'agent-steps/s':>14}", file=out)
+    for model in MODELS:
+        runs, start = 0, time.perf_counter()
+        while runs == 0 or time.perf_counter() - start < seconds:
+            data = simulate(model, episodes, agents=5, seed=runs)
+            runs += 1
+        elapsed = time.perf_counter() - start
+        E, T, _, _ = data["states"].shape
+        rate = runs * E * (T - 1) * 5 / elapsed
+        print(f"{model:8} {runs * E:9d} {5:6d} {T:5d} {elapsed:8.2f} {rate:14,.0f}", file=out)
+
+
+# ---- 8. Command line ----------------------------------------------------------------------------
+
+def _parse_settings(model, settings):
+    """--set NAME=VALUE pairs -> the model's params dataclass."""
+    cls, values = MODELS[model], {}
+    names = {f.name: f.type for f in dataclasses.fields(cls)}
+    for item in settings:
+        name, sep, text = item.partition("=")
+        if not sep or name not in names:
+            raise ValueError(f"--set {item}: expected NAME=VALUE with NAME one of {', '.join(names)}")
+        try:
+            values[name] = int(text) if names[name] in (int, "int") else float(text)
+        except ValueError:
+            raise ValueError(f"--set {item}: '{text}' is not a number") from None
+    return cls(**values)
+
+
+def _check_output(path, suffixes):
+    """Fail before any work if `path` has the wrong suffix or its folder cannot be written."""
+    if not str(path).endswith(suffixes):
+        raise ValueError(f"--out {path}: expected a file name ending in {' or '.join(suffixes)}")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"--out {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"--out {path}: the folder {folder} cannot be written")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="Every model parameter can be set with --set NAME=VALUE; "
+                                            "see the *Params classes in sims.py for names and defaults.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for model in MODELS:
+        gen = sub.add_parser(model, help=f"generate {model} episodes")
+        gen.add_argument("--episodes", type=int, default=1000, help="number of episodes (default 1000)")
+        gen.add_argument("--agents", type=int, default=5, help="agents per episode (default 5)")
+        gen.add_argument("--obstacles", type=int, default=0 if model == "chaser" else 1,
+                         help="obstacles per episode (default %(default)s)")
+        gen.add_argument("--steps", type=int, default=50 if model == "chaser" else 60,
+                         help="recorded steps per episode, the first being the start (default %(default)s)")
+        gen.add_argument("--dt", type=float, default=0.3, help="seconds between recorded steps (default 0.3)")
+        gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        gen.add_argument("--workers", type=int, default=1,
+                         help="parallel processes; the file is the same for any number (default 1)")
+        gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                         help="change a model parameter, e.g. --set max_speed=12 (repeatable)")
+        gen.add_argument("--out", required=True, help="output file, .npz")
+    show_cmd = sub.add_parser("show", help="draw one episode of a file")
+    show_cmd.add_argument("file", help="an episode file (.npz)")
+    show_cmd.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
+    show_cmd.add_argument("--out", required=True, help="output picture: .png, or .gif for an animation")
+    bench_cmd = sub.add_parser("bench", help="print simulator throughput (agent-steps per second)")
+    bench_cmd.add_argument("--episodes", type=int, default=2000, help="episodes per run (default 2000)")
+    args = parser.parse_args(argv)
+
+    try:
+        if args.command == "bench":
+            bench(args.episodes)
+        elif args.command == "show":
+            _check_output(args.out, (".png", ".gif"))
+            show(load(args.file), args.episode, args.out)
+            print(f"wrote {args.out}")
+        else:
+            run(args)
+    except (ValueError, OSError) as err:           # DatasetError is a ValueError
+        print(f"sims.py {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def run(args):
+    """Generate a data set from the command line, with progress on stderr and a summary line."""
+    _check_output(args.out, (".npz",))
+    params = _parse_settings(args.command, args.set)
+    _check_arguments(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
+                     args.seed, params, args.workers)
+    start = last = time.perf_counter()
+
+    def progress(done, total):
+        nonlocal last
+        now = time.perf_counter()
+        if now - last > 1.0 or done == total:
+            last, elapsed = now, now - start
+            print(f"  {done:,}/{total:,} episodes, {elapsed:.1f} s, about "
+                  f"{elapsed * (total - done) / done:.0f} s left", file=sys.stderr, flush=True)
+
+    data = simulate(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
+                    args.seed, params, workers=args.workers, progress=progress)
+    save(args.out, data)
+    size = os.path.getsize(args.out)
+    print(f"{args.command}: {args.episodes:,} episodes x {args.steps} steps x {args.agents} agents "
+          f"({args.obstacles} obstacles) -> {args.out}, {size / 2**20:.1f} MiB, "
+          f"{time.perf_counter() - start:.1f} s")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
