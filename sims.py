@@ -154,6 +154,11 @@ def save(path, data):
         raise DatasetError(f"output '{path}': expected a file name ending in .npz")
     arrays = {key: np.asarray(value) for key, value in data.items() if key != "meta"}
     arrays["meta"] = np.array(json.dumps(data["meta"], sort_keys=True))
+    write_npz(path, arrays)
+
+
+def write_npz(path, arrays):
+    """np.savez to a temporary file beside `path`, then rename it into place (atomic on POSIX)."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".partial-", suffix=".npz")
     try:
@@ -172,7 +177,7 @@ def load(path):
             data = {key: npz[key] for key in npz.files}
     except FileNotFoundError:
         raise DatasetError(f"'{path}': no such file") from None
-    except (OSError, ValueError) as err:   # not a zip, truncated, or holds pickled objects
+    except (OSError, ValueError, TypeError) as err:   # not a zip, truncated, pickled, or a bare .npy
         raise DatasetError(f"'{path}': not a readable .npz episode file ({err})") from None
     try:
         return validate(data)
@@ -611,10 +616,9 @@ def _context_radii(data):
     return params.get("obstacle_radius", 1.0)
 
 
-def draw_episode(ax, data, episode, upto=None, predicted=None):
+def draw_episode(ax, data, episode, upto=None):
     """Draw one episode's agent trajectories (lines, a dot at the start, an arrow at the end), the
-    goal (star) and the obstacles (circles) on a Matplotlib axes. `upto` cuts the episode at a step.
-    `predicted` (T', A, 4), if given, is drawn dashed over the truth."""
+    goal (star) and the obstacles (circles) on a Matplotlib axes. `upto` cuts the episode at a step."""
     import matplotlib.pyplot as plt
     states = data["states"][episode]                              # (T, N, 4)
     kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
@@ -628,13 +632,19 @@ def draw_episode(ax, data, episode, upto=None, predicted=None):
         ax.plot(path[0, 0], path[0, 1], "o", color=c, ms=4)
         if T >= 2:
             ax.annotate("", path[-1], path[-2], arrowprops=dict(arrowstyle="->", color=c, lw=1.5))
+    draw_context(ax, data, episode, T - 1)
+
+
+def draw_context(ax, data, episode, step=0):
+    """Draw an episode's goal (a star) and obstacles (circles) as they are at `step`."""
+    import matplotlib.pyplot as plt
+    states = data["states"][episode]                              # (T, N, 4)
+    kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
     radius = _context_radii(data)
     for node in np.flatnonzero(kinds == OBSTACLE):
-        x, y = states[min(T, len(states)) - 1, node, :2]
-        ax.add_patch(plt.Circle((x, y), radius, color="0.3", alpha=0.6))
+        ax.add_patch(plt.Circle(states[step, node, :2], radius, color="0.3", alpha=0.6))
     for node in np.flatnonzero(kinds == GOAL):
-        x, y = states[min(T, len(states)) - 1, node, :2]
-        ax.plot(x, y, "*", color="gold", mec="k", ms=14)
+        ax.plot(*states[step, node, :2], "*", color="gold", mec="k", ms=14)
     ax.set_aspect("equal")
     ax.set_xlabel("x")
     ax.set_ylabel("y")
@@ -674,8 +684,9 @@ def show(data, episode, out, fps=10):
 
 # ---- 7. Speed -----------------------------------------------------------------------------------
 
-def bench(episodes=2000, seconds=2.0, out=sys.stdout):
+def bench(episodes=2000, seconds=2.0, out=None):
     """Print simulator throughput in agent-steps per second for every model (5 agents, 1 obstacle)."""
+    out = sys.stdout if out is None else out     # the current stdout, not the one at import time
     print(f"{'model':8} {'episodes':>9} {'agents':>6} {'steps':>5} {'seconds':>8} {'agent-steps/s':>14}", file=out)
     for model in MODELS:
         runs, start = 0, time.perf_counter()
@@ -705,7 +716,7 @@ def _parse_settings(model, settings):
     return cls(**values)
 
 
-def _check_output(path, suffixes):
+def check_output(path, suffixes):
     """Fail before any work if `path` has the wrong suffix or its folder cannot be written."""
     if not str(path).endswith(suffixes):
         raise ValueError(f"--out {path}: expected a file name ending in {' or '.join(suffixes)}")
@@ -749,7 +760,7 @@ def main(argv=None):
         if args.command == "bench":
             bench(args.episodes)
         elif args.command == "show":
-            _check_output(args.out, (".png", ".gif"))
+            check_output(args.out, (".png", ".gif"))
             show(load(args.file), args.episode, args.out)
             print(f"wrote {args.out}")
         else:
@@ -762,7 +773,7 @@ def main(argv=None):
 
 def run(args):
     """Generate a data set from the command line, with progress on stderr and a summary line."""
-    _check_output(args.out, (".npz",))
+    check_output(args.out, (".npz",))
     params = _parse_settings(args.command, args.set)
     _check_arguments(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
                      args.seed, params, args.workers)
