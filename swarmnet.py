@@ -1,7 +1,17 @@
 """SwarmNet from scratch: layers, model, training, evaluation.
-(Model and training sections are being written.)
+(Training and evaluation sections are being written.)
 """
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import time
+
 import numpy as np
+
+import sims
 
 
 # ---- 1. Layers: each forward beside its backward ----
@@ -13,13 +23,22 @@ import numpy as np
 # float32 inputs with float32 params stay float32 end to end.
 
 
+def matmul_last(x, W):
+    """x (..., C_in) @ W (C_in, C_out) -> (..., C_out) as ONE 2-D product.
+
+    NumPy runs a 3-D @ 2-D product as a loop of small products over the leading axis, which is up
+    to 20x slower than the same product on the rows flattened into one matrix.
+    """
+    return (x.reshape(-1, x.shape[-1]) @ W).reshape(x.shape[:-1] + (W.shape[1],))
+
+
 def dense_forward(x, W, b):
     """Affine layer on the last axis: x (..., C_in), W (C_in, C_out), b (C_out,) -> out (..., C_out).
 
     Any leading axes (M rows, or B, N, E, ...) are carried through, so the same layer serves
     per-node and per-edge MLPs. The cache keeps x and W; the output is not needed for backward.
     """
-    out = x @ W  # (..., C_out)
+    out = matmul_last(x, W)  # (..., C_out)
     out += b  # in place: no second (..., C_out) temporary for the bias
     return out, (x, W)
 
@@ -31,7 +50,7 @@ def dense_backward(dout, cache):
     leading axes turns that sum into a single 2-D matmul.
     """
     x, W = cache
-    dx = dout @ W.T  # (..., C_in)
+    dx = matmul_last(dout, W.T)  # (..., C_in)
     dout2 = dout.reshape(-1, W.shape[1])  # (M, C_out)
     dW = x.reshape(-1, W.shape[0]).T @ dout2  # (C_in, C_out)
     db = dout2.sum(axis=0)  # (C_out,)
@@ -49,10 +68,15 @@ def relu_forward(x, inplace=False):
     return out, out
 
 
-def relu_backward(dout, cache):
-    """ReLU gradient: dout (...) -> dx (...). Gradient flows only where the output was positive."""
+def relu_backward(dout, cache, inplace=False):
+    """ReLU gradient: dout (...) -> dx (...). Gradient flows only where the output was positive.
+
+    `inplace=True` writes the result into dout, for a caller that made dout itself and needs it no
+    more (a large fresh array costs page faults on first touch as well as memory).
+    """
     out = cache
-    return np.where(out > 0, dout, 0)
+    # A multiply by the mask is ~7x faster than np.where on large arrays.
+    return np.multiply(dout, out > 0, out=dout if inplace else None)
 
 
 def dropout_forward(x, p, rng, active):
@@ -98,7 +122,7 @@ def conv_time_forward(x, W, b):
     # Column block k holds x shifted by k; it must match row block k of W.reshape (k-major).
     cols = np.concatenate([x[:, k:k + T_out] for k in range(K)], axis=-1)  # (M, T-K+1, K*C_in)
     W_flat = W.reshape(K * C_in, C_out)  # (K*C_in, C_out)
-    out = cols @ W_flat  # (M, T-K+1, C_out)
+    out = matmul_last(cols, W_flat)  # (M, T-K+1, C_out)
     out += b
     return out, (cols, W, x.shape)
 
@@ -116,7 +140,7 @@ def conv_time_backward(dout, cache):
     dout2 = dout.reshape(-1, C_out)  # (M*(T-K+1), C_out)
     dW = (cols.reshape(-1, K * C_in).T @ dout2).reshape(W.shape)  # (K, C_in, C_out)
     db = dout2.sum(axis=0)  # (C_out,)
-    dcols = dout @ W_flat.T  # (M, T-K+1, K*C_in)
+    dcols = matmul_last(dout, W_flat.T)  # (M, T-K+1, K*C_in)
     dx = np.zeros(x_shape, dtype=dcols.dtype)  # (M, T, C_in)
     for k in range(K):
         dx[:, k:k + T_out] += dcols[..., k * C_in:(k + 1) * C_in]
@@ -144,9 +168,9 @@ def mlp_forward(x, layers, dropout_p=0.0, rng=None, active=False):
 def mlp_backward(dout, cache):
     """Gradients of mlp_forward: dout (..., C_last) -> dx (..., C_in), grads [(dW, db), ...] in layer order."""
     grads = []
-    for c_dense, c_relu, c_drop in reversed(cache):
+    for i, (c_dense, c_relu, c_drop) in enumerate(reversed(cache)):
         dout = dropout_backward(dout, c_drop)
-        dout = relu_backward(dout, c_relu)
+        dout = relu_backward(dout, c_relu, inplace=i > 0)  # after the first, dout is ours
         dout, dW, db = dense_backward(dout, c_dense)  # (..., C_in of this layer)
         grads.append((dW, db))
     grads.reverse()
@@ -186,3 +210,846 @@ def relative_error(analytic, numeric):
     a = np.asarray(analytic, dtype=np.float64)
     n = np.asarray(numeric, dtype=np.float64)
     return float(np.linalg.norm(a - n) / max(np.linalg.norm(a) + np.linalg.norm(n), 1e-300))
+
+
+# ---- 2. Configuration and parameters ----------------------------------------------------------
+
+EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sims.edge_types)
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Model sizes and the training curriculum. `CONFIGS` holds the two named ones."""
+    conv: tuple = (16, 32, 64)        # filters of the Conv1D layers over time
+    kernel: int = 3                   # window W = 1 + len(conv) * (kernel - 1) = 7
+    edge: tuple = (64, 64, 64)        # hidden widths of each edge type's MLP
+    node: tuple = (64, 64)            # hidden widths of the node decoder, before the linear read-out
+    dropout: float = 0.0              # SwarmNet+: inverted dropout after every MLP hidden layer
+    weight_decay: float = 1e-3        # L2 penalty on the MLPs' hidden weights (authors)
+    horizons: tuple = (1, 3, 5, 10)   # curriculum: prediction steps of each stage (authors)
+    epochs: tuple = (10, 5, 3, 3)     # epochs of each stage (authors)
+    batch: tuple = (1024, 512, 256, 256)  # batch size of each stage (authors)
+    lr: tuple = (1e-3, 1e-3, 1e-3, 1e-3)  # Adam learning rate of each stage (authors: 1e-3 throughout)
+
+    @property
+    def window(self):
+        return 1 + len(self.conv) * (self.kernel - 1)
+
+
+CONFIGS = {
+    # Small enough to train in minutes on two cores.
+    "default": Config(),
+    # The authors' sizes (design.md §4): about 575k parameters.
+    "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128)),
+}
+
+
+def init_params(config, rng, dtype=np.float32):
+    """He-initialised weights for ReLU layers, zero biases, and a near-zero read-out, so that an
+    untrained model predicts about the last state (the copy baseline) and learns the change."""
+    params = {}
+
+    def layer(name, fan_in, shape, scale=None):
+        std = np.sqrt(2.0 / fan_in) if scale is None else scale / np.sqrt(fan_in)
+        params[name + ".W"] = (rng.standard_normal(shape) * std).astype(dtype)
+        params[name + ".b"] = np.zeros(shape[-1], dtype=dtype)
+
+    channels = 4
+    for i, filters in enumerate(config.conv):
+        layer(f"conv{i}", config.kernel * channels, (config.kernel, channels, filters))
+        channels = filters
+    for t in EDGE_TYPES:
+        width = 2 * channels                                  # [h_src, h_dst]
+        for i, hidden in enumerate(config.edge):
+            layer(f"edge{t}.{i}", width, (width, hidden))
+            width = hidden
+    width = 4 + config.edge[-1]                               # [last state, summed messages]
+    for i, hidden in enumerate(config.node):
+        layer(f"node.{i}", width, (width, hidden))
+        width = hidden
+    layer("out", width, (width, 4), scale=0.01)
+    return params
+
+
+def _layers(params, prefix, count):
+    return [(params[f"{prefix}.{i}.W"], params[f"{prefix}.{i}.b"]) for i in range(count)]
+
+
+# ---- 3. The graph ------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Graph:
+    """The edges of one node layout, and the one-hot matrices that move vectors along them.
+
+    Sums over edges are matrix products: `into_agents[t] @ messages` (A, E_t) @ (B, E_t, H) adds
+    every message into its destination agent, and `from_nodes[t] @ d_edges` (N, E_t) @ (B, E_t, H)
+    adds every edge's gradient back into its source node (the backward of copying node vectors
+    onto edges). No Python loop over edges, and the same code serves any graph.
+    """
+    agents: np.ndarray        # (A,) node index of each agent
+    context: np.ndarray       # (N - A,) node index of each goal or obstacle
+    src: dict                 # t -> (E_t,) source node of each edge of type t
+    dst: dict                 # t -> (E_t,) destination, as a position in `agents`
+    into_agents: dict         # t -> (A, E_t) one-hot
+    from_nodes: dict          # t -> (N, E_t) one-hot
+
+    @classmethod
+    def build(cls, node_kind, edge_type, dtype=np.float32):
+        node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
+        agents = np.flatnonzero(node_kind == sims.AGENT)
+        position = np.full(len(node_kind), -1)
+        position[agents] = np.arange(len(agents))
+        src, dst, into_agents, from_nodes = {}, {}, {}, {}
+        for t in EDGE_TYPES:
+            s, d = np.nonzero(edge_type == t)
+            src[t], dst[t] = s, position[d]
+            into_agents[t] = np.zeros((len(agents), len(s)), dtype=dtype)
+            into_agents[t][dst[t], np.arange(len(s))] = 1
+            from_nodes[t] = np.zeros((len(node_kind), len(s)), dtype=dtype)
+            from_nodes[t][s, np.arange(len(s))] = 1
+        return cls(agents, np.flatnonzero(node_kind != sims.AGENT), src, dst, into_agents, from_nodes)
+
+
+# ---- 4. The graph step: forward and backward ---------------------------------------------------
+
+def messages_forward(h, h_agents, layers, graph, t, dropout_p=0.0, rng=None, active=False):
+    """Messages along the edges of type t: MLP_t([h_src, h_dst]) for every edge src -> dst.
+
+    h (B, N, C) every node's encoding, h_agents (B, A, C) -> messages (B, E_t, H).
+    The first layer acts on a concatenation, and [h_src, h_dst] @ W = h_src @ W[:C] + h_dst @ W[C:],
+    so it is applied to the N node vectors first and only then copied onto the E_t edges: N
+    products instead of E_t, and E_t grows as N^2.
+    """
+    (W, b), rest = layers[0], layers[1:]
+    C = h.shape[-1]
+    from_src, c_src = dense_forward(h, W[:C], b)                   # (B, N, H1), the bias goes here
+    from_dst = matmul_last(h_agents, W[C:])                        # (B, A, H1)
+    # np.take rather than [:, index]: 3x faster here, and its result is C-contiguous.
+    pre = np.take(from_src, graph.src[t], axis=1) + np.take(from_dst, graph.dst[t], axis=1)  # (B, E_t, H1)
+    hidden, c_relu = relu_forward(pre, inplace=True)
+    hidden, c_drop = dropout_forward(hidden, dropout_p, rng, active)
+    messages, c_mlp = mlp_forward(hidden, rest, dropout_p, rng, active)   # (B, E_t, H)
+    return messages, (c_src, h_agents, W[C:], c_relu, c_drop, c_mlp, graph, t)
+
+
+def messages_backward(d_messages, cache):
+    """d_messages (B, E_t, H) -> dh (B, N, C), dh_agents (B, A, C), [(dW, db), ...] per layer."""
+    c_src, h_agents, W_dst, c_relu, c_drop, c_mlp, graph, t = cache
+    d_hidden, rest_grads = mlp_backward(d_messages, c_mlp)
+    # In place once d_hidden is mlp_backward's own array (it is the caller's when `rest` is empty).
+    d_pre = relu_backward(dropout_backward(d_hidden, c_drop), c_relu, inplace=bool(rest_grads))  # (B, E_t, H1)
+    d_from_src = graph.from_nodes[t] @ d_pre                        # (B, N, H1): each edge back to its source
+    d_from_dst = graph.into_agents[t] @ d_pre                       # (B, A, H1): ... and to its destination
+    dh, dW_src, db = dense_backward(d_from_src, c_src)              # (B, N, C)
+    dh_agents = matmul_last(d_from_dst, W_dst.T)                    # (B, A, C)
+    dW_dst = h_agents.reshape(-1, h_agents.shape[-1]).T @ d_from_dst.reshape(-1, W_dst.shape[1])
+    return dh, dh_agents, [(np.concatenate([dW_src, dW_dst]), db)] + rest_grads
+
+
+@dataclasses.dataclass(frozen=True)
+class Scales:
+    """Fixed (not learned) units: inputs are (state - mean) / std, the read-out is in units of
+    `delta` (the typical one-step change of each component), and losses are divided by `skip`,
+    the mean squared one-step change of the agents' states (the paper's "natural skip")."""
+    mean: np.ndarray          # (4,)
+    std: np.ndarray           # (4,)
+    delta: np.ndarray         # (4,)
+    skip: float
+
+
+def step_forward(window, params, config, graph, scales, rng=None, active=False):
+    """One step of SwarmNet: window (B, W, N, 4) of states -> next agent states (B, A, 4).
+
+    Conv1D over time encodes each node's window; every edge type's MLP sends messages; each agent
+    sums its incoming messages and decodes [its last state, the sum] into a change of state.
+    """
+    B, W, N, D = window.shape
+    x = (window - scales.mean) / scales.std                        # (B, W, N, 4)
+    h = x.transpose(0, 2, 1, 3).reshape(B * N, W, D)               # (B*N, W, 4): time runs along axis 1
+    c_conv = []
+    for i in range(len(config.conv)):
+        h, c = conv_time_forward(h, params[f"conv{i}.W"], params[f"conv{i}.b"])   # (B*N, W', C_i)
+        h, c_relu = relu_forward(h, inplace=True)
+        c_conv.append((c, c_relu))
+    h = h.reshape(B, N, -1)                                        # (B, N, C): W' is 1 now
+    h_agents = np.take(h, graph.agents, axis=1)                    # (B, A, C)
+    summed, c_msg = 0, {}
+    for t in EDGE_TYPES:
+        if len(graph.src[t]):
+            layers = _layers(params, f"edge{t}", len(config.edge))
+            messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active)
+            summed = summed + graph.into_agents[t] @ messages       # (B, A, H)
+    if isinstance(summed, int):                                    # a graph without edges
+        summed = np.zeros((B, len(graph.agents), config.edge[-1]), dtype=x.dtype)
+    decoder_in = np.concatenate([x[:, -1, graph.agents], summed], axis=-1)   # (B, A, 4 + H)
+    hidden, c_node = mlp_forward(decoder_in, _layers(params, "node", len(config.node)),
+                                 config.dropout, rng, active)      # (B, A, H_node)
+    change, c_out = dense_forward(hidden, params["out.W"], params["out.b"])  # (B, A, 4), units of delta
+    prediction = window[:, -1, graph.agents] + change * scales.delta        # (B, A, 4)
+    return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales)
+
+
+def step_backward(d_prediction, cache):
+    """d_prediction (B, A, 4) -> d_window (B, W, N, 4), grads (dict like params)."""
+    (B, W, N, D), c_conv, c_msg, c_node, c_out, config, graph, scales = cache
+    grads = {}
+    d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
+    d_window[:, -1, graph.agents] = d_prediction                   # the residual: last state + change
+    d_hidden, grads["out.W"], grads["out.b"] = dense_backward(d_prediction * scales.delta, c_out)
+    d_decoder_in, node_grads = mlp_backward(d_hidden, c_node)      # (B, A, 4 + H)
+    for i, (dW, db) in enumerate(node_grads):
+        grads[f"node.{i}.W"], grads[f"node.{i}.b"] = dW, db
+    dx = np.zeros((B, W, N, D), dtype=d_prediction.dtype)          # gradient w.r.t. the normalised window
+    dx[:, -1, graph.agents] = d_decoder_in[..., :D]
+    d_summed = d_decoder_in[..., D:]                               # (B, A, H)
+    dh = np.zeros((B, N, c_conv[-1][1].shape[-1]), dtype=d_prediction.dtype)   # (B, N, C)
+    for t, c in c_msg.items():
+        d_messages = graph.into_agents[t].T @ d_summed             # (B, E_t, H)
+        dh_t, dh_agents, layer_grads = messages_backward(d_messages, c)
+        dh += dh_t
+        dh[:, graph.agents] += dh_agents
+        for i, (dW, db) in enumerate(layer_grads):
+            grads[f"edge{t}.{i}.W"], grads[f"edge{t}.{i}.b"] = dW, db
+    dh = dh.reshape(B * N, 1, -1)                                  # (B*N, 1, C)
+    for i in reversed(range(len(c_conv))):
+        c, c_relu = c_conv[i]
+        dh, grads[f"conv{i}.W"], grads[f"conv{i}.b"] = conv_time_backward(relu_backward(dh, c_relu), c)
+    dx += dh.reshape(B, N, W, D).transpose(0, 2, 1, 3)             # (B, W, N, 4)
+    d_window += dx / scales.std
+    return d_window, grads
+
+
+# ---- 5. Rollout: predict many steps, backpropagate through all of them -------------------------
+
+def rollout_forward(window, params, config, graph, scales, steps, context=None, rng=None,
+                    active=False, keep=True):
+    """Predict `steps` steps by feeding every prediction back in place of the oldest state.
+
+    window (B, W, N, 4); context (B, P, N - A, 4), the goal's and obstacles' states at the predicted
+    steps when the data knows them, else they stay where they were -> predictions (B, P, A, 4).
+    keep=False drops every step's cache at once (prediction only: memory stays one step's worth).
+    """
+    predictions, caches = [], []
+    for s in range(steps):
+        prediction, cache = step_forward(window, params, config, graph, scales, rng, active)   # (B, A, 4)
+        following = window[:, -1].copy()                           # (B, N, 4)
+        if context is not None:
+            following[:, graph.context] = context[:, s]
+        following[:, graph.agents] = prediction
+        window = np.concatenate([window[:, 1:], following[:, None]], axis=1)   # (B, W, N, 4)
+        predictions.append(prediction)
+        if keep:
+            caches.append(cache)
+    return np.stack(predictions, axis=1), (caches, context is None)
+
+
+def rollout_backward(d_predictions, cache):
+    """d_predictions (B, P, A, 4) -> d_window (B, W, N, 4), grads summed over all steps.
+
+    Backpropagation through time: step s's window holds the predictions of the steps before it, so
+    the gradient reaching a window's newest slot flows on into the prediction that filled it.
+    """
+    caches, context_carried = cache
+    graph = caches[0][6]
+    grads = {}
+    d_window = None                                                # w.r.t. the window after the last step
+    for s in reversed(range(len(caches))):
+        d_prediction = d_predictions[:, s]
+        d_previous = 0
+        if d_window is not None:
+            d_prediction = d_prediction + d_window[:, -1, graph.agents]
+            d_previous = np.zeros_like(d_window)
+            d_previous[:, 1:] = d_window[:, :-1]                   # the window moved one step
+            if context_carried:                                    # context copied from the last slot
+                d_previous[:, -1, graph.context] += d_window[:, -1, graph.context]
+        d_step, step_grads = step_backward(d_prediction, caches[s])
+        d_window = d_previous + d_step
+        for name, g in step_grads.items():
+            grads[name] = grads[name] + g if name in grads else g
+    return d_window, grads
+
+
+# ---- 6. Loss, penalty and optimizer -------------------------------------------------------------
+
+def mse_forward(predictions, targets, skip):
+    """Mean squared error divided by the natural skip: the paper's normalised MSE.
+
+    predictions, targets (B, P, A, 4) -> loss (a float), d_predictions (B, P, A, 4).
+    """
+    diff = predictions - targets
+    loss = float(np.mean(diff.astype(np.float64) ** 2)) / skip
+    return loss, diff * diff.dtype.type(2.0 / (diff.size * skip))
+
+
+def l2_forward(params, coefficient):
+    """coefficient * sum of squares of the MLPs' hidden weights (not biases, conv or read-out)."""
+    names = [n for n in params if n.endswith(".W") and n.startswith(("edge", "node"))]
+    loss = coefficient * sum(float(np.sum(params[n].astype(np.float64) ** 2)) for n in names)
+    return loss, {n: params[n] * params[n].dtype.type(2 * coefficient) for n in names}
+
+
+def adam_update(params, grads, state, lr, beta1=0.9, beta2=0.999, eps=1e-8):
+    """One Adam step, in place on `params`; `state` (a dict, empty at first) keeps the moments."""
+    state["t"] = state.get("t", 0) + 1
+    correction = np.sqrt(1 - beta2 ** state["t"]) / (1 - beta1 ** state["t"])
+    for name, g in grads.items():
+        m = state.setdefault("m." + name, np.zeros_like(g))
+        v = state.setdefault("v." + name, np.zeros_like(g))
+        m *= beta1
+        m += (1 - beta1) * g
+        v *= beta2
+        v += (1 - beta2) * g * g
+        params[name] -= (lr * correction) * m / (np.sqrt(v) + eps)
+
+
+# ---- 7. Windows and splits ---------------------------------------------------------------------
+# A window is (episode, start): states start..start+W-1 in, start+W..start+W+P-1 as targets. Only
+# these index pairs are ever stored; the states of a batch are gathered when it is needed.
+
+def split_episodes(count, seed, fractions=(0.8, 0.1, 0.1)):
+    """Shuffle episode indices with `seed` and cut them into train / validation / test."""
+    if count < 3:
+        raise ValueError(f"{count} episodes: expected at least 3 (train, validation and test need one each)")
+    order = np.random.default_rng(seed).permutation(count)
+    n_val = max(1, round(count * fractions[1]))
+    n_test = max(1, round(count * fractions[2]))
+    return {"train": np.sort(order[n_val + n_test:]), "val": np.sort(order[:n_val]),
+            "test": np.sort(order[n_val:n_val + n_test])}
+
+
+def window_index(episodes, steps, window, horizon):
+    """Every (episode, start) whose window and `horizon` targets fit in `steps`: (K, 2) int64."""
+    starts = np.arange(max(steps - window - horizon + 1, 0))
+    pairs = np.broadcast_arrays(np.asarray(episodes)[:, None], starts[None, :])
+    return np.stack(pairs, axis=-1).reshape(-1, 2)
+
+
+def gather(states, index, window, horizon):
+    """states (E, T, N, 4), index (B, 2) -> inputs (B, W, N, 4), future (B, P, N, 4)."""
+    steps = index[:, 1:] + np.arange(window + horizon)             # (B, W + P)
+    chunk = states[index[:, :1], steps]                            # (B, W + P, N, 4)
+    return chunk[:, :window], chunk[:, window:]
+
+
+def graph_groups(data):
+    """Episodes grouped by node layout: [(Graph, episode indices)], one entry for most data sets.
+
+    A batch needs one graph; a file whose episodes differ in node kinds or edges is trained in
+    batches drawn from one group at a time.
+    """
+    E, _, N, _ = data["states"].shape
+    kinds = np.broadcast_to(data["node_kind"], (E, N))
+    edges = np.broadcast_to(data["edge_type"], (E, N, N)).reshape(E, N * N)
+    layouts, which = np.unique(np.concatenate([kinds, edges], axis=1), axis=0, return_inverse=True)
+    return [(Graph.build(layout[:N], layout[N:].reshape(N, N)), np.flatnonzero(which.ravel() == g))
+            for g, layout in enumerate(layouts)]
+
+
+def _agent_mask(data):
+    E, _, N, _ = data["states"].shape
+    return np.broadcast_to(data["node_kind"], (E, N)) == sims.AGENT
+
+
+def measure_scales(data, episodes, dtype=np.float32):
+    """Scales from the given (training) episodes only: no statistic sees a test episode."""
+    states = data["states"][episodes].astype(np.float64)           # (E', T, N, 4)
+    agents = _agent_mask(data)[episodes]                           # (E', N)
+    change = np.diff(states, axis=1).transpose(0, 2, 1, 3)[agents]  # (agent tracks, T-1, 4)
+    flat = states.reshape(-1, 4)
+    floor = 1e-6
+    return Scales(flat.mean(0).astype(dtype), np.maximum(flat.std(0), floor).astype(dtype),
+                  np.maximum(np.sqrt((change ** 2).mean((0, 1))), floor).astype(dtype),
+                  float(max((change ** 2).mean(), floor)))
+
+
+# ---- 8. Training and checkpoints ---------------------------------------------------------------
+
+class TrainingError(RuntimeError):
+    """Training became non-finite; the message says where. The last good checkpoint is kept."""
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, damaged or not a SwarmNet checkpoint; the message says which."""
+
+
+@dataclasses.dataclass
+class Model:
+    """What a checkpoint holds: the weights, the sizes they belong to, and the fixed units."""
+    params: dict
+    config: Config
+    scales: Scales
+    info: dict = dataclasses.field(default_factory=dict)   # seed, split, data fingerprint, history
+
+
+def fingerprint(states):
+    """A short hash of a data set's states: tells whether eval is looking at the training file."""
+    return hashlib.sha256(np.ascontiguousarray(states)).hexdigest()[:16]
+
+
+def save_checkpoint(path, model):
+    """Write a model to `path` (.npz) atomically: a crash leaves the old file or none, never half."""
+    arrays = {f"param/{name}": value for name, value in model.params.items()}
+    arrays.update({"scales/mean": model.scales.mean, "scales/std": model.scales.std,
+                   "scales/delta": model.scales.delta, "scales/skip": np.float64(model.scales.skip),
+                   "config": np.array(json.dumps(dataclasses.asdict(model.config))),
+                   "info": np.array(json.dumps(model.info)), "format": np.array("swarmnet-checkpoint-1")})
+    sims.write_npz(path, arrays)
+
+
+def load_checkpoint(path):
+    """Read a checkpoint and check it fully: keys, the configuration, every weight's shape and values."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {key: npz[key] for key in npz.files}
+    except FileNotFoundError:
+        raise CheckpointError(f"'{path}': no such file") from None
+    except (OSError, ValueError) as err:
+        raise CheckpointError(f"'{path}': not a readable .npz file ({err})") from None
+    if str(arrays.get("format", "")) != "swarmnet-checkpoint-1":
+        raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
+                              f"swarmnet-checkpoint-1; keys: {sorted(arrays)[:6]})")
+    try:
+        fields = json.loads(str(arrays["config"]))
+        config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+        info = json.loads(str(arrays["info"]))
+        scales = Scales(arrays["scales/mean"], arrays["scales/std"], arrays["scales/delta"],
+                        float(arrays["scales/skip"]))
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"'{path}': damaged configuration or scales ({type(err).__name__}: {err})") from None
+    expected = init_params(config, np.random.default_rng(0))
+    params = {}
+    for name, like in expected.items():
+        value = arrays.get(f"param/{name}")
+        if value is None:
+            raise CheckpointError(f"'{path}': weight '{name}' is missing")
+        if value.shape != like.shape or not np.issubdtype(value.dtype, np.floating):
+            raise CheckpointError(f"'{path}': weight '{name}' has shape {value.shape} and dtype {value.dtype}; "
+                                  f"expected {like.shape}, floating point, for this configuration")
+        if not np.isfinite(value).all():
+            raise CheckpointError(f"'{path}': weight '{name}' holds non-finite values")
+        params[name] = value
+    return Model(params, config, scales, info)
+
+
+def _batches(groups, episodes, steps, config, horizon, batch, rng):
+    """Shuffled batches of windows: [(graph, index (B, 2))], each batch within one graph group."""
+    batches = []
+    for graph, members in groups:
+        index = window_index(np.intersect1d(members, episodes), steps, config.window, horizon)
+        index = index[rng.permutation(len(index))]
+        batches += [(graph, index[i:i + batch]) for i in range(0, len(index), batch)]
+    order = rng.permutation(len(batches))
+    return [batches[i] for i in order]
+
+
+def _clock(seconds):
+    minutes, seconds = divmod(int(seconds), 60)
+    return f"{minutes}m{seconds:02d}s"
+
+
+def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, max_minutes=None,
+          log=print, val_windows=2048):
+    """Train SwarmNet on an episode dict with the curriculum of `config`; returns the best Model.
+
+    Episodes are split by `seed`; the validation score, the normalised MSE at the curriculum's last
+    horizon on (up to `val_windows`) validation windows, picks the best weights, which are written
+    to `out` after every epoch that improves it. `epoch_scale` multiplies every stage's epochs;
+    after `max_minutes` of wall-clock time training stops cleanly with the best model so far.
+    Raises TrainingError (keeping the checkpoint) when the loss or a gradient becomes non-finite.
+    """
+    started = time.perf_counter()
+    states = np.asarray(data["states"], dtype=np.float32)          # (E, T, N, 4)
+    E, T, N, _ = states.shape
+    val_horizon = min(max(config.horizons), T - config.window)
+    if val_horizon < 1:
+        raise ValueError(f"episodes of {T} steps: expected at least {config.window + 1} "
+                         f"(a window of {config.window} and one step to predict)")
+    rng = np.random.default_rng(seed)
+    split = split_episodes(E, seed)
+    groups = graph_groups(data)
+    model = Model(init_params(config, rng), config, measure_scales(data, split["train"]),
+                  {"seed": seed, "split": {k: v.tolist() for k, v in split.items()},
+                   "data": fingerprint(data["states"]), "history": []})
+    stages = [(h, max(1, round(n * epoch_scale)), b, lr) for h, n, b, lr in
+              zip(config.horizons, config.epochs, config.batch, config.lr) if h <= T - config.window]
+    val_index = np.random.default_rng([seed, 1]).permutation(
+        window_index(split["val"], T, config.window, val_horizon))[:val_windows]
+    planned = sum(n * len(window_index(split["train"], T, config.window, h)) * h for h, n, _, _ in stages)
+    done, best, adam = 0, np.inf, {}
+    best_params = {k: v.copy() for k, v in model.params.items()}
+    out_of_time = False
+    log(f"training {sum(p.size for p in model.params.values()):,} weights on {len(split['train'])} "
+        f"episodes ({len(split['val'])} validation, {len(split['test'])} test held out), "
+        f"{len(stages)} stages, seed {seed}")
+    for stage, (horizon, epochs, batch, lr) in enumerate(stages, 1):
+        for epoch in range(1, epochs + 1):
+            epoch_start, losses, windows = time.perf_counter(), [], 0
+            for graph, index in _batches(groups, split["train"], T, config, horizon, batch, rng):
+                window, future = gather(states, index, config.window, horizon)
+                predictions, cache = rollout_forward(window, model.params, config, graph, model.scales,
+                                                     horizon, future[:, :, graph.context], rng,
+                                                     active=config.dropout > 0)
+                loss, d_predictions = mse_forward(predictions, future[:, :, graph.agents], model.scales.skip)
+                penalty, penalty_grads = l2_forward(model.params, config.weight_decay)
+                _, grads = rollout_backward(d_predictions, cache)
+                for name, g in penalty_grads.items():          # an edge type the graph lacks has
+                    grads[name] = grads[name] + g if name in grads else g   # only its penalty
+                bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
+                if not np.isfinite(loss) or bad:
+                    what = f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'"
+                    kept = f"; the best checkpoint so far is kept in {out}" if out and best < np.inf else ""
+                    raise TrainingError(f"training became non-finite ({what}) at stage {stage}, "
+                                        f"epoch {epoch}, after {done:,} window-steps{kept}. Try a "
+                                        f"smaller learning rate than {lr}.")
+                adam_update(model.params, grads, adam, lr)
+                losses.append(loss)
+                windows += len(index)
+                done += len(index) * horizon
+                if max_minutes is not None and time.perf_counter() - started > 60 * max_minutes:
+                    out_of_time = True
+                    break
+            score = evaluate_windows(model, states, val_index, val_horizon, groups)
+            elapsed = time.perf_counter() - started
+            rate = windows / (time.perf_counter() - epoch_start)
+            left = elapsed / max(done, 1) * (planned - done)
+            record = {"stage": stage, "horizon": horizon, "epoch": epoch, "train": float(np.mean(losses)),
+                      "val": score, "windows_per_s": rate, "elapsed_s": elapsed}
+            model.info["history"].append(record)
+            improved = score < best
+            if improved:
+                best = score
+                best_params = {k: v.copy() for k, v in model.params.items()}
+                if out:
+                    save_checkpoint(out, Model(best_params, config, model.scales, model.info))
+            log(f"stage {stage}/{len(stages)}  horizon {horizon:2d}  epoch {epoch}/{epochs}  "
+                f"train {record['train']:.4f}  val({val_horizon}) {score:.4f}{' *' if improved else '  '}  "
+                f"{rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left")
+            if out_of_time:
+                log(f"stopping: the budget of {max_minutes} minutes is used up; keeping the best "
+                    f"model (val {best:.4f})")
+                model.info["stopped_early"] = True
+                return Model(best_params, config, model.scales, model.info)
+    return Model(best_params, config, model.scales, model.info)
+
+
+def evaluate_windows(model, states, index, horizon, groups, batch=512):
+    """Normalised MSE of the model's `horizon`-step rollouts on the windows `index` (K, 2)."""
+    episode_group = np.zeros(len(states), dtype=int)
+    for g, (_, members) in enumerate(groups):
+        episode_group[members] = g
+    total, count = 0.0, 0
+    for g, (graph, _) in enumerate(groups):
+        rows = index[episode_group[index[:, 0]] == g]
+        for i in range(0, len(rows), batch):
+            window, future = gather(states, rows[i:i + batch], model.config.window, horizon)
+            predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
+                                             horizon, future[:, :, graph.context], keep=False)
+            total += float(np.sum((predictions - future[:, :, graph.agents]).astype(np.float64) ** 2))
+            count += predictions.size
+    return total / max(count, 1) / model.scales.skip
+
+
+# ---- 9. Evaluation and pictures ----------------------------------------------------------------
+
+def baseline_predictions(window, horizon, dt):
+    """The two baselines every table shows, window (B, W, N, 4) -> (B, P, N, 4) each:
+    copy-last-state, and constant velocity (positions move on at the last velocity)."""
+    last = window[:, -1:]                                          # (B, 1, N, 4)
+    copy = np.repeat(last, horizon, axis=1)                        # (B, P, N, 4)
+    ahead = (np.arange(1, horizon + 1) * dt)[None, :, None, None]  # (1, P, 1, 1)
+    constant = copy.copy()
+    constant[..., :2] += ahead * last[..., 2:]
+    return copy, constant
+
+
+def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
+    """The paper's table on `episodes`: normalised MSE of SwarmNet and both baselines per horizon.
+
+    Normalised MSE = the rollout's mean squared error over the agents' four state components,
+    averaged over the P predicted steps, divided by b, the mean squared one-step change of the
+    agents' true states (all four components, every step) in the same episodes.
+    Returns {"skip": b, "episodes": n, "horizons": {P: {"swarmnet", "copy_last", "constant_velocity",
+    "windows"}}}.
+    """
+    states = np.asarray(data["states"], dtype=np.float32)
+    E, T, N, _ = states.shape
+    episodes = np.asarray(episodes)
+    skip = measure_scales(data, episodes).skip
+    groups = graph_groups(data)
+    table = {"skip": skip, "episodes": len(episodes), "horizons": {}}
+    for horizon in horizons:
+        if T < model.config.window + horizon:
+            raise ValueError(f"a {horizon}-step evaluation needs episodes of at least "
+                             f"{model.config.window + horizon} steps; these have {T}")
+        sums = {"swarmnet": 0.0, "copy_last": 0.0, "constant_velocity": 0.0}
+        count = windows = 0
+        for graph, members in groups:
+            index = window_index(np.intersect1d(members, episodes), T, model.config.window, horizon)
+            for i in range(0, len(index), batch):
+                window, future = gather(states, index[i:i + batch], model.config.window, horizon)
+                truth = future[:, :, graph.agents].astype(np.float64)
+                predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
+                                                 horizon, future[:, :, graph.context], keep=False)
+                copy, constant = baseline_predictions(window, horizon, float(data["dt"]))
+                for name, guess in (("swarmnet", predictions), ("copy_last", copy[:, :, graph.agents]),
+                                    ("constant_velocity", constant[:, :, graph.agents])):
+                    sums[name] += float(np.sum((guess - truth) ** 2))
+                count += truth.size
+                windows += len(window)
+        table["horizons"][horizon] = {name: total / max(count, 1) / skip for name, total in sums.items()}
+        table["horizons"][horizon]["windows"] = windows
+    return table
+
+
+def format_table(table, paper=None):
+    """The evaluation table as text: one row per method, one column per horizon."""
+    horizons = list(table["horizons"])
+    lines = [f"normalised MSE on {table['episodes']} held-out episodes "
+             f"(b = {table['skip']:.4g}: mean squared one-step change of the agents' true states)",
+             f"{'method':20}" + "".join(f"{f'{h} steps':>12}" for h in horizons)]
+    for name, label in (("swarmnet", "SwarmNet"), ("copy_last", "copy last state"),
+                        ("constant_velocity", "constant velocity")):
+        lines.append(f"{label:20}" + "".join(f"{table['horizons'][h][name]:12.4f}" for h in horizons))
+    if paper:
+        lines.append(f"{'paper (SwarmNet)':20}" + "".join(f"{paper.get(h, float('nan')):12.4f}" for h in horizons))
+    return "\n".join(lines)
+
+
+PAPER_BOIDS = {5: 0.2338, 40: 2.778}   # the paper's Table I, SwarmNet (context), Boids
+
+
+def predict_episode(model, data, episode):
+    """Roll the model out from an episode's first W states to its end: (T - W, A, 4)."""
+    states = np.asarray(data["states"], dtype=np.float32)
+    graph = next(g for g, members in graph_groups(data) if episode in members)
+    W = model.config.window
+    window, future = gather(states, np.array([[episode, 0]]), W, len(states[episode]) - W)
+    predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
+                                     future.shape[1], future[:, :, graph.context], keep=False)
+    return predictions[0], graph
+
+
+def plot_prediction(data, episode, predictions, graph, window, out, title=""):
+    """Predicted trajectories (coloured, arrows) over the true ones (grey dashed), as in the paper."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    states = data["states"][episode]                               # (T, N, 4)
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    sims.draw_context(ax, data, episode)
+    colours = plt.get_cmap("tab10")
+    for a, node in enumerate(graph.agents):
+        truth = states[:, node, :2]
+        ax.plot(truth[:, 0], truth[:, 1], "--", color="0.55", lw=1.2)
+        path = np.concatenate([truth[window - 1:window], predictions[:, a, :2]])
+        ax.plot(path[:, 0], path[:, 1], "-", color=colours(a % 10), lw=1.8)
+        ax.plot(truth[:window, 0], truth[:window, 1], "-", color="k", lw=2.5)
+        ax.annotate("", path[-1], path[-2], arrowprops=dict(arrowstyle="->", color=colours(a % 10), lw=1.8))
+    ax.plot([], [], "--", color="0.55", label="truth")
+    ax.plot([], [], "-", color="k", lw=2.5, label=f"given ({window} steps)")
+    ax.plot([], [], "-", color=colours(0), label="SwarmNet rollout")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"episode {episode}: {len(predictions)}-step rollout")
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+# ---- 10. Speed ---------------------------------------------------------------------------------
+
+def forward_flops(config, graph):
+    """Multiply-add FLOPs of one step's forward pass for one window (matrix products only; the
+    one-hot sums along edges are bookkeeping, not model work, and are not counted)."""
+    N, A = len(graph.agents) + len(graph.context), len(graph.agents)
+    flops, steps, channels = 0, config.window, 4
+    for filters in config.conv:
+        steps -= config.kernel - 1
+        flops += 2 * N * steps * config.kernel * channels * filters
+        channels = filters
+    for t in EDGE_TYPES:
+        edges = len(graph.src[t])
+        if edges:
+            flops += 2 * (N + A) * channels * config.edge[0]     # the first layer, on the nodes
+            flops += sum(2 * edges * a * b for a, b in zip(config.edge, config.edge[1:]))
+    width = 4 + config.edge[-1]
+    for hidden in config.node + (4,):
+        flops += 2 * A * width * hidden
+        width = hidden
+    return flops
+
+
+def _boids_graph(agents, obstacles=1):
+    kind = np.array([sims.GOAL] + [sims.OBSTACLE] * obstacles + [sims.AGENT] * agents)
+    return Graph.build(kind, sims.edge_types(kind)), len(kind)
+
+
+def _rate(work, seconds):
+    """Calls per second of work(), timed for about `seconds` after one warm-up call."""
+    work()
+    calls, start = 0, time.perf_counter()
+    while calls < 3 or time.perf_counter() - start < seconds:
+        work()
+        calls += 1
+    return calls / (time.perf_counter() - start)
+
+
+def training_step_rate(config, agents=5, batch=256, seconds=2.0, seed=0):
+    """Training windows per second (1-step horizon: forward, backward, Adam) on random data."""
+    rng = np.random.default_rng(seed)
+    graph, N = _boids_graph(agents)
+    params = init_params(config, rng)
+    scales = Scales(np.zeros(4, np.float32), np.ones(4, np.float32), np.ones(4, np.float32), 1.0)
+    window = rng.standard_normal((batch, config.window, N, 4)).astype(np.float32)
+    target = rng.standard_normal((batch, 1, agents, 4)).astype(np.float32)
+    adam = {}
+
+    def step():
+        predictions, cache = rollout_forward(window, params, config, graph, scales, 1)
+        _, d_predictions = mse_forward(predictions, target, 1.0)
+        _, grads = rollout_backward(d_predictions, cache)
+        adam_update(params, grads, adam, 1e-6)
+
+    return batch * _rate(step, seconds), graph
+
+
+def bench(batch=256, seconds=2.0, log=print):
+    """Training speed of both configurations against this machine's own float32 matmul."""
+    log(f"training step, 1-step horizon, batch {batch}, 5 agents + goal + obstacle "
+        f"(GFLOP/s counts 3x the forward matrix products: forward + backward)")
+    log(f"{'config':8} {'weights':>8} {'windows/s':>10} {'GFLOP/s':>8} {'matmul GFLOP/s':>15} {'ratio':>6}")
+    rng = np.random.default_rng(0)
+    for name, config in CONFIGS.items():
+        rate, graph = training_step_rate(config, batch=batch, seconds=seconds)
+        achieved = 3 * forward_flops(config, graph) * rate / 1e9
+        # The reference: the model's main product, all edges of a batch through one edge layer.
+        rows, width = batch * sum(len(s) for s in graph.src.values()), config.edge[0]
+        a = rng.standard_normal((rows, width)).astype(np.float32)
+        b = rng.standard_normal((width, config.edge[1])).astype(np.float32)
+        matmul = 2 * rows * width * config.edge[1] * _rate(lambda: a @ b, seconds) / 1e9
+        weights = sum(p.size for p in init_params(config, rng).values())
+        log(f"{name:8} {weights:8,} {rate:10,.0f} {achieved:8.1f} {matmul:15.1f} {100 * achieved / matmul:5.0f}%")
+    log("time per training window as the swarm grows (default config, batch 64):")
+    log(f"{'agents':>6} {'edges':>6} {'ms/window':>10}")
+    for agents in (5, 10, 20, 40):
+        rate, graph = training_step_rate(CONFIGS["default"], agents=agents, batch=64, seconds=seconds / 2)
+        log(f"{agents:6d} {sum(len(s) for s in graph.src.values()):6d} {1e3 / rate:10.3f}")
+
+
+# ---- 11. Command line --------------------------------------------------------------------------
+
+def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, log=print):
+    """Make a small Boids data set, train the default model, print the table, draw a rollout."""
+    os.makedirs(folder, exist_ok=True)
+    started = time.perf_counter()
+    log(f"1/4 simulating {episodes} Boids episodes (5 agents, a goal, an obstacle), seed {seed}")
+    data = sims.simulate("boids", episodes, agents=5, obstacles=1, seed=seed)
+    sims.save(os.path.join(folder, "boids.npz"), data)
+    data = sims.validate(data)
+    log(f"2/4 training the default configuration for at most {minutes} minutes")
+    model = train(data, CONFIGS["default"], seed=seed, out=os.path.join(folder, "model.npz"),
+                  max_minutes=minutes, log=log)
+    test = np.array(model.info["split"]["test"])
+    log("3/4 evaluating on the held-out test episodes")
+    table = evaluate(model, data, test, (5, 40))
+    log(format_table(table, PAPER_BOIDS))
+    picture = os.path.join(folder, "demo.png")
+    predictions, graph = predict_episode(model, data, int(test[0]))
+    plot_prediction(data, int(test[0]), predictions, graph, model.config.window, picture,
+                    f"Boids test episode {test[0]}: SwarmNet's {len(predictions)}-step rollout")
+    log(f"4/4 wrote {picture} (predicted against true trajectories)")
+    beaten = all(row["swarmnet"] < min(row["copy_last"], row["constant_velocity"])
+                 for row in table["horizons"].values())
+    log(f"SwarmNet {'beats' if beaten else 'does NOT beat'} both baselines at 5 and 40 steps; "
+        f"{_clock(time.perf_counter() - started)} in all. Files are in {folder}/.")
+    return table
+
+
+def _choose_episodes(model, data, log):
+    """The test split when `data` is the file the model was trained on, else every episode."""
+    if model.info.get("data") == fingerprint(data["states"]):
+        log(f"this is the model's training file: evaluating its {len(model.info['split']['test'])} "
+            f"held-out test episodes")
+        return np.array(model.info["split"]["test"])
+    return np.arange(len(data["states"]))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(
+        description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
+        epilog="Start with: python swarmnet.py --demo")
+    parser.add_argument("--demo", action="store_true",
+                        help="simulate a small Boids data set, train, print the table, write runs/demo/demo.png")
+    parser.add_argument("--seed", type=int, default=0, help="random seed for --demo (default 0)")
+    sub = parser.add_subparsers(dest="command")
+    p = sub.add_parser("train", help="train on an episode file")
+    p.add_argument("--data", required=True, help="episode file (.npz, the format of sims.py)")
+    p.add_argument("--out", required=True, help="checkpoint to write (.npz); the best model so far is kept there")
+    p.add_argument("--config", choices=sorted(CONFIGS), default="default",
+                   help="model sizes: default (small, minutes) or paper (the authors', ~575k weights)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split, the weights and the shuffling (default 0)")
+    p.add_argument("--epoch-scale", type=float, default=1.0,
+                   help="multiply every curriculum stage's epochs by this (default 1)")
+    p.add_argument("--max-minutes", type=float, default=None,
+                   help="wall-clock budget; training then ends cleanly with its best checkpoint (default none)")
+    p.add_argument("--dropout", type=float, default=None, help="dropout probability (SwarmNet+; default: the config's)")
+    p = sub.add_parser("eval", help="normalised MSE against the baselines")
+    p.add_argument("--model", required=True, help="checkpoint (.npz)")
+    p.add_argument("--data", required=True,
+                   help="episode file; its test split if it is the training file, else all its episodes")
+    p.add_argument("--steps", type=int, nargs="+", default=[5, 40], help="horizons (default 5 40)")
+    p.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    p = sub.add_parser("predict", help="draw a rollout of one episode against the truth")
+    p.add_argument("--model", required=True, help="checkpoint (.npz)")
+    p.add_argument("--data", required=True, help="episode file (.npz)")
+    p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
+    p.add_argument("--out", required=True, help="picture to write (.png)")
+    p = sub.add_parser("bench", help="training speed against this machine's matrix multiply")
+    p.add_argument("--batch", type=int, default=256, help="windows per training batch (default 256)")
+    p.add_argument("--seconds", type=float, default=2.0, help="seconds to time each case (default 2)")
+    args = parser.parse_args(argv)
+    if not args.demo and args.command is None:
+        parser.error("nothing to do: give --demo or one of train, eval, predict, bench")
+    log = lambda text: print(text, flush=True)
+    try:
+        if args.demo:
+            demo(args.seed, log=log)
+        elif args.command == "train":
+            sims.check_output(args.out, (".npz",))
+            if args.epoch_scale <= 0 or (args.max_minutes is not None and args.max_minutes <= 0):
+                raise ValueError("--epoch-scale and --max-minutes must be positive")
+            config = CONFIGS[args.config]
+            if args.dropout is not None:
+                if not 0 <= args.dropout < 1:
+                    raise ValueError(f"--dropout {args.dropout}: expected a probability in [0, 1)")
+                config = dataclasses.replace(config, dropout=args.dropout)
+            data = sims.load(args.data)
+            model = train(data, config, args.seed, args.out, args.epoch_scale, args.max_minutes, log)
+            log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f})")
+        elif args.command == "eval":
+            model, data = load_checkpoint(args.model), sims.load(args.data)
+            episodes = _choose_episodes(model, data, log=(lambda t: None) if args.json else log)
+            table = evaluate(model, data, episodes, tuple(args.steps))
+            print(json.dumps(table) if args.json else format_table(table))
+        elif args.command == "predict":
+            sims.check_output(args.out, (".png",))
+            model, data = load_checkpoint(args.model), sims.load(args.data)
+            E = len(data["states"])
+            if not 0 <= args.episode < E:
+                raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
+            if model.info.get("data") == fingerprint(data["states"]) and args.episode in model.info["split"]["train"]:
+                log(f"note: episode {args.episode} is one the model was trained on")
+            predictions, graph = predict_episode(model, data, args.episode)
+            plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)
+            log(f"wrote {args.out}")
+        elif args.command == "bench":
+            bench(args.batch, args.seconds, log)
+    except TrainingError as err:
+        print(f"swarmnet.py: training stopped: {err}", file=sys.stderr)
+        return 1
+    except (ValueError, OSError) as err:
+        print(f"swarmnet.py: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""SwarmNet model tests: gradient checks of the graph step, the loss and the whole rollout (each with
+a negative control), and the model's invariants (permutation equivariance, any swarm size).
+
+Gradient checks run in float64 with central differences; a correct backward must score a relative
+error below 1e-6, and a deliberately wrong one above 1e-3 on the same checker.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import sims
+import swarmnet as sn
+
+GOOD, BAD = 1e-6, 1e-3
+TINY = sn.Config(conv=(3, 4), edge=(5, 6), node=(5,), weight_decay=0.0)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(7)
+
+
+def boids_layout(agents=3, obstacles=1):
+    kind = np.array([sims.GOAL] + [sims.OBSTACLE] * obstacles + [sims.AGENT] * agents)
+    return kind, sn.Graph.build(kind, sims.edge_types(kind), dtype=np.float64)
+
+
+def random_params(config, rng):
+    """Weights of order one (the real read-out starts near zero, which would hide a wrong gradient)."""
+    return {k: rng.standard_normal(v.shape) * 0.5 for k, v in sn.init_params(config, rng, np.float64).items()}
+
+
+def random_scales(rng):
+    return sn.Scales(rng.standard_normal(4) * 0.1, rng.uniform(0.5, 2.0, 4), rng.uniform(0.5, 1.5, 4), 1.3)
+
+
+def worst_error(loss, arrays, grads):
+    """Largest relative error between analytic `grads` and central differences of loss() over arrays."""
+    return max(sn.relative_error(grads[name], sn.numerical_gradient(loss, arrays[name])) for name in arrays)
+
+
+# ---- the graph ----
+
+def test_graph_sums_messages_into_their_destination_agents(rng):
+    kind, graph = boids_layout(agents=3)
+    for t in sn.EDGE_TYPES:
+        messages = rng.standard_normal((2, len(graph.src[t]), 3))
+        summed = graph.into_agents[t] @ messages                   # (2, A, 3)
+        expected = np.zeros_like(summed)
+        for e in range(len(graph.src[t])):                         # the slow, obvious way
+            expected[:, graph.dst[t][e]] += messages[:, e]
+        np.testing.assert_allclose(summed, expected)
+        assert (kind[graph.src[t]] == {1: sims.GOAL, 2: sims.OBSTACLE, 3: sims.AGENT}[t]).all()
+    assert len(graph.src[3]) == 3 * 2 and len(graph.src[1]) == 3 and len(graph.src[2]) == 3
+
+
+# ---- the messages (edge MLP with the factorised first layer) ----
+
+def messages_case(rng):
+    kind, graph = boids_layout(agents=3)
+    h = rng.standard_normal((2, len(kind), 4))
+    layers = [(rng.standard_normal((8, 5)), rng.standard_normal(5)), (rng.standard_normal((5, 6)), rng.standard_normal(6))]
+    return graph, h, layers, rng.standard_normal((2, len(graph.src[3]), 6))
+
+
+def messages_error(backward, rng):
+    graph, h, layers, G = messages_case(rng)
+    arrays = {"h": h, "W0": layers[0][0], "b0": layers[0][1], "W1": layers[1][0], "b1": layers[1][1]}
+
+    def loss():
+        out, _ = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3)
+        return np.sum(out * G)
+
+    _, cache = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3)
+    dh, dh_agents, grads = backward(G, cache)
+    dh = dh.copy()
+    dh[:, graph.agents] += dh_agents
+    analytic = {"h": dh, "W0": grads[0][0], "b0": grads[0][1], "W1": grads[1][0], "b1": grads[1][1]}
+    return worst_error(loss, arrays, analytic)
+
+
+def test_messages_gradients(rng):
+    assert messages_error(sn.messages_backward, rng) < GOOD
+
+
+def test_messages_checker_rejects_a_backward_that_forgets_the_destination(rng):
+    def forgets_destination(d, cache):
+        dh, dh_agents, grads = sn.messages_backward(d, cache)
+        return dh, 0 * dh_agents, grads
+    assert messages_error(forgets_destination, rng) > BAD
+
+
+def test_messages_match_the_unfactorised_mlp_on_concatenated_pairs(rng):
+    graph, h, layers, _ = messages_case(rng)
+    out, _ = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3)
+    pairs = np.concatenate([h[:, graph.src[3]], h[:, graph.agents][:, graph.dst[3]]], axis=-1)  # (B, E, 2C)
+    expected, _ = sn.mlp_forward(pairs, layers)
+    np.testing.assert_allclose(out, expected, rtol=1e-12)
+
+
+# ---- the graph step ----
+
+def step_error(rng, backward=sn.step_backward, config=TINY):
+    kind, graph = boids_layout(agents=3)
+    params, scales = random_params(config, rng), random_scales(rng)
+    window = rng.standard_normal((2, config.window, len(kind), 4))
+    G = rng.standard_normal((2, 3, 4))
+
+    def loss():
+        out, _ = sn.step_forward(window, params, config, graph, scales)
+        return np.sum(out * G)
+
+    _, cache = sn.step_forward(window, params, config, graph, scales)
+    d_window, grads = backward(G, cache)
+    return worst_error(loss, {**params, "window": window}, {**grads, "window": d_window})
+
+
+def test_graph_step_gradients(rng):
+    assert step_error(rng) < GOOD
+
+
+def test_graph_step_checker_rejects_a_backward_without_the_residual(rng):
+    def no_residual(d, cache):
+        d_window, grads = sn.step_backward(d, cache)
+        d_window[:, -1, cache[6].agents] -= d                      # drop the "last state +" path
+        return d_window, grads
+    assert step_error(rng, no_residual) > BAD
+
+
+# ---- loss and penalty ----
+
+def test_mse_gradient_and_value(rng):
+    pred, target = rng.standard_normal((2, 3, 4, 4)), rng.standard_normal((2, 3, 4, 4))
+    loss, d = sn.mse_forward(pred, target, 2.5)
+    assert loss == pytest.approx(np.mean((pred - target) ** 2) / 2.5)
+    assert sn.relative_error(d, sn.numerical_gradient(lambda: sn.mse_forward(pred, target, 2.5)[0], pred)) < GOOD
+    wrong = d * 2.5                                                # forgets to divide by the skip
+    assert sn.relative_error(wrong, sn.numerical_gradient(lambda: sn.mse_forward(pred, target, 2.5)[0], pred)) > BAD
+
+
+def test_l2_penalty_gradient_and_what_it_covers(rng):
+    params = random_params(TINY, rng)
+    loss, grads = sn.l2_forward(params, 0.01)
+    assert set(grads) == {n for n in params if n.endswith(".W") and n.startswith(("edge", "node"))}
+    hidden = {n: params[n] for n in grads}
+    assert worst_error(lambda: sn.l2_forward(params, 0.01)[0], hidden, grads) < GOOD
+    half = {n: g / 2 for n, g in grads.items()}                   # forgets the 2 of d(w^2)/dw
+    assert worst_error(lambda: sn.l2_forward(params, 0.01)[0], hidden, half) > BAD
+
+
+# ---- the whole model through a 3-step rollout ----
+
+def rollout_error(rng, backward=sn.rollout_backward, context=True):
+    kind, graph = boids_layout(agents=3)
+    params, scales = random_params(TINY, rng), random_scales(rng)
+    window = rng.standard_normal((2, TINY.window, len(kind), 4))
+    future = rng.standard_normal((2, 3, len(kind), 4)) if context else None
+    target = rng.standard_normal((2, 3, 3, 4))
+    ctx = future[:, :, graph.context] if context else None
+
+    def loss():
+        predictions, _ = sn.rollout_forward(window, params, TINY, graph, scales, 3, ctx)
+        return sn.mse_forward(predictions, target, scales.skip)[0]
+
+    predictions, cache = sn.rollout_forward(window, params, TINY, graph, scales, 3, ctx)
+    _, d_predictions = sn.mse_forward(predictions, target, scales.skip)
+    d_window, grads = backward(d_predictions, cache)
+    return worst_error(loss, {**params, "window": window}, {**grads, "window": d_window})
+
+
+@pytest.mark.parametrize("context", [True, False], ids=["context-from-data", "context-carried"])
+def test_rollout_gradients_through_three_steps(rng, context):
+    assert rollout_error(rng, context=context) < GOOD
+
+
+def test_rollout_checker_rejects_truncated_backpropagation(rng):
+    def truncated(d_predictions, cache):
+        """Every step on its own: the gradient never flows from a step into the one before it."""
+        caches, _ = cache
+        grads = {}
+        for s, c in enumerate(caches):
+            d_window, step_grads = sn.step_backward(d_predictions[:, s], c)
+            for name, g in step_grads.items():
+                grads[name] = grads.get(name, 0) + g
+        return d_window, grads
+    assert rollout_error(rng, truncated) > BAD
+
+
+def test_rollout_feeds_each_prediction_back(rng):
+    """Two 1-step calls, the second on the window the first produced, equal one 2-step rollout."""
+    kind, graph = boids_layout(agents=3)
+    params, scales = random_params(TINY, rng), random_scales(rng)
+    window = rng.standard_normal((2, TINY.window, len(kind), 4))
+    both, _ = sn.rollout_forward(window, params, TINY, graph, scales, 2)
+    first, _ = sn.rollout_forward(window, params, TINY, graph, scales, 1)
+    following = window[:, -1].copy()
+    following[:, graph.agents] = first[:, 0]
+    second, _ = sn.rollout_forward(np.concatenate([window[:, 1:], following[:, None]], 1), params, TINY,
+                                   graph, scales, 1)
+    np.testing.assert_allclose(both[:, 1], second[:, 0], rtol=1e-12)
+
+
+# ---- invariants ----
+
+def test_swapping_two_agents_swaps_their_predictions(rng):
+    kind, graph = boids_layout(agents=4)
+    params, scales = random_params(sn.CONFIGS["default"], rng), random_scales(rng)
+    window = rng.standard_normal((3, 7, len(kind), 4))
+    a, b = graph.agents[0], graph.agents[2]
+    swapped = window.copy()
+    swapped[:, :, [a, b]] = window[:, :, [b, a]]
+    out, _ = sn.rollout_forward(window, params, sn.CONFIGS["default"], graph, scales, 4)
+    out_swapped, _ = sn.rollout_forward(swapped, params, sn.CONFIGS["default"], graph, scales, 4)
+    np.testing.assert_allclose(out_swapped[:, :, [2, 1, 0, 3]], out, rtol=1e-10, atol=1e-12)
+    assert not np.allclose(out_swapped, out)                       # the swap did change the input
+
+
+@pytest.mark.parametrize("agents, obstacles", [(2, 0), (5, 1), (12, 4), (40, 2)])
+def test_the_same_weights_run_on_any_swarm(rng, agents, obstacles):
+    params = sn.init_params(sn.CONFIGS["default"], rng)
+    kind, graph = boids_layout(agents, obstacles)
+    graph = sn.Graph.build(kind, sims.edge_types(kind))
+    window = rng.standard_normal((2, 7, len(kind), 4)).astype(np.float32)
+    scales = sn.Scales(*(np.ones(4, np.float32),) * 3, 1.0)
+    out, _ = sn.rollout_forward(window, params, sn.CONFIGS["default"], graph, scales, 2)
+    assert out.shape == (2, 2, agents, 4) and out.dtype == np.float32 and np.isfinite(out).all()
+
+
+def test_a_graph_of_agents_only_uses_only_agent_edges(rng):
+    kind = np.zeros(5, dtype=int)
+    graph = sn.Graph.build(kind, sims.edge_types(kind))
+    assert len(graph.src[1]) == len(graph.src[2]) == 0 and len(graph.src[3]) == 20
+    params = sn.init_params(sn.CONFIGS["default"], rng)
+    scales = sn.Scales(*(np.ones(4, np.float32),) * 3, 1.0)
+    window = rng.standard_normal((2, 7, 5, 4)).astype(np.float32)
+    predictions, cache = sn.rollout_forward(window, params, sn.CONFIGS["default"], graph, scales, 2)
+    _, grads = sn.rollout_backward(np.ones_like(predictions), cache)
+    assert "edge1.0.W" not in grads and "edge3.0.W" in grads
+
+
+def test_dropout_samples_differ_only_when_active(rng):
+    config = dataclasses.replace(TINY, dropout=0.3)
+    kind, graph = boids_layout()
+    params, scales = random_params(config, rng), random_scales(rng)
+    window = rng.standard_normal((2, config.window, len(kind), 4))
+    run = lambda seed, active: sn.rollout_forward(window, params, config, graph, scales, 3,
+                                                  rng=np.random.default_rng(seed), active=active)[0]
+    assert not np.allclose(run(1, True), run(2, True))            # Monte-Carlo samples
+    np.testing.assert_array_equal(run(1, False), run(2, False))   # deterministic inference
+    np.testing.assert_array_equal(run(1, True), run(1, True))     # a sample is reproducible
+
+
+# ---- optimizer ----
+
+def test_adam_first_step_and_convergence():
+    params = {"w": np.array([3.0, -2.0])}
+    state = {}
+    sn.adam_update(params, {"w": np.array([10.0, -0.5])}, state, lr=0.1)
+    np.testing.assert_allclose(params["w"], [2.9, -1.9], rtol=1e-6)   # first step: lr * sign(g)
+    for _ in range(2000):
+        sn.adam_update(params, {"w": 2 * params["w"]}, state, lr=0.01)   # minimise |w|^2
+    assert np.abs(params["w"]).max() < 1e-2

@@ -1,0 +1,291 @@
+"""Training, checkpoints, evaluation and the command line of swarmnet.py, on small data sets."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import sims
+import swarmnet as sn
+
+QUICK = sn.Config(conv=(8, 8, 8), edge=(16, 16), node=(16,), horizons=(1, 3), epochs=(2, 1),
+                  batch=(64, 64), lr=(3e-3, 1e-3), weight_decay=1e-5)
+
+
+@pytest.fixture(scope="module")
+def boids():
+    return sims.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=3))
+
+
+@pytest.fixture(scope="module")
+def trained(boids, tmp_path_factory):
+    out = tmp_path_factory.mktemp("model") / "model.npz"
+    lines = []
+    model = sn.train(boids, QUICK, seed=5, out=str(out), log=lines.append)
+    return model, out, lines
+
+
+def quiet(*args, **kwargs):
+    kwargs.setdefault("log", lambda text: None)
+    return sn.train(*args, **kwargs)
+
+
+# ---- windows and splits ----
+
+def test_split_is_disjoint_covers_every_episode_and_follows_the_seed():
+    split = sn.split_episodes(50, seed=1)
+    together = np.concatenate(list(split.values()))
+    assert sorted(together) == list(range(50))
+    assert len(split["val"]) == len(split["test"]) == 5
+    assert np.array_equal(sn.split_episodes(50, 1)["test"], split["test"])
+    assert not np.array_equal(sn.split_episodes(50, 2)["test"], split["test"])
+    with pytest.raises(ValueError, match="at least 3"):
+        sn.split_episodes(2, 0)
+
+
+def test_windows_are_gathered_lazily_and_match_slicing(rng=np.random.default_rng(0)):
+    states = rng.standard_normal((4, 12, 3, 4))
+    index = sn.window_index(np.array([1, 3]), steps=12, window=7, horizon=2)
+    assert len(index) == 2 * (12 - 7 - 2 + 1)
+    window, future = sn.gather(states, index[[0, -1]], 7, 2)
+    e, t = index[-1]
+    np.testing.assert_array_equal(window[1], states[e, t:t + 7])
+    np.testing.assert_array_equal(future[1], states[e, t + 7:t + 9])
+
+
+def test_scales_come_from_training_episodes_only(boids):
+    train = np.arange(30)
+    before = sn.measure_scales(boids, train)
+    changed = dict(boids, states=boids["states"].copy())
+    changed["states"][30:] *= 100                                  # the held-out episodes
+    after = sn.measure_scales(changed, train)
+    np.testing.assert_array_equal(before.std, after.std)
+    assert before.skip == after.skip
+
+
+# ---- training ----
+
+def test_training_improves_on_the_copy_baseline_and_keeps_the_best(trained, boids):
+    model, out, lines = trained
+    history = model.info["history"]
+    assert len(history) == sum(QUICK.epochs)
+    assert min(r["val"] for r in history) < history[0]["val"] or history[0]["val"] == min(r["val"] for r in history)
+    assert all(p.dtype == np.float32 for p in model.params.values())     # float32 by default
+    saved = sn.load_checkpoint(str(out))
+    for name in model.params:
+        np.testing.assert_array_equal(saved.params[name], model.params[name])
+    test = np.array(model.info["split"]["test"])
+    table = sn.evaluate(model, boids, test, (5,))
+    row = table["horizons"][5]
+    assert row["swarmnet"] < row["copy_last"]                      # it learned something
+    assert any("windows/s" in line and "left" in line and "val(3)" in line for line in lines)
+
+
+def test_same_seed_gives_the_same_weights_and_another_seed_does_not(boids, trained):
+    model = trained[0]
+    again = quiet(boids, QUICK, seed=5)
+    other = quiet(boids, dataclasses.replace(QUICK, epochs=(1, 1)), seed=6)
+    for name in model.params:
+        np.testing.assert_array_equal(again.params[name], model.params[name])
+    assert not np.array_equal(other.params["out.W"], model.params["out.W"])
+
+
+def test_epoch_scale_multiplies_every_stage(boids):
+    model = quiet(boids, QUICK, seed=0, epoch_scale=2.0)
+    stages = [r["stage"] for r in model.info["history"]]
+    assert stages == [1] * 4 + [2] * 2
+
+
+def test_a_time_budget_ends_training_cleanly_with_a_checkpoint(boids, tmp_path):
+    out = tmp_path / "m.npz"
+    lines = []
+    model = sn.train(boids, QUICK, seed=0, out=str(out), max_minutes=1e-6, log=lines.append)
+    assert model.info["stopped_early"] and len(model.info["history"]) == 1
+    assert any("budget" in line for line in lines)
+    sn.load_checkpoint(str(out))
+
+
+def test_non_finite_training_stops_with_a_message_and_keeps_the_last_good_checkpoint(boids, tmp_path, monkeypatch):
+    out = tmp_path / "m.npz"
+    real_update, calls = sn.adam_update, []
+
+    def poisoned(params, grads, state, lr, *args):
+        calls.append(1)
+        real_update(params, grads, state, lr, *args)
+        if len(calls) == 10:                                       # after the first epoch (7 batches)
+            params["node.0.W"][0, 0] = np.nan
+    monkeypatch.setattr(sn, "adam_update", poisoned)
+    with pytest.raises(sn.TrainingError, match="non-finite .* best checkpoint so far is kept"):
+        quiet(boids, QUICK, seed=0, out=str(out))
+    kept = sn.load_checkpoint(str(out))                            # loads: finite, complete
+    assert all(np.isfinite(p).all() for p in kept.params.values())
+
+
+def test_training_on_a_hand_written_file_of_agents_only(tmp_path):
+    """Any file in the episode format trains, e.g. a tracker's recording with no goal or obstacle."""
+    rng = np.random.default_rng(1)
+    angle = rng.uniform(0, 2 * np.pi, (12, 1, 4)) + 0.2 * np.arange(16)[None, :, None]   # (E, T, N)
+    states = np.stack([10 * np.cos(angle), 10 * np.sin(angle), -2 * np.sin(angle), 2 * np.cos(angle)], -1)
+    path = tmp_path / "circles.npz"
+    np.savez(path, states=states, node_kind=np.zeros(4, int), edge_type=sims.edge_types(np.zeros(4, int)), dt=0.2)
+    data = sims.load(str(path))
+    model = quiet(data, QUICK, seed=0)
+    table = sn.evaluate(model, data, np.arange(12), (3,))
+    assert np.isfinite(table["horizons"][3]["swarmnet"])
+
+
+# ---- checkpoints ----
+
+def test_checkpoint_errors_say_what_is_wrong(trained, tmp_path):
+    model, out, _ = trained
+    with pytest.raises(sn.CheckpointError, match="no such file"):
+        sn.load_checkpoint(str(tmp_path / "missing.npz"))
+    (tmp_path / "junk.npz").write_bytes(b"not a zip file")
+    with pytest.raises(sn.CheckpointError, match="not a readable"):
+        sn.load_checkpoint(str(tmp_path / "junk.npz"))
+    np.savez(tmp_path / "data.npz", states=np.zeros((1, 2, 1, 4)))
+    with pytest.raises(sn.CheckpointError, match="not a SwarmNet checkpoint"):
+        sn.load_checkpoint(str(tmp_path / "data.npz"))
+    with np.load(out) as npz:
+        arrays = dict(npz)
+    for change, message in [(lambda a: a.pop("param/out.W"), "'out.W' is missing"),
+                            (lambda a: a.update({"param/out.W": np.zeros((3, 4), np.float32)}), "shape"),
+                            (lambda a: a.update({"param/node.0.b": np.full_like(a["param/node.0.b"], np.nan)}),
+                             "non-finite"),
+                            (lambda a: a.update({"config": np.array("{not json")}), "damaged configuration")]:
+        broken = dict(arrays)
+        change(broken)
+        np.savez(tmp_path / "broken.npz", **broken)
+        with pytest.raises(sn.CheckpointError, match=message):
+            sn.load_checkpoint(str(tmp_path / "broken.npz"))
+
+
+def test_a_failed_checkpoint_write_leaves_the_old_file(trained, tmp_path, monkeypatch):
+    model, out, _ = trained
+    target = tmp_path / "m.npz"
+    sn.save_checkpoint(str(target), model)
+    before = target.read_bytes()
+
+    def crash(f, **arrays):
+        f.write(b"half")
+        raise OSError("disk full")
+    monkeypatch.setattr(np, "savez", crash)
+    with pytest.raises(OSError, match="disk full"):
+        sn.save_checkpoint(str(target), model)
+    assert target.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["m.npz"]      # no temporary file left
+
+
+# ---- evaluation ----
+
+def test_baselines_on_straight_lines_are_exact():
+    """Constant velocity predicts straight motion perfectly; copying the last state costs exactly one
+    natural skip at one step (every step changes the state by the same amount)."""
+    t = np.arange(20)[None, :, None]
+    states = np.stack(np.broadcast_arrays(3.0 * t * 0.5, -1.0 * t * 0.5, 3.0 + 0 * t, -1.0 + 0 * t), -1)
+    states = np.broadcast_to(states, (4, 20, 2, 4)).astype(np.float32)
+    data = {"states": states, "node_kind": np.zeros(2, int), "edge_type": sims.edge_types(np.zeros(2, int)), "dt": 0.5}
+    model = sn.Model(sn.init_params(QUICK, np.random.default_rng(0)), QUICK,
+                     sn.measure_scales(data, np.arange(4)))
+    table = sn.evaluate(model, data, np.arange(4), (1, 5))
+    assert table["horizons"][1]["copy_last"] == pytest.approx(1.0)
+    assert table["horizons"][5]["copy_last"] == pytest.approx(np.mean(np.arange(1, 6) ** 2))
+    assert table["horizons"][5]["constant_velocity"] == pytest.approx(0.0, abs=1e-9)
+    assert table["horizons"][5]["windows"] == 4 * (20 - 7 - 5 + 1)
+    text = sn.format_table(table, sn.PAPER_BOIDS)
+    assert "copy last state" in text and "constant velocity" in text and "paper" in text
+
+
+def test_evaluation_refuses_a_horizon_longer_than_the_episodes(trained, boids):
+    with pytest.raises(ValueError, match="at least 47 steps; these have 20"):
+        sn.evaluate(trained[0], boids, np.arange(3), (40,))
+
+
+# ---- command line ----
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, trained, boids):
+    folder = tmp_path_factory.mktemp("cli")
+    sims.save(str(folder / "boids.npz"), boids)
+    other = sims.simulate("boids", 6, agents=4, obstacles=2, steps=20, seed=9)
+    sims.save(str(folder / "other.npz"), other)
+    return folder
+
+
+def test_cli_train_eval_predict(files, capsys):
+    model = files / "cli_model.npz"
+    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", str(model),
+                    "--epoch-scale", "0.1", "--max-minutes", "0.05", "--seed", "2"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert sn.main(["eval", "--model", str(model), "--data", str(files / "boids.npz"),
+                    "--steps", "1", "5", "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert set(table["horizons"]) == {"1", "5"} and table["episodes"] == 4      # the test split only
+    assert table["horizons"]["5"]["swarmnet"] > 0
+    assert sn.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5"]) == 0
+    text = capsys.readouterr().out
+    assert "6 held-out episodes" in text and "SwarmNet" in text       # another file: all its episodes
+    picture = files / "rollout.png"
+    assert sn.main(["predict", "--model", str(model), "--data", str(files / "other.npz"),
+                    "--episode", "2", "--out", str(picture)]) == 0
+    assert picture.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--data", "missing.npz", "--out", "{d}/m.npz"], "no such file"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.txt"], "ending in .npz"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/nowhere/m.npz"], "does not exist"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epoch-scale", "0"], "must be positive"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--dropout", "1.5"], "probability"),
+    (["eval", "--model", "{d}/boids.npz", "--data", "{d}/boids.npz"], "not a SwarmNet checkpoint"),
+    (["predict", "--model", "{d}/cli_model.npz", "--data", "{d}/boids.npz", "--episode", "99",
+      "--out", "{d}/x.png"], "expected 0 to 39"),
+])
+def test_cli_errors_exit_2_with_a_message(files, capsys, argv, message):
+    if "cli_model" in " ".join(argv) and not (files / "cli_model.npz").exists():
+        pytest.skip("needs the model of test_cli_train_eval_predict")
+    assert sn.main([a.format(d=files) for a in argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (files / "m.npz").exists()
+
+
+def test_cli_without_a_command_explains_itself(capsys):
+    with pytest.raises(SystemExit) as stop:
+        sn.main([])
+    assert stop.value.code == 2 and "--demo" in capsys.readouterr().err
+
+
+def test_bench_reports_both_configurations_and_the_swarm_sizes():
+    lines = []
+    sn.bench(batch=8, seconds=0.01, log=lines.append)
+    text = "\n".join(lines)
+    for word in ("default", "paper", "matmul", "%", "agents"):
+        assert word in text
+    assert sum(line.split()[0] in ("5", "10", "20", "40") for line in lines) == 4
+
+
+def test_flop_count_of_the_paper_configuration():
+    """design.md: about 575k weights and 4-5 MFLOP per node window per training step."""
+    kind = np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 5)
+    graph = sn.Graph.build(kind, sims.edge_types(kind))
+    weights = sum(p.size for p in sn.init_params(sn.CONFIGS["paper"], np.random.default_rng(0)).values())
+    per_node = 3 * sn.forward_flops(sn.CONFIGS["paper"], graph) / len(kind)
+    assert 540_000 < weights < 600_000
+    assert 3e6 < per_node < 6e6
+
+
+def test_demo_runs_end_to_end_on_a_tiny_budget(tmp_path):
+    lines = []
+    table = sn.demo(seed=1, folder=str(tmp_path), episodes=30, minutes=0.02, log=lines.append)
+    assert set(table["horizons"]) == {5, 40}
+    assert (tmp_path / "demo.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "model.npz").exists() and (tmp_path / "boids.npz").exists()
+    assert any("baselines" in line for line in lines)
+
+
+@pytest.mark.slow
+def test_the_demo_beats_both_baselines(tmp_path):
+    """The README's promise: python swarmnet.py --demo beats both baselines at 5 and 40 steps."""
+    table = sn.demo(seed=0, folder=str(tmp_path), log=lambda text: None)
+    for row in table["horizons"].values():
+        assert row["swarmnet"] < min(row["copy_last"], row["constant_velocity"])
