@@ -494,13 +494,18 @@ def _initial_conditions(model, p, agents, obstacles, seed, start, stop):
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
 
+def _substeps(model, p, dt):
+    """Integration steps per recorded step: the social force is stiff, the others are not."""
+    return math.ceil(dt / p.max_substep - 1e-9) if model == "social" else 1
+
+
 def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop):
-    """Simulate episodes start..stop-1: returns (agent states (E, T, A, 4), context, contacts)."""
+    """Simulate episodes start..stop-1: (agent states (E, T, A, 4), initial conditions, contacts)."""
     init = _initial_conditions(model, p, agents, obstacles, seed, start, stop)
     pos, vel = init["pos"], init["vel"]
     record = np.empty((stop - start, steps, agents, 4))           # (E, T, A, 4)
     contacts = 0
-    substeps = math.ceil(dt / p.max_substep - 1e-9) if model == "social" else 1
+    substeps = _substeps(model, p, dt)
     for t in range(steps):
         record[:, t, :, :2], record[:, t, :, 2:] = pos, vel
         if t == steps - 1:
@@ -554,9 +559,9 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
     """Generate `episodes` episodes of `model` and return them as an episode dict (the file format).
 
     obstacles defaults to 1 (boids, social) or 0 (chaser, which has none); steps to the authors' 60
-    (boids, social) or 50 (chaser). params defaults to the model's
-    dataclass of defaults. workers > 1 simulates chunks in parallel processes; the result is
-    bit-identical for any chunk and any number of workers. progress(done, total) is called per chunk.
+    (boids, social) or 50 (chaser); params to the model's dataclass of defaults. workers > 1
+    simulates chunks in parallel processes; the result is bit-identical for any chunk and any
+    number of workers. progress(done, total) is called after every chunk.
     """
     params = MODELS[model]() if params is None and model in MODELS else params
     steps = (50 if model == "chaser" else 60) if steps is None else steps
@@ -602,8 +607,7 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
             "episodes": episodes, "agents": agents, "obstacles": K, "steps": steps, "dt": dt, "seed": seed,
             "obstacle_contacts": contacts,
             "versions": {"python": platform.python_version(), "numpy": np.__version__}}
-    if model == "social":
-        meta["substeps"] = math.ceil(dt / params.max_substep - 1e-9)
+    meta["substeps"] = _substeps(model, params, dt)
     return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
             "dt": np.float64(dt), "meta": meta, **extra}
 

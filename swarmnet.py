@@ -1,5 +1,29 @@
-"""SwarmNet from scratch: layers, model, training, evaluation.
-(Training and evaluation sections are being written.)
+"""swarmnet.py: SwarmNet (Zhou et al., 2019) in NumPy, every backward pass written by hand.
+
+    python swarmnet.py --demo                                   # data, training, table, picture
+    python swarmnet.py train --data boids.npz --out model.npz [--config default|paper] [--seed S]
+                             [--epoch-scale F] [--max-minutes M]
+    python swarmnet.py eval --model model.npz --data boids.npz --steps 5 40 [--json]
+    python swarmnet.py predict --model model.npz --data boids.npz --episode 3 --out rollout.png
+    python swarmnet.py bench
+
+Read it top to bottom: layers (each forward beside its backward) -> the graph -> the graph step ->
+rollout and backpropagation through time -> loss and Adam -> windows -> training and checkpoints
+-> evaluation and pictures -> speed -> command line.
+
+The network (paper Fig. 3): a Conv1D encoder over each node's window of W = 7 states, one message
+MLP per edge type (goal -> agent, obstacle -> agent, agent -> agent) on [h_src, h_dst], a sum of
+the messages into each agent, and a decoder from [last state, summed messages] to a change of
+state, added to the last state. Predictions are fed back in to roll out many steps; training
+backpropagates through the whole rollout with a curriculum of growing horizons.
+
+Left out, and why: no autograd (the point is to see every gradient); no GPU and no float16 (NumPy
+on a laptop CPU, float32 for training, float64 for gradient checks); no batch norm (the authors
+switched it off); no Kipf/LSTM baselines (the table compares against copy-last-state and constant
+velocity, which need no training and cannot be mis-tuned).
+Our additions to the paper, each explained where it is made: fixed input and output scales,
+Adam's learning rate lowered on the long-horizon stages (the authors' constant 1e-3 makes the
+10-step stage diverge here), and the edge MLP's first layer applied to nodes before edges.
 """
 import argparse
 import dataclasses
@@ -14,8 +38,10 @@ import numpy as np
 import sims
 
 
-# ---- 1. Layers: each forward beside its backward ----
-# Shape legend: B batch, W window (time steps in), N nodes, E edges, D state (4), C channels, H hidden, K kernel, M = any leading rows.
+# Shape legend: B batch, W window (time steps in), P predicted steps, N nodes, A agents,
+# E edges, D state (4: x, y, vx, vy), C channels, H hidden, K kernel, M any number of rows.
+
+# ---- 1. Layers: each forward beside its backward -----------------------------------------------
 #
 # Every forward returns (out, cache); every backward takes (dout, cache) and returns the input
 # gradient first, then the parameter gradients. Backwards never touch the weights: the optimizer
@@ -177,7 +203,7 @@ def mlp_backward(dout, cache):
     return dout, grads
 
 
-# ---- Gradient checking (used by tests and notebooks) ----
+# ---- Gradient checking (used by tests and notebooks) -------------------------------------------
 
 
 def numerical_gradient(f, x, eps=1e-6):
@@ -225,11 +251,14 @@ class Config:
     edge: tuple = (64, 64, 64)        # hidden widths of each edge type's MLP
     node: tuple = (64, 64)            # hidden widths of the node decoder, before the linear read-out
     dropout: float = 0.0              # SwarmNet+: inverted dropout after every MLP hidden layer
-    weight_decay: float = 1e-3        # L2 penalty on the MLPs' hidden weights (authors)
+    weight_decay: float = 1e-4        # L2 penalty on the MLPs' hidden weights (authors: 1e-3)
     horizons: tuple = (1, 3, 5, 10)   # curriculum: prediction steps of each stage (authors)
     epochs: tuple = (10, 5, 3, 3)     # epochs of each stage (authors)
     batch: tuple = (1024, 512, 256, 256)  # batch size of each stage (authors)
-    lr: tuple = (1e-3, 1e-3, 1e-3, 1e-3)  # Adam learning rate of each stage (authors: 1e-3 throughout)
+    # Adam's learning rate in each stage. The authors kept 1e-3 throughout; here that lifts the
+    # loss of the first 10-step batches from 1.8 to 10 and ends 40-step rollouts worse (measured
+    # 19.0 against 16.0 normalised MSE on 1,000 Boids episodes), so the long stages step more gently.
+    lr: tuple = (1e-3, 1e-3, 5e-4, 2.5e-4)
 
     @property
     def window(self):
@@ -239,8 +268,9 @@ class Config:
 CONFIGS = {
     # Small enough to train in minutes on two cores.
     "default": Config(),
-    # The authors' sizes (design.md §4): about 575k parameters.
-    "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128)),
+    # The authors' sizes and training numbers (design.md §4-5): about 575k weights.
+    "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
+                    lr=(1e-3, 1e-3, 1e-3, 1e-3)),
 }
 
 
@@ -499,7 +529,12 @@ def adam_update(params, grads, state, lr, beta1=0.9, beta2=0.999, eps=1e-8):
         m += (1 - beta1) * g
         v *= beta2
         v += (1 - beta2) * g * g
-        params[name] -= (lr * correction) * m / (np.sqrt(v) + eps)
+        p = params[name]
+        p -= (lr * correction) * m / (np.sqrt(v) + eps)
+        # The penalty shrinks the weights of dead units for ever; below the smallest normal float
+        # they turn denormal, and every product that reads a denormal runs several times slower
+        # (measured: trained weights made the training step 1.7x slower). Flush them to zero.
+        p[np.abs(p) < np.finfo(p.dtype).tiny] = 0
 
 
 # ---- 7. Windows and splits ---------------------------------------------------------------------
@@ -631,6 +666,28 @@ def load_checkpoint(path):
     return Model(params, config, scales, info)
 
 
+def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=256):
+    """Loss and gradients of the batch of windows `index` (B, 2), rolled out `horizon` steps.
+
+    The batch is worked through `micro_batch` windows at a time and the gradients are summed, each
+    part weighted by its share: the same numbers as in one go, but every array of a part fits in
+    the processor's cache (measured: 1.3x faster for the default configuration's batches of 1024).
+    """
+    loss, grads = 0.0, {}
+    for i in range(0, len(index), micro_batch):
+        part = index[i:i + micro_batch]
+        share = len(part) / len(index)
+        window, future = gather(states, part, model.config.window, horizon)
+        predictions, cache = rollout_forward(window, model.params, model.config, graph, model.scales, horizon,
+                                             future[:, :, graph.context], rng, active=model.config.dropout > 0)
+        part_loss, d_predictions = mse_forward(predictions, future[:, :, graph.agents], model.scales.skip)
+        _, part_grads = rollout_backward(d_predictions * d_predictions.dtype.type(share), cache)
+        loss += share * part_loss
+        for name, g in part_grads.items():
+            grads[name] = grads[name] + g if name in grads else g
+    return loss, grads
+
+
 def _batches(groups, episodes, steps, config, horizon, batch, rng):
     """Shuffled batches of windows: [(graph, index (B, 2))], each batch within one graph group."""
     batches = []
@@ -685,13 +742,8 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
         for epoch in range(1, epochs + 1):
             epoch_start, losses, windows = time.perf_counter(), [], 0
             for graph, index in _batches(groups, split["train"], T, config, horizon, batch, rng):
-                window, future = gather(states, index, config.window, horizon)
-                predictions, cache = rollout_forward(window, model.params, config, graph, model.scales,
-                                                     horizon, future[:, :, graph.context], rng,
-                                                     active=config.dropout > 0)
-                loss, d_predictions = mse_forward(predictions, future[:, :, graph.agents], model.scales.skip)
+                loss, grads = batch_gradients(model, states, graph, index, horizon, rng)
                 penalty, penalty_grads = l2_forward(model.params, config.weight_decay)
-                _, grads = rollout_backward(d_predictions, cache)
                 for name, g in penalty_grads.items():          # an edge type the graph lacks has
                     grads[name] = grads[name] + g if name in grads else g   # only its penalty
                 bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
@@ -708,9 +760,9 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
                 if max_minutes is not None and time.perf_counter() - started > 60 * max_minutes:
                     out_of_time = True
                     break
+            rate = windows / (time.perf_counter() - epoch_start)      # training only, not validation
             score = evaluate_windows(model, states, val_index, val_horizon, groups)
             elapsed = time.perf_counter() - started
-            rate = windows / (time.perf_counter() - epoch_start)
             left = elapsed / max(done, 1) * (planned - done)
             record = {"stage": stage, "horizon": horizon, "epoch": epoch, "train": float(np.mean(losses)),
                       "val": score, "windows_per_s": rate, "elapsed_s": elapsed}
@@ -854,6 +906,27 @@ def plot_prediction(data, episode, predictions, graph, window, out, title=""):
     plt.close(fig)
 
 
+def plot_history(history, out):
+    """Training loss and validation score per epoch, log scale, one shade per curriculum stage."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    epochs = np.arange(1, len(history) + 1)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogy(epochs, [r["train"] for r in history], "o-", label="training loss (at the stage's horizon)")
+    ax.semilogy(epochs, [r["val"] for r in history], "s-", label="validation score (rollouts at the last horizon)")
+    for stage in sorted({r["stage"] for r in history}):
+        in_stage = [i + 1 for i, r in enumerate(history) if r["stage"] == stage]
+        ax.axvspan(in_stage[0] - 0.5, in_stage[-1] + 0.5, color=f"C{stage % 10}", alpha=0.08)
+        ax.text(np.mean(in_stage), ax.get_ylim()[1], f"P={history[in_stage[0] - 1]['horizon']}",
+                ha="center", va="top", fontsize=8)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("normalised MSE")
+    ax.legend(fontsize=8)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 # ---- 10. Speed ---------------------------------------------------------------------------------
 
 def forward_flops(config, graph):
@@ -893,20 +966,22 @@ def _rate(work, seconds):
 
 
 def training_step_rate(config, agents=5, batch=256, seconds=2.0, seed=0):
-    """Training windows per second (1-step horizon: forward, backward, Adam) on random data."""
+    """Training windows per second, the whole step (gather, forward, backward, penalty, Adam) at a
+    1-step horizon, on random data of `agents` agents with a goal and an obstacle."""
     rng = np.random.default_rng(seed)
     graph, N = _boids_graph(agents)
-    params = init_params(config, rng)
-    scales = Scales(np.zeros(4, np.float32), np.ones(4, np.float32), np.ones(4, np.float32), 1.0)
-    window = rng.standard_normal((batch, config.window, N, 4)).astype(np.float32)
-    target = rng.standard_normal((batch, 1, agents, 4)).astype(np.float32)
+    states = rng.standard_normal((batch, config.window + 1, N, 4)).astype(np.float32)   # (E, T, N, 4)
+    index = np.stack([np.arange(batch), np.zeros(batch, dtype=int)], axis=1)           # (B, 2)
+    unit = np.ones(4, np.float32)
+    model = Model(init_params(config, rng), config, Scales(0 * unit, unit, unit, 1.0))
     adam = {}
 
     def step():
-        predictions, cache = rollout_forward(window, params, config, graph, scales, 1)
-        _, d_predictions = mse_forward(predictions, target, 1.0)
-        _, grads = rollout_backward(d_predictions, cache)
-        adam_update(params, grads, adam, 1e-6)
+        _, grads = batch_gradients(model, states, graph, index, 1)
+        _, penalty_grads = l2_forward(model.params, config.weight_decay)
+        for name, g in penalty_grads.items():
+            grads[name] += g
+        adam_update(model.params, grads, adam, 1e-6)
 
     return batch * _rate(step, seconds), graph
 
@@ -972,6 +1047,33 @@ def _choose_episodes(model, data, log):
     return np.arange(len(data["states"]))
 
 
+def _configure(config, args):
+    """The named configuration with the command line's changes, checked."""
+    if args.dropout is not None:
+        if not 0 <= args.dropout < 1:
+            raise ValueError(f"--dropout {args.dropout}: expected a probability in [0, 1)")
+        config = dataclasses.replace(config, dropout=args.dropout)
+    stages = len(args.horizons or config.horizons)
+    if args.epochs and len(args.epochs) != stages:
+        raise ValueError(f"--epochs: expected {stages} numbers, one per stage of --horizons")
+    changes = {}
+    for name, values in (("horizons", args.horizons), ("epochs", args.epochs),
+                         ("batch", args.batch), ("lr", args.lr)):
+        if values is None:
+            values = getattr(config, name)
+            if len(values) == stages:
+                continue
+            values = values[-1:]                                   # a longer or shorter curriculum
+        smallest = 0 if name == "lr" else 1
+        if not all(np.isfinite(v) and v >= smallest and v != 0 for v in values):
+            raise ValueError(f"--{name} {' '.join(map(str, values))}: expected numbers "
+                             f"{'> 0' if name == 'lr' else '>= 1'}")
+        if len(values) not in (1, stages):
+            raise ValueError(f"--{name}: expected one number or {stages}, one per stage")
+        changes[name] = tuple(values) * (stages if len(values) == 1 else 1)
+    return dataclasses.replace(config, **changes)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(
         description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
@@ -991,6 +1093,10 @@ def main(argv=None):
     p.add_argument("--max-minutes", type=float, default=None,
                    help="wall-clock budget; training then ends cleanly with its best checkpoint (default none)")
     p.add_argument("--dropout", type=float, default=None, help="dropout probability (SwarmNet+; default: the config's)")
+    p.add_argument("--horizons", type=int, nargs="+", help="curriculum horizons, e.g. 1 3 5 10 (default: the config's)")
+    p.add_argument("--epochs", type=int, nargs="+", help="epochs of each stage, e.g. 10 5 3 3 (default: the config's)")
+    p.add_argument("--batch", type=int, nargs="+", help="batch size: one for all stages, or one per stage")
+    p.add_argument("--lr", type=float, nargs="+", help="Adam learning rate: one for all stages, or one per stage")
     p = sub.add_parser("eval", help="normalised MSE against the baselines")
     p.add_argument("--model", required=True, help="checkpoint (.npz)")
     p.add_argument("--data", required=True,
@@ -1016,14 +1122,13 @@ def main(argv=None):
             sims.check_output(args.out, (".npz",))
             if args.epoch_scale <= 0 or (args.max_minutes is not None and args.max_minutes <= 0):
                 raise ValueError("--epoch-scale and --max-minutes must be positive")
-            config = CONFIGS[args.config]
-            if args.dropout is not None:
-                if not 0 <= args.dropout < 1:
-                    raise ValueError(f"--dropout {args.dropout}: expected a probability in [0, 1)")
-                config = dataclasses.replace(config, dropout=args.dropout)
+            config = _configure(CONFIGS[args.config], args)
             data = sims.load(args.data)
             model = train(data, config, args.seed, args.out, args.epoch_scale, args.max_minutes, log)
-            log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f})")
+            curve = os.path.splitext(args.out)[0] + "_history.png"
+            plot_history(model.info["history"], curve)
+            log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "
+                f"and its learning curve {curve}")
         elif args.command == "eval":
             model, data = load_checkpoint(args.model), sims.load(args.data)
             episodes = _choose_episodes(model, data, log=(lambda t: None) if args.json else log)

@@ -261,3 +261,10 @@ def test_adam_first_step_and_convergence():
     for _ in range(2000):
         sn.adam_update(params, {"w": 2 * params["w"]}, state, lr=0.01)   # minimise |w|^2
     assert np.abs(params["w"]).max() < 1e-2
+
+
+def test_adam_flushes_weights_that_decay_into_denormals():
+    tiny = np.finfo(np.float32).tiny
+    params = {"w": np.array([tiny * 0.5, 1.0, -tiny * 3], dtype=np.float32)}
+    sn.adam_update(params, {"w": np.zeros(3, np.float32)}, {}, lr=0.1)
+    assert params["w"][0] == 0 and params["w"][2] == np.float32(-tiny * 3) and params["w"][1] == 1.0

@@ -217,6 +217,7 @@ def test_cli_train_eval_predict(files, capsys):
     assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", str(model),
                     "--epoch-scale", "0.1", "--max-minutes", "0.05", "--seed", "2"]) == 0
     assert "wrote" in capsys.readouterr().out
+    assert (files / "cli_model_history.png").read_bytes()[:4] == b"\x89PNG"      # the learning curve
     assert sn.main(["eval", "--model", str(model), "--data", str(files / "boids.npz"),
                     "--steps", "1", "5", "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
@@ -289,3 +290,18 @@ def test_the_demo_beats_both_baselines(tmp_path):
     table = sn.demo(seed=0, folder=str(tmp_path), log=lambda text: None)
     for row in table["horizons"].values():
         assert row["swarmnet"] < min(row["copy_last"], row["constant_velocity"])
+
+
+def test_micro_batches_give_the_gradients_of_the_whole_batch(boids):
+    """Working through a batch in parts is an implementation detail: the numbers must not change."""
+    config = dataclasses.replace(QUICK, weight_decay=0.0)
+    model = sn.Model(sn.init_params(config, np.random.default_rng(0), np.float64), config,
+                     sn.measure_scales(boids, np.arange(30)))
+    states = boids["states"].astype(np.float64)
+    graph = sn.graph_groups(boids)[0][0]
+    index = sn.window_index(np.arange(5), 20, config.window, 3)[:23]
+    whole_loss, whole = sn.batch_gradients(model, states, graph, index, 3, micro_batch=1000)
+    parts_loss, parts = sn.batch_gradients(model, states, graph, index, 3, micro_batch=4)
+    assert parts_loss == pytest.approx(whole_loss, rel=1e-12)
+    for name in whole:
+        np.testing.assert_allclose(parts[name], whole[name], rtol=1e-9, atol=1e-14)
