@@ -52,8 +52,8 @@ import sims
 def matmul_last(x, W):
     """x (..., C_in) @ W (C_in, C_out) -> (..., C_out) as ONE 2-D product.
 
-    NumPy runs a 3-D @ 2-D product as a loop of small products over the leading axis, which is up
-    to 20x slower than the same product on the rows flattened into one matrix.
+    NumPy runs a 3-D @ 2-D product as a loop of small products over the leading axis, many times
+    slower than the same product on the rows flattened into one matrix.
     """
     return (x.reshape(-1, x.shape[-1]) @ W).reshape(x.shape[:-1] + (W.shape[1],))
 
@@ -101,7 +101,7 @@ def relu_backward(dout, cache, inplace=False):
     more (a large fresh array costs page faults on first touch as well as memory).
     """
     out = cache
-    # A multiply by the mask is ~7x faster than np.where on large arrays.
+    # A multiply by the mask is several times faster than np.where on large arrays.
     return np.multiply(dout, out > 0, out=dout if inplace else None)
 
 
@@ -246,18 +246,19 @@ EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sim
 @dataclasses.dataclass(frozen=True)
 class Config:
     """Model sizes and the training curriculum. `CONFIGS` holds the two named ones."""
-    conv: tuple = (16, 32, 64)        # filters of the Conv1D layers over time
+    conv: tuple = (32, 64, 128)       # filters of the Conv1D layers over time (authors)
     kernel: int = 3                   # window W = 1 + len(conv) * (kernel - 1) = 7
-    edge: tuple = (64, 64, 64)        # hidden widths of each edge type's MLP
-    node: tuple = (64, 64)            # hidden widths of the node decoder, before the linear read-out
+    edge: tuple = (128, 128, 128)     # hidden widths of each edge type's MLP (authors: 256, 256, 128)
+    node: tuple = (128, 128)          # hidden widths of the node decoder, before the read-out (authors)
     dropout: float = 0.0              # SwarmNet+: inverted dropout after every MLP hidden layer
     weight_decay: float = 1e-4        # L2 penalty on the MLPs' hidden weights (authors: 1e-3)
     horizons: tuple = (1, 3, 5, 10)   # curriculum: prediction steps of each stage (authors)
     epochs: tuple = (10, 5, 3, 3)     # epochs of each stage (authors)
     batch: tuple = (1024, 512, 256, 256)  # batch size of each stage (authors)
-    # Adam's learning rate in each stage. The authors kept 1e-3 throughout; here that lifts the
-    # loss of the first 10-step batches from 1.8 to 10 and ends 40-step rollouts worse (measured
-    # 19.0 against 16.0 normalised MSE on 1,000 Boids episodes), so the long stages step more gently.
+    # Adam's learning rate in each stage. The authors kept 1e-3 throughout; here that throws the
+    # 10-step stage off (its first epoch's loss is 4.3 instead of 1.6, and the validation score
+    # rises) and leaves 40-step rollouts worse (18.2 against 16.6 normalised MSE; README, "Results"),
+    # so the long stages step more gently.
     lr: tuple = (1e-3, 1e-3, 5e-4, 2.5e-4)
 
     @property
@@ -266,7 +267,8 @@ class Config:
 
 
 CONFIGS = {
-    # Small enough to train in minutes on two cores.
+    # Half the authors' weights (263k): the edge MLPs, where the time goes, are narrower. On 5,000
+    # Boids episodes it beat a 66k-weight model given 40% more time (see the README's results).
     "default": Config(),
     # The authors' sizes and training numbers (design.md §4-5): about 575k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
@@ -354,7 +356,7 @@ def messages_forward(h, h_agents, layers, graph, t, dropout_p=0.0, rng=None, act
     C = h.shape[-1]
     from_src, c_src = dense_forward(h, W[:C], b)                   # (B, N, H1), the bias goes here
     from_dst = matmul_last(h_agents, W[C:])                        # (B, A, H1)
-    # np.take rather than [:, index]: 3x faster here, and its result is C-contiguous.
+    # np.take rather than [:, index]: faster, and its result is C-contiguous (fast to reshape).
     pre = np.take(from_src, graph.src[t], axis=1) + np.take(from_dst, graph.dst[t], axis=1)  # (B, E_t, H1)
     hidden, c_relu = relu_forward(pre, inplace=True)
     hidden, c_drop = dropout_forward(hidden, dropout_p, rng, active)
@@ -533,7 +535,7 @@ def adam_update(params, grads, state, lr, beta1=0.9, beta2=0.999, eps=1e-8):
         p -= (lr * correction) * m / (np.sqrt(v) + eps)
         # The penalty shrinks the weights of dead units for ever; below the smallest normal float
         # they turn denormal, and every product that reads a denormal runs several times slower
-        # (measured: trained weights made the training step 1.7x slower). Flush them to zero.
+        # (a trained model's step got markedly slower than an untrained one's). Flush them to zero.
         p[np.abs(p) < np.finfo(p.dtype).tiny] = 0
 
 
@@ -671,7 +673,7 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
 
     The batch is worked through `micro_batch` windows at a time and the gradients are summed, each
     part weighted by its share: the same numbers as in one go, but every array of a part fits in
-    the processor's cache (measured: 1.3x faster for the default configuration's batches of 1024).
+    the processor's cache, which is faster than one large batch on a laptop-sized cache.
     """
     loss, grads = 0.0, {}
     for i in range(0, len(index), micro_batch):
@@ -1053,6 +1055,16 @@ def _configure(config, args):
         if not 0 <= args.dropout < 1:
             raise ValueError(f"--dropout {args.dropout}: expected a probability in [0, 1)")
         config = dataclasses.replace(config, dropout=args.dropout)
+    if args.weight_decay is not None:
+        if not (np.isfinite(args.weight_decay) and args.weight_decay >= 0):
+            raise ValueError(f"--weight-decay {args.weight_decay}: expected a number >= 0")
+        config = dataclasses.replace(config, weight_decay=args.weight_decay)
+    for name in ("conv", "edge", "node"):
+        widths = getattr(args, name)
+        if widths is not None:
+            if not widths or min(widths) < 1:
+                raise ValueError(f"--{name} {' '.join(map(str, widths))}: expected widths >= 1")
+            config = dataclasses.replace(config, **{name: tuple(widths)})
     stages = len(args.horizons or config.horizons)
     if args.epochs and len(args.epochs) != stages:
         raise ValueError(f"--epochs: expected {stages} numbers, one per stage of --horizons")
@@ -1097,6 +1109,10 @@ def main(argv=None):
     p.add_argument("--epochs", type=int, nargs="+", help="epochs of each stage, e.g. 10 5 3 3 (default: the config's)")
     p.add_argument("--batch", type=int, nargs="+", help="batch size: one for all stages, or one per stage")
     p.add_argument("--lr", type=float, nargs="+", help="Adam learning rate: one for all stages, or one per stage")
+    p.add_argument("--weight-decay", type=float, help="L2 penalty on the MLPs' hidden weights (default: the config's)")
+    p.add_argument("--conv", type=int, nargs="+", help="Conv1D filters per layer, e.g. 32 64 128 (default: the config's)")
+    p.add_argument("--edge", type=int, nargs="+", help="hidden widths of each edge MLP, e.g. 128 128 128")
+    p.add_argument("--node", type=int, nargs="+", help="hidden widths of the node decoder, e.g. 128 128")
     p = sub.add_parser("eval", help="normalised MSE against the baselines")
     p.add_argument("--model", required=True, help="checkpoint (.npz)")
     p.add_argument("--data", required=True,

@@ -232,12 +232,27 @@ def test_cli_train_eval_predict(files, capsys):
     assert picture.read_bytes()[:4] == b"\x89PNG"
 
 
+def test_cli_sets_sizes_and_curriculum(files):
+    model = files / "sized.npz"
+    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", str(model), "--conv", "4", "4", "4",
+                    "--edge", "8", "8", "--node", "8", "--horizons", "1", "2", "--epochs", "1", "1",
+                    "--batch", "32", "--lr", "2e-3", "1e-3", "--weight-decay", "0"]) == 0
+    config = sn.load_checkpoint(str(model)).config
+    assert (config.conv, config.edge, config.node) == ((4, 4, 4), (8, 8), (8,))
+    assert (config.horizons, config.epochs, config.batch, config.lr) == ((1, 2), (1, 1), (32, 32), (2e-3, 1e-3))
+    assert config.weight_decay == 0
+
+
 @pytest.mark.parametrize("argv, message", [
     (["train", "--data", "missing.npz", "--out", "{d}/m.npz"], "no such file"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.txt"], "ending in .npz"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/nowhere/m.npz"], "does not exist"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epoch-scale", "0"], "must be positive"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--dropout", "1.5"], "probability"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epochs", "1", "2"], "one per stage"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--lr", "1e-3", "0"], "expected numbers > 0"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--edge", "0"], "widths >= 1"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--weight-decay", "-1"], ">= 0"),
     (["eval", "--model", "{d}/boids.npz", "--data", "{d}/boids.npz"], "not a SwarmNet checkpoint"),
     (["predict", "--model", "{d}/cli_model.npz", "--data", "{d}/boids.npz", "--episode", "99",
       "--out", "{d}/x.png"], "expected 0 to 39"),
