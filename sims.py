@@ -170,15 +170,20 @@ def write_npz(path, arrays):
         raise
 
 
-def load(path):
-    """Read and validate an episode file; returns a dict with `meta` as a dict."""
+def read_npz(path, error=DatasetError, what="episode file"):
+    """Every array of an .npz file as a dict, or `error` saying why the file cannot be read."""
     try:
         with np.load(path, allow_pickle=False) as npz:
-            data = {key: npz[key] for key in npz.files}
+            return {key: npz[key] for key in npz.files}
     except FileNotFoundError:
-        raise DatasetError(f"'{path}': no such file") from None
+        raise error(f"'{path}': no such file") from None
     except (OSError, ValueError, TypeError) as err:   # not a zip, truncated, pickled, or a bare .npy
-        raise DatasetError(f"'{path}': not a readable .npz episode file ({err})") from None
+        raise error(f"'{path}': not a readable .npz {what} ({err})") from None
+
+
+def load(path):
+    """Read and validate an episode file; returns a dict with `meta` as a dict."""
+    data = read_npz(path)
     try:
         return validate(data)
     except DatasetError as err:

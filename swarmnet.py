@@ -635,13 +635,7 @@ def save_checkpoint(path, model):
 
 def load_checkpoint(path):
     """Read a checkpoint and check it fully: keys, the configuration, every weight's shape and values."""
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {key: npz[key] for key in npz.files}
-    except FileNotFoundError:
-        raise CheckpointError(f"'{path}': no such file") from None
-    except (OSError, ValueError) as err:
-        raise CheckpointError(f"'{path}': not a readable .npz file ({err})") from None
+    arrays = sims.read_npz(path, CheckpointError, "checkpoint")
     if str(arrays.get("format", "")) != "swarmnet-checkpoint-1":
         raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
                               f"swarmnet-checkpoint-1; keys: {sorted(arrays)[:6]})")
