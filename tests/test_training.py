@@ -69,7 +69,12 @@ def test_training_improves_on_the_copy_baseline_and_keeps_the_best(trained, boid
     model, out, lines = trained
     history = model.info["history"]
     assert len(history) == sum(QUICK.epochs)
-    assert min(r["val"] for r in history) < history[0]["val"] or history[0]["val"] == min(r["val"] for r in history)
+    # The returned weights are the best epoch's: they score the best validation score again.
+    states, split = boids["states"], model.info["split"]
+    val_index = np.random.default_rng([5, 1]).permutation(sn.window_index(np.array(split["val"]), 20, 7, 3))[:2048]
+    again = sn.evaluate_windows(model, states, val_index, 3, sn.graph_groups(boids))
+    assert again == pytest.approx(min(r["val"] for r in history), rel=1e-6)
+    assert min(r["val"] for r in history) < history[0]["val"]     # and training did improve it
     assert all(p.dtype == np.float32 for p in model.params.values())     # float32 by default
     saved = sn.load_checkpoint(str(out))
     for name in model.params:
