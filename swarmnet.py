@@ -58,6 +58,12 @@ def matmul_last(x, W):
     return (x.reshape(-1, x.shape[-1]) @ W).reshape(x.shape[:-1] + (W.shape[1],))
 
 
+def column_sums(x):
+    """x (M, C) -> (C,), the sum over rows, as a product with a vector of ones: BLAS runs it on
+    every core, about twice as fast as x.sum(axis=0) for the bias gradients here."""
+    return np.ones(x.shape[0], dtype=x.dtype) @ x
+
+
 def dense_forward(x, W, b):
     """Affine layer on the last axis: x (..., C_in), W (C_in, C_out), b (C_out,) -> out (..., C_out).
 
@@ -79,30 +85,32 @@ def dense_backward(dout, cache):
     dx = matmul_last(dout, W.T)  # (..., C_in)
     dout2 = dout.reshape(-1, W.shape[1])  # (M, C_out)
     dW = x.reshape(-1, W.shape[0]).T @ dout2  # (C_in, C_out)
-    db = dout2.sum(axis=0)  # (C_out,)
+    db = column_sums(dout2)  # (C_out,)
     return dx, dW, db
 
 
 def relu_forward(x, inplace=False):
     """ReLU, any shape: x (...) -> out (...), same shape and dtype.
 
-    The cache is the output, not the input: out > 0 is exactly where the gradient passes, and
-    keeping out lets `inplace=True` overwrite x (safe when x is a fresh temporary nobody else
-    caches, e.g. the result of dense_forward), saving one array per layer.
+    The cache is the mask x > 0, exactly where the gradient passes: a boolean array, a quarter of
+    the output's bytes, and made once for forward and backward. `inplace=True` overwrites x (safe
+    when x is a fresh temporary nobody else caches, e.g. the result of dense_forward).
     """
-    out = np.maximum(x, 0, out=x if inplace else None)
-    return out, out
+    mask = x > 0
+    # x * mask rather than np.maximum(x, 0): the same values, and about twice as fast here.
+    out = np.multiply(x, mask, out=x if inplace else None)
+    return out, mask
 
 
 def relu_backward(dout, cache, inplace=False):
-    """ReLU gradient: dout (...) -> dx (...). Gradient flows only where the output was positive.
+    """ReLU gradient: dout (...) -> dx (...). Gradient flows only where the input was positive.
 
     `inplace=True` writes the result into dout, for a caller that made dout itself and needs it no
     more (a large fresh array costs page faults on first touch as well as memory).
     """
-    out = cache
+    mask = cache
     # A multiply by the mask is several times faster than np.where on large arrays.
-    return np.multiply(dout, out > 0, out=dout if inplace else None)
+    return np.multiply(dout, mask, out=dout if inplace else None)
 
 
 def dropout_forward(x, p, rng, active):
@@ -165,7 +173,7 @@ def conv_time_backward(dout, cache):
     W_flat = W.reshape(K * C_in, C_out)  # (K*C_in, C_out)
     dout2 = dout.reshape(-1, C_out)  # (M*(T-K+1), C_out)
     dW = (cols.reshape(-1, K * C_in).T @ dout2).reshape(W.shape)  # (K, C_in, C_out)
-    db = dout2.sum(axis=0)  # (C_out,)
+    db = column_sums(dout2)  # (C_out,)
     dcols = matmul_last(dout, W_flat.T)  # (M, T-K+1, K*C_in)
     dx = np.zeros(x_shape, dtype=dcols.dtype)  # (M, T, C_in)
     for k in range(K):

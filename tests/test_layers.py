@@ -87,8 +87,9 @@ def test_relu_inplace_matches_copy(rng):
     x = rng.standard_normal((4, 6))
     expected, _ = sn.relu_forward(x)
     out, cache = sn.relu_forward(x, inplace=True)
-    assert out is x and cache is x
+    assert out is x
     np.testing.assert_array_equal(out, expected)
+    np.testing.assert_array_equal(cache, expected > 0)     # the mask, where the gradient passes
 
 
 # ---- dropout ----
