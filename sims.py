@@ -801,7 +801,7 @@ def run(args):
     save(args.out, data)
     size = os.path.getsize(args.out)
     print(f"{args.command}: {args.episodes:,} episodes x {args.steps} steps x {args.agents} agents "
-          f"({args.obstacles} obstacles) -> {args.out}, {size / 2**20:.1f} MiB, "
+          f"({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'}) -> {args.out}, {size / 2**20:.1f} MiB, "
           f"{time.perf_counter() - start:.1f} s")
 
 
