@@ -1015,8 +1015,12 @@ def bench(batch=256, seconds=2.0, log=print):
 
 # ---- 11. Command line --------------------------------------------------------------------------
 
-def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, log=print):
-    """Make a small Boids data set, train the default model, print the table, draw a rollout."""
+def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.25, log=print):
+    """Make a small Boids data set, train the default model, print the table, draw a rollout.
+
+    A quarter of the authors' epochs (2, 1, 1, 1) so that the budget reaches the 10-step stage:
+    the 40-step figure depends most on training at long horizons.
+    """
     os.makedirs(folder, exist_ok=True)
     started = time.perf_counter()
     log(f"1/4 simulating {episodes} Boids episodes (5 agents, a goal, an obstacle), seed {seed}")
@@ -1025,7 +1029,7 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, log=print):
     data = sims.validate(data)
     log(f"2/4 training the default configuration for at most {minutes} minutes")
     model = train(data, CONFIGS["default"], seed=seed, out=os.path.join(folder, "model.npz"),
-                  max_minutes=minutes, log=log)
+                  epoch_scale=epoch_scale, max_minutes=minutes, log=log)
     test = np.array(model.info["split"]["test"])
     log("3/4 evaluating on the held-out test episodes")
     table = evaluate(model, data, test, (5, 40))
