@@ -22,8 +22,9 @@ on a laptop CPU, float32 for training, float64 for gradient checks); no batch no
 switched it off); no Kipf/LSTM baselines (the table compares against copy-last-state and constant
 velocity, which need no training and cannot be mis-tuned).
 Our additions to the paper, each explained where it is made: fixed input and output scales,
-Adam's learning rate lowered on the long-horizon stages (the authors' constant 1e-3 makes the
-10-step stage diverge here), and the edge MLP's first layer applied to nodes before edges.
+Adam's learning rate lowered on the long-horizon stages (with the authors' constant 1e-3 the
+10-step stage's loss jumps, 4.33 against 1.65 in its first epoch, see the README), and the edge
+MLP's first layer applied to nodes before edges.
 """
 import argparse
 import dataclasses
@@ -59,8 +60,8 @@ def matmul_last(x, W):
 
 
 def column_sums(x):
-    """x (M, C) -> (C,), the sum over rows, as a product with a vector of ones: BLAS runs it on
-    every core, about twice as fast as x.sum(axis=0) for the bias gradients here."""
+    """x (M, C) -> (C,), the sum over rows, as a product with a vector of ones: BLAS does it
+    about twice as fast as x.sum(axis=0) on the bias gradients here."""
     return np.ones(x.shape[0], dtype=x.dtype) @ x
 
 
