@@ -145,19 +145,20 @@ def conv_time_forward(x, W, b):
     """1-D convolution along time, valid padding, stride 1, by im2col.
 
     x (M, T, C_in), W (K, C_in, C_out), b (C_out,) -> out (M, T-K+1, C_out) with
-    out[m, t] = sum_k x[m, t+k] @ W[k] + b. Placing the K shifted windows side by side on the
-    channel axis turns the whole convolution into one dense layer with K*C_in inputs, so all the
-    work is a single matmul. The cols are cached because dW needs them.
+    out[m, t] = sum_k x[m, t+k] @ W[k] + b. Row (m, t) of `cols` holds the K input steps t..t+K-1
+    laid end to end, which turns the whole convolution into one dense layer with K*C_in inputs, so
+    all the work is a single matmul. The cols are cached because dW needs them.
     """
     M, T, C_in = x.shape
     K, _, C_out = W.shape
     if T < K:
         raise ValueError(f"conv_time needs at least K={K} time steps, got T={T}")
     T_out = T - K + 1
-    # Column block k holds x shifted by k; it must match row block k of W.reshape (k-major).
-    cols = np.concatenate([x[:, k:k + T_out] for k in range(K)], axis=-1)  # (M, T-K+1, K*C_in)
-    W_flat = W.reshape(K * C_in, C_out)  # (K*C_in, C_out)
-    out = matmul_last(cols, W_flat)  # (M, T-K+1, C_out)
+    # sliding_window_view is a view (M, T-K+1, C_in, K); swapping its last two axes puts each
+    # step's channels together, k-major, to match the rows of W.reshape. Only reshape copies.
+    steps = np.lib.stride_tricks.sliding_window_view(x, K, axis=1).transpose(0, 1, 3, 2)  # (M, T-K+1, K, C_in)
+    cols = steps.reshape(M * T_out, K * C_in)  # (M*(T-K+1), K*C_in)
+    out = (cols @ W.reshape(K * C_in, C_out)).reshape(M, T_out, C_out)  # (M, T-K+1, C_out)
     out += b
     return out, (cols, W, x.shape)
 
@@ -165,21 +166,22 @@ def conv_time_forward(x, W, b):
 def conv_time_backward(dout, cache):
     """Gradients of conv_time: dout (M, T-K+1, C_out) -> dx (M, T, C_in), dW (K, C_in, C_out), db (C_out,).
 
-    dW and db are the dense-layer gradients of the im2col form. Each input step fed up to K
-    outputs (once per shift), so dx is rebuilt by adding every column block back at its shift.
+    dW and db are the dense-layer gradients of the im2col form. Output step t read input steps
+    t..t+K-1, so its row of dcols is added back onto those K steps: one contiguous block per row,
+    a loop over the (few) output steps rather than over the K shifts.
     """
-    cols, W, x_shape = cache
-    K, C_in, C_out = W.shape
+    cols, W, (M, T, C_in) = cache
+    K, _, C_out = W.shape
     T_out = dout.shape[1]
     W_flat = W.reshape(K * C_in, C_out)  # (K*C_in, C_out)
     dout2 = dout.reshape(-1, C_out)  # (M*(T-K+1), C_out)
-    dW = (cols.reshape(-1, K * C_in).T @ dout2).reshape(W.shape)  # (K, C_in, C_out)
+    dW = (cols.T @ dout2).reshape(W.shape)  # (K, C_in, C_out)
     db = column_sums(dout2)  # (C_out,)
-    dcols = matmul_last(dout, W_flat.T)  # (M, T-K+1, K*C_in)
-    dx = np.zeros(x_shape, dtype=dcols.dtype)  # (M, T, C_in)
-    for k in range(K):
-        dx[:, k:k + T_out] += dcols[..., k * C_in:(k + 1) * C_in]
-    return dx, dW, db
+    dcols = (dout2 @ W_flat.T).reshape(M, T_out, K * C_in)  # (M, T-K+1, K*C_in)
+    dx = np.zeros((M, T * C_in), dtype=dcols.dtype)  # (M, T*C_in): steps end to end, like a row of cols
+    for t in range(T_out):
+        dx[:, t * C_in:(t + K) * C_in] += dcols[:, t]
+    return dx.reshape(M, T, C_in), dW, db
 
 
 def mlp_forward(x, layers, dropout_p=0.0, rng=None, active=False):
@@ -444,13 +446,15 @@ def step_backward(d_prediction, cache):
     dx[:, -1, graph.agents] = d_decoder_in[..., :D]
     d_summed = d_decoder_in[..., D:]                               # (B, A, H)
     dh = np.zeros((B, N, c_conv[-1][1].shape[-1]), dtype=d_prediction.dtype)   # (B, N, C)
+    dh_agents = 0                                                  # (B, A, C), added into dh once
     for t, c in c_msg.items():
         d_messages = graph.into_agents[t].T @ d_summed             # (B, E_t, H)
-        dh_t, dh_agents, layer_grads = messages_backward(d_messages, c)
+        dh_t, dh_agents_t, layer_grads = messages_backward(d_messages, c)
         dh += dh_t
-        dh[:, graph.agents] += dh_agents
+        dh_agents = dh_agents + dh_agents_t
         for i, (dW, db) in enumerate(layer_grads):
             grads[f"edge{t}.{i}.W"], grads[f"edge{t}.{i}.b"] = dW, db
+    dh[:, graph.agents] += dh_agents
     dh = dh.reshape(B * N, 1, -1)                                  # (B*N, 1, C)
     for i in reversed(range(len(c_conv))):
         c, c_relu = c_conv[i]
@@ -525,23 +529,29 @@ def mse_forward(predictions, targets, skip):
 def l2_forward(params, coefficient):
     """coefficient * sum of squares of the MLPs' hidden weights (not biases, conv or read-out)."""
     names = [n for n in params if n.endswith(".W") and n.startswith(("edge", "node"))]
-    loss = coefficient * sum(float(np.sum(params[n].astype(np.float64) ** 2)) for n in names)
+    loss = coefficient * sum(float(np.vdot(params[n], params[n])) for n in names)   # no squared copy
     return loss, {n: params[n] * params[n].dtype.type(2 * coefficient) for n in names}
 
 
 def adam_update(params, grads, state, lr, beta1=0.9, beta2=0.999, eps=1e-8):
     """One Adam step, in place on `params`; `state` (a dict, empty at first) keeps the moments."""
     state["t"] = state.get("t", 0) + 1
-    correction = np.sqrt(1 - beta2 ** state["t"]) / (1 - beta1 ** state["t"])
+    step_size = lr * np.sqrt(1 - beta2 ** state["t"]) / (1 - beta1 ** state["t"])
     for name, g in grads.items():
-        m = state.setdefault("m." + name, np.zeros_like(g))
-        v = state.setdefault("v." + name, np.zeros_like(g))
+        if "m." + name not in state:
+            state["m." + name], state["v." + name] = np.zeros_like(g), np.zeros_like(g)
+        m, v, p = state["m." + name], state["v." + name], params[name]
         m *= beta1
         m += (1 - beta1) * g
         v *= beta2
         v += (1 - beta2) * g * g
-        p = params[name]
-        p -= (lr * correction) * m / (np.sqrt(v) + eps)
+        # p -= step_size * m / (sqrt(v) + eps), written into one scratch array: this runs on every
+        # weight at every step, and each temporary of a 128 KiB weight costs fresh pages.
+        step = np.sqrt(v)
+        step += eps
+        np.divide(m, step, out=step)
+        step *= step_size
+        p -= step
         # The penalty shrinks the weights of dead units for ever; below the smallest normal float
         # they turn denormal, and every product that reads a denormal runs several times slower
         # (a trained model's step got markedly slower than an untrained one's). Flush them to zero.
@@ -748,9 +758,12 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
             epoch_start, losses, windows = time.perf_counter(), [], 0
             for graph, index in _batches(groups, split["train"], T, config, horizon, batch, rng):
                 loss, grads = batch_gradients(model, states, graph, index, horizon, rng)
-                penalty, penalty_grads = l2_forward(model.params, config.weight_decay)
-                for name, g in penalty_grads.items():          # an edge type the graph lacks has
-                    grads[name] = grads[name] + g if name in grads else g   # only its penalty
+                _, penalty_grads = l2_forward(model.params, config.weight_decay)
+                for name, g in penalty_grads.items():
+                    if name in grads:
+                        grads[name] += g                           # the backward's own array
+                    else:
+                        grads[name] = g                            # an edge type the graph lacks
                 bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
                 if not np.isfinite(loss) or bad:
                     what = f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'"
