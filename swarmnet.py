@@ -27,6 +27,7 @@ Adam's learning rate lowered on the long-horizon stages (with the authors' const
 MLP's first layer applied to nodes before edges.
 """
 import argparse
+import ctypes
 import dataclasses
 import hashlib
 import json
@@ -1027,6 +1028,24 @@ def bench(batch=256, seconds=2.0, log=print):
         log(f"{agents:6d} {sum(len(s) for s in graph.src.values()):6d} {1e3 / rate:10.3f}")
 
 
+def reuse_freed_memory():
+    """Ask glibc's malloc to keep freed memory for the next allocation instead of handing it back
+    to the operating system; True if it could (Linux with glibc), False elsewhere (nothing changes).
+
+    A training step allocates the same large temporaries every time (one edge layer's activations
+    for 256 windows are 2.6 MB). By default glibc returns blocks that large to the OS when they are
+    freed, so the next step faults its memory in again page by page, and those faults were about
+    an eighth of a step here (README, "Speed"). Blocks above 32 MiB (the data set) still come from
+    and go back to the OS. The setting is process-wide, so only the command line calls it.
+    """
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):                              # not glibc (macOS, Windows, musl)
+        return False
+    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3                    # from glibc's <malloc.h>
+    return bool(mallopt(M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(M_TRIM_THRESHOLD, 1 << 30))
+
+
 # ---- 11. Command line --------------------------------------------------------------------------
 
 def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.25, log=print):
@@ -1151,6 +1170,7 @@ def main(argv=None):
     if not args.demo and args.command is None:
         parser.error("nothing to do: give --demo or one of train, eval, predict, bench")
     log = lambda text: print(text, flush=True)
+    reused = reuse_freed_memory()
     try:
         if args.demo:
             demo(args.seed, log=log)
@@ -1182,6 +1202,8 @@ def main(argv=None):
             plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)
             log(f"wrote {args.out}")
         elif args.command == "bench":
+            log("malloc: freed memory is kept for reuse (glibc)" if reused else
+                "malloc: the system's defaults (not glibc, so reuse_freed_memory() does nothing)")
             bench(args.batch, args.seconds, log)
     except TrainingError as err:
         print(f"swarmnet.py: training stopped: {err}", file=sys.stderr)

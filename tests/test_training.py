@@ -1,6 +1,9 @@
 """Training, checkpoints, evaluation and the command line of swarmnet.py, on small data sets."""
 import dataclasses
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -283,6 +286,36 @@ def test_bench_reports_both_configurations_and_the_swarm_sizes():
     for word in ("default", "paper", "matmul", "%", "agents"):
         assert word in text
     assert sum(line.split()[0] in ("5", "10", "20", "40") for line in lines) == 4
+
+
+FAULTS_OF_TEMPORARIES = """
+import resource, sys
+import numpy as np
+import swarmnet
+if sys.argv[1] == "reuse" and not swarmnet.reuse_freed_memory():
+    print("unsupported")
+    sys.exit()
+def step():                          # eight 3 MiB temporaries alive at once, like a training step's
+    arrays = [np.ones((1024, 768), np.float32) for _ in range(8)]
+    return sum(float(a[0, 0]) for a in arrays)
+step()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(10):
+    step()
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10)
+"""
+
+
+def test_reusing_freed_memory_stops_the_page_faults_of_repeated_temporaries():
+    """A fresh process each, since the setting is process-wide: without it every repeat faults in
+    its 24 MiB again (about 6,000 faults), with it the memory of the first is reused."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    faults = {how: subprocess.run([sys.executable, "-c", FAULTS_OF_TEMPORARIES, how], cwd=root, check=True,
+                                  capture_output=True, text=True).stdout.strip() for how in ("default", "reuse")}
+    if faults["reuse"] == "unsupported":
+        pytest.skip("not glibc: reuse_freed_memory() does nothing here")
+    assert float(faults["default"]) > 1000
+    assert float(faults["reuse"]) < 100
 
 
 def test_flop_count_of_the_paper_configuration():
