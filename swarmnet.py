@@ -3,7 +3,7 @@
     python swarmnet.py --demo                                   # data, training, table, picture
     python swarmnet.py train --data boids.npz --out model.npz [--config default|paper] [--seed S]
                              [--epoch-scale F] [--max-minutes M]
-    python swarmnet.py eval --model model.npz --data boids.npz --steps 5 40 [--json]
+    python swarmnet.py eval --model model.npz --data boids.npz --steps 5 40 [--json] [--breakdown]
     python swarmnet.py predict --model model.npz --data boids.npz --episode 3 --out rollout.png
     python swarmnet.py bench
 
@@ -886,6 +886,66 @@ def format_table(table, paper=None):
     return "\n".join(lines)
 
 
+def error_breakdown(model, data, episodes, horizon, batch=256):
+    """Where the normalised MSE of `horizon`-step rollouts on `episodes` comes from.
+
+    Returns {"horizon", "windows", "swarmnet" (the figure evaluate() gives), "at_step" {s: the error
+    at step s alone}, "by_component" {x, y, vx, vy}, "worst_tenth" (the share of the total error in
+    the worst tenth of windows), "by_obstacle_approach" (a list, empty without obstacles: the
+    windows in quarters by how close an agent comes to an obstacle's centre, truth or input)}.
+    """
+    states = np.asarray(data["states"], dtype=np.float32)
+    E, T, N, _ = states.shape
+    W, episodes = model.config.window, np.asarray(episodes)
+    if T < W + horizon:
+        raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
+    skip = measure_scales(data, episodes).skip
+    kinds = np.broadcast_to(data["node_kind"], (E, N))
+    at_step, by_component, per_window, approach = np.zeros(horizon), np.zeros(4), [], []
+    for graph, members in graph_groups(data):
+        obstacles = np.flatnonzero(kinds[members[0]] == sims.OBSTACLE)   # one layout per group
+        index = window_index(np.intersect1d(members, episodes), T, W, horizon)
+        for i in range(0, len(index), batch):
+            window, future = gather(states, index[i:i + batch], W, horizon)
+            predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
+                                             horizon, future[:, :, graph.context], keep=False)
+            error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
+            at_step += error.mean(axis=(2, 3)).sum(axis=0)
+            by_component += error.mean(axis=(1, 2)).sum(axis=0)
+            per_window.append(error.mean(axis=(1, 2, 3)))                                   # (B,)
+            seen = np.concatenate([window, future], axis=1)[..., :2]                        # (B, W+P, N, 2)
+            gaps = seen[:, :, graph.agents, None] - seen[:, :, None, obstacles]             # (B, W+P, A, O, 2)
+            approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
+    per_window, approach = np.concatenate(per_window), np.concatenate(approach)
+    n = len(per_window)
+    worst = np.sort(per_window)[::-1][:max(1, n // 10)]
+    quarters = []
+    if np.isfinite(approach).all():
+        for part in np.array_split(np.argsort(approach, kind="stable"), 4):
+            if len(part):
+                quarters.append({"closest": [float(approach[part].min()), float(approach[part].max())],
+                                 "windows": len(part), "swarmnet": float(per_window[part].mean())})
+    return {"horizon": horizon, "windows": n, "swarmnet": float(per_window.mean()),
+            "at_step": {s: float(at_step[s - 1] / n) for s in (1, 2, 5, 10, 20, 40, horizon) if s <= horizon},
+            "by_component": dict(zip(("x", "y", "vx", "vy"), (by_component / n).tolist())),
+            "worst_tenth": float(worst.sum() / max(per_window.sum(), 1e-300)),
+            "by_obstacle_approach": quarters}
+
+
+def format_breakdown(breakdown):
+    """error_breakdown() as text."""
+    b = breakdown
+    lines = [f"where the {b['horizon']}-step error ({b['swarmnet']:.4f}, {b['windows']} windows) comes from:",
+             "  at step       " + "".join(f"{s:>9}" for s in b["at_step"]),
+             "                " + "".join(f"{v:9.3f}" for v in b["at_step"].values()),
+             "  by component  " + "   ".join(f"{k} {v:.3f}" for k, v in b["by_component"].items()),
+             f"  the worst tenth of the windows carries {100 * b['worst_tenth']:.1f}% of the error"]
+    for q in b["by_obstacle_approach"]:
+        lines.append(f"  closest approach to an obstacle's centre {q['closest'][0]:6.2f} to {q['closest'][1]:6.2f}: "
+                     f"{q['windows']} windows, {q['swarmnet']:.4f}")
+    return "\n".join(lines)
+
+
 PAPER_BOIDS = {5: 0.2338, 40: 2.778}   # the paper's Table I, SwarmNet (context), Boids
 
 
@@ -1158,6 +1218,9 @@ def main(argv=None):
                    help="episode file; its test split if it is the training file, else all its episodes")
     p.add_argument("--steps", type=int, nargs="+", default=[5, 40], help="horizons (default 5 40)")
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    p.add_argument("--breakdown", action="store_true",
+                   help="also show where the longest horizon's error comes from: by step, by state component, "
+                        "worst windows, closeness to obstacles")
     p = sub.add_parser("predict", help="draw a rollout of one episode against the truth")
     p.add_argument("--model", required=True, help="checkpoint (.npz)")
     p.add_argument("--data", required=True, help="episode file (.npz)")
@@ -1189,7 +1252,11 @@ def main(argv=None):
             model, data = load_checkpoint(args.model), sims.load(args.data)
             episodes = _choose_episodes(model, data, log=(lambda t: None) if args.json else log)
             table = evaluate(model, data, episodes, tuple(args.steps))
+            if args.breakdown:
+                table["breakdown"] = error_breakdown(model, data, episodes, max(args.steps))
             print(json.dumps(table) if args.json else format_table(table))
+            if args.breakdown and not args.json:
+                print(format_breakdown(table["breakdown"]))
         elif args.command == "predict":
             sims.check_output(args.out, (".png",))
             model, data = load_checkpoint(args.model), sims.load(args.data)

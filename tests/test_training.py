@@ -209,6 +209,35 @@ def test_evaluation_refuses_a_horizon_longer_than_the_episodes(trained, boids):
         sn.evaluate(trained[0], boids, np.arange(3), (40,))
 
 
+def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
+    model = trained[0]
+    test = np.array(model.info["split"]["test"])
+    b = sn.error_breakdown(model, boids, test, 5)
+    assert b["swarmnet"] == pytest.approx(sn.evaluate(model, boids, test, (5,))["horizons"][5]["swarmnet"], rel=1e-6)
+    assert np.mean(list(b["by_component"].values())) == pytest.approx(b["swarmnet"])
+    assert list(b["at_step"]) == [1, 2, 5] and 0.1 <= b["worst_tenth"] <= 1
+    quarters = b["by_obstacle_approach"]
+    assert sum(q["windows"] for q in quarters) == b["windows"]
+    assert sum(q["windows"] * q["swarmnet"] for q in quarters) / b["windows"] == pytest.approx(b["swarmnet"])
+    # The closest approaches again, another way: per step first, then the minimum over each window.
+    states = boids["states"][test]                                     # (E', T, N, 4)
+    agents = np.flatnonzero(boids["node_kind"] == sims.AGENT)
+    obstacles = np.flatnonzero(boids["node_kind"] == sims.OBSTACLE)
+    per_step = np.min([np.linalg.norm(states[:, :, a, :2] - states[:, :, o, :2], axis=-1)
+                       for a in agents for o in obstacles], axis=0)    # (E', T)
+    span = model.config.window + 5
+    closest = np.sort([per_step[e, s:s + span].min() for e in range(len(test))
+                       for s in range(states.shape[1] - span + 1)])
+    assert quarters[0]["closest"][0] == pytest.approx(closest[0], rel=1e-5)
+    assert quarters[-1]["closest"][1] == pytest.approx(closest[-1], rel=1e-5)
+
+
+def test_error_breakdown_without_obstacles_has_no_obstacle_split(trained):
+    data = sims.validate(sims.simulate("boids", 6, agents=3, obstacles=0, steps=20, seed=4))
+    b = sn.error_breakdown(trained[0], data, np.arange(6), 3)
+    assert b["by_obstacle_approach"] == [] and b["windows"] == 6 * (20 - 7 - 3 + 1)
+
+
 # ---- command line ----
 
 @pytest.fixture(scope="module")
@@ -234,6 +263,10 @@ def test_cli_train_eval_predict(files, capsys):
     assert sn.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5"]) == 0
     text = capsys.readouterr().out
     assert "6 held-out episodes" in text and "SwarmNet" in text       # another file: all its episodes
+    assert sn.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5",
+                    "--breakdown"]) == 0
+    text = capsys.readouterr().out
+    assert "where the 5-step error" in text and text.count("closest approach") == 4
     picture = files / "rollout.png"
     assert sn.main(["predict", "--model", str(model), "--data", str(files / "other.npz"),
                     "--episode", "2", "--out", str(picture)]) == 0
