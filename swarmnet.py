@@ -332,6 +332,7 @@ class Graph:
     """
     agents: np.ndarray        # (A,) node index of each agent
     context: np.ndarray       # (N - A,) node index of each goal or obstacle
+    obstacles: np.ndarray     # node index of each obstacle
     src: dict                 # t -> (E_t,) source node of each edge of type t
     dst: dict                 # t -> (E_t,) destination, as a position in `agents`
     into_agents: dict         # t -> (A, E_t) one-hot
@@ -351,7 +352,8 @@ class Graph:
             into_agents[t][dst[t], np.arange(len(s))] = 1
             from_nodes[t] = np.zeros((len(node_kind), len(s)), dtype=dtype)
             from_nodes[t][s, np.arange(len(s))] = 1
-        return cls(agents, np.flatnonzero(node_kind != sims.AGENT), src, dst, into_agents, from_nodes)
+        return cls(agents, np.flatnonzero(node_kind != sims.AGENT), np.flatnonzero(node_kind == sims.OBSTACLE),
+                   src, dst, into_agents, from_nodes)
 
 
 # ---- 4. The graph step: forward and backward ---------------------------------------------------
@@ -833,6 +835,18 @@ def baseline_predictions(window, horizon, dt):
     return copy, constant
 
 
+def _rollouts(model, states, groups, episodes, horizon, batch):
+    """Batch by batch, the `horizon`-step rollouts of every window of `episodes`: yields
+    (graph, window (B, W, N, 4), future (B, P, N, 4), predictions (B, P, A, 4))."""
+    for graph, members in groups:
+        index = window_index(np.intersect1d(members, episodes), states.shape[1], model.config.window, horizon)
+        for i in range(0, len(index), batch):
+            window, future = gather(states, index[i:i + batch], model.config.window, horizon)
+            predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
+                                             horizon, future[:, :, graph.context], keep=False)
+            yield graph, window, future, predictions
+
+
 def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
     """The paper's table on `episodes`: normalised MSE of SwarmNet and both baselines per horizon.
 
@@ -854,19 +868,14 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
                              f"{model.config.window + horizon} steps; these have {T}")
         sums = {"swarmnet": 0.0, "copy_last": 0.0, "constant_velocity": 0.0}
         count = windows = 0
-        for graph, members in groups:
-            index = window_index(np.intersect1d(members, episodes), T, model.config.window, horizon)
-            for i in range(0, len(index), batch):
-                window, future = gather(states, index[i:i + batch], model.config.window, horizon)
-                truth = future[:, :, graph.agents].astype(np.float64)
-                predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
-                                                 horizon, future[:, :, graph.context], keep=False)
-                copy, constant = baseline_predictions(window, horizon, float(data["dt"]))
-                for name, guess in (("swarmnet", predictions), ("copy_last", copy[:, :, graph.agents]),
-                                    ("constant_velocity", constant[:, :, graph.agents])):
-                    sums[name] += float(np.sum((guess - truth) ** 2))
-                count += truth.size
-                windows += len(window)
+        for graph, window, future, predictions in _rollouts(model, states, groups, episodes, horizon, batch):
+            truth = future[:, :, graph.agents].astype(np.float64)
+            copy, constant = baseline_predictions(window, horizon, float(data["dt"]))
+            for name, guess in (("swarmnet", predictions), ("copy_last", copy[:, :, graph.agents]),
+                                ("constant_velocity", constant[:, :, graph.agents])):
+                sums[name] += float(np.sum((guess - truth) ** 2))
+            count += truth.size
+            windows += len(window)
         table["horizons"][horizon] = {name: total / max(count, 1) / skip for name, total in sums.items()}
         table["horizons"][horizon]["windows"] = windows
     return table
@@ -894,28 +903,20 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
     the worst tenth of windows), "by_obstacle_approach" (a list, empty without obstacles: the
     windows in quarters by how close an agent comes to an obstacle's centre, truth or input)}.
     """
-    states = np.asarray(data["states"], dtype=np.float32)
-    E, T, N, _ = states.shape
-    W, episodes = model.config.window, np.asarray(episodes)
+    states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
+    T, W = states.shape[1], model.config.window
     if T < W + horizon:
         raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
     skip = measure_scales(data, episodes).skip
-    kinds = np.broadcast_to(data["node_kind"], (E, N))
     at_step, by_component, per_window, approach = np.zeros(horizon), np.zeros(4), [], []
-    for graph, members in graph_groups(data):
-        obstacles = np.flatnonzero(kinds[members[0]] == sims.OBSTACLE)   # one layout per group
-        index = window_index(np.intersect1d(members, episodes), T, W, horizon)
-        for i in range(0, len(index), batch):
-            window, future = gather(states, index[i:i + batch], W, horizon)
-            predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
-                                             horizon, future[:, :, graph.context], keep=False)
-            error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
-            at_step += error.mean(axis=(2, 3)).sum(axis=0)
-            by_component += error.mean(axis=(1, 2)).sum(axis=0)
-            per_window.append(error.mean(axis=(1, 2, 3)))                                   # (B,)
-            seen = np.concatenate([window, future], axis=1)[..., :2]                        # (B, W+P, N, 2)
-            gaps = seen[:, :, graph.agents, None] - seen[:, :, None, obstacles]             # (B, W+P, A, O, 2)
-            approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
+    for graph, window, future, predictions in _rollouts(model, states, graph_groups(data), episodes, horizon, batch):
+        error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
+        at_step += error.mean(axis=(2, 3)).sum(axis=0)
+        by_component += error.mean(axis=(1, 2)).sum(axis=0)
+        per_window.append(error.mean(axis=(1, 2, 3)))                                       # (B,)
+        seen = np.concatenate([window, future], axis=1)[..., :2]                            # (B, W+P, N, 2)
+        gaps = seen[:, :, graph.agents, None] - seen[:, :, None, graph.obstacles]           # (B, W+P, A, O, 2)
+        approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
     per_window, approach = np.concatenate(per_window), np.concatenate(approach)
     n = len(per_window)
     worst = np.sort(per_window)[::-1][:max(1, n // 10)]
