@@ -857,7 +857,7 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
     "windows"}}}.
     """
     states = np.asarray(data["states"], dtype=np.float32)
-    E, T, N, _ = states.shape
+    T = states.shape[1]
     episodes = np.asarray(episodes)
     skip = measure_scales(data, episodes).skip
     groups = graph_groups(data)
