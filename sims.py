@@ -3,6 +3,7 @@
     python sims.py boids  --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out boids.npz
     python sims.py social --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out social.npz
     python sims.py chaser --episodes 1000 --agents 5 --seed 0 --out chaser.npz
+    python sims.py boids  --variant authors ...                    (the authors' 2019 rules, bugs included)
     python sims.py show boids.npz --episode 0 --out boids.png      (or .gif for an animation)
     python sims.py bench
 
@@ -17,11 +18,13 @@ clip the speed, x += v*dt. Each model's rule is a plain function from the curren
 agents' accelerations (`boids_acceleration`, `social_force_acceleration`, `chaser_acceleration`),
 so other code can use the original rules as controllers.
 
-What we changed from the authors' code, and why: the authors never applied the acceleration limit
-and let boids fly through obstacles; we apply the limit, add a braking term to the obstacle
-avoidance, and make obstacles solid (an agent that would end a step inside one is put back on its
-surface with the inward part of its velocity removed), so no trajectory passes through an obstacle.
-All agents are updated from one snapshot (the authors' chaser updated them one after another).
+Two variants. Ours (the default) changes the authors' code where it was wrong: the authors never
+applied the acceleration limit and let boids fly through obstacles; we apply the limit, add a
+braking term to the obstacle avoidance, and make obstacles solid (an agent that would end a step
+inside one is put back on its surface with the inward part of its velocity removed), so no
+trajectory passes through an obstacle; our social force is Helbing's, measured to surfaces.
+`variant="authors"` (`--variant authors`) runs the rules of their 2019 code instead, bugs included
+(section 3b), for data like the paper's. In both, all agents are updated from one snapshot.
 """
 import argparse
 import dataclasses
@@ -249,6 +252,38 @@ class ChaserParams:
     max_acceleration: float = 10.0
 
 
+@dataclasses.dataclass(frozen=True)
+class AuthorsBoidsParams(BoidsParams):
+    """Boids as the authors' 2019 code ran them (`--variant authors`): their agents were built with
+    an acceleration limit of 5 that the code never applied, so there is none here; the walls at
+    +-wall are obstacles the agents steer away from, not nodes."""
+    max_acceleration: float = math.inf
+    wall: float = 100.0
+
+
+@dataclasses.dataclass(frozen=True)
+class AuthorsSocialParams:
+    """The authors' social model ("Vicsek" in their code, `--variant authors`), their constants.
+
+    Helbing's terms with A 1, B 2, k 2, kappa 1 and the Boids goal term; their tau (1) was read but
+    never used, so it is left out. Their acceleration limit (5) was never applied either.
+    """
+    radius: float = 3.0               # agent size; an obstacle's interaction radius is radius + obstacle_radius
+    repulsion: float = 1.0            # A
+    repulsion_range: float = 2.0      # B
+    body_force: float = 2.0           # k
+    friction: float = 1.0             # kappa
+    goal_seeking: float = 1.0         # weight of the Boids "arrive" term
+    arrive_radius: float = 20.0
+    max_speed: float = 10.0
+    max_acceleration: float = math.inf
+    wall: float = 100.0               # walls at x, y = +-wall, their distance measured to (+-wall, 0), (0, +-wall)
+    obstacle_radius: float = 8.0
+    start_spread: float = 80.0
+    start_speed: float = 15.0
+    goal_spread: float = 40.0
+
+
 # ---- 3. The rules: current states -> accelerations ----------------------------------------------
 # Every rule takes positions and velocities of the agents (E, A, 2), and the context, and returns the
 # accelerations (E, A, 2) before clipping. Distances are floored before dividing.
@@ -288,6 +323,14 @@ def boids_acceleration(pos, vel, goal, obstacles, p=BoidsParams()):
 
     pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> acceleration (E, A, 2).
     """
+    acc = _flocking(pos, vel, goal, p)
+    if obstacles.shape[1]:
+        acc += p.obstacle_avoidance * obstacle_avoidance(pos, vel, obstacles, p)
+    return acc
+
+
+def _flocking(pos, vel, goal, p):
+    """Every Boids term but obstacle avoidance (the variants differ only there): (E, A, 2)."""
     offset, dist, other = _pairwise(pos)
     neighbour = other & (dist < p.vision)                        # (E, A, A)
     count = np.maximum(neighbour.sum(-1), 1)[..., None]          # (E, A, 1)
@@ -300,11 +343,8 @@ def boids_acceleration(pos, vel, goal, obstacles, p=BoidsParams()):
     close = neighbour & (dist < p.size)
     d = np.maximum(dist, 0.01)
     separation = -(close[..., None] * offset / (d * d)[..., None]).sum(2)
-    acc = (p.cohesion * cohesion + p.separation * separation + p.alignment * alignment
-           + p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius))
-    if obstacles.shape[1]:
-        acc += p.obstacle_avoidance * obstacle_avoidance(pos, vel, obstacles, p)
-    return acc
+    return (p.cohesion * cohesion + p.separation * separation + p.alignment * alignment
+            + p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius))
 
 
 def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
@@ -392,6 +432,76 @@ def chaser_acceleration(pos, chase):
     return (chase[..., None] * offset).sum(1)
 
 
+# ---- 3b. The authors' 2019 rules (`--variant authors`) -------------------------------------------
+# As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), so that anyone can
+# train on data like the paper's. Integration is the same semi-implicit Euler, with no acceleration
+# limit and nothing that keeps an agent out of an obstacle.
+
+def _walls(wall):
+    """The four walls at +-wall as the authors built them: each a plane through an anchor point,
+    (+-wall, 0) or (0, +-wall), with its normal pointing into the arena: anchors, normals (4, 2)."""
+    normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    return -wall * normals, normals
+
+
+def authors_obstacle_avoidance(pos, vel, obstacles, p=AuthorsBoidsParams()):
+    """The authors' avoidance, walls included. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2).
+
+    Of the obstacles "in front" (moving towards them, (-n).v > 0), the nearest by distance to its
+    surface (floored at 0.1 for spheres; a wall's is the signed distance to its plane); with
+    o = -n and sin = |heading x o|, normal_distance = (dist + R) sin - R; if it is below `size`,
+    normalise(heading cos - o) * (size - normal_distance)^2 / max(dist, size), else 0.
+    """
+    anchors, normals = _walls(p.wall)
+    to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
+    centre_dist = _norm(to_agent)                                # (E, A, K)
+    wall_dist = ((pos[:, :, None, :] - anchors) * normals).sum(-1)   # (E, A, 4)
+    # Walls first, then spheres: the authors' list order, which decides exact ties.
+    dist = np.concatenate([wall_dist, np.maximum(centre_dist - p.obstacle_radius, 0.1)], axis=2)  # (E, A, 4+K)
+    away = np.concatenate([np.broadcast_to(normals, wall_dist.shape + (2,)),
+                           to_agent / centre_dist[..., None]], axis=2)   # (E, A, 4+K, 2)
+    radius = np.concatenate([np.zeros(4), np.full(obstacles.shape[1], p.obstacle_radius)])   # (4+K,)
+    in_front = (-away * vel[:, :, None, :]).sum(-1) > 0          # (E, A, 4+K)
+    nearest = np.argmin(np.where(in_front, dist, np.inf), axis=2)[..., None]   # (E, A, 1)
+    pick = lambda a: np.take_along_axis(a, nearest, axis=2)[:, :, 0]
+    dist, ahead, radius = pick(dist), pick(in_front), radius[nearest[..., 0]]   # (E, A)
+    towards = -np.take_along_axis(away, nearest[..., None], axis=2)[:, :, 0]    # o (E, A, 2)
+    heading = vel / _norm(vel)[..., None]
+    sin = np.abs(heading[..., 0] * towards[..., 1] - heading[..., 1] * towards[..., 0])
+    normal_distance = (dist + radius) * sin - radius
+    cos = np.sqrt(np.maximum(0.0, 1.0 - sin * sin))
+    turn = heading * cos[..., None] - towards
+    turn = turn / _norm(turn)[..., None] * ((p.size - normal_distance) ** 2 / np.maximum(dist, p.size))[..., None]
+    return np.where((ahead & (normal_distance < p.size))[..., None], turn, 0.0)
+
+
+def authors_boids_acceleration(pos, vel, goal, obstacles, p=AuthorsBoidsParams()):
+    """The authors' Boids: our flocking terms (the same in their code) + their avoidance. (E, A, 2)"""
+    return _flocking(pos, vel, goal, p) + p.obstacle_avoidance * authors_obstacle_avoidance(pos, vel, obstacles, p)
+
+
+def authors_social_acceleration(pos, vel, goal, obstacles, p=AuthorsSocialParams()):
+    """The authors' social model: the goal term plus Helbing's interaction with every other agent,
+    obstacle and wall, with r the sum of the two radii (a wall's is 0) and d the distance between
+    centres, for a wall the distance to its anchor point (their bug: not to the plane).
+    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2).
+    """
+    acc = p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius)
+    offset, dist, other = _pairwise(pos)
+    away = -offset / dist[..., None]                             # from j to i  (E, A, A, 2)
+    sliding = vel[:, None, :, :] - vel[:, :, None, :]            # v_j - v_i    (E, A, A, 2)
+    acc += (other[..., None] * _contact(away, 2 * p.radius - dist, sliding, p)).sum(2)
+    to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
+    centre_dist = _norm(to_agent)
+    acc += _contact(to_agent / centre_dist[..., None], p.radius + p.obstacle_radius - centre_dist,
+                    -vel[:, :, None, :], p).sum(2)
+    anchors, normals = _walls(p.wall)
+    anchor_dist = _norm(pos[:, :, None, :] - anchors)            # (E, A, 4)
+    away = np.broadcast_to(normals, anchor_dist.shape + (2,))
+    acc += _contact(away, p.radius - anchor_dist, -vel[:, :, None, :], p).sum(2)
+    return acc
+
+
 # ---- 4. Integration -----------------------------------------------------------------------------
 
 def integrate(pos, vel, acc, dt, max_speed, max_acceleration):
@@ -424,9 +534,12 @@ def keep_out_of_obstacles(pos, vel, obstacles, radius):
 
 BLOCK = 1024
 MODELS = {"boids": BoidsParams, "social": SocialParams, "chaser": ChaserParams}
+# The parameter class of each model in each variant: ours (the default), or the authors' 2019 code.
+VARIANTS = {"ours": MODELS,
+            "authors": {"boids": AuthorsBoidsParams, "social": AuthorsSocialParams, "chaser": ChaserParams}}
 
 
-def _block_draws(model, p, agents, obstacles, seed, block):
+def _block_draws(model, p, agents, obstacles, seed, block, variant="ours"):
     """Initial conditions of the BLOCK episodes of block `block`, as a dict of arrays (BLOCK, ...)."""
     rng = np.random.default_rng([seed, block])
     shape = (BLOCK, agents, 2)
@@ -434,15 +547,31 @@ def _block_draws(model, p, agents, obstacles, seed, block):
         angle = rng.uniform(0, 2 * np.pi, (BLOCK, agents))
         pos = p.circle_radius * np.stack([np.cos(angle), np.sin(angle)], axis=-1)
         vel = rng.uniform(-p.start_speed, p.start_speed, shape)
-        # The authors' ring, in a random order: the agent at place i of a random cyclic order chases
-        # the agents at places i-1, ..., i-targets (so never itself, and every agent is chased).
-        ring = np.argsort(rng.random((BLOCK, agents)), axis=1)            # (BLOCK, A): agent at each place
         chase = np.zeros((BLOCK, agents, agents), dtype=np.int8)          # [target, chaser]
         episode = np.arange(BLOCK)[:, None]
-        for back in range(1, p.targets + 1):
-            chase[episode, np.roll(ring, back, axis=1), ring] = 1
+        if variant == "authors":
+            # Their simulator: each agent draws its targets from the others, without replacement;
+            # two agents may chase the same one, and some agent may be chased by nobody.
+            keys = rng.random((BLOCK, agents, agents))                    # [episode, chaser, candidate]
+            keys[:, np.arange(agents), np.arange(agents)] = np.inf        # never itself
+            targets = np.argsort(keys, axis=2)[:, :, :p.targets]          # (BLOCK, A, targets)
+            chase[episode[:, :, None], targets, np.arange(agents)[None, :, None]] = 1
+        else:
+            # A ring in a random order (the authors' unused chasers_edges): the agent at place i of
+            # a random cyclic order chases the agents at places i-1, ..., i-targets, so nobody
+            # chases itself and everybody is chased.
+            ring = np.argsort(rng.random((BLOCK, agents)), axis=1)        # (BLOCK, A): agent at each place
+            for back in range(1, p.targets + 1):
+                chase[episode, np.roll(ring, back, axis=1), ring] = 1
         return {"pos": pos, "vel": clip_norm(vel, p.max_speed), "chase": chase}
     pos = rng.uniform(-p.start_spread, p.start_spread, shape)
+    if variant == "authors":
+        # No redraw of overlapping bodies and nobody is moved out of an obstacle; each obstacle is
+        # placed on its own, as their random_obstacle did.
+        vel = clip_norm(rng.uniform(-p.start_speed, p.start_speed, shape), p.max_speed)
+        goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
+        return {"pos": pos, "vel": vel, "goal": goal,
+                "obstacles": _authors_obstacles(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius)}
     if model == "social":   # bodies must not start overlapping: redraw the ones that do
         for _ in range(100):
             offset, dist, other = _pairwise(pos)
@@ -489,48 +618,71 @@ def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
     return centres
 
 
-def _initial_conditions(model, p, agents, obstacles, seed, start, stop):
+def _authors_obstacles(rng, flock, goal, count, radius):
+    """The authors' random_obstacle, `count` times: centres (E, K, 2) at U(2 + r, length - r) along
+    the segment from the goal to the flock's centre and U(-2r, 2r) sideways, each on its own (so two
+    obstacles may overlap, and on a short segment the first draw's bounds are reversed, as theirs)."""
+    along = flock - goal                                          # (E, 2)
+    length = np.sqrt((along ** 2).sum(-1))                        # (E,)
+    unit = along / np.maximum(length, EPS)[:, None]
+    side = np.stack([unit[:, 1], -unit[:, 0]], axis=-1)           # their rotation's second axis
+    low, high = 2 + radius, length[:, None] - radius
+    a = low + (high - low) * rng.random((len(goal), count))      # (E, K); uniform() refuses high < low
+    s = rng.uniform(-2 * radius, 2 * radius, (len(goal), count))
+    return goal[:, None] + a[..., None] * unit[:, None] + s[..., None] * side[:, None]
+
+
+def _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant="ours"):
     """Initial conditions of episodes start..stop-1, cut from their blocks."""
     parts = []
     for block in range(start // BLOCK, (stop - 1) // BLOCK + 1):
-        draws = _block_draws(model, p, agents, obstacles, seed, block)
+        draws = _block_draws(model, p, agents, obstacles, seed, block, variant)
         lo, hi = max(start - block * BLOCK, 0), min(stop - block * BLOCK, BLOCK)
         parts.append({key: value[lo:hi] for key, value in draws.items()})
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
 
 def _substeps(model, p, dt):
-    """Integration steps per recorded step: the social force is stiff, the others are not."""
-    return math.ceil(dt / p.max_substep - 1e-9) if model == "social" else 1
+    """Integration steps per recorded step: our social force is stiff; the others, and the
+    authors' social model (which they integrated once per dt), are not."""
+    return math.ceil(dt / p.max_substep - 1e-9) if hasattr(p, "max_substep") else 1
 
 
-def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop):
+RULES = {("ours", "boids"): boids_acceleration, ("ours", "social"): social_force_acceleration,
+         ("authors", "boids"): authors_boids_acceleration, ("authors", "social"): authors_social_acceleration}
+
+
+def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop, variant="ours"):
     """Simulate episodes start..stop-1: (agent states (E, T, A, 4), initial conditions, contacts)."""
-    init = _initial_conditions(model, p, agents, obstacles, seed, start, stop)
+    init = _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant)
     pos, vel = init["pos"], init["vel"]
     record = np.empty((stop - start, steps, agents, 4))           # (E, T, A, 4)
     contacts = 0
     substeps = _substeps(model, p, dt)
-    for t in range(steps):
-        record[:, t, :, :2], record[:, t, :, 2:] = pos, vel
+    solid = variant == "ours" and model != "chaser"
+    # The authors' Boids and social model recorded their first state after one update.
+    skip_first = variant == "authors" and model != "chaser"
+    for t in range(-int(skip_first), steps):
+        if t >= 0:
+            record[:, t, :, :2], record[:, t, :, 2:] = pos, vel
         if t == steps - 1:
             break
         for _ in range(substeps):
-            if model == "boids":
-                acc = boids_acceleration(pos, vel, init["goal"], init["obstacles"], p)
-            elif model == "social":
-                acc = social_force_acceleration(pos, vel, init["goal"], init["obstacles"], p)
-            else:
+            if model == "chaser":
                 acc = chaser_acceleration(pos, init["chase"])
+            else:
+                acc = RULES[variant, model](pos, vel, init["goal"], init["obstacles"], p)
             pos, vel = integrate(pos, vel, acc, dt / substeps, p.max_speed, p.max_acceleration)
-            if model != "chaser":
+            if solid:
                 pos, vel, hits = keep_out_of_obstacles(pos, vel, init["obstacles"], p.obstacle_radius)
                 contacts += hits
     return record, init, contacts
 
 
-def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers):
+def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant="ours"):
     """Fail at once, with what was wrong and what was expected, before any work is done."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variant '{variant}': expected one of {', '.join(VARIANTS)}")
     if model not in MODELS:
         raise ValueError(f"model '{model}': expected one of {', '.join(MODELS)}")
     for name, value, low in (("episodes", episodes, 1), ("agents", agents, 2), ("obstacles", obstacles, 0),
@@ -541,12 +693,13 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
         raise ValueError(f"dt = {dt!r}: expected a positive finite number of seconds")
     if model == "chaser" and obstacles:
         raise ValueError(f"obstacles = {obstacles}: the chaser model has no obstacles; expected 0")
-    if not isinstance(params, MODELS[model]):
-        raise ValueError(f"params: expected a {MODELS[model].__name__} for model '{model}', "
+    expected = VARIANTS[variant][model]
+    if type(params) is not expected:
+        raise ValueError(f"params: expected a {expected.__name__} for model '{model}' ({variant} variant), "
                          f"found {type(params).__name__}")
     for field in dataclasses.fields(params):
         value = getattr(params, field.name)
-        if field.name == "vision" and value == math.inf:
+        if value == math.inf and field.default == math.inf:     # unbounded by default: vision, or no limit
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
             raise ValueError(f"{field.name} = {value!r}: expected a finite number >= 0")
@@ -560,18 +713,20 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
 
 
 def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed=0, params=None,
-             workers=1, chunk=2048, progress=None):
+             workers=1, chunk=2048, progress=None, variant="ours"):
     """Generate `episodes` episodes of `model` and return them as an episode dict (the file format).
 
     obstacles defaults to 1 (boids, social) or 0 (chaser, which has none); steps to the authors' 60
-    (boids, social) or 50 (chaser); params to the model's dataclass of defaults. workers > 1
+    (boids, social) or 50 (chaser); params to the model's dataclass of defaults in `variant`: "ours",
+    or "authors" for the rules of the authors' 2019 code (VARIANTS lists the classes). workers > 1
     simulates chunks in parallel processes; the result is bit-identical for any chunk and any
     number of workers. progress(done, total) is called after every chunk.
     """
-    params = MODELS[model]() if params is None and model in MODELS else params
+    if params is None and model in MODELS and variant in VARIANTS:
+        params = VARIANTS[variant][model]()
     steps = (50 if model == "chaser" else 60) if steps is None else steps
     obstacles = (0 if model == "chaser" else 1) if obstacles is None else obstacles
-    _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers)
+    _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant)
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk = {chunk!r}: expected a whole number >= 1")
     K = obstacles
@@ -581,7 +736,7 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
     if model == "chaser":
         extra["chase_graph"] = np.zeros((episodes, agents, agents), dtype=np.int8)
     ranges = [(s, min(s + chunk, episodes)) for s in range(0, episodes, chunk)]
-    jobs = [(model, params, agents, K, steps, dt, seed, s, e) for s, e in ranges]
+    jobs = [(model, params, agents, K, steps, dt, seed, s, e, variant) for s, e in ranges]
     contacts = done = 0
 
     def store(start, result):
@@ -601,17 +756,19 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
 
     if workers == 1:
         for job in jobs:
-            store(job[-2], _simulate_chunk(*job))
+            store(job[-3], _simulate_chunk(*job))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for job, result in zip(jobs, pool.map(_simulate_chunk, *zip(*jobs))):
-                store(job[-2], result)
+                store(job[-3], result)
 
     node_kind = np.array([GOAL] * (context > 0) + [OBSTACLE] * K + [AGENT] * agents, dtype=np.int8)
-    meta = {"simulator": model, "format_version": FORMAT_VERSION, "params": dataclasses.asdict(params),
+    meta = {"simulator": model, "variant": variant, "format_version": FORMAT_VERSION,
+            "params": dataclasses.asdict(params),
             "episodes": episodes, "agents": agents, "obstacles": K, "steps": steps, "dt": dt, "seed": seed,
-            "obstacle_contacts": contacts,
             "versions": {"python": platform.python_version(), "numpy": np.__version__}}
+    if variant == "ours" and model != "chaser":
+        meta["obstacle_contacts"] = contacts                      # solid-surface projections
     meta["substeps"] = _substeps(model, params, dt)
     return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
             "dt": np.float64(dt), "meta": meta, **extra}
@@ -691,7 +848,43 @@ def show(data, episode, out, fps=10):
     plt.close(fig)
 
 
-# ---- 7. Speed -----------------------------------------------------------------------------------
+# ---- 7. Statistics and speed --------------------------------------------------------------------
+
+def describe(data, max_acceleration=5.0):
+    """What a data set's agents do, as numbers: {name: value}. Used to compare the two variants.
+
+    Shares are over agent-steps (the acceleration one over recorded steps |v[t+1] - v[t]| / dt).
+    'inside obstacle' counts an agent more than 0.001 inside an obstacle's radius (meta's
+    obstacle_radius; float32 storage puts agents on a surface a hair inside it).
+    """
+    E, T, N, _ = data["states"].shape
+    kinds = np.broadcast_to(data["node_kind"], (E, N))[0]
+    agents = data["states"][:, :, kinds == AGENT].astype(np.float64)          # (E, T, A, 4)
+    params = data["meta"].get("params", {})
+    speed = np.sqrt((agents[..., 2:] ** 2).sum(-1))                          # (E, T, A)
+    change = np.sqrt((np.diff(agents[..., 2:], axis=1) ** 2).sum(-1)) / data["dt"]
+    stats = {"episodes": E, "steps": T, "agents": int((kinds == AGENT).sum()),
+             f"share of agent-steps with |dv|/dt above {max_acceleration:g}":
+                 float((change > max_acceleration * (1 + 1e-4)).mean()),
+             "99th percentile of |dv|/dt": float(np.percentile(change, 99)),
+             "mean speed": float(speed.mean())}
+    if "max_speed" in params:
+        stats[f"share of agent-steps at the speed cap ({params['max_speed']:g})"] = \
+            float((speed > params["max_speed"] * (1 - 1e-5)).mean())
+    obstacles = data["states"][:, 0, kinds == OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
+    if obstacles.shape[1] and "obstacle_radius" in params:
+        gap = np.sqrt(((agents[:, :, :, None, :2] - obstacles[:, None, None]) ** 2).sum(-1)).min(-1)  # (E, T, A)
+        inside = gap < params["obstacle_radius"] - 1e-3
+        stats["share of agent-steps inside an obstacle"] = float(inside.mean())
+        stats["share of episodes with an agent inside an obstacle"] = float(inside.any(axis=(1, 2)).mean())
+        stats["closest approach to an obstacle's centre"] = float(gap.min())
+    goal = data["states"][:, 0, kinds == GOAL, :2].astype(np.float64)         # (E, 1, 2)
+    if goal.shape[1]:
+        distance = np.sqrt(((agents[..., :2] - goal[:, None]) ** 2).sum(-1)).mean(axis=(0, 2))   # (T,)
+        stats["mean distance to the goal, first recorded step"] = float(distance[0])
+        stats["mean distance to the goal, last recorded step"] = float(distance[-1])
+    return stats
+
 
 def bench(episodes=2000, seconds=2.0, out=None):
     """Print simulator throughput in agent-steps per second for every model (5 agents, 1 obstacle)."""
@@ -710,9 +903,9 @@ def bench(episodes=2000, seconds=2.0, out=None):
 
 # ---- 8. Command line ----------------------------------------------------------------------------
 
-def _parse_settings(model, settings):
-    """--set NAME=VALUE pairs -> the model's params dataclass."""
-    cls, values = MODELS[model], {}
+def _parse_settings(model, settings, variant="ours"):
+    """--set NAME=VALUE pairs -> the model's params dataclass (of the variant)."""
+    cls, values = VARIANTS[variant][model], {}
     names = {f.name: f.type for f in dataclasses.fields(cls)}
     for item in settings:
         name, sep, text = item.partition("=")
@@ -752,6 +945,9 @@ def main(argv=None):
                          help="recorded steps per episode, the first being the start (default %(default)s)")
         gen.add_argument("--dt", type=float, default=0.3, help="seconds between recorded steps (default 0.3)")
         gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        gen.add_argument("--variant", choices=sorted(VARIANTS), default="ours",
+                         help="ours (default), or authors: the rules of the authors' 2019 code, bugs "
+                              "included, for data like the paper's (README, 'Two variants')")
         gen.add_argument("--workers", type=int, default=1,
                          help="parallel processes; the file is the same for any number (default 1)")
         gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -761,6 +957,10 @@ def main(argv=None):
     show_cmd.add_argument("file", help="an episode file (.npz)")
     show_cmd.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
     show_cmd.add_argument("--out", required=True, help="output picture: .png, or .gif for an animation")
+    stats_cmd = sub.add_parser("stats", help="what a file's agents do: accelerations, speeds, obstacles, goal")
+    stats_cmd.add_argument("file", help="an episode file (.npz)")
+    stats_cmd.add_argument("--max-acceleration", type=float, default=5.0,
+                           help="count the agent-steps whose |dv|/dt is above this (default 5)")
     bench_cmd = sub.add_parser("bench", help="print simulator throughput (agent-steps per second)")
     bench_cmd.add_argument("--episodes", type=int, default=2000, help="episodes per run (default 2000)")
     args = parser.parse_args(argv)
@@ -768,6 +968,12 @@ def main(argv=None):
     try:
         if args.command == "bench":
             bench(args.episodes)
+        elif args.command == "stats":
+            data = load(args.file)
+            print(f"{args.file}: {data['meta'].get('simulator', 'episodes')}, "
+                  f"{data['meta'].get('variant', 'unknown')} variant")
+            for name, value in describe(data, args.max_acceleration).items():
+                print(f"  {name:55} {value:.4g}" if isinstance(value, float) else f"  {name:55} {value}")
         elif args.command == "show":
             check_output(args.out, (".png", ".gif"))
             show(load(args.file), args.episode, args.out)
@@ -783,9 +989,9 @@ def main(argv=None):
 def run(args):
     """Generate a data set from the command line, with progress on stderr and a summary line."""
     check_output(args.out, (".npz",))
-    params = _parse_settings(args.command, args.set)
+    params = _parse_settings(args.command, args.set, args.variant)
     _check_arguments(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
-                     args.seed, params, args.workers)
+                     args.seed, params, args.workers, args.variant)
     start = last = time.perf_counter()
 
     def progress(done, total):
@@ -797,10 +1003,10 @@ def run(args):
                   f"{elapsed * (total - done) / done:.0f} s left", file=sys.stderr, flush=True)
 
     data = simulate(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
-                    args.seed, params, workers=args.workers, progress=progress)
+                    args.seed, params, workers=args.workers, progress=progress, variant=args.variant)
     save(args.out, data)
     size = os.path.getsize(args.out)
-    print(f"{args.command}: {args.episodes:,} episodes x {args.steps} steps x {args.agents} agents "
+    print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x {args.agents} agents "
           f"({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'}) -> {args.out}, {size / 2**20:.1f} MiB, "
           f"{time.perf_counter() - start:.1f} s")
 
