@@ -645,22 +645,65 @@ def fingerprint(states):
     return hashlib.sha256(np.ascontiguousarray(states)).hexdigest()[:16]
 
 
-def save_checkpoint(path, model):
-    """Write a model to `path` (.npz) atomically: a crash leaves the old file or none, never half."""
+@dataclasses.dataclass
+class TrainingState:
+    """Where a training run is, so that it can go on after a stop to the same result as a run that
+    never stopped. A checkpoint keeps it beside the best model (`train --resume`).
+
+    Epochs draw their batches from `rng` when they begin; `epoch_rng` is its state at that moment,
+    so that an epoch a time budget cut part-way can draw the same batches again and go on after
+    the `batch` done ones. `best` and `best_params` are the best of the completed epochs: a
+    budget's last, partial epoch may give the checkpoint a better model, but a resumed run picks
+    its best as a run without the stop would have.
+    """
+    params: dict                       # the current weights
+    adam: dict                         # Adam's step count "t" and its moments "m.<name>", "v.<name>"
+    rng: np.random.Generator           # shuffling and dropout
+    best_params: dict
+    best: float = np.inf
+    stage: int = 1                     # the stage and epoch to run next, from 1
+    epoch: int = 1
+    batch: int = 0                     # batches of that epoch already done
+    epoch_rng: dict = None
+    losses: list = dataclasses.field(default_factory=list)   # training losses of those batches
+    windows: int = 0                   # ... and their windows
+    done: int = 0                      # window-steps trained so far
+    elapsed_s: float = 0.0             # training time before this run
+    finished: bool = False
+
+
+CHECKPOINT_FORMAT = "swarmnet-checkpoint-1"
+
+
+def save_checkpoint(path, model, state=None):
+    """Write a model to `path` (.npz) atomically: a crash leaves the old file or none, never half.
+
+    With a TrainingState the file also holds what `resume` needs: the current weights, Adam's
+    moments and the generator's state ("resume/..." keys; about four times the model's size).
+    """
     arrays = {f"param/{name}": value for name, value in model.params.items()}
     arrays.update({"scales/mean": model.scales.mean, "scales/std": model.scales.std,
                    "scales/delta": model.scales.delta, "scales/skip": np.float64(model.scales.skip),
                    "config": np.array(json.dumps(dataclasses.asdict(model.config))),
-                   "info": np.array(json.dumps(model.info)), "format": np.array("swarmnet-checkpoint-1")})
+                   "info": np.array(json.dumps(model.info)), "format": np.array(CHECKPOINT_FORMAT)})
+    if state is not None:
+        arrays.update({f"resume/param/{name}": value for name, value in state.params.items()})
+        arrays.update({f"resume/adam/{name}": value for name, value in state.adam.items() if name != "t"})
+        if state.best_params is not model.params:                  # only after a budget's partial epoch
+            arrays.update({f"resume/best/{name}": value for name, value in state.best_params.items()})
+        progress = {name: getattr(state, name) for name in
+                    ("best", "stage", "epoch", "batch", "epoch_rng", "losses", "windows", "done", "elapsed_s", "finished")}
+        progress.update(adam_t=state.adam.get("t", 0), rng=state.rng.bit_generator.state)
+        arrays["resume"] = np.array(json.dumps(progress))
     sims.write_npz(path, arrays)
 
 
-def load_checkpoint(path):
-    """Read a checkpoint and check it fully: keys, the configuration, every weight's shape and values."""
+def _read_checkpoint(path):
+    """A checkpoint's arrays, its Model, and the expected shape of every weight."""
     arrays = sims.read_npz(path, CheckpointError, "checkpoint")
-    if str(arrays.get("format", "")) != "swarmnet-checkpoint-1":
+    if str(arrays.get("format", "")) != CHECKPOINT_FORMAT:
         raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
-                              f"swarmnet-checkpoint-1; keys: {sorted(arrays)[:6]})")
+                              f"{CHECKPOINT_FORMAT}; keys: {sorted(arrays)[:6]})")
     try:
         fields = json.loads(str(arrays["config"]))
         config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
@@ -669,19 +712,55 @@ def load_checkpoint(path):
                         float(arrays["scales/skip"]))
     except (KeyError, TypeError, json.JSONDecodeError) as err:
         raise CheckpointError(f"'{path}': damaged configuration or scales ({type(err).__name__}: {err})") from None
-    expected = init_params(config, np.random.default_rng(0))
+    expected = {name: value.shape for name, value in init_params(config, np.random.default_rng(0)).items()}
+    return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
+
+
+def _weights(path, arrays, prefix, expected):
+    """The weights stored under `prefix`, each checked for presence, shape, dtype and values."""
     params = {}
-    for name, like in expected.items():
-        value = arrays.get(f"param/{name}")
+    for name, shape in expected.items():
+        value = arrays.get(prefix + name)
+        label = f"weight '{name}'" if prefix == "param/" else f"training state '{prefix}{name}'"
         if value is None:
-            raise CheckpointError(f"'{path}': weight '{name}' is missing")
-        if value.shape != like.shape or not np.issubdtype(value.dtype, np.floating):
-            raise CheckpointError(f"'{path}': weight '{name}' has shape {value.shape} and dtype {value.dtype}; "
-                                  f"expected {like.shape}, floating point, for this configuration")
+            raise CheckpointError(f"'{path}': {label} is missing")
+        if value.shape != shape or not np.issubdtype(value.dtype, np.floating):
+            raise CheckpointError(f"'{path}': {label} has shape {value.shape} and dtype "
+                                  f"{value.dtype}; expected {shape}, floating point, for this configuration")
         if not np.isfinite(value).all():
-            raise CheckpointError(f"'{path}': weight '{name}' holds non-finite values")
+            raise CheckpointError(f"'{path}': {label} holds non-finite values")
         params[name] = value
-    return Model(params, config, scales, info)
+    return params
+
+
+def load_checkpoint(path):
+    """Read a checkpoint and check it fully: keys, the configuration, every weight's shape and values."""
+    return _read_checkpoint(path)[1]
+
+
+def load_training_state(path):
+    """A checkpoint's Model and the TrainingState to go on from, both checked like the weights."""
+    arrays, model, expected = _read_checkpoint(path)
+    if "resume" not in arrays:
+        raise CheckpointError(f"'{path}': holds a model but no training state to resume from "
+                              f"(written by a version before `train --resume`)")
+    try:
+        progress = json.loads(str(arrays["resume"]))
+        rng = np.random.default_rng()
+        rng.bit_generator.state = progress.pop("rng")
+        adam_t = progress.pop("adam_t")
+        state = TrainingState(_weights(path, arrays, "resume/param/", expected), {"t": adam_t}, rng, None, **progress)
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"'{path}': damaged training state ({type(err).__name__}: {err})") from None
+    # Adam keeps moments only for the weights that had gradients (not an edge type's biases when
+    # no graph has that type), so the moments are checked for the names that are there.
+    stored = {name: shape for name, shape in expected.items() if f"resume/adam/m.{name}" in arrays}
+    for moment in ("m", "v"):
+        state.adam.update({f"{moment}.{name}": value for name, value in
+                           _weights(path, arrays, f"resume/adam/{moment}.", stored).items()})
+    has_own_best = any(key.startswith("resume/best/") for key in arrays)
+    state.best_params = _weights(path, arrays, "resume/best/", expected) if has_own_best else model.params
+    return model, state
 
 
 def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=256):
@@ -722,87 +801,154 @@ def _clock(seconds):
     return f"{minutes}m{seconds:02d}s"
 
 
+def _stages(config, epoch_scale, steps):
+    """The curriculum as [(horizon, epochs, batch, lr)]: stages whose horizon fits in `steps`."""
+    return [(h, max(1, round(n * epoch_scale)), b, lr) for h, n, b, lr in
+            zip(config.horizons, config.epochs, config.batch, config.lr) if h <= steps - config.window]
+
+
 def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, max_minutes=None,
-          log=print, val_windows=2048):
+          log=print, val_windows=2048, split_seed=0):
     """Train SwarmNet on an episode dict with the curriculum of `config`; returns the best Model.
 
-    Episodes are split by `seed`; the validation score, the normalised MSE at the curriculum's last
-    horizon on (up to `val_windows`) validation windows, picks the best weights, which are written
-    to `out` after every epoch that improves it. `epoch_scale` multiplies every stage's epochs;
-    after `max_minutes` of wall-clock time training stops cleanly with the best model so far.
-    Raises TrainingError (keeping the checkpoint) when the loss or a gradient becomes non-finite.
+    Episodes are split into train / validation / test by `split_seed`, fixed by default so that
+    trainings with other `seed`s (the weights, the shuffling, dropout) are measured on the same
+    test episodes. The validation score, the normalised MSE at the curriculum's last horizon on (up
+    to `val_windows`) validation windows, picks the best weights. After every epoch the checkpoint
+    `out` is written with the best weights and the state that `resume` goes on from.
+    `epoch_scale` multiplies every stage's epochs; after `max_minutes` of wall-clock time training
+    stops cleanly with the best model so far. Raises TrainingError (keeping the checkpoint of the
+    last good epoch) when the loss, a gradient or the validation score becomes non-finite.
     """
-    started = time.perf_counter()
     states = np.asarray(data["states"], dtype=np.float32)          # (E, T, N, 4)
     E, T, N, _ = states.shape
-    val_horizon = min(max(config.horizons), T - config.window)
-    if val_horizon < 1:
+    if T < config.window + 1:
         raise ValueError(f"episodes of {T} steps: expected at least {config.window + 1} "
                          f"(a window of {config.window} and one step to predict)")
+    if not _stages(config, epoch_scale, T):
+        raise ValueError(f"horizons {' '.join(map(str, config.horizons))}: none fits in episodes of {T} steps "
+                         f"(a window of {config.window} and the horizon); expected at most {T - config.window}")
     rng = np.random.default_rng(seed)
-    split = split_episodes(E, seed)
-    groups = graph_groups(data)
-    model = Model(init_params(config, rng), config, measure_scales(data, split["train"]),
-                  {"seed": seed, "split": {k: v.tolist() for k, v in split.items()},
-                   "data": fingerprint(data["states"]), "history": []})
-    stages = [(h, max(1, round(n * epoch_scale)), b, lr) for h, n, b, lr in
-              zip(config.horizons, config.epochs, config.batch, config.lr) if h <= T - config.window]
-    val_index = np.random.default_rng([seed, 1]).permutation(
-        window_index(split["val"], T, config.window, val_horizon))[:val_windows]
-    planned = sum(n * len(window_index(split["train"], T, config.window, h)) * h for h, n, _, _ in stages)
-    done, best, adam = 0, np.inf, {}
-    best_params = {k: v.copy() for k, v in model.params.items()}
-    out_of_time = False
+    split = split_episodes(E, split_seed)
+    params = init_params(config, rng)
+    model = Model({k: v.copy() for k, v in params.items()}, config, measure_scales(data, split["train"]),
+                  {"seed": seed, "split_seed": split_seed, "split": {k: v.tolist() for k, v in split.items()},
+                   "data": fingerprint(data["states"]), "epoch_scale": epoch_scale, "val_windows": val_windows,
+                   "history": []})
+    state = TrainingState(params, {}, rng, best_params=model.params)   # the best so far: the start
     log(f"training {sum(p.size for p in model.params.values()):,} weights on {len(split['train'])} "
         f"episodes ({len(split['val'])} validation, {len(split['test'])} test held out), "
-        f"{len(stages)} stages, seed {seed}")
-    for stage, (horizon, epochs, batch, lr) in enumerate(stages, 1):
-        for epoch in range(1, epochs + 1):
-            epoch_start, losses, windows = time.perf_counter(), [], 0
-            for graph, index in _batches(groups, split["train"], T, config, horizon, batch, rng):
-                loss, grads = batch_gradients(model, states, graph, index, horizon, rng)
-                _, penalty_grads = l2_forward(model.params, config.weight_decay)
-                for name, g in penalty_grads.items():
-                    if name in grads:
-                        grads[name] += g                           # the backward's own array
-                    else:
-                        grads[name] = g                            # an edge type the graph lacks
-                bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
-                if not np.isfinite(loss) or bad:
-                    what = f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'"
-                    kept = f"; the best checkpoint so far is kept in {out}" if out and best < np.inf else ""
-                    raise TrainingError(f"training became non-finite ({what}) at stage {stage}, "
-                                        f"epoch {epoch}, after {done:,} window-steps{kept}. Try a "
-                                        f"smaller learning rate than {lr}.")
-                adam_update(model.params, grads, adam, lr)
-                losses.append(loss)
-                windows += len(index)
-                done += len(index) * horizon
-                if max_minutes is not None and time.perf_counter() - started > 60 * max_minutes:
-                    out_of_time = True
-                    break
-            rate = windows / (time.perf_counter() - epoch_start)      # training only, not validation
-            score = evaluate_windows(model, states, val_index, val_horizon, groups)
-            elapsed = time.perf_counter() - started
-            left = elapsed / max(done, 1) * (planned - done)
-            record = {"stage": stage, "horizon": horizon, "epoch": epoch, "train": float(np.mean(losses)),
-                      "val": score, "windows_per_s": rate, "elapsed_s": elapsed}
-            model.info["history"].append(record)
-            improved = score < best
+        f"{len(_stages(config, epoch_scale, T))} stages, seed {seed}, split seed {split_seed}")
+    return _run_curriculum(data, model, state, out, max_minutes, log)
+
+
+def resume(path, data, max_minutes=None, log=print):
+    """Go on with the training whose checkpoint is `path`, on the data it was trained on, to the
+    same weights as a run that never stopped; `max_minutes` is this run's budget."""
+    model, state = load_training_state(path)
+    if model.info.get("data") != fingerprint(data["states"]):
+        raise ValueError(f"'{path}' was trained on another data set (its fingerprint {model.info.get('data')} "
+                         f"is not this file's {fingerprint(data['states'])}); resume on the same file")
+    if state.finished:
+        raise ValueError(f"'{path}': nothing to resume, its training finished all its stages")
+    # A partial epoch's record (a budget stopped it) is replaced by the whole epoch's.
+    model.info["history"] = [r for r in model.info["history"] if not r.get("partial")]
+    model.info.pop("stopped_early", None)
+    log(f"resuming '{path}' at stage {state.stage}, epoch {state.epoch}"
+        + (f", batch {state.batch + 1}" if state.batch else "")
+        + f" ({state.done:,} window-steps done, best validation score {state.best:.4f})")
+    return _run_curriculum(data, model, state, path, max_minutes, log)
+
+
+def _run_curriculum(data, model, state, out, max_minutes, log):
+    """The training loop of `train` and `resume`: from `state` to the end of the curriculum."""
+    started = time.perf_counter()
+    config, info = model.config, model.info
+    states = np.asarray(data["states"], dtype=np.float32)          # (E, T, N, 4)
+    T = states.shape[1]
+    split = {k: np.array(v, dtype=int) for k, v in info["split"].items()}
+    groups = graph_groups(data)
+    stages = _stages(config, info["epoch_scale"], T)
+    val_horizon = min(max(config.horizons), T - config.window)
+    val_index = np.random.default_rng([info["split_seed"], 1]).permutation(
+        window_index(split["val"], T, config.window, val_horizon))[:info["val_windows"]]
+    planned = sum(n * len(window_index(split["train"], T, config.window, h)) * h for h, n, _, _ in stages)
+    done_before = state.done
+    while state.stage <= len(stages):
+        horizon, epochs, batch, lr = stages[state.stage - 1]
+        if state.batch == 0:
+            state.epoch_rng = state.rng.bit_generator.state
+            batches = _batches(groups, split["train"], T, config, horizon, batch, state.rng)
+        else:                                                      # the same batches as when it began
+            now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
+            batches = _batches(groups, split["train"], T, config, horizon, batch, state.rng)
+            state.rng.bit_generator.state = now
+        epoch_start, out_of_time = time.perf_counter(), False
+        for graph, index in batches[state.batch:]:
+            loss, grads = batch_gradients(Model(state.params, config, model.scales), states, graph, index,
+                                          horizon, state.rng)
+            _, penalty_grads = l2_forward(state.params, config.weight_decay)
+            for name, g in penalty_grads.items():
+                if name in grads:
+                    grads[name] += g                               # the backward's own array
+                else:
+                    grads[name] = g                                # an edge type the graph lacks
+            bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
+            if not np.isfinite(loss) or bad:
+                what = f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'"
+                _non_finite(what, state, horizon, lr, out)
+            adam_update(state.params, grads, state.adam, lr)
+            state.losses.append(loss)
+            state.windows += len(index)
+            state.done += len(index) * horizon
+            state.batch += 1
+            if max_minutes is not None and time.perf_counter() - started > 60 * max_minutes:
+                out_of_time = True
+                break
+        rate = state.windows / max(time.perf_counter() - epoch_start, 1e-9)   # training only (of this run)
+        score = evaluate_windows(Model(state.params, config, model.scales), states, val_index, val_horizon, groups)
+        if not np.isfinite(score):
+            _non_finite(f"validation score {score}", state, horizon, lr, out)
+        elapsed = state.elapsed_s + time.perf_counter() - started
+        complete = state.batch == len(batches)
+        record = {"stage": state.stage, "horizon": horizon, "epoch": state.epoch,
+                  "train": float(np.mean(state.losses)), "val": score, "windows_per_s": rate, "elapsed_s": elapsed}
+        improved = score < state.best
+        if complete:
             if improved:
-                best = score
-                best_params = {k: v.copy() for k, v in model.params.items()}
-                if out:
-                    save_checkpoint(out, Model(best_params, config, model.scales, model.info))
-            log(f"stage {stage}/{len(stages)}  horizon {horizon:2d}  epoch {epoch}/{epochs}  "
-                f"train {record['train']:.4f}  val({val_horizon}) {score:.4f}{' *' if improved else '  '}  "
-                f"{rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left")
-            if out_of_time:
-                log(f"stopping: the budget of {max_minutes} minutes is used up; keeping the best "
-                    f"model (val {best:.4f})")
-                model.info["stopped_early"] = True
-                return Model(best_params, config, model.scales, model.info)
-    return Model(best_params, config, model.scales, model.info)
+                state.best, state.best_params = score, {k: v.copy() for k, v in state.params.items()}
+            model.params = state.best_params
+            state.batch, state.losses, state.windows = 0, [], 0
+            state.epoch += 1
+            if state.epoch > epochs:
+                state.stage, state.epoch = state.stage + 1, 1
+            state.finished = state.stage > len(stages)
+        else:                                                      # a budget cut this epoch part-way
+            record["partial"] = True
+            model.params = {k: v.copy() for k, v in state.params.items()} if improved else state.best_params
+        info["history"].append(record)
+        if out_of_time:
+            info["stopped_early"] = True
+        if out:
+            saved_elapsed, state.elapsed_s = state.elapsed_s, elapsed
+            save_checkpoint(out, model, state)
+            state.elapsed_s = saved_elapsed
+        left = (elapsed - state.elapsed_s) / max(state.done - done_before, 1) * (planned - state.done)
+        log(f"stage {record['stage']}/{len(stages)}  horizon {horizon:2d}  epoch {record['epoch']}/{epochs}"
+            f"{' (part)' if not complete else ''}  train {record['train']:.4f}  val({val_horizon}) {score:.4f}"
+            f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left")
+        if out_of_time:
+            log(f"stopping: the budget of {max_minutes} minutes is used up; keeping the best model "
+                f"(val {min(score, state.best):.4f})" + (f"; `train --resume` goes on from {out}" if out else ""))
+            return model
+    return model
+
+
+def _non_finite(what, state, horizon, lr, out):
+    kept = f"; the checkpoint of the last good epoch is kept in {out}" if out and state.best < np.inf else ""
+    raise TrainingError(f"training became non-finite ({what}) at stage {state.stage} (horizon {horizon}, "
+                        f"learning rate {lr}), epoch {state.epoch}, after {state.done:,} window-steps{kept}. "
+                        f"Try a smaller learning rate for that stage (--lr).")
 
 
 def evaluate_windows(model, states, index, horizon, groups, batch=512):
@@ -847,51 +993,127 @@ def _rollouts(model, states, groups, episodes, horizon, batch):
             yield graph, window, future, predictions
 
 
-def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
-    """The paper's table on `episodes`: normalised MSE of SwarmNet and both baselines per horizon.
+METHODS = (("swarmnet", "SwarmNet"), ("copy_last", "copy last state"), ("constant_velocity", "constant velocity"))
 
-    Normalised MSE = the rollout's mean squared error over the agents' four state components,
-    averaged over the P predicted steps, divided by b, the mean squared one-step change of the
-    agents' true states (all four components, every step) in the same episodes.
-    Returns {"skip": b, "episodes": n, "horizons": {P: {"swarmnet", "copy_last", "constant_velocity",
-    "windows"}}}.
+
+def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
+    """The paper's table on `episodes`: normalised MSE of SwarmNet and both baselines per horizon,
+    in two conventions (README, "Two metrics"), over every window of every episode:
+
+    ours     the rollout's mean squared error over the agents' four state components, averaged
+             over the P predicted steps, divided by b, the mean squared one-step change of the
+             agents' true states (all four components, every step) in the same episodes.
+    authors  the authors' evaluation code, which made the paper's Table I: the squared error over
+             all N nodes (goal and obstacles included: SwarmNet is given them, so their error is
+             0), divided by b_authors, the mean squared one-step change inside the input windows
+             of the evaluated windows (W - 1 changes each), over all N nodes. A P-step evaluation
+             uses windows starting at 0 .. T - W - P only, so b_authors depends on P.
+
+    Returns {"episodes": n, "horizons": {P: {"windows": k, "ours": {method: figure, "skip": b},
+    "authors": {method: figure, "skip": b_authors}}}} with methods swarmnet, copy_last and
+    constant_velocity.
     """
     states = np.asarray(data["states"], dtype=np.float32)
     T = states.shape[1]
     episodes = np.asarray(episodes)
     skip = measure_scales(data, episodes).skip
     groups = graph_groups(data)
-    table = {"skip": skip, "episodes": len(episodes), "horizons": {}}
+    table = {"episodes": len(episodes), "horizons": {}}
     for horizon in horizons:
         if T < model.config.window + horizon:
             raise ValueError(f"a {horizon}-step evaluation needs episodes of at least "
                              f"{model.config.window + horizon} steps; these have {T}")
-        sums = {"swarmnet": 0.0, "copy_last": 0.0, "constant_velocity": 0.0}
-        count = windows = 0
+        agent_error = {name: 0.0 for name, _ in METHODS}          # squared error summed over agents
+        node_error = {name: 0.0 for name, _ in METHODS}           # ... over every node
+        agent_count = node_count = windows = 0
+        input_change = input_count = 0.0
         for graph, window, future, predictions in _rollouts(model, states, groups, episodes, horizon, batch):
-            truth = future[:, :, graph.agents].astype(np.float64)
+            truth = future.astype(np.float64)                          # (B, P, N, 4)
+            given = future.copy()                                      # SwarmNet is given the context
+            given[:, :, graph.agents] = predictions
             copy, constant = baseline_predictions(window, horizon, float(data["dt"]))
-            for name, guess in (("swarmnet", predictions), ("copy_last", copy[:, :, graph.agents]),
-                                ("constant_velocity", constant[:, :, graph.agents])):
-                sums[name] += float(np.sum((guess - truth) ** 2))
-            count += truth.size
+            for name, guess in (("swarmnet", given), ("copy_last", copy), ("constant_velocity", constant)):
+                error = (guess - truth) ** 2                           # (B, P, N, 4)
+                agent_error[name] += float(error[:, :, graph.agents].sum())
+                node_error[name] += float(error.sum())
+            agent_count += predictions.size
+            node_count += truth.size
+            change = np.diff(window.astype(np.float64), axis=1)        # (B, W-1, N, 4)
+            input_change += float(np.vdot(change, change))
+            input_count += change.size
             windows += len(window)
-        table["horizons"][horizon] = {name: total / max(count, 1) / skip for name, total in sums.items()}
-        table["horizons"][horizon]["windows"] = windows
+        skip_authors = max(input_change / max(input_count, 1), 1e-12)
+        table["horizons"][horizon] = {
+            "windows": windows,
+            "ours": {**{name: e / max(agent_count, 1) / skip for name, e in agent_error.items()}, "skip": skip},
+            "authors": {**{name: e / max(node_count, 1) / skip_authors for name, e in node_error.items()},
+                        "skip": skip_authors}}
     return table
 
 
-def format_table(table, paper=None):
-    """The evaluation table as text: one row per method, one column per horizon."""
+def combine_tables(tables):
+    """Tables of several models on the same episodes (e.g. one per training seed) -> one table
+    whose figures are the means, with the sample standard deviation beside each SwarmNet figure
+    ("swarmnet_std", ddof 1) and "models": how many."""
+    if len({t["episodes"] for t in tables}) != 1 or len({tuple(t["horizons"]) for t in tables}) != 1:
+        raise ValueError("tables to combine must come from the same episodes and horizons")
+    combined = {"episodes": tables[0]["episodes"], "models": len(tables), "horizons": {}}
+    for horizon, first in tables[0]["horizons"].items():
+        row = {"windows": first["windows"]}
+        for convention in ("ours", "authors"):
+            values = {key: [t["horizons"][horizon][convention][key] for t in tables] for key in first[convention]}
+            row[convention] = {key: float(np.mean(v)) for key, v in values.items()}
+            row[convention]["swarmnet_std"] = float(np.std(values["swarmnet"], ddof=1)) if len(tables) > 1 else 0.0
+        combined["horizons"][horizon] = row
+    return combined
+
+
+# The paper's Table I, SwarmNet with context, in the authors' convention on the authors' data.
+PAPER = {"boids": {5: 0.2338, 40: 2.778}, "social": {5: 0.0317, 40: 0.484}, "chaser": {5: 0.0152, 40: 3.691}}
+PAPER_BOIDS = PAPER["boids"]
+
+
+def paper_reference(data):
+    """The paper's figures for data of the same kind: a file of the authors' variant of a model
+    with the paper's agents (5) and obstacles (Boids and social 1, chaser 0); else None."""
+    meta = data.get("meta", {})
+    model = meta.get("simulator")
+    if meta.get("variant") == "authors" and model in PAPER and meta.get("agents") == 5 \
+            and meta.get("obstacles") == (0 if model == "chaser" else 1):
+        return PAPER[model]
+    return None
+
+
+def format_table(table, paper=None, paper_label="paper (Table I)"):
+    """The evaluation table as text: one row per method, a column per horizon in each convention.
+    `paper` ({P: figure}) is printed in the authors' columns only, where it belongs."""
     horizons = list(table["horizons"])
-    lines = [f"normalised MSE on {table['episodes']} held-out episodes "
-             f"(b = {table['skip']:.4g}: mean squared one-step change of the agents' true states)",
-             f"{'method':20}" + "".join(f"{f'{h} steps':>12}" for h in horizons)]
-    for name, label in (("swarmnet", "SwarmNet"), ("copy_last", "copy last state"),
-                        ("constant_velocity", "constant velocity")):
-        lines.append(f"{label:20}" + "".join(f"{table['horizons'][h][name]:12.4f}" for h in horizons))
+    rows = [table["horizons"][h] for h in horizons]
+    spread = "models" in table and table["models"] > 1
+    width = 17 if spread else 11
+    block = width * len(horizons)
+    lines = [f"normalised MSE on {table['episodes']} held-out episodes"
+             + (f", mean ± standard deviation over {table['models']} models" if spread else ""),
+             " " * 26 + "ours".center(block) + "   " + "authors'".center(block),
+             f"{'method':26}" + "".join(f"{f'{h} steps':>{width}}" for h in horizons) + "   "
+             + "".join(f"{f'{h} steps':>{width}}" for h in horizons)]
+
+    def cell(row, convention, name):
+        value = row[convention][name]
+        std = row[convention].get(name + "_std")
+        return f"{value:{width - 8}.4f}±{std:<7.4f}" if spread and std is not None else f"{value:{width}.4f}"
+
+    for name, label in METHODS:
+        lines.append(f"{label:26}" + "".join(cell(r, "ours", name) for r in rows) + "   "
+                     + "".join(cell(r, "authors", name) for r in rows))
     if paper:
-        lines.append(f"{'paper (SwarmNet)':20}" + "".join(f"{paper.get(h, float('nan')):12.4f}" for h in horizons))
+        lines.append(f"{paper_label:26}" + " " * block + "   "
+                     + "".join(f"{paper[h]:{width}.4f}" if h in paper else " " * width for h in horizons))
+    lines.append(f"{'b, the natural skip':26}" + "".join(f"{r['ours']['skip']:{width}.4f}" for r in rows) + "   "
+                 + "".join(f"{r['authors']['skip']:{width}.4f}" for r in rows))
+    lines.append("ours: agents only; b = the agents' mean squared one-step change over the whole episodes")
+    lines.append("authors': all nodes; b = the mean squared one-step change inside the evaluated input windows "
+                 "(the paper's convention)")
     return "\n".join(lines)
 
 
@@ -945,9 +1167,6 @@ def format_breakdown(breakdown):
         lines.append(f"  closest approach to an obstacle's centre {q['closest'][0]:6.2f} to {q['closest'][1]:6.2f}: "
                      f"{q['windows']} windows, {q['swarmnet']:.4f}")
     return "\n".join(lines)
-
-
-PAPER_BOIDS = {5: 0.2338, 40: 2.778}   # the paper's Table I, SwarmNet (context), Boids
 
 
 def predict_episode(model, data, episode):
@@ -1127,15 +1346,17 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.2
     test = np.array(model.info["split"]["test"])
     log("3/4 evaluating on the held-out test episodes")
     table = evaluate(model, data, test, (5, 40))
-    log(format_table(table, PAPER_BOIDS))
+    log(format_table(table, PAPER_BOIDS, "paper (their data)"))
+    log("the paper's figures are the authors' convention on the authors' Boids; these episodes are our "
+        "variant's, so they compare only roughly (README, 'Two metrics')")
     picture = os.path.join(folder, "demo.png")
     predictions, graph = predict_episode(model, data, int(test[0]))
     plot_prediction(data, int(test[0]), predictions, graph, model.config.window, picture,
                     f"Boids test episode {test[0]}: SwarmNet's {len(predictions)}-step rollout")
     log(f"4/4 wrote {picture} (predicted against true trajectories)")
-    beaten = all(row["swarmnet"] < min(row["copy_last"], row["constant_velocity"])
-                 for row in table["horizons"].values())
-    log(f"SwarmNet {'beats' if beaten else 'does NOT beat'} both baselines at 5 and 40 steps; "
+    beaten = all(row[c]["swarmnet"] < min(row[c]["copy_last"], row[c]["constant_velocity"])
+                 for row in table["horizons"].values() for c in ("ours", "authors"))
+    log(f"SwarmNet {'beats' if beaten else 'does NOT beat'} both baselines at 5 and 40 steps in both conventions; "
         f"{_clock(time.perf_counter() - started)} in all. Files are in {folder}/.")
     return table
 
@@ -1197,10 +1418,16 @@ def main(argv=None):
     p = sub.add_parser("train", help="train on an episode file")
     p.add_argument("--data", required=True, help="episode file (.npz, the format of sims.py)")
     p.add_argument("--out", required=True, help="checkpoint to write (.npz); the best model so far is kept there")
-    p.add_argument("--config", choices=sorted(CONFIGS), default="default",
+    p.add_argument("--resume", action="store_true",
+                   help="go on with the interrupted training whose checkpoint is --out, with its own settings, "
+                        "to the same weights as a run that never stopped")
+    p.add_argument("--config", choices=sorted(CONFIGS), default=None,
                    help="model sizes: default (small, minutes) or paper (the authors', ~575k weights)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split, the weights and the shuffling (default 0)")
-    p.add_argument("--epoch-scale", type=float, default=1.0,
+    p.add_argument("--seed", type=int, default=None, help="seed of the weights, the shuffling and dropout (default 0)")
+    p.add_argument("--split-seed", type=int, default=None,
+                   help="seed of the train/validation/test split (default 0: fixed, so that trainings with "
+                        "other --seed are measured on the same test episodes)")
+    p.add_argument("--epoch-scale", type=float, default=None,
                    help="multiply every curriculum stage's epochs by this (default 1)")
     p.add_argument("--max-minutes", type=float, default=None,
                    help="wall-clock budget; training then ends cleanly with its best checkpoint (default none)")
@@ -1213,8 +1440,9 @@ def main(argv=None):
     p.add_argument("--conv", type=int, nargs="+", help="Conv1D filters per layer, e.g. 32 64 128 (default: the config's)")
     p.add_argument("--edge", type=int, nargs="+", help="hidden widths of each edge MLP, e.g. 128 128 128")
     p.add_argument("--node", type=int, nargs="+", help="hidden widths of the node decoder, e.g. 128 128")
-    p = sub.add_parser("eval", help="normalised MSE against the baselines")
-    p.add_argument("--model", required=True, help="checkpoint (.npz)")
+    p = sub.add_parser("eval", help="normalised MSE against the baselines, in our and the authors' conventions")
+    p.add_argument("--model", required=True, nargs="+",
+                   help="checkpoint (.npz); several (e.g. one per training seed) give the mean ± standard deviation")
     p.add_argument("--data", required=True,
                    help="episode file; its test split if it is the training file, else all its episodes")
     p.add_argument("--steps", type=int, nargs="+", default=[5, 40], help="horizons (default 5 40)")
@@ -1240,22 +1468,47 @@ def main(argv=None):
             demo(args.seed, log=log)
         elif args.command == "train":
             sims.check_output(args.out, (".npz",))
-            if args.epoch_scale <= 0 or (args.max_minutes is not None and args.max_minutes <= 0):
+            if (args.epoch_scale is not None and not args.epoch_scale > 0) or \
+                    (args.max_minutes is not None and not args.max_minutes > 0):
                 raise ValueError("--epoch-scale and --max-minutes must be positive")
-            config = _configure(CONFIGS[args.config], args)
-            data = sims.load(args.data)
-            model = train(data, config, args.seed, args.out, args.epoch_scale, args.max_minutes, log)
+            if args.resume:
+                given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "horizons",
+                                           "epochs", "batch", "lr", "weight_decay", "conv", "edge", "node")
+                         if getattr(args, flag) is not None]
+                if given:
+                    raise ValueError(f"--resume goes on with the checkpoint's own settings; drop "
+                                     f"--{given[0].replace('_', '-')}")
+                if not os.path.exists(args.out):
+                    raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
+                model = resume(args.out, sims.load(args.data), args.max_minutes, log)
+            else:
+                config = _configure(CONFIGS[args.config or "default"], args)
+                data = sims.load(args.data)
+                model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
+                              log, split_seed=args.split_seed or 0)
             curve = os.path.splitext(args.out)[0] + "_history.png"
             plot_history(model.info["history"], curve)
             log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "
                 f"and its learning curve {curve}")
         elif args.command == "eval":
-            model, data = load_checkpoint(args.model), sims.load(args.data)
-            episodes = _choose_episodes(model, data, log=(lambda t: None) if args.json else log)
-            table = evaluate(model, data, episodes, tuple(args.steps))
+            models, data = [load_checkpoint(path) for path in args.model], sims.load(args.data)
+            quiet = (lambda t: None) if args.json else log
+            chosen = [_choose_episodes(model, data, quiet if i == 0 else (lambda t: None))
+                      for i, model in enumerate(models)]
+            if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
+                raise ValueError("--model: these checkpoints hold different test episodes of this file (other "
+                                 "split seeds); a mean over them would mix episodes. Train them with one --split-seed")
+            tables = [evaluate(model, data, chosen[0], tuple(args.steps)) for model in models]
+            table = combine_tables(tables) if len(tables) > 1 else tables[0]
+            if len(tables) > 1:
+                table["per_model"] = dict(zip(args.model, tables))
             if args.breakdown:
-                table["breakdown"] = error_breakdown(model, data, episodes, max(args.steps))
-            print(json.dumps(table) if args.json else format_table(table))
+                table["breakdown"] = error_breakdown(models[0], data, chosen[0], max(args.steps))
+            paper = paper_reference(data)
+            print(json.dumps({**table, "paper": paper}) if args.json else format_table(table, paper))
+            if not args.json and paper is None:
+                print("(the paper's Table I is in the authors' convention on data of the authors' variant: "
+                      "compare with a file made by `sims.py ... --variant authors`)")
             if args.breakdown and not args.json:
                 print(format_breakdown(table["breakdown"]))
         elif args.command == "predict":

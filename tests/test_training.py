@@ -74,7 +74,8 @@ def test_training_improves_on_the_copy_baseline_and_keeps_the_best(trained, boid
     assert len(history) == sum(QUICK.epochs)
     # The returned weights are the best epoch's: they score the best validation score again.
     states, split = boids["states"], model.info["split"]
-    val_index = np.random.default_rng([5, 1]).permutation(sn.window_index(np.array(split["val"]), 20, 7, 3))[:2048]
+    val_index = np.random.default_rng([model.info["split_seed"], 1]).permutation(
+        sn.window_index(np.array(split["val"]), 20, 7, 3))[:2048]
     again = sn.evaluate_windows(model, states, val_index, 3, sn.graph_groups(boids))
     assert again == pytest.approx(min(r["val"] for r in history), rel=1e-6)
     assert min(r["val"] for r in history) < history[0]["val"]     # and training did improve it
@@ -84,7 +85,7 @@ def test_training_improves_on_the_copy_baseline_and_keeps_the_best(trained, boid
         np.testing.assert_array_equal(saved.params[name], model.params[name])
     test = np.array(model.info["split"]["test"])
     table = sn.evaluate(model, boids, test, (5,))
-    row = table["horizons"][5]
+    row = table["horizons"][5]["ours"]
     assert row["swarmnet"] < row["copy_last"]                      # it learned something
     assert any("windows/s" in line and "left" in line and "val(3)" in line for line in lines)
 
@@ -123,7 +124,7 @@ def test_non_finite_training_stops_with_a_message_and_keeps_the_last_good_checkp
         if len(calls) == 10:                                       # after the first epoch (7 batches)
             params["node.0.W"][0, 0] = np.nan
     monkeypatch.setattr(sn, "adam_update", poisoned)
-    with pytest.raises(sn.TrainingError, match="non-finite .* best checkpoint so far is kept"):
+    with pytest.raises(sn.TrainingError, match="non-finite .* last good epoch is kept"):
         quiet(boids, QUICK, seed=0, out=str(out))
     kept = sn.load_checkpoint(str(out))                            # loads: finite, complete
     assert all(np.isfinite(p).all() for p in kept.params.values())
@@ -139,7 +140,7 @@ def test_training_on_a_hand_written_file_of_agents_only(tmp_path):
     data = sims.load(str(path))
     model = quiet(data, QUICK, seed=0)
     table = sn.evaluate(model, data, np.arange(12), (3,))
-    assert np.isfinite(table["horizons"][3]["swarmnet"])
+    assert np.isfinite(table["horizons"][3]["ours"]["swarmnet"])
 
 
 # ---- checkpoints ----
@@ -196,9 +197,10 @@ def test_baselines_on_straight_lines_are_exact():
     model = sn.Model(sn.init_params(QUICK, np.random.default_rng(0)), QUICK,
                      sn.measure_scales(data, np.arange(4)))
     table = sn.evaluate(model, data, np.arange(4), (1, 5))
-    assert table["horizons"][1]["copy_last"] == pytest.approx(1.0)
-    assert table["horizons"][5]["copy_last"] == pytest.approx(np.mean(np.arange(1, 6) ** 2))
-    assert table["horizons"][5]["constant_velocity"] == pytest.approx(0.0, abs=1e-9)
+    assert table["horizons"][1]["ours"]["copy_last"] == pytest.approx(1.0)
+    assert table["horizons"][5]["ours"]["copy_last"] == pytest.approx(np.mean(np.arange(1, 6) ** 2))
+    assert table["horizons"][5]["ours"]["constant_velocity"] == pytest.approx(0.0, abs=1e-9)
+    assert table["horizons"][5]["authors"]["constant_velocity"] == pytest.approx(0.0, abs=1e-9)
     assert table["horizons"][5]["windows"] == 4 * (20 - 7 - 5 + 1)
     text = sn.format_table(table, sn.PAPER_BOIDS)
     assert "copy last state" in text and "constant velocity" in text and "paper" in text
@@ -213,7 +215,7 @@ def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
     model = trained[0]
     test = np.array(model.info["split"]["test"])
     b = sn.error_breakdown(model, boids, test, 5)
-    assert b["swarmnet"] == pytest.approx(sn.evaluate(model, boids, test, (5,))["horizons"][5]["swarmnet"], rel=1e-6)
+    assert b["swarmnet"] == pytest.approx(sn.evaluate(model, boids, test, (5,))["horizons"][5]["ours"]["swarmnet"], rel=1e-6)
     assert np.mean(list(b["by_component"].values())) == pytest.approx(b["swarmnet"])
     assert list(b["at_step"]) == [1, 2, 5] and 0.1 <= b["worst_tenth"] <= 1
     quarters = b["by_obstacle_approach"]
@@ -259,7 +261,7 @@ def test_cli_train_eval_predict(files, capsys):
                     "--steps", "1", "5", "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert set(table["horizons"]) == {"1", "5"} and table["episodes"] == 4      # the test split only
-    assert table["horizons"]["5"]["swarmnet"] > 0
+    assert table["horizons"]["5"]["ours"]["swarmnet"] > 0 and table["horizons"]["5"]["authors"]["swarmnet"] > 0
     assert sn.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5"]) == 0
     text = capsys.readouterr().out
     assert "6 held-out episodes" in text and "SwarmNet" in text       # another file: all its episodes
@@ -375,7 +377,8 @@ def test_the_demo_beats_both_baselines(tmp_path):
     """The README's promise: python swarmnet.py --demo beats both baselines at 5 and 40 steps."""
     table = sn.demo(seed=0, folder=str(tmp_path), log=lambda text: None)
     for row in table["horizons"].values():
-        assert row["swarmnet"] < min(row["copy_last"], row["constant_velocity"])
+        for convention in ("ours", "authors"):
+            assert row[convention]["swarmnet"] < min(row[convention]["copy_last"], row[convention]["constant_velocity"])
 
 
 def test_micro_batches_give_the_gradients_of_the_whole_batch(boids):
@@ -391,3 +394,187 @@ def test_micro_batches_give_the_gradients_of_the_whole_batch(boids):
     assert parts_loss == pytest.approx(whole_loss, rel=1e-12)
     for name in whole:
         np.testing.assert_allclose(parts[name], whole[name], rtol=1e-9, atol=1e-14)
+
+
+# ---- the two metrics, by hand ----
+
+def test_both_conventions_on_a_case_worked_by_hand():
+    """One agent and a goal, 12 steps: the agent rests until step 8, then moves 1 along x per step.
+
+    Copying the last state (and a model whose read-out is zero, which predicts the same) over the
+    4 windows of a 2-step evaluation (starts 0..3) misses by 0, 1, 1 + 4 and 1 + 4: 11 in all.
+    Ours: MSE 11 / (4 windows * 2 steps * 1 agent * 4) = 11/32 over b = 3 changes of 1 in
+    11 * 4 agent values = 3/44, so 484/96. The authors': MSE over both nodes 11/64, over b = the
+    one change of 1 inside the four input windows (6 changes * 2 nodes * 4 each), 1/192: so 33.
+    """
+    W, P, T = 7, 2, 12
+    states = np.zeros((1, T, 2, 4), np.float32)
+    states[0, 9:, 1, 0] = [1, 2, 3]
+    kind = np.array([sims.GOAL, sims.AGENT])
+    data = {"states": states, "node_kind": kind, "edge_type": sims.edge_types(kind), "dt": 1.0, "meta": {}}
+    config = sn.Config(conv=(4, 4, 4), edge=(4, 4), node=(4,))
+    params = sn.init_params(config, np.random.default_rng(0))
+    params["out.W"][:] = 0                                         # predicts the last state
+    unit = np.ones(4, np.float32)
+    model = sn.Model(params, config, sn.Scales(0 * unit, unit, unit, 1.0))
+    row = sn.evaluate(model, data, np.arange(1), (P,))["horizons"][P]
+    assert row["windows"] == 4
+    assert row["ours"]["skip"] == pytest.approx(3 / 44)
+    assert row["authors"]["skip"] == pytest.approx(1 / 192)
+    for name in ("swarmnet", "copy_last", "constant_velocity"):   # velocities are 0: constant = copy
+        assert row["ours"][name] == pytest.approx(484 / 96)
+        assert row["authors"][name] == pytest.approx(33.0)
+
+
+def test_the_table_shows_both_conventions_and_the_paper_only_beside_the_authors(trained, boids):
+    model = trained[0]
+    table = sn.evaluate(model, boids, np.array(model.info["split"]["test"]), (1, 5))
+    text = sn.format_table(table, {5: 0.2338})
+    header, paper_row = text.splitlines()[1], next(l for l in text.splitlines() if l.startswith("paper"))
+    assert "ours" in header and "authors'" in header
+    assert paper_row.index("0.2338") > header.index("authors'")   # in the authors' columns
+    assert "paper's convention" in text
+
+
+def test_the_paper_is_quoted_only_for_data_of_the_authors_variant():
+    authors = sims.validate(sims.simulate("boids", 3, seed=0, variant="authors"))
+    assert sn.paper_reference(authors) == sn.PAPER["boids"]
+    assert sn.paper_reference(sims.validate(sims.simulate("boids", 3, seed=0))) is None
+    assert sn.paper_reference(sims.validate(sims.simulate("boids", 3, agents=6, seed=0, variant="authors"))) is None
+    assert sn.paper_reference(sims.validate(sims.simulate("chaser", 3, seed=0, variant="authors"))) == sn.PAPER["chaser"]
+
+
+def test_combining_tables_gives_means_and_the_sample_deviation():
+    def table(value):
+        row = {"swarmnet": value, "copy_last": 9.0, "constant_velocity": 2.0, "skip": 1.5}
+        return {"episodes": 10, "horizons": {5: {"windows": 3, "ours": dict(row), "authors": dict(row)}}}
+    combined = sn.combine_tables([table(1.0), table(2.0), table(6.0)])
+    ours = combined["horizons"][5]["ours"]
+    assert combined["models"] == 3 and ours["swarmnet"] == pytest.approx(3.0)
+    assert ours["swarmnet_std"] == pytest.approx(np.sqrt(((1 - 3) ** 2 + (2 - 3) ** 2 + (6 - 3) ** 2) / 2))
+    assert ours["copy_last"] == 9.0
+    assert "±" in sn.format_table(combined)
+    with pytest.raises(ValueError, match="same episodes"):
+        sn.combine_tables([table(1.0), {**table(1.0), "episodes": 11}])
+
+
+# ---- seeds ----
+
+def test_the_split_is_fixed_by_default_and_training_seeds_change_only_the_weights(boids):
+    short = dataclasses.replace(QUICK, epochs=(1, 1))
+    a, b = quiet(boids, short, seed=0), quiet(boids, short, seed=1)
+    c = quiet(boids, short, seed=0, split_seed=1)
+    assert a.info["split"] == b.info["split"] != c.info["split"]
+    assert (a.info["seed"], a.info["split_seed"], c.info["split_seed"]) == (0, 0, 1)
+    assert not np.array_equal(a.params["node.0.W"], b.params["node.0.W"])
+
+
+# ---- training that survives a stop ----
+
+RESUMABLE = dataclasses.replace(QUICK, dropout=0.1)    # dropout: the random state must come back too
+
+
+def final_state(path):
+    model, state = sn.load_training_state(str(path))
+    return model, state
+
+
+def assert_same_run(a, b):
+    """Two checkpoints of the same training: the same best and current weights, Adam, history."""
+    (model_a, state_a), (model_b, state_b) = final_state(a), final_state(b)
+    for name in model_a.params:
+        np.testing.assert_array_equal(model_a.params[name], model_b.params[name])
+        np.testing.assert_array_equal(state_a.params[name], state_b.params[name])
+    assert sorted(state_a.adam) == sorted(state_b.adam) and state_a.adam["t"] == state_b.adam["t"]
+    for name in state_a.adam:
+        np.testing.assert_array_equal(state_a.adam[name], state_b.adam[name])
+    assert state_a.rng.bit_generator.state == state_b.rng.bit_generator.state
+    assert [(r["stage"], r["epoch"], r["train"], r["val"]) for r in model_a.info["history"]] == \
+           [(r["stage"], r["epoch"], r["train"], r["val"]) for r in model_b.info["history"]]
+    assert state_a.finished and state_b.finished
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(boids, tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "whole.npz"
+    model = quiet(boids, RESUMABLE, seed=4, out=str(out))
+    return model, out
+
+
+def test_a_run_killed_after_an_epoch_resumes_to_the_same_weights(boids, uninterrupted, tmp_path):
+    out = tmp_path / "killed.npz"
+
+    def killed_after_the_second_epoch(line):
+        if "epoch 2/2" in line:                                    # its checkpoint is written by now
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        sn.train(boids, RESUMABLE, seed=4, out=str(out), log=killed_after_the_second_epoch)
+    _, state = final_state(out)
+    assert (state.stage, state.epoch, state.batch, state.finished) == (2, 1, 0, False)
+    lines = []
+    model = sn.resume(str(out), boids, log=lines.append)
+    assert "resuming" in lines[0] and "stage 2, epoch 1" in lines[0]
+    assert_same_run(uninterrupted[1], out)
+    for name in model.params:
+        np.testing.assert_array_equal(model.params[name], uninterrupted[0].params[name])
+
+
+def test_a_run_stopped_by_its_budget_after_every_batch_resumes_to_the_same_weights(boids, uninterrupted, tmp_path):
+    out = tmp_path / "budget.npz"
+    sn.train(boids, RESUMABLE, seed=4, out=str(out), max_minutes=1e-9, log=lambda text: None)
+    stops = 1
+    while not final_state(out)[1].finished:
+        _, state = final_state(out)
+        assert final_state(out)[0].info["stopped_early"]
+        sn.resume(str(out), boids, max_minutes=1e-9, log=lambda text: None)   # one batch each time
+        stops += 1
+    assert stops > 10                                              # many stops, most of them mid-epoch
+    assert_same_run(uninterrupted[1], out)
+
+
+def test_resume_refuses_what_it_cannot_continue(boids, uninterrupted, tmp_path):
+    with pytest.raises(ValueError, match="nothing to resume"):
+        sn.resume(str(uninterrupted[1]), boids)                    # finished
+    other = sims.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=4))
+    with pytest.raises(ValueError, match="another data set"):
+        sn.resume(str(uninterrupted[1]), other)
+    old = tmp_path / "old.npz"
+    sn.save_checkpoint(str(old), uninterrupted[0])                 # a model without a training state
+    with pytest.raises(sn.CheckpointError, match="no training state"):
+        sn.resume(str(old), boids)
+
+
+TINY = ["--conv", "4", "4", "4", "--edge", "8", "8", "--node", "8", "--epoch-scale", "0.1"]   # seconds, not minutes
+
+
+def test_cli_resume_continues_and_refuses_new_settings(files, capsys):
+    model = files / "resumed.npz"
+    argv = ["train", "--data", str(files / "boids.npz"), "--out", str(model)]
+    assert sn.main(argv + [*TINY, "--max-minutes", "1e-9"]) == 0
+    assert "--resume" in capsys.readouterr().out
+    assert sn.main(argv + ["--resume", "--seed", "3"]) == 2
+    assert "drop --seed" in capsys.readouterr().err
+    assert sn.main(argv + ["--resume"]) == 0
+    assert "resuming" in capsys.readouterr().out and final_state(model)[1].finished
+    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", str(files / "none.npz"), "--resume"]) == 2
+    assert "nothing to resume" in capsys.readouterr().err
+
+
+def test_cli_eval_of_several_seeds_reports_mean_and_deviation(files, capsys):
+    paths = []
+    for seed in ("0", "1"):
+        paths.append(str(files / f"seed{seed}.npz"))
+        assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", paths[-1], *TINY, "--seed", seed]) == 0
+    capsys.readouterr()
+    assert sn.main(["eval", "--model", *paths, "--data", str(files / "boids.npz"), "--steps", "5"]) == 0
+    text = capsys.readouterr().out
+    assert "over 2 models" in text and "±" in text and "--variant authors" in text
+    assert sn.main(["eval", "--model", *paths, "--data", str(files / "boids.npz"), "--steps", "5", "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert table["models"] == 2 and sorted(table["per_model"]) == sorted(paths) and table["paper"] is None
+    mean = np.mean([t["horizons"]["5"]["ours"]["swarmnet"] for t in table["per_model"].values()])
+    assert table["horizons"]["5"]["ours"]["swarmnet"] == pytest.approx(mean)
+    other_split = str(files / "split1.npz")
+    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", other_split, *TINY, "--split-seed", "1"]) == 0
+    assert sn.main(["eval", "--model", paths[0], other_split, "--data", str(files / "boids.npz")]) == 2
+    assert "different test episodes" in capsys.readouterr().err
