@@ -33,8 +33,10 @@ import math
 import os
 import platform
 import sys
-import tempfile
+import secrets
 import time
+import zipfile
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -47,6 +49,7 @@ import numpy as np
 AGENT, GOAL, OBSTACLE = 0, 1, 2                        # node_kind values
 NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE = 0, 1, 2, 3  # edge_type values: who influences an agent
 FORMAT_VERSION = 1
+FLOAT32_LIMIT = float(np.finfo(np.float32).max)   # states beyond it become inf when training casts them
 
 
 class DatasetError(ValueError):
@@ -94,6 +97,12 @@ def validate(data):
         bad = np.argwhere(~np.isfinite(states))[0]
         _fail("states", f"a non-finite value at [episode, step, node, component] = {bad.tolist()}",
               "finite numbers only")
+    largest = float(np.abs(states).max())
+    if largest > FLOAT32_LIMIT:
+        bad = np.unravel_index(int(np.argmax(np.abs(states))), states.shape)
+        _fail("states", f"{largest:.3g} at [episode, step, node, component] = {list(map(int, bad))}",
+              f"values within float32's range (+-{FLOAT32_LIMIT:.3g}), in which training and evaluation "
+              f"compute (rescale your units)")
 
     node_kind = np.asarray(data["node_kind"])
     if node_kind.shape not in ((N,), (E, N)):
@@ -129,7 +138,8 @@ def validate(data):
                   f"type {edge} only from a node of kind {kind} to an agent (kind 0)")
 
     dt = np.asarray(data["dt"])
-    if dt.shape != () or not np.issubdtype(dt.dtype, np.number) or not (np.isfinite(dt) and dt > 0):
+    real = np.issubdtype(dt.dtype, np.floating) or np.issubdtype(dt.dtype, np.integer)
+    if dt.shape != () or not real or not (np.isfinite(dt) and dt > 0):
         _fail("dt", f"{dt!r}", "one positive finite number (seconds between recorded steps)")
 
     meta = data.get("meta", "{}")
@@ -160,28 +170,129 @@ def save(path, data):
     write_npz(path, arrays)
 
 
+PARTIAL = ".partial-"    # a file being written: .partial-<writer's process id>-<random>.npz beside its target
+
+
 def write_npz(path, arrays):
-    """np.savez to a temporary file beside `path`, then rename it into place (atomic on POSIX)."""
+    """np.savez to a temporary file beside `path`, then rename it into place (atomic on POSIX).
+
+    The temporary file is named .partial-<pid>-<random>.npz. A process killed while writing leaves
+    one behind, so every write first removes the partial files of writers that no longer run (two
+    processes may write into one folder side by side). The file is created with the usual mode of
+    a new file (0o666 less the umask), which the rename keeps. Errors name `path`, not the temporary.
+    """
     folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".partial-", suffix=".npz")
+    remove_stale_partials(folder)
+    tmp = os.path.join(folder, f"{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}.npz")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except OSError as err:
+        raise OSError(f"'{path}': cannot be written ({err.strerror or err})") from None
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, **arrays)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         os.unlink(tmp)
+        if isinstance(err, OSError):
+            raise OSError(f"'{path}': writing failed ({err.strerror or err}); nothing was written") from None
         raise
 
 
-def read_npz(path, error=DatasetError, what="episode file"):
-    """Every array of an .npz file as a dict, or `error` saying why the file cannot be read."""
+def remove_stale_partials(folder):
+    """Delete the .partial-<pid>-*.npz files in `folder` whose writer process no longer runs."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            return {key: npz[key] for key in npz.files}
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        pid = name[len(PARTIAL):].split("-", 1)[0]
+        if name.startswith(PARTIAL) and name.endswith(".npz") and pid.isdigit() and not _running(int(pid)):
+            try:
+                os.unlink(os.path.join(folder, name))
+            except OSError:
+                pass                                   # another process cleaned it up first
+
+
+def _running(pid):
+    """Whether a process with this id exists (signal 0 checks without sending anything)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return pid > 0 and not isinstance(pid, bool)  # another user's process, or an id the OS rejects
+    return True
+
+
+def read_npz(path, error=DatasetError, what="an episode file"):
+    """Every array of an .npz file as a dict, or `error` saying why the file cannot be read.
+
+    Each array's header is read first: an array of Python objects (a pickle) is refused, never
+    unpickled, and so is one whose header declares more bytes than the archive holds for it (a
+    damaged or hostile header) or than this machine's memory, before anything is allocated.
+    """
+    def unreadable(reason):
+        return error(f"'{path}': not a readable .npz file ({reason}); expected {what} (.npz, numpy.savez)")
+
+    if os.path.isdir(path):
+        raise unreadable("it is a folder")
+    try:
+        size = os.path.getsize(path)
+        if size == 0:
+            raise unreadable("the file is empty")
+        with zipfile.ZipFile(path) as archive:
+            arrays = {}
+            for member in archive.infolist():
+                if not member.filename.endswith(".npy"):
+                    raise unreadable(f"it holds '{member.filename}', which is not a .npy array")
+                with archive.open(member) as f:
+                    arrays[member.filename[:-4]] = _read_member(f, member, unreadable)
+            return arrays
     except FileNotFoundError:
         raise error(f"'{path}': no such file") from None
-    except (OSError, ValueError, TypeError) as err:   # not a zip, truncated, pickled, or a bare .npy
-        raise error(f"'{path}': not a readable .npz {what} ({err})") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, UnicodeDecodeError) as err:
+        if isinstance(err, DatasetError) or isinstance(err, error):
+            raise
+        with open(path, "rb") as f:
+            start = f.read(6)
+        reason = ("it is a single .npy array (numpy.save); an episode file is an .npz archive of named arrays"
+                  if start == b"\x93NUMPY" else
+                  "it is not a zip archive, or one cut short" if isinstance(err, zipfile.BadZipFile) else
+                  f"the archive is damaged or cut short: {type(err).__name__}: {err}")
+        raise unreadable(reason) from None
+
+
+def _read_member(f, member, unreadable):
+    """One .npy member of an archive, its header checked before its data is read."""
+    version = np.lib.format.read_magic(f)
+    readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+    if version not in readers:
+        raise unreadable(f"'{member.filename}' has .npy version {version}; expected 1.0 or 2.0")
+    shape, fortran, dtype = readers[version](f)
+    if dtype.hasobject:
+        raise unreadable(f"'{member.filename}' holds Python objects (a pickle), which are never loaded")
+    claimed = math.prod(shape) * dtype.itemsize
+    if claimed > member.file_size:
+        raise unreadable(f"'{member.filename}' declares shape {shape} of {dtype} ({claimed:,} bytes), "
+                         f"but the archive holds {member.file_size:,} bytes for it")
+    if claimed > machine_memory():
+        raise unreadable(f"'{member.filename}' would need {claimed / 2**30:.1f} GiB, more than this "
+                         f"machine's memory ({machine_memory() / 2**30:.1f} GiB)")
+    # Read straight into the array's own memory: one copy of the data, not two.
+    array = np.empty(shape[::-1] if fortran else shape, dtype=dtype)
+    got = f.readinto(memoryview(array.reshape(-1)).cast("B")) if claimed else 0
+    if got != claimed:
+        raise unreadable(f"'{member.filename}' is cut short: {got:,} of {claimed:,} bytes")
+    return array.T if fortran else array
+
+
+def machine_memory():
+    """The machine's physical memory in bytes (a large number where the OS does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 50
 
 
 def load(path):
@@ -572,18 +683,13 @@ def _block_draws(model, p, agents, obstacles, seed, block, variant="ours"):
         goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
         return {"pos": pos, "vel": vel, "goal": goal,
                 "obstacles": _authors_obstacles(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius)}
-    if model == "social":   # bodies must not start overlapping: redraw the ones that do
-        for _ in range(100):
-            offset, dist, other = _pairwise(pos)
-            crowded = (other & (dist < 2 * p.radius + 1.0)).any(-1)      # (BLOCK, A)
-            if not crowded.any():
-                break
-            pos[crowded] = rng.uniform(-p.start_spread, p.start_spread, (int(crowded.sum()), 2))
     vel = clip_norm(rng.uniform(-p.start_speed, p.start_speed, shape), p.max_speed)
     goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
     # An agent that starts inside an obstacle (or in touch with it) starts on its edge instead.
     margin = p.size if model == "boids" else p.radius
     obstacle_pos = _obstacles_on_the_way(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius, 4 * margin)
+    if model == "social":   # bodies must not start overlapping each other or an obstacle
+        _move_apart(rng, pos, p.start_spread, 2 * p.radius + 1.0, obstacle_pos, p.obstacle_radius + p.radius + 1.0)
     pos, vel, _ = keep_out_of_obstacles(pos, vel, obstacle_pos, p.obstacle_radius + margin)
     return {"pos": pos, "vel": vel, "goal": goal, "obstacles": obstacle_pos}
 
@@ -616,6 +722,26 @@ def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
             if not todo.any():
                 break
     return centres
+
+
+def _move_apart(rng, pos, spread, gap, obstacles, clearance):
+    """Redraw start positions (E, A, 2), in place, until every pair is at least `gap` apart and
+    every agent at least `clearance` from every obstacle centre (E, K, 2): agent by agent against
+    the ones before it, so memory grows with E * A, not E * A * A. Random sequential placement
+    fills at most about half of a square with discs; _check_arguments refuses swarms denser than
+    MAX_START_DENSITY, well below that, so this ends within its tries."""
+    for i in range(pos.shape[1]):
+        todo = np.arange(len(pos))                                 # episodes whose agent i may be too close
+        for _ in range(10_000):
+            me = pos[todo, i:i + 1]                                # (E', 1, 2)
+            close = ((((pos[todo, :i] - me) ** 2).sum(-1) < gap * gap).any(axis=1)
+                     | (((obstacles[todo] - me) ** 2).sum(-1) < clearance * clearance).any(axis=1))
+            todo = todo[close]
+            if not len(todo):
+                break
+            pos[todo, i] = rng.uniform(-spread, spread, (len(todo), 2))
+        else:
+            raise RuntimeError(f"could not place agent {i} at least {gap} from the others")
 
 
 def _authors_obstacles(rng, flock, goal, count, radius):
@@ -689,8 +815,8 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
                              ("steps", steps, 2), ("seed", seed, 0), ("workers", workers, 1)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ValueError(f"{name} = {value!r}: expected a whole number >= {low}")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt = {dt!r}: expected a positive finite number of seconds")
+    if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and 0 < dt <= MAX_DT):
+        raise ValueError(f"dt = {dt!r}: expected the seconds between recorded steps, in (0, {MAX_DT:g}]")
     if model == "chaser" and obstacles:
         raise ValueError(f"obstacles = {obstacles}: the chaser model has no obstacles; expected 0")
     expected = VARIANTS[variant][model]
@@ -710,6 +836,46 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
                 if hasattr(params, f) and getattr(params, f) <= 0]
     if positive:
         raise ValueError(f"{positive[0]} = {getattr(params, positive[0])}: expected a number > 0")
+    if _substeps(model, params, dt) > MAX_SUBSTEPS:
+        raise ValueError(f"max_substep = {params.max_substep}: {_substeps(model, params, dt):,} sub-steps per "
+                         f"recorded step of {dt} s; expected at most {MAX_SUBSTEPS:,} (max_substep >= "
+                         f"{dt / MAX_SUBSTEPS:.2g})")
+    if model == "social" and variant == "ours":
+        density = agents * math.pi * (params.radius + 0.5) ** 2 / (2 * params.start_spread) ** 2
+        if density > MAX_START_DENSITY:
+            raise ValueError(f"agents = {agents}: that many bodies of radius {params.radius} would cover "
+                             f"{density:.0%} of the start square (+-{params.start_spread}); expected at most "
+                             f"{MAX_START_DENSITY:.0%}, so that they can start apart (fewer agents, or a "
+                             f"larger start_spread)")
+    need, states = _memory_needed(model, episodes, agents, obstacles, steps, workers)
+    if need > MEMORY_SHARE * machine_memory():
+        raise ValueError(f"{episodes:,} episodes x {steps:,} steps x {agents} agents would need about "
+                         f"{need / 2**30:,.1f} GiB of memory ({states / 2**30:,.1f} GiB for the states "
+                         f"alone); this machine has {machine_memory() / 2**30:,.1f} GiB: ask for fewer "
+                         f"episodes or steps, or make the file in parts")
+
+
+MAX_DT = 10.0              # seconds between recorded steps
+MAX_SUBSTEPS = 1000        # integration steps per recorded step
+MAX_START_DENSITY = 0.35   # share of the start square that social-force bodies (plus a margin) may cover
+MEMORY_SHARE = 0.8         # of the machine's memory, the most a simulation may plan to use
+CHUNK_BYTES = 256 << 20    # the most one chunk's pairwise temporaries may take
+
+
+def _chunk_episodes(agents, chunk):
+    """Episodes per chunk: `chunk`, fewer for large swarms, so that a chunk's (E, A, A, 2)
+    temporaries (about ten live at once, float64) stay within CHUNK_BYTES."""
+    return max(1, min(chunk, CHUNK_BYTES // (10 * agents * agents * 2 * 8)))
+
+
+def _memory_needed(model, episodes, agents, obstacles, steps, workers, chunk=2048):
+    """(bytes a simulation needs, bytes of its states array): the float32 states, plus for every
+    worker one chunk's float64 record and pairwise temporaries and one block of initial draws."""
+    nodes = agents + (0 if model == "chaser" else 1 + obstacles)
+    states = episodes * steps * nodes * 4 * 4
+    per_chunk = _chunk_episodes(agents, chunk)
+    working = per_chunk * (steps * agents * 4 * 8 + 10 * agents * agents * 2 * 8) + BLOCK * agents * agents * 8
+    return states + episodes * agents * agents * (model == "chaser") + workers * working, states
 
 
 def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed=0, params=None,
@@ -735,6 +901,7 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
     extra = {}
     if model == "chaser":
         extra["chase_graph"] = np.zeros((episodes, agents, agents), dtype=np.int8)
+    chunk = _chunk_episodes(agents, chunk)
     ranges = [(s, min(s + chunk, episodes)) for s in range(0, episodes, chunk)]
     jobs = [(model, params, agents, K, steps, dt, seed, s, e, variant) for s, e in ranges]
     contacts = done = 0
@@ -919,14 +1086,24 @@ def _parse_settings(model, settings, variant="ours"):
 
 
 def check_output(path, suffixes):
-    """Fail before any work if `path` has the wrong suffix or its folder cannot be written."""
+    """Fail before any work if `path` has the wrong suffix, is a folder, or cannot be written: by
+    actually creating (and removing) a file beside it, since permissions alone do not say whether
+    a filesystem takes writes (read-only mounts, quotas, root)."""
     if not str(path).endswith(suffixes):
         raise ValueError(f"--out {path}: expected a file name ending in {' or '.join(suffixes)}")
+    if os.path.isdir(path):
+        raise ValueError(f"--out {path}: is a folder; expected a file name in a folder")
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise ValueError(f"--out {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
         raise ValueError(f"--out {path}: the folder {folder} cannot be written")
+    probe = os.path.join(folder, f"{PARTIAL}{os.getpid()}-probe-{secrets.token_hex(4)}.npz")
+    try:
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        os.unlink(probe)
+    except OSError as err:
+        raise ValueError(f"--out {path}: the folder {folder} cannot be written ({err.strerror or err})") from None
 
 
 def main(argv=None):

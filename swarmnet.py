@@ -277,6 +277,31 @@ class Config:
     def window(self):
         return 1 + len(self.conv) * (self.kernel - 1)
 
+    def check(self):
+        """Raise ValueError naming the first field that no model can be built or trained with."""
+        whole = lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+        number = lambda v: isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and np.isfinite(v)
+        for name in ("conv", "edge", "node"):
+            widths = getattr(self, name)
+            if not isinstance(widths, tuple) or not widths or not all(whole(w) and w >= 1 for w in widths):
+                raise ValueError(f"{name} = {widths!r}: expected one or more layer widths >= 1")
+        if not (whole(self.kernel) and self.kernel >= 1):
+            raise ValueError(f"kernel = {self.kernel!r}: expected a whole number >= 1")
+        if not (number(self.dropout) and 0 <= self.dropout < 1):
+            raise ValueError(f"dropout = {self.dropout!r}: expected a probability in [0, 1)")
+        if not (number(self.weight_decay) and self.weight_decay >= 0):
+            raise ValueError(f"weight_decay = {self.weight_decay!r}: expected a number >= 0")
+        stages = len(self.horizons) if isinstance(self.horizons, tuple) else -1
+        for name in ("horizons", "epochs", "batch", "lr"):
+            values = getattr(self, name)
+            if not isinstance(values, tuple) or len(values) != stages or stages < 1:
+                raise ValueError(f"{name} = {values!r}: expected one value per curriculum stage, "
+                                 f"as many as horizons")
+            good = (lambda v: number(v) and v > 0) if name == "lr" else (lambda v: whole(v) and v >= 1)
+            if not all(good(v) for v in values):
+                raise ValueError(f"{name} = {values!r}: expected {'numbers > 0' if name == 'lr' else 'whole numbers >= 1'}")
+        return self
+
 
 CONFIGS = {
     # Half the authors' weights (263k): the edge MLPs, where the time goes, are narrower. On 5,000
@@ -640,9 +665,24 @@ class Model:
     info: dict = dataclasses.field(default_factory=dict)   # seed, split, data fingerprint, history
 
 
-def fingerprint(states):
-    """A short hash of a data set's states: tells whether eval is looking at the training file."""
-    return hashlib.sha256(np.ascontiguousarray(states)).hexdigest()[:16]
+def fingerprint(data):
+    """A short hash of everything the model reads from a data set (states, node kinds, edges, dt):
+    tells whether eval, predict or resume is looking at the training file."""
+    digest = hashlib.sha256()
+    for key in ("states", "node_kind", "edge_type", "dt"):
+        value = np.ascontiguousarray(data[key])
+        digest.update(f"{key} {value.dtype.str} {value.shape};".encode())
+        digest.update(value.tobytes())
+    return "v2:" + digest.hexdigest()[:16]
+
+
+def trained_on(model, data):
+    """Whether `data` is the file the model was trained on. Checkpoints written before the
+    fingerprint covered node kinds, edges and dt hold a hash of the states alone."""
+    stored = model.info.get("data", "")
+    if not stored.startswith("v2:"):
+        return stored == hashlib.sha256(np.ascontiguousarray(data["states"])).hexdigest()[:16]
+    return stored == fingerprint(data)
 
 
 @dataclasses.dataclass
@@ -700,7 +740,7 @@ def save_checkpoint(path, model, state=None):
 
 def _read_checkpoint(path):
     """A checkpoint's arrays, its Model, and the expected shape of every weight."""
-    arrays = sims.read_npz(path, CheckpointError, "checkpoint")
+    arrays = sims.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
     if str(arrays.get("format", "")) != CHECKPOINT_FORMAT:
         raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
                               f"{CHECKPOINT_FORMAT}; keys: {sorted(arrays)[:6]})")
@@ -708,12 +748,36 @@ def _read_checkpoint(path):
         fields = json.loads(str(arrays["config"]))
         config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
         info = json.loads(str(arrays["info"]))
-        scales = Scales(arrays["scales/mean"], arrays["scales/std"], arrays["scales/delta"],
-                        float(arrays["scales/skip"]))
+        if not isinstance(info, dict):
+            raise TypeError(f"'info' is {type(info).__name__}, not a JSON object")
     except (KeyError, TypeError, json.JSONDecodeError) as err:
-        raise CheckpointError(f"'{path}': damaged configuration or scales ({type(err).__name__}: {err})") from None
+        raise CheckpointError(f"'{path}': damaged configuration ({type(err).__name__}: {err})") from None
+    try:
+        config.check()
+    except ValueError as err:
+        raise CheckpointError(f"'{path}': its 'config' cannot be a model's: {err}") from None
+    scales = _read_scales(path, arrays)
     expected = {name: value.shape for name, value in init_params(config, np.random.default_rng(0)).items()}
     return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
+
+
+def _read_scales(path, arrays):
+    """The checkpoint's fixed units, each checked: four finite numbers (std and delta > 0, since
+    states are divided by them) and a positive finite natural skip."""
+    values = {}
+    for name in ("mean", "std", "delta", "skip"):
+        key = f"scales/{name}"
+        value = arrays.get(key)
+        shape = () if name == "skip" else (4,)
+        if value is None:
+            raise CheckpointError(f"'{path}': '{key}' is missing")
+        if value.shape != shape or not np.issubdtype(value.dtype, np.floating) or not np.isfinite(value).all():
+            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected {'a number' if name == 'skip' else 'four numbers'}, "
+                                  f"finite floating point")
+        if name != "mean" and not (value > 0).all():
+            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected values > 0 (states are divided by them)")
+        values[name] = float(value) if name == "skip" else value
+    return Scales(**values)
 
 
 def _weights(path, arrays, prefix, expected):
@@ -833,7 +897,7 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     params = init_params(config, rng)
     model = Model({k: v.copy() for k, v in params.items()}, config, measure_scales(data, split["train"]),
                   {"seed": seed, "split_seed": split_seed, "split": {k: v.tolist() for k, v in split.items()},
-                   "data": fingerprint(data["states"]), "epoch_scale": epoch_scale, "val_windows": val_windows,
+                   "data": fingerprint(data), "epoch_scale": epoch_scale, "val_windows": val_windows,
                    "history": []})
     state = TrainingState(params, {}, rng, best_params=model.params)   # the best so far: the start
     log(f"training {sum(p.size for p in model.params.values()):,} weights on {len(split['train'])} "
@@ -846,9 +910,9 @@ def resume(path, data, max_minutes=None, log=print):
     """Go on with the training whose checkpoint is `path`, on the data it was trained on, to the
     same weights as a run that never stopped; `max_minutes` is this run's budget."""
     model, state = load_training_state(path)
-    if model.info.get("data") != fingerprint(data["states"]):
+    if not trained_on(model, data):
         raise ValueError(f"'{path}' was trained on another data set (its fingerprint {model.info.get('data')} "
-                         f"is not this file's {fingerprint(data['states'])}); resume on the same file")
+                         f"is not this file's {fingerprint(data)}); resume on the same file")
     if state.finished:
         raise ValueError(f"'{path}': nothing to resume, its training finished all its stages")
     # A partial epoch's record (a budget stopped it) is replaced by the whole epoch's.
@@ -1174,6 +1238,9 @@ def predict_episode(model, data, episode):
     states = np.asarray(data["states"], dtype=np.float32)
     graph = next(g for g, members in graph_groups(data) if episode in members)
     W = model.config.window
+    if states.shape[1] < W + 1:
+        raise ValueError(f"episodes of {states.shape[1]} steps: a rollout needs at least {W + 1} "
+                         f"(the model's window of {W} and one step to predict)")
     window, future = gather(states, np.array([[episode, 0]]), W, len(states[episode]) - W)
     predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
                                      future.shape[1], future[:, :, graph.context], keep=False)
@@ -1363,7 +1430,7 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.2
 
 def _choose_episodes(model, data, log):
     """The test split when `data` is the file the model was trained on, else every episode."""
-    if model.info.get("data") == fingerprint(data["states"]):
+    if trained_on(model, data):
         log(f"this is the model's training file: evaluating its {len(model.info['split']['test'])} "
             f"held-out test episodes")
         return np.array(model.info["split"]["test"])
@@ -1404,7 +1471,28 @@ def _configure(config, args):
         if len(values) not in (1, stages):
             raise ValueError(f"--{name}: expected one number or {stages}, one per stage")
         changes[name] = tuple(values) * (stages if len(values) == 1 else 1)
-    return dataclasses.replace(config, **changes)
+    return dataclasses.replace(config, **changes).check()
+
+
+def _check_flags(args):
+    """Refuse, before any work, flags whose values no run can use; each message names its flag."""
+    def need(ok, flag, expected):
+        if not ok:
+            raise ValueError(f"{flag} {getattr(args, flag[2:].replace('-', '_'))}: expected {expected}")
+
+    finite = lambda v: v is None or np.isfinite(v)
+    for flag in ("--seed", "--split-seed"):
+        value = getattr(args, flag[2:].replace("-", "_"), None)
+        need(value is None or value >= 0, flag, "a whole number >= 0")
+    if args.command == "train":
+        need(args.epoch_scale is None or (finite(args.epoch_scale) and args.epoch_scale > 0), "--epoch-scale",
+             "a finite number > 0")
+        need(args.max_minutes is None or args.max_minutes > 0, "--max-minutes", "a number of minutes > 0")
+    if args.command == "eval":
+        need(min(args.steps) >= 1, "--steps", "horizons >= 1")
+    if args.command == "bench":
+        need(args.batch >= 1, "--batch", "a whole number >= 1")
+        need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
 
 
 def main(argv=None):
@@ -1464,13 +1552,14 @@ def main(argv=None):
     log = lambda text: print(text, flush=True)
     reused = reuse_freed_memory()
     try:
+        _check_flags(args)
         if args.demo:
             demo(args.seed, log=log)
         elif args.command == "train":
+            if os.path.exists(args.data) and os.path.exists(args.out) and os.path.samefile(args.data, args.out):
+                raise ValueError(f"--out {args.out} is the --data file: the checkpoint would overwrite "
+                                 f"the data set; expected another file name")
             sims.check_output(args.out, (".npz",))
-            if (args.epoch_scale is not None and not args.epoch_scale > 0) or \
-                    (args.max_minutes is not None and not args.max_minutes > 0):
-                raise ValueError("--epoch-scale and --max-minutes must be positive")
             if args.resume:
                 given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "horizons",
                                            "epochs", "batch", "lr", "weight_decay", "conv", "edge", "node")
@@ -1517,7 +1606,7 @@ def main(argv=None):
             E = len(data["states"])
             if not 0 <= args.episode < E:
                 raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
-            if model.info.get("data") == fingerprint(data["states"]) and args.episode in model.info["split"]["train"]:
+            if trained_on(model, data) and args.episode in model.info["split"]["train"]:
                 log(f"note: episode {args.episode} is one the model was trained on")
             predictions, graph = predict_episode(model, data, args.episode)
             plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)

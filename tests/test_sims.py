@@ -184,7 +184,7 @@ def test_boids_approach_the_goal(boids):
 
 
 def test_social_agents_keep_their_distance(social):
-    # Bodies of radius 3 touch at 6; measured minimum ~5.9 over all episodes and steps.
+    # Bodies of radius 3 touch at 6; measured minimum ~5.8 over all episodes and steps.
     assert min_pair_distance(social) >= 2 * sims.SocialParams().radius - 1
 
 

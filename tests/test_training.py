@@ -290,7 +290,7 @@ def test_cli_sets_sizes_and_curriculum(files):
     (["train", "--data", "missing.npz", "--out", "{d}/m.npz"], "no such file"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.txt"], "ending in .npz"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/nowhere/m.npz"], "does not exist"),
-    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epoch-scale", "0"], "must be positive"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epoch-scale", "0"], "--epoch-scale 0.0: expected a finite number > 0"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--dropout", "1.5"], "probability"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epochs", "1", "2"], "one per stage"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--lr", "1e-3", "0"], "expected numbers > 0"),
