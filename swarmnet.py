@@ -900,6 +900,10 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
                    "data": fingerprint(data), "epoch_scale": epoch_scale, "val_windows": val_windows,
                    "history": []})
     state = TrainingState(params, {}, rng, best_params=model.params)   # the best so far: the start
+    dropped = [h for h in config.horizons if h > T - config.window]
+    if dropped:
+        log(f"note: episodes of {T} steps fit horizons up to {T - config.window}; the stages at horizon "
+            f"{', '.join(map(str, dropped))} are left out")
     log(f"training {sum(p.size for p in model.params.values()):,} weights on {len(split['train'])} "
         f"episodes ({len(split['val'])} validation, {len(split['test'])} test held out), "
         f"{len(_stages(config, epoch_scale, T))} stages, seed {seed}, split seed {split_seed}")

@@ -99,6 +99,13 @@ def test_same_seed_gives_the_same_weights_and_another_seed_does_not(boids, train
     assert not np.array_equal(other.params["out.W"], model.params["out.W"])
 
 
+def test_stages_longer_than_the_episodes_are_left_out_with_a_note(boids):
+    lines = []
+    model = sn.train(boids, dataclasses.replace(QUICK, horizons=(1, 14), epochs=(1, 1)), log=lines.append)
+    assert [r["horizon"] for r in model.info["history"]] == [1]      # 20 steps fit horizons up to 13
+    assert "horizon 14 are left out" in lines[0]
+
+
 def test_epoch_scale_multiplies_every_stage(boids):
     model = quiet(boids, QUICK, seed=0, epoch_scale=2.0)
     stages = [r["stage"] for r in model.info["history"]]
