@@ -313,15 +313,13 @@ CONFIGS = {
 }
 
 
-def init_params(config, rng, dtype=np.float32):
-    """He-initialised weights for ReLU layers, zero biases, and a near-zero read-out, so that an
-    untrained model predicts about the last state (the copy baseline) and learns the change."""
-    params = {}
+def param_layout(config):
+    """Every weight of a configuration: {name: (shape, fan_in)}, in order, nothing allocated (a
+    checkpoint is checked against it before any weight is built)."""
+    layout = {}
 
-    def layer(name, fan_in, shape, scale=None):
-        std = np.sqrt(2.0 / fan_in) if scale is None else scale / np.sqrt(fan_in)
-        params[name + ".W"] = (rng.standard_normal(shape) * std).astype(dtype)
-        params[name + ".b"] = np.zeros(shape[-1], dtype=dtype)
+    def layer(name, fan_in, shape):
+        layout[name + ".W"], layout[name + ".b"] = (shape, fan_in), ((shape[-1],), fan_in)
 
     channels = 4
     for i, filters in enumerate(config.conv):
@@ -336,7 +334,21 @@ def init_params(config, rng, dtype=np.float32):
     for i, hidden in enumerate(config.node):
         layer(f"node.{i}", width, (width, hidden))
         width = hidden
-    layer("out", width, (width, 4), scale=0.01)
+    layer("out", width, (width, 4))
+    return layout
+
+
+def init_params(config, rng, dtype=np.float32):
+    """He-initialised weights for ReLU layers, zero biases, and a near-zero read-out (0.01 of He's
+    scale), so that an untrained model predicts about the last state (the copy baseline) and
+    learns the change."""
+    params = {}
+    for name, (shape, fan_in) in param_layout(config).items():
+        if name.endswith(".b"):
+            params[name] = np.zeros(shape, dtype=dtype)
+        else:
+            std = (0.01 if name == "out.W" else np.sqrt(2.0)) / np.sqrt(fan_in)
+            params[name] = (rng.standard_normal(shape) * std).astype(dtype)
     return params
 
 
@@ -757,7 +769,7 @@ def _read_checkpoint(path):
     except ValueError as err:
         raise CheckpointError(f"'{path}': its 'config' cannot be a model's: {err}") from None
     scales = _read_scales(path, arrays)
-    expected = {name: value.shape for name, value in init_params(config, np.random.default_rng(0)).items()}
+    expected = {name: shape for name, (shape, _) in param_layout(config).items()}
     return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
 
 

@@ -537,6 +537,22 @@ def test_a_checkpoint_value_that_would_break_predictions_is_refused_naming_the_k
     assert code == 2 and names_one_of(words, err), err
 
 
+def test_a_checkpoint_whose_configuration_claims_huge_layers_is_refused_without_building_them(inputs, tmp_path):
+    # Widths of a billion would be terabytes of weights: the check compares the stored weights'
+    # shapes with the configuration's layout, which it computes without allocating a weight.
+    arrays = dict(inputs.arrays["checkpoint"])
+    arrays["config"] = set_config(edge=[10**9, 8])(arrays["config"])
+    np.savez(tmp_path / "huge.npz", **arrays)
+    tracemalloc.start()
+    try:
+        with deadline(5), pytest.raises(sn.CheckpointError, match="edge1.0.W"):
+            sn.load_checkpoint(str(tmp_path / "huge.npz"))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 64 * 2**20
+
+
 def test_the_bad_checkpoint_base_is_itself_valid(inputs, tmp_path):
     # So every refusal above is due to its one change.
     np.savez(tmp_path / "good.npz", **inputs.arrays["checkpoint"])
