@@ -253,6 +253,7 @@ def relative_error(analytic, numeric):
 # ---- 2. Configuration and parameters ----------------------------------------------------------
 
 EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sims.edge_types)
+AGGREGATIONS = ("sum", "mean")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,6 +264,9 @@ class Config:
     edge: tuple = (128, 128, 128)     # hidden widths of each edge type's MLP (authors: 256, 256, 128)
     node: tuple = (128, 128)          # hidden widths of the node decoder, before the read-out (authors)
     dropout: float = 0.0              # SwarmNet+: inverted dropout after every MLP hidden layer
+    # How each agent gathers the messages of each edge type: "sum" (the paper's), or "mean" over
+    # its incoming edges of that type, which does not grow with the number of neighbours.
+    aggregation: str = "sum"
     weight_decay: float = 1e-4        # L2 penalty on the MLPs' hidden weights (authors: 1e-3)
     horizons: tuple = (1, 3, 5, 10)   # curriculum: prediction steps of each stage (authors)
     epochs: tuple = (10, 5, 3, 3)     # epochs of each stage (authors)
@@ -285,6 +289,8 @@ class Config:
             widths = getattr(self, name)
             if not isinstance(widths, tuple) or not widths or not all(whole(w) and w >= 1 for w in widths):
                 raise ValueError(f"{name} = {widths!r}: expected one or more layer widths >= 1")
+        if self.aggregation not in AGGREGATIONS:
+            raise ValueError(f"aggregation = {self.aggregation!r}: expected one of {', '.join(AGGREGATIONS)}")
         if not (whole(self.kernel) and self.kernel >= 1):
             raise ValueError(f"kernel = {self.kernel!r}: expected a whole number >= 1")
         if not (number(self.dropout) and 0 <= self.dropout < 1):
@@ -365,7 +371,9 @@ class Graph:
     Sums over edges are matrix products: `into_agents[t] @ messages` (A, E_t) @ (B, E_t, H) adds
     every message into its destination agent, and `from_nodes[t] @ d_edges` (N, E_t) @ (B, E_t, H)
     adds every edge's gradient back into its source node (the backward of copying node vectors
-    onto edges). No Python loop over edges, and the same code serves any graph.
+    onto edges). No Python loop over edges, and the same code serves any graph. `mean_into[t]` is
+    `into_agents[t]` with each row divided by its agent's number of incoming edges of type t: the
+    mean instead of the sum, which does not grow with the swarm (Config.aggregation).
     """
     agents: np.ndarray        # (A,) node index of each agent
     context: np.ndarray       # (N - A,) node index of each goal or obstacle
@@ -374,6 +382,7 @@ class Graph:
     dst: dict                 # t -> (E_t,) destination, as a position in `agents`
     into_agents: dict         # t -> (A, E_t) one-hot
     from_nodes: dict          # t -> (N, E_t) one-hot
+    mean_into: dict           # t -> (A, E_t) one-hot / in-degree
 
     @classmethod
     def build(cls, node_kind, edge_type, dtype=np.float32):
@@ -381,7 +390,7 @@ class Graph:
         agents = np.flatnonzero(node_kind == sims.AGENT)
         position = np.full(len(node_kind), -1)
         position[agents] = np.arange(len(agents))
-        src, dst, into_agents, from_nodes = {}, {}, {}, {}
+        src, dst, into_agents, from_nodes, mean_into = {}, {}, {}, {}, {}
         for t in EDGE_TYPES:
             s, d = np.nonzero(edge_type == t)
             src[t], dst[t] = s, position[d]
@@ -389,8 +398,14 @@ class Graph:
             into_agents[t][dst[t], np.arange(len(s))] = 1
             from_nodes[t] = np.zeros((len(node_kind), len(s)), dtype=dtype)
             from_nodes[t][s, np.arange(len(s))] = 1
+            degree = np.maximum(into_agents[t].sum(axis=1, keepdims=True), 1)     # (A, 1)
+            mean_into[t] = (into_agents[t] / degree).astype(dtype)
         return cls(agents, np.flatnonzero(node_kind != sims.AGENT), np.flatnonzero(node_kind == sims.OBSTACLE),
-                   src, dst, into_agents, from_nodes)
+                   src, dst, into_agents, from_nodes, mean_into)
+
+    def collect(self, aggregation):
+        """The (A, E_t) matrices that gather each type's messages into the agents: sum or mean."""
+        return self.into_agents if aggregation == "sum" else self.mean_into
 
 
 # ---- 4. The graph step: forward and backward ---------------------------------------------------
@@ -456,12 +471,12 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
         c_conv.append((c, c_relu))
     h = h.reshape(B, N, -1)                                        # (B, N, C): W' is 1 now
     h_agents = np.take(h, graph.agents, axis=1)                    # (B, A, C)
-    summed, c_msg = 0, {}
+    summed, c_msg, collect = 0, {}, graph.collect(config.aggregation)
     for t in EDGE_TYPES:
         if len(graph.src[t]):
             layers = _layers(params, f"edge{t}", len(config.edge))
             messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active)
-            summed = summed + graph.into_agents[t] @ messages       # (B, A, H)
+            summed = summed + collect[t] @ messages                 # (B, A, H)
     if isinstance(summed, int):                                    # a graph without edges
         summed = np.zeros((B, len(graph.agents), config.edge[-1]), dtype=x.dtype)
     decoder_in = np.concatenate([x[:, -1, graph.agents], summed], axis=-1)   # (B, A, 4 + H)
@@ -487,8 +502,9 @@ def step_backward(d_prediction, cache):
     d_summed = d_decoder_in[..., D:]                               # (B, A, H)
     dh = np.zeros((B, N, c_conv[-1][1].shape[-1]), dtype=d_prediction.dtype)   # (B, N, C)
     dh_agents = 0                                                  # (B, A, C), added into dh once
+    collect = graph.collect(config.aggregation)
     for t, c in c_msg.items():
-        d_messages = graph.into_agents[t].T @ d_summed             # (B, E_t, H)
+        d_messages = collect[t].T @ d_summed                       # (B, E_t, H)
         dh_t, dh_agents_t, layer_grads = messages_backward(d_messages, c)
         dh += dh_t
         dh_agents = dh_agents + dh_agents_t
@@ -1238,7 +1254,8 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
 def format_breakdown(breakdown):
     """error_breakdown() as text."""
     b = breakdown
-    lines = [f"where the {b['horizon']}-step error ({b['swarmnet']:.4f}, {b['windows']} windows) comes from:",
+    lines = [f"where the {b['horizon']}-step error ({b['swarmnet']:.4f} in our convention, {b['windows']} windows) "
+             f"comes from:",
              "  at step       " + "".join(f"{s:>9}" for s in b["at_step"]),
              "                " + "".join(f"{v:9.3f}" for v in b["at_step"].values()),
              "  by component  " + "   ".join(f"{k} {v:.3f}" for k, v in b["by_component"].items()),
@@ -1459,6 +1476,8 @@ def _configure(config, args):
         if not 0 <= args.dropout < 1:
             raise ValueError(f"--dropout {args.dropout}: expected a probability in [0, 1)")
         config = dataclasses.replace(config, dropout=args.dropout)
+    if args.aggregation is not None:
+        config = dataclasses.replace(config, aggregation=args.aggregation)
     if args.weight_decay is not None:
         if not (np.isfinite(args.weight_decay) and args.weight_decay >= 0):
             raise ValueError(f"--weight-decay {args.weight_decay}: expected a number >= 0")
@@ -1536,6 +1555,8 @@ def main(argv=None):
     p.add_argument("--max-minutes", type=float, default=None,
                    help="wall-clock budget; training then ends cleanly with its best checkpoint (default none)")
     p.add_argument("--dropout", type=float, default=None, help="dropout probability (SwarmNet+; default: the config's)")
+    p.add_argument("--aggregation", choices=AGGREGATIONS, default=None,
+                   help="gather each edge type's messages by their sum (the paper's) or mean (default: the config's)")
     p.add_argument("--horizons", type=int, nargs="+", help="curriculum horizons, e.g. 1 3 5 10 (default: the config's)")
     p.add_argument("--epochs", type=int, nargs="+", help="epochs of each stage, e.g. 10 5 3 3 (default: the config's)")
     p.add_argument("--batch", type=int, nargs="+", help="batch size: one for all stages, or one per stage")
@@ -1577,8 +1598,8 @@ def main(argv=None):
                                  f"the data set; expected another file name")
             sims.check_output(args.out, (".npz",))
             if args.resume:
-                given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "horizons",
-                                           "epochs", "batch", "lr", "weight_decay", "conv", "edge", "node")
+                given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "aggregation",
+                                           "horizons", "epochs", "batch", "lr", "weight_decay", "conv", "edge", "node")
                          if getattr(args, flag) is not None]
                 if given:
                     raise ValueError(f"--resume goes on with the checkpoint's own settings; drop "

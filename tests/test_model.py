@@ -128,6 +128,35 @@ def test_graph_step_checker_rejects_a_backward_without_the_residual(rng):
     assert step_error(rng, no_residual) > BAD
 
 
+def test_graph_step_gradients_with_mean_aggregation(rng):
+    assert step_error(rng, config=dataclasses.replace(TINY, aggregation="mean")) < GOOD
+
+
+def test_mean_aggregation_checker_rejects_a_backward_that_sums(rng):
+    def summing_backward(d, cache):
+        cache = list(cache)
+        cache[5] = dataclasses.replace(cache[5], aggregation="sum")   # forward took the mean
+        return sn.step_backward(d, tuple(cache))
+    assert step_error(rng, summing_backward, dataclasses.replace(TINY, aggregation="mean")) > BAD
+
+
+@pytest.mark.parametrize("aggregation, same", [("mean", True), ("sum", False)])
+def test_only_the_mean_is_the_same_for_a_swarm_of_identical_agents_of_any_size(rng, aggregation, same):
+    """Agents that all have one history: with the mean, each hears the same messages whatever their
+    number, so a swarm of 3 and one of 10 predict the same; the sum (negative control) grows."""
+    config = dataclasses.replace(TINY, aggregation=aggregation)
+    params, scales = random_params(config, rng), random_scales(rng)
+    history = rng.standard_normal((1, config.window, 1, 4))
+    context = rng.standard_normal((1, config.window, 2, 4))
+    predictions = []
+    for agents in (3, 10):
+        kind, graph = boids_layout(agents=agents)
+        window = np.concatenate([context, np.repeat(history, agents, axis=2)], axis=2)   # (1, W, N, 4)
+        out, _ = sn.step_forward(window, params, config, graph, scales)
+        predictions.append(out[0, 0])
+    assert np.allclose(predictions[0], predictions[1], rtol=1e-12) == same
+
+
 # ---- loss and penalty ----
 
 def test_mse_gradient_and_value(rng):
