@@ -741,7 +741,8 @@ def _move_apart(rng, pos, spread, gap, obstacles, clearance):
                 break
             pos[todo, i] = rng.uniform(-spread, spread, (len(todo), 2))
         else:
-            raise RuntimeError(f"could not place agent {i} at least {gap} from the others")
+            raise ValueError(f"agents = {pos.shape[1]}: could not place agent {i} at least {gap} from the others "
+                             f"and clear of the obstacles; expected fewer agents or obstacles, or a larger start_spread")
 
 
 def _authors_obstacles(rng, flock, goal, count, radius):

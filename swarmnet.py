@@ -925,8 +925,8 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     params = init_params(config, rng)
     model = Model({k: v.copy() for k, v in params.items()}, config, measure_scales(data, split["train"]),
                   {"seed": seed, "split_seed": split_seed, "split": {k: v.tolist() for k, v in split.items()},
-                   "data": fingerprint(data), "epoch_scale": epoch_scale, "val_windows": val_windows,
-                   "history": []})
+                   "data": fingerprint(data), "data_meta": data.get("meta", {}), "epoch_scale": epoch_scale,
+                   "val_windows": val_windows, "history": []})
     state = TrainingState(params, {}, rng, best_params=model.params)   # the best so far: the start
     dropped = [h for h in config.horizons if h > T - config.window]
     if dropped:
@@ -1266,6 +1266,72 @@ def format_breakdown(breakdown):
     return "\n".join(lines)
 
 
+def episodes_like_training(model, agents, episodes, seed):
+    """Fresh episodes like the model's training data but with `agents` agents: the simulator,
+    variant, parameters, obstacles, steps and dt its file's meta recorded (sims.py writes them)."""
+    meta = model.info.get("data_meta") or {}
+    missing = [key for key in ("simulator", "params", "obstacles", "steps", "dt") if key not in meta]
+    if missing:
+        raise ValueError(f"--sizes: the model's training data do not say how they were made (their meta has no "
+                         f"'{missing[0]}'; files made by sims.py do, and checkpoints trained since issue 10 keep it)")
+    variant = meta.get("variant", "ours")
+    params = sims.VARIANTS[variant][meta["simulator"]](**meta["params"])
+    return sims.validate(sims.simulate(meta["simulator"], episodes, agents=agents, obstacles=meta["obstacles"],
+                                       steps=meta["steps"], dt=meta["dt"], seed=seed, params=params, variant=variant))
+
+
+def evaluate_sizes(model, sizes, horizons=(5, 40), episodes=100, seed=11, log=print):
+    """evaluate() on fresh episodes of every swarm size in `sizes`: {agents: table}."""
+    tables = {}
+    for agents in sizes:
+        started = time.perf_counter()
+        data = episodes_like_training(model, agents, episodes, seed)
+        tables[agents] = evaluate(model, data, np.arange(episodes), horizons)
+        log(f"  {agents:3d} agents: {episodes} fresh episodes (seed {seed}) evaluated in "
+            f"{_clock(time.perf_counter() - started)}")
+    return tables
+
+
+def format_sizes(tables):
+    """evaluate_sizes() as text: a row per swarm size, SwarmNet and constant velocity, both conventions."""
+    horizons = list(next(iter(tables.values()))["horizons"])
+    columns = [(c, h) for c in ("ours", "authors") for h in horizons]
+    lines = ["normalised MSE against swarm size: SwarmNet / constant velocity",
+             f"{'agents':>6}" + "".join(f"{SHORT_NAMES[c] + ', ' + str(h) + ' steps':>24}" for c, h in columns)]
+    for agents, table in tables.items():
+        cells = [table["horizons"][h][c] for c, h in columns]
+        lines.append(f"{agents:6d}" + "".join(f"{r['swarmnet']:12.4g} /{r['constant_velocity']:10.4g}" for r in cells))
+    return "\n".join(lines)
+
+
+CONVENTION_NAMES = {"ours": "our convention", "authors": "the authors' convention"}
+SHORT_NAMES = {"ours": "ours", "authors": "authors'"}
+
+
+def plot_sizes(tables, out, title=""):
+    """Error against swarm size, log scales: a panel per convention, a line per method and horizon."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    sizes = list(tables)
+    horizons = list(tables[sizes[0]]["horizons"])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True, layout="constrained")
+    for ax, convention in zip(axes, ("ours", "authors")):
+        for i, horizon in enumerate(horizons):
+            for name, style in (("swarmnet", "o-"), ("constant_velocity", "s--")):
+                ax.loglog(sizes, [tables[n]["horizons"][horizon][convention][name] for n in sizes], style,
+                          color=f"C{i}", label=f"{'SwarmNet' if name == 'swarmnet' else 'constant velocity'}, "
+                                               f"{horizon} steps")
+        ax.set_xlabel("agents")
+        ax.set_ylabel(f"normalised MSE ({CONVENTION_NAMES[convention]})")
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())   # only the sizes measured
+        ax.set_xticks(sizes, [str(n) for n in sizes])
+        ax.legend(fontsize=7)
+    fig.suptitle(title or "error against swarm size")
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 def predict_episode(model, data, episode):
     """Roll the model out from an episode's first W states to its end: (T - W, A, 4)."""
     states = np.asarray(data["states"], dtype=np.float32)
@@ -1525,6 +1591,9 @@ def _check_flags(args):
         need(args.max_minutes is None or args.max_minutes > 0, "--max-minutes", "a number of minutes > 0")
     if args.command == "eval":
         need(min(args.steps) >= 1, "--steps", "horizons >= 1")
+        need(args.sizes is None or min(args.sizes) >= 2, "--sizes", "numbers of agents >= 2")
+        need(args.size_episodes >= 1, "--size-episodes", "a whole number >= 1")
+        need(args.size_seed >= 0, "--size-seed", "a whole number >= 0")
     if args.command == "bench":
         need(args.batch >= 1, "--batch", "a whole number >= 1")
         need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
@@ -1568,9 +1637,15 @@ def main(argv=None):
     p = sub.add_parser("eval", help="normalised MSE against the baselines, in our and the authors' conventions")
     p.add_argument("--model", required=True, nargs="+",
                    help="checkpoint (.npz); several (e.g. one per training seed) give the mean ± standard deviation")
-    p.add_argument("--data", required=True,
-                   help="episode file; its test split if it is the training file, else all its episodes")
+    p.add_argument("--data", help="episode file; its test split if it is the training file, else all its "
+                                  "episodes (not needed with --sizes)")
     p.add_argument("--steps", type=int, nargs="+", default=[5, 40], help="horizons (default 5 40)")
+    p.add_argument("--sizes", type=int, nargs="+",
+                   help="instead of --data: fresh episodes of each of these numbers of agents, made like the "
+                        "model's training data; prints the table and draws error against swarm size")
+    p.add_argument("--size-episodes", type=int, default=100, help="episodes per size with --sizes (default 100)")
+    p.add_argument("--size-seed", type=int, default=11, help="simulator seed of those episodes (default 11)")
+    p.add_argument("--plot", help="picture to write with --sizes (default: beside the model, <model>_sizes.png)")
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
     p.add_argument("--breakdown", action="store_true",
                    help="also show where the longest horizon's error comes from: by step, by state component, "
@@ -1616,7 +1691,21 @@ def main(argv=None):
             plot_history(model.info["history"], curve)
             log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "
                 f"and its learning curve {curve}")
+        elif args.command == "eval" and args.sizes:
+            if len(args.model) > 1 or args.data or args.breakdown:
+                raise ValueError("--sizes: give one --model, and no --data or --breakdown (it makes its own data)")
+            plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
+            sims.check_output(plot, (".png",))
+            model = load_checkpoint(args.model[0])
+            tables = evaluate_sizes(model, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
+                                    (lambda t: None) if args.json else log)
+            plot_sizes(tables, plot, f"{args.model[0]}: {args.size_episodes} fresh episodes per size")
+            print(json.dumps({"sizes": tables, "plot": plot}) if args.json else format_sizes(tables))
+            if not args.json:
+                log(f"wrote {plot}")
         elif args.command == "eval":
+            if not args.data:
+                raise ValueError("eval: give --data (an episode file) or --sizes")
             models, data = [load_checkpoint(path) for path in args.model], sims.load(args.data)
             quiet = (lambda t: None) if args.json else log
             chosen = [_choose_episodes(model, data, quiet if i == 0 else (lambda t: None))

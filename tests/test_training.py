@@ -585,3 +585,34 @@ def test_cli_eval_of_several_seeds_reports_mean_and_deviation(files, capsys):
     assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", other_split, *TINY, "--split-seed", "1"]) == 0
     assert sn.main(["eval", "--model", paths[0], other_split, "--data", str(files / "boids.npz")]) == 2
     assert "different test episodes" in capsys.readouterr().err
+
+
+# ---- error against swarm size ----
+
+def test_fresh_episodes_of_another_size_are_made_like_the_training_data(trained):
+    model = trained[0]
+    assert model.info["data_meta"]["simulator"] == "boids" and model.info["data_meta"]["agents"] == 3
+    fresh = sn.episodes_like_training(model, agents=6, episodes=4, seed=11)
+    direct = sims.simulate("boids", 4, agents=6, obstacles=1, steps=20, seed=11)
+    np.testing.assert_array_equal(fresh["states"], direct["states"])
+    without = sn.Model(model.params, model.config, model.scales, {**model.info, "data_meta": {}})
+    with pytest.raises(ValueError, match="--sizes: the model's training data do not say"):
+        sn.episodes_like_training(without, agents=6, episodes=4, seed=11)
+
+
+def test_cli_eval_sizes_prints_a_row_per_size_and_draws_them(trained, tmp_path, capsys):
+    plot = tmp_path / "sizes.png"
+    argv = ["eval", "--model", str(trained[1]), "--sizes", "2", "6", "--size-episodes", "3", "--steps", "1", "5",
+            "--plot", str(plot)]
+    assert sn.main(argv) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit() and " / " in line]
+    assert [row[0] for row in rows] == ["2", "6"] and "authors', 5 steps" in out
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+    assert sn.main(argv + ["--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    expected = sn.evaluate(trained[0], sn.episodes_like_training(trained[0], 6, 3, 11), np.arange(3), (1, 5))
+    assert table["sizes"]["6"]["horizons"]["5"]["authors"]["swarmnet"] == pytest.approx(
+        expected["horizons"][5]["authors"]["swarmnet"])
+    assert sn.main(argv[:3] + ["--sizes", "1"]) == 2
+    assert "--sizes [1]: expected numbers of agents >= 2" in capsys.readouterr().err
