@@ -663,14 +663,20 @@ def _agent_mask(data):
 
 
 def measure_scales(data, episodes, dtype=np.float32):
-    """Scales from the given (training) episodes only: no statistic sees a test episode."""
-    states = data["states"][episodes].astype(np.float64)           # (E', T, N, 4)
-    agents = _agent_mask(data)[episodes]                           # (E', N)
-    change = np.diff(states, axis=1).transpose(0, 2, 1, 3)[agents]  # (agent tracks, T-1, 4)
-    flat = states.reshape(-1, 4)
+    """Scales from the given (training) episodes only: no statistic sees a test episode. `data`
+    and `episodes` may also be lists, one entry per file (files of different swarm sizes)."""
+    if not isinstance(data, (list, tuple)):
+        data, episodes = [data], [episodes]
+    flats, changes = [], []
+    for one, chosen in zip(data, episodes):
+        states = one["states"][chosen].astype(np.float64)          # (E', T, N, 4)
+        agents = _agent_mask(one)[chosen]                          # (E', N)
+        changes.append(np.diff(states, axis=1).transpose(0, 2, 1, 3)[agents].reshape(-1, 4))   # (agent-steps, 4)
+        flats.append(states.reshape(-1, 4))
+    flat, change = np.concatenate(flats), np.concatenate(changes)
     floor = 1e-6
     return Scales(flat.mean(0).astype(dtype), np.maximum(flat.std(0), floor).astype(dtype),
-                  np.maximum(np.sqrt((change ** 2).mean((0, 1))), floor).astype(dtype),
+                  np.maximum(np.sqrt((change ** 2).mean(0)), floor).astype(dtype),
                   float(max((change ** 2).mean(), floor)))
 
 
@@ -704,13 +710,23 @@ def fingerprint(data):
     return "v2:" + digest.hexdigest()[:16]
 
 
+def training_files(info):
+    """What a checkpoint knows of each file it was trained on: [{"data" (fingerprint), "data_meta",
+    "split"}]. The first file's are kept at the top of `info`, as before training took several."""
+    first = {key: info[key] for key in ("data", "data_meta", "split") if key in info}
+    return [first] + list(info.get("more_files", []))
+
+
 def trained_on(model, data):
-    """Whether `data` is the file the model was trained on. Checkpoints written before the
-    fingerprint covered node kinds, edges and dt hold a hash of the states alone."""
-    stored = model.info.get("data", "")
-    if not stored.startswith("v2:"):
-        return stored == hashlib.sha256(np.ascontiguousarray(data["states"])).hexdigest()[:16]
-    return stored == fingerprint(data)
+    """The index of `data` among the files the model was trained on, or None. Checkpoints written
+    before the fingerprint covered node kinds, edges and dt hold a hash of the states alone."""
+    for i, known in enumerate(training_files(model.info)):
+        stored = known.get("data", "")
+        if stored.startswith("v2:") and stored == fingerprint(data):
+            return i
+        if not stored.startswith("v2:") and stored == hashlib.sha256(np.ascontiguousarray(data["states"])).hexdigest()[:16]:
+            return i
+    return None
 
 
 @dataclasses.dataclass
@@ -877,13 +893,16 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
     return loss, grads
 
 
-def _batches(groups, episodes, steps, config, horizon, batch, rng):
-    """Shuffled batches of windows: [(graph, index (B, 2))], each batch within one graph group."""
+def _batches(parts, config, horizon, batch, rng):
+    """Shuffled batches of training windows: [(file, graph, index (B, 2))], each batch within one
+    file and one graph group."""
     batches = []
-    for graph, members in groups:
-        index = window_index(np.intersect1d(members, episodes), steps, config.window, horizon)
-        index = index[rng.permutation(len(index))]
-        batches += [(graph, index[i:i + batch]) for i in range(0, len(index), batch)]
+    for p, part in enumerate(parts):
+        for graph, members in part.groups:
+            index = window_index(np.intersect1d(members, part.split["train"]), part.states.shape[1],
+                                 config.window, horizon)
+            index = index[rng.permutation(len(index))]
+            batches += [(p, graph, index[i:i + batch]) for i in range(0, len(index), batch)]
     order = rng.permutation(len(batches))
     return [batches[i] for i in order]
 
@@ -899,21 +918,38 @@ def _stages(config, epoch_scale, steps):
             zip(config.horizons, config.epochs, config.batch, config.lr) if h <= steps - config.window]
 
 
+@dataclasses.dataclass
+class Part:
+    """One training file as the loop uses it: its states (float32), graph groups and split."""
+    states: np.ndarray                 # (E, T, N, 4)
+    groups: list                       # graph_groups(data)
+    split: dict                        # "train", "val", "test" -> episode indices
+
+
+def _as_files(data):
+    """One episode dict, or a list of them (files of different swarm sizes): always a list."""
+    return list(data) if isinstance(data, (list, tuple)) else [data]
+
+
 def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, max_minutes=None,
           log=print, val_windows=2048, split_seed=0):
-    """Train SwarmNet on an episode dict with the curriculum of `config`; returns the best Model.
+    """Train SwarmNet on an episode dict, or a list of them, with the curriculum of `config`;
+    returns the best Model.
 
-    Episodes are split into train / validation / test by `split_seed`, fixed by default so that
-    trainings with other `seed`s (the weights, the shuffling, dropout) are measured on the same
-    test episodes. The validation score, the normalised MSE at the curriculum's last horizon on (up
-    to `val_windows`) validation windows, picks the best weights. After every epoch the checkpoint
-    `out` is written with the best weights and the state that `resume` goes on from.
+    Each file's episodes are split into train / validation / test by `split_seed`, fixed by
+    default so that trainings with other `seed`s (the weights, the shuffling, dropout) are measured
+    on the same test episodes. Several files (e.g. swarms of different sizes) share the scales,
+    measured on all their training episodes; a batch holds windows of one file and one node layout.
+    The validation score, the normalised MSE at the curriculum's last horizon on (up to
+    `val_windows` per file) validation windows, picks the best weights. After every epoch the
+    checkpoint `out` is written with the best weights and the state that `resume` goes on from.
     `epoch_scale` multiplies every stage's epochs; after `max_minutes` of wall-clock time training
     stops cleanly with the best model so far. Raises TrainingError (keeping the checkpoint of the
     last good epoch) when the loss, a gradient or the validation score becomes non-finite.
     """
-    states = np.asarray(data["states"], dtype=np.float32)          # (E, T, N, 4)
-    E, T, N, _ = states.shape
+    files = _as_files(data)
+    steps = [one["states"].shape[1] for one in files]
+    T = min(steps)
     if T < config.window + 1:
         raise ValueError(f"episodes of {T} steps: expected at least {config.window + 1} "
                          f"(a window of {config.window} and one step to predict)")
@@ -921,30 +957,44 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
         raise ValueError(f"horizons {' '.join(map(str, config.horizons))}: none fits in episodes of {T} steps "
                          f"(a window of {config.window} and the horizon); expected at most {T - config.window}")
     rng = np.random.default_rng(seed)
-    split = split_episodes(E, split_seed)
+    splits = [split_episodes(len(one["states"]), split_seed) for one in files]
+    known = [{"data": fingerprint(one), "data_meta": one.get("meta", {}),
+              "split": {k: v.tolist() for k, v in split.items()}} for one, split in zip(files, splits)]
     params = init_params(config, rng)
-    model = Model({k: v.copy() for k, v in params.items()}, config, measure_scales(data, split["train"]),
-                  {"seed": seed, "split_seed": split_seed, "split": {k: v.tolist() for k, v in split.items()},
-                   "data": fingerprint(data), "data_meta": data.get("meta", {}), "epoch_scale": epoch_scale,
-                   "val_windows": val_windows, "history": []})
+    scales = measure_scales(files, [split["train"] for split in splits])
+    info = {"seed": seed, "split_seed": split_seed, **known[0], "epoch_scale": epoch_scale,
+            "val_windows": val_windows, "history": []}
+    if len(files) > 1:
+        info["more_files"] = known[1:]
+    model = Model({k: v.copy() for k, v in params.items()}, config, scales, info)
     state = TrainingState(params, {}, rng, best_params=model.params)   # the best so far: the start
     dropped = [h for h in config.horizons if h > T - config.window]
     if dropped:
         log(f"note: episodes of {T} steps fit horizons up to {T - config.window}; the stages at horizon "
             f"{', '.join(map(str, dropped))} are left out")
-    log(f"training {sum(p.size for p in model.params.values()):,} weights on {len(split['train'])} "
-        f"episodes ({len(split['val'])} validation, {len(split['test'])} test held out), "
+    count = lambda key: sum(len(split[key]) for split in splits)
+    sizes = f" in {len(files)} files ({', '.join(f'{n} agents' for n in _agent_counts(files))})" if len(files) > 1 else ""
+    log(f"training {sum(p.size for p in model.params.values()):,} weights on {count('train')} episodes{sizes} "
+        f"({count('val')} validation, {count('test')} test held out), "
         f"{len(_stages(config, epoch_scale, T))} stages, seed {seed}, split seed {split_seed}")
-    return _run_curriculum(data, model, state, out, max_minutes, log)
+    return _run_curriculum(files, model, state, out, max_minutes, log)
+
+
+def _agent_counts(files):
+    """The number of agents in each file's first episode."""
+    return [int((np.broadcast_to(one["node_kind"], one["states"].shape[::2][:1] + one["states"].shape[2:3])[0]
+                 == sims.AGENT).sum()) for one in files]
 
 
 def resume(path, data, max_minutes=None, log=print):
-    """Go on with the training whose checkpoint is `path`, on the data it was trained on, to the
-    same weights as a run that never stopped; `max_minutes` is this run's budget."""
+    """Go on with the training whose checkpoint is `path`, on the file(s) it was trained on, in the
+    same order, to the same weights as a run that never stopped; `max_minutes` is this run's budget."""
     model, state = load_training_state(path)
-    if not trained_on(model, data):
-        raise ValueError(f"'{path}' was trained on another data set (its fingerprint {model.info.get('data')} "
-                         f"is not this file's {fingerprint(data)}); resume on the same file")
+    files, known = _as_files(data), training_files(model.info)
+    if len(files) != len(known) or any(trained_on(model, one) != i for i, one in enumerate(files)):
+        raise ValueError(f"'{path}' was trained on another data set: {len(known)} file(s) with fingerprints "
+                         f"{', '.join(k.get('data', '?') for k in known)}; these are "
+                         f"{', '.join(fingerprint(one) for one in files)}: resume on the same files, in the same order")
     if state.finished:
         raise ValueError(f"'{path}': nothing to resume, its training finished all its stages")
     # A partial epoch's record (a budget stopped it) is replaced by the whole epoch's.
@@ -953,35 +1003,49 @@ def resume(path, data, max_minutes=None, log=print):
     log(f"resuming '{path}' at stage {state.stage}, epoch {state.epoch}"
         + (f", batch {state.batch + 1}" if state.batch else "")
         + f" ({state.done:,} window-steps done, best validation score {state.best:.4f})")
-    return _run_curriculum(data, model, state, path, max_minutes, log)
+    return _run_curriculum(files, model, state, path, max_minutes, log)
 
 
-def _run_curriculum(data, model, state, out, max_minutes, log):
+def _validation_score(model, parts, val_indices, horizon):
+    """The normalised MSE over every file's validation windows: evaluate_windows per file,
+    weighted by how many values each predicted."""
+    scores, weights = [], []
+    for part, index in zip(parts, val_indices):
+        scores.append(evaluate_windows(model, part.states, index, horizon, part.groups))
+        weights.append(len(index) * horizon * sum(len(g.agents) * len(m) for g, m in part.groups) / len(part.states))
+    if len(scores) == 1:
+        return scores[0]
+    return float(np.dot(scores, weights) / max(sum(weights), 1e-300))
+
+
+def _run_curriculum(files, model, state, out, max_minutes, log):
     """The training loop of `train` and `resume`: from `state` to the end of the curriculum."""
     started = time.perf_counter()
     config, info = model.config, model.info
-    states = np.asarray(data["states"], dtype=np.float32)          # (E, T, N, 4)
-    T = states.shape[1]
-    split = {k: np.array(v, dtype=int) for k, v in info["split"].items()}
-    groups = graph_groups(data)
+    parts = [Part(np.asarray(one["states"], dtype=np.float32), graph_groups(one),
+                  {k: np.array(v, dtype=int) for k, v in known["split"].items()})
+             for one, known in zip(files, training_files(info))]
+    T = min(part.states.shape[1] for part in parts)
     stages = _stages(config, info["epoch_scale"], T)
     val_horizon = min(max(config.horizons), T - config.window)
-    val_index = np.random.default_rng([info["split_seed"], 1]).permutation(
-        window_index(split["val"], T, config.window, val_horizon))[:info["val_windows"]]
-    planned = sum(n * len(window_index(split["train"], T, config.window, h)) * h for h, n, _, _ in stages)
+    val_indices = [np.random.default_rng([info["split_seed"], 1]).permutation(
+        window_index(part.split["val"], part.states.shape[1], config.window, val_horizon))[:info["val_windows"]]
+        for part in parts]
+    planned = sum(n * len(window_index(part.split["train"], part.states.shape[1], config.window, h)) * h
+                  for h, n, _, _ in stages for part in parts)
     done_before = state.done
     while state.stage <= len(stages):
         horizon, epochs, batch, lr = stages[state.stage - 1]
         if state.batch == 0:
             state.epoch_rng = state.rng.bit_generator.state
-            batches = _batches(groups, split["train"], T, config, horizon, batch, state.rng)
+            batches = _batches(parts, config, horizon, batch, state.rng)
         else:                                                      # the same batches as when it began
             now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
-            batches = _batches(groups, split["train"], T, config, horizon, batch, state.rng)
+            batches = _batches(parts, config, horizon, batch, state.rng)
             state.rng.bit_generator.state = now
         epoch_start, out_of_time = time.perf_counter(), False
-        for graph, index in batches[state.batch:]:
-            loss, grads = batch_gradients(Model(state.params, config, model.scales), states, graph, index,
+        for p, graph, index in batches[state.batch:]:
+            loss, grads = batch_gradients(Model(state.params, config, model.scales), parts[p].states, graph, index,
                                           horizon, state.rng)
             _, penalty_grads = l2_forward(state.params, config.weight_decay)
             for name, g in penalty_grads.items():
@@ -1002,7 +1066,7 @@ def _run_curriculum(data, model, state, out, max_minutes, log):
                 out_of_time = True
                 break
         rate = state.windows / max(time.perf_counter() - epoch_start, 1e-9)   # training only (of this run)
-        score = evaluate_windows(Model(state.params, config, model.scales), states, val_index, val_horizon, groups)
+        score = _validation_score(Model(state.params, config, model.scales), parts, val_indices, val_horizon)
         if not np.isfinite(score):
             _non_finite(f"validation score {score}", state, horizon, lr, out)
         elapsed = state.elapsed_s + time.perf_counter() - started
@@ -1528,11 +1592,12 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.2
 
 
 def _choose_episodes(model, data, log):
-    """The test split when `data` is the file the model was trained on, else every episode."""
-    if trained_on(model, data):
-        log(f"this is the model's training file: evaluating its {len(model.info['split']['test'])} "
-            f"held-out test episodes")
-        return np.array(model.info["split"]["test"])
+    """The test split when `data` is a file the model was trained on, else every episode."""
+    which = trained_on(model, data)
+    if which is not None:
+        test = training_files(model.info)[which]["split"]["test"]
+        log(f"this is the model's training file: evaluating its {len(test)} held-out test episodes")
+        return np.array(test)
     return np.arange(len(data["states"]))
 
 
@@ -1608,7 +1673,9 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0, help="random seed for --demo (default 0)")
     sub = parser.add_subparsers(dest="command")
     p = sub.add_parser("train", help="train on an episode file")
-    p.add_argument("--data", required=True, help="episode file (.npz, the format of sims.py)")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="episode file(s) (.npz, the format of sims.py); several, e.g. of different swarm sizes, "
+                        "are trained on together")
     p.add_argument("--out", required=True, help="checkpoint to write (.npz); the best model so far is kept there")
     p.add_argument("--resume", action="store_true",
                    help="go on with the interrupted training whose checkpoint is --out, with its own settings, "
@@ -1668,9 +1735,10 @@ def main(argv=None):
         if args.demo:
             demo(args.seed, log=log)
         elif args.command == "train":
-            if os.path.exists(args.data) and os.path.exists(args.out) and os.path.samefile(args.data, args.out):
-                raise ValueError(f"--out {args.out} is the --data file: the checkpoint would overwrite "
-                                 f"the data set; expected another file name")
+            for path in args.data:
+                if os.path.exists(path) and os.path.exists(args.out) and os.path.samefile(path, args.out):
+                    raise ValueError(f"--out {args.out} is the --data file {path}: the checkpoint would overwrite "
+                                     f"the data set; expected another file name")
             sims.check_output(args.out, (".npz",))
             if args.resume:
                 given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "aggregation",
@@ -1681,10 +1749,10 @@ def main(argv=None):
                                      f"--{given[0].replace('_', '-')}")
                 if not os.path.exists(args.out):
                     raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
-                model = resume(args.out, sims.load(args.data), args.max_minutes, log)
+                model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log)
             else:
                 config = _configure(CONFIGS[args.config or "default"], args)
-                data = sims.load(args.data)
+                data = [sims.load(path) for path in args.data]
                 model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
                               log, split_seed=args.split_seed or 0)
             curve = os.path.splitext(args.out)[0] + "_history.png"
@@ -1732,7 +1800,8 @@ def main(argv=None):
             E = len(data["states"])
             if not 0 <= args.episode < E:
                 raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
-            if trained_on(model, data) and args.episode in model.info["split"]["train"]:
+            which = trained_on(model, data)
+            if which is not None and args.episode in training_files(model.info)[which]["split"]["train"]:
                 log(f"note: episode {args.episode} is one the model was trained on")
             predictions, graph = predict_episode(model, data, args.episode)
             plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)

@@ -616,3 +616,50 @@ def test_cli_eval_sizes_prints_a_row_per_size_and_draws_them(trained, tmp_path, 
         expected["horizons"][5]["authors"]["swarmnet"])
     assert sn.main(argv[:3] + ["--sizes", "1"]) == 2
     assert "--sizes [1]: expected numbers of agents >= 2" in capsys.readouterr().err
+
+
+# ---- several files: swarms of different sizes ----
+
+@pytest.fixture(scope="module")
+def two_sizes():
+    return [sims.validate(sims.simulate("boids", 24, agents=agents, steps=20, seed=agents)) for agents in (3, 5)]
+
+
+def test_training_on_two_swarm_sizes_splits_each_file_and_shares_the_scales(two_sizes, tmp_path, capsys):
+    lines = []
+    model = sn.train(two_sizes, QUICK, seed=0, out=str(tmp_path / "m.npz"), log=lines.append)
+    assert "in 2 files (3 agents, 5 agents)" in lines[0]
+    files = sn.training_files(model.info)
+    assert len(files) == 2 and [f["data_meta"]["agents"] for f in files] == [3, 5]
+    for known in files:                                            # each file split on its own
+        assert sorted(sum(known["split"].values(), [])) == list(range(24))
+    both = sn.measure_scales(two_sizes, [np.array(f["split"]["train"]) for f in files])
+    one = sn.measure_scales(two_sizes[0], np.array(files[0]["split"]["train"]))
+    assert model.scales.skip == pytest.approx(both.skip) and model.scales.skip != pytest.approx(one.skip)
+    for i, data in enumerate(two_sizes):                           # eval picks each file's own test episodes
+        assert sn.trained_on(model, data) == i
+        np.testing.assert_array_equal(sn._choose_episodes(model, data, lambda t: None), files[i]["split"]["test"])
+
+
+def test_a_run_on_two_sizes_resumes_only_on_the_same_files_in_the_same_order(two_sizes, tmp_path):
+    whole = sn.train(two_sizes, QUICK, seed=2, log=lambda text: None)
+    out = tmp_path / "m.npz"
+    sn.train(two_sizes, QUICK, seed=2, out=str(out), max_minutes=1e-9, log=lambda text: None)
+    for wrong in (two_sizes[:1], two_sizes[::-1]):
+        with pytest.raises(ValueError, match="same files, in the same order"):
+            sn.resume(str(out), wrong)
+    while not sn.load_training_state(str(out))[1].finished:
+        sn.resume(str(out), two_sizes, max_minutes=1e-9, log=lambda text: None)
+    resumed = sn.load_checkpoint(str(out))
+    for name in whole.params:
+        np.testing.assert_array_equal(resumed.params[name], whole.params[name])
+
+
+def test_cli_trains_on_two_files(two_sizes, tmp_path, capsys):
+    paths = [str(tmp_path / f"boids{i}.npz") for i in range(2)]
+    for path, data in zip(paths, two_sizes):
+        sims.save(path, data)
+    assert sn.main(["train", "--data", *paths, "--out", str(tmp_path / "m.npz"), *TINY]) == 0
+    assert "in 2 files" in capsys.readouterr().out
+    assert sn.main(["eval", "--model", str(tmp_path / "m.npz"), "--data", paths[1], "--steps", "5"]) == 0
+    assert "evaluating its 2 held-out test episodes" in capsys.readouterr().out   # 10% of 24
