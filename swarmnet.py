@@ -407,6 +407,122 @@ class Graph:
         """The (A, E_t) matrices that gather each type's messages into the agents: sum or mean."""
         return self.into_agents if aggregation == "sum" else self.mean_into
 
+    # What the graph step asks of a graph: move vectors along the edges of type t, and back. A
+    # BatchGraph answers the same questions for a batch whose windows have different edges.
+    def has(self, t):
+        return len(self.src[t]) > 0
+
+    def from_sources(self, x, t):
+        """x (B, N, H) -> (B, E_t, H): each edge's source's vector. np.take rather than [:, index]:
+        faster, and its result is C-contiguous (fast to reshape)."""
+        return np.take(x, self.src[t], axis=1)
+
+    def from_destinations(self, x_agents, t):
+        """x_agents (B, A, H) -> (B, E_t, H): each edge's destination agent's vector."""
+        return np.take(x_agents, self.dst[t], axis=1)
+
+    def into_destinations(self, messages, t, aggregation):
+        """messages (B, E_t, H) -> (B, A, H): each agent's sum (or mean) of its incoming ones."""
+        return self.collect(aggregation)[t] @ messages
+
+    def sources_backward(self, d_edges, t):
+        """The backward of from_sources: (B, E_t, H) -> (B, N, H), each edge back to its source."""
+        return self.from_nodes[t] @ d_edges
+
+    def destinations_backward(self, d_edges, t):
+        """The backward of from_destinations: (B, E_t, H) -> (B, A, H)."""
+        return self.into_agents[t] @ d_edges
+
+    def into_destinations_backward(self, d_summed, t, aggregation):
+        """The backward of into_destinations: (B, A, H) -> (B, E_t, H)."""
+        return self.collect(aggregation)[t].T @ d_summed
+
+
+@dataclasses.dataclass(frozen=True)
+class LayoutTable:
+    """The edge layouts of one swarm shape (the same nodes and node kinds; edges that differ from
+    episode to episode), padded into arrays so that a batch's edges are gathered without a loop."""
+    graphs: list              # one Graph per layout; all share agents, context and obstacles
+    src: dict                 # t -> (L, E_max) source node of each edge, padded
+    dst: dict                 # t -> (L, E_max) destination agent, padded
+    valid: dict               # t -> (L, E_max) which entries are edges
+
+    @classmethod
+    def build(cls, graphs):
+        src, dst, valid = {}, {}, {}
+        for t in EDGE_TYPES:
+            counts = np.array([len(g.src[t]) for g in graphs])
+            valid[t] = np.arange(counts.max(initial=0))[None, :] < counts[:, None]            # (L, E_max)
+            src[t], dst[t] = np.zeros(valid[t].shape, dtype=int), np.zeros(valid[t].shape, dtype=int)
+            src[t][valid[t]] = np.concatenate([g.src[t] for g in graphs])
+            dst[t][valid[t]] = np.concatenate([g.dst[t] for g in graphs])
+        return cls(list(graphs), src, dst, valid)
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchGraph:
+    """The edges of a batch whose windows have different edges (a chaser's chase graphs, a
+    recording where who sees whom changes): every edge of the batch in one flat list, with sparse
+    matrices that sum along them. Edge e of type t runs from node flat_src[t][e] of the batch's
+    B*N nodes to agent flat_dst[t][e] of its B*A agents, so one type's edge vectors are one
+    (E, H) array for the whole batch. It answers the graph step's questions as Graph does.
+    """
+    agents: np.ndarray
+    context: np.ndarray
+    obstacles: np.ndarray
+    windows: int
+    flat_src: dict            # t -> (E,)
+    flat_dst: dict            # t -> (E,)
+    into_agents: dict         # t -> (B*A, E) sparse one-hot
+    mean_into: dict           # t -> (B*A, E) sparse, one-hot / in-degree
+    from_nodes: dict          # t -> (B*N, E) sparse one-hot
+
+    @classmethod
+    def build(cls, table, layout, dtype=np.float32):
+        """The batch graph of windows whose layouts are table.graphs[layout[b]]; layout (B,)."""
+        from scipy import sparse
+        first = table.graphs[0]
+        B, A, N = len(layout), len(first.agents), len(first.agents) + len(first.context)
+        flat_src, flat_dst, into_agents, mean_into, from_nodes = {}, {}, {}, {}, {}
+        window = np.arange(B)[:, None]                                                     # (B, 1)
+        for t in EDGE_TYPES:
+            valid = table.valid[t][layout]                                                 # (B, E_max)
+            flat_src[t] = (table.src[t][layout] + window * N)[valid]                       # (E,)
+            flat_dst[t] = (table.dst[t][layout] + window * A)[valid]
+            edges = np.arange(len(flat_src[t]))
+            ones = np.ones(len(edges), dtype=dtype)
+            into_agents[t] = sparse.csr_matrix((ones, (flat_dst[t], edges)), shape=(B * A, len(edges)))
+            degree = np.maximum(np.bincount(flat_dst[t], minlength=B * A), 1)
+            mean_into[t] = sparse.csr_matrix(((1 / degree[flat_dst[t]]).astype(dtype), (flat_dst[t], edges)),
+                                             shape=(B * A, len(edges)))
+            from_nodes[t] = sparse.csr_matrix((ones, (flat_src[t], edges)), shape=(B * N, len(edges)))
+        return cls(first.agents, first.context, first.obstacles, B, flat_src, flat_dst, into_agents, mean_into,
+                   from_nodes)
+
+    def has(self, t):
+        return len(self.flat_src[t]) > 0
+
+    def from_sources(self, x, t):                                  # (B, N, H) -> (E, H)
+        return np.take(x.reshape(-1, x.shape[-1]), self.flat_src[t], axis=0)
+
+    def from_destinations(self, x_agents, t):                      # (B, A, H) -> (E, H)
+        return np.take(x_agents.reshape(-1, x_agents.shape[-1]), self.flat_dst[t], axis=0)
+
+    def _collect(self, t, aggregation):
+        return self.into_agents[t] if aggregation == "sum" else self.mean_into[t]
+
+    def into_destinations(self, messages, t, aggregation):         # (E, H) -> (B, A, H)
+        return np.asarray(self._collect(t, aggregation) @ messages).reshape(self.windows, len(self.agents), -1)
+
+    def sources_backward(self, d_edges, t):                        # (E, H) -> (B, N, H)
+        return np.asarray(self.from_nodes[t] @ d_edges).reshape(self.windows, -1, d_edges.shape[-1])
+
+    def destinations_backward(self, d_edges, t):                   # (E, H) -> (B, A, H)
+        return np.asarray(self.into_agents[t] @ d_edges).reshape(self.windows, len(self.agents), -1)
+
+    def into_destinations_backward(self, d_summed, t, aggregation):   # (B, A, H) -> (E, H)
+        return np.asarray(self._collect(t, aggregation).T @ d_summed.reshape(-1, d_summed.shape[-1]))
+
 
 # ---- 4. The graph step: forward and backward ---------------------------------------------------
 
@@ -422,8 +538,7 @@ def messages_forward(h, h_agents, layers, graph, t, dropout_p=0.0, rng=None, act
     C = h.shape[-1]
     from_src, c_src = dense_forward(h, W[:C], b)                   # (B, N, H1), the bias goes here
     from_dst = matmul_last(h_agents, W[C:])                        # (B, A, H1)
-    # np.take rather than [:, index]: faster, and its result is C-contiguous (fast to reshape).
-    pre = np.take(from_src, graph.src[t], axis=1) + np.take(from_dst, graph.dst[t], axis=1)  # (B, E_t, H1)
+    pre = graph.from_sources(from_src, t) + graph.from_destinations(from_dst, t)   # (B, E_t, H1)
     hidden, c_relu = relu_forward(pre, inplace=True)
     hidden, c_drop = dropout_forward(hidden, dropout_p, rng, active)
     messages, c_mlp = mlp_forward(hidden, rest, dropout_p, rng, active)   # (B, E_t, H)
@@ -436,8 +551,8 @@ def messages_backward(d_messages, cache):
     d_hidden, rest_grads = mlp_backward(d_messages, c_mlp)
     # In place once d_hidden is mlp_backward's own array (it is the caller's when `rest` is empty).
     d_pre = relu_backward(dropout_backward(d_hidden, c_drop), c_relu, inplace=bool(rest_grads))  # (B, E_t, H1)
-    d_from_src = graph.from_nodes[t] @ d_pre                        # (B, N, H1): each edge back to its source
-    d_from_dst = graph.into_agents[t] @ d_pre                       # (B, A, H1): ... and to its destination
+    d_from_src = graph.sources_backward(d_pre, t)                   # (B, N, H1): each edge back to its source
+    d_from_dst = graph.destinations_backward(d_pre, t)              # (B, A, H1): ... and to its destination
     dh, dW_src, db = dense_backward(d_from_src, c_src)              # (B, N, C)
     dh_agents = matmul_last(d_from_dst, W_dst.T)                    # (B, A, C)
     dW_dst = h_agents.reshape(-1, h_agents.shape[-1]).T @ d_from_dst.reshape(-1, W_dst.shape[1])
@@ -471,12 +586,12 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
         c_conv.append((c, c_relu))
     h = h.reshape(B, N, -1)                                        # (B, N, C): W' is 1 now
     h_agents = np.take(h, graph.agents, axis=1)                    # (B, A, C)
-    summed, c_msg, collect = 0, {}, graph.collect(config.aggregation)
+    summed, c_msg = 0, {}
     for t in EDGE_TYPES:
-        if len(graph.src[t]):
+        if graph.has(t):
             layers = _layers(params, f"edge{t}", len(config.edge))
             messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active)
-            summed = summed + collect[t] @ messages                 # (B, A, H)
+            summed = summed + graph.into_destinations(messages, t, config.aggregation)   # (B, A, H)
     if isinstance(summed, int):                                    # a graph without edges
         summed = np.zeros((B, len(graph.agents), config.edge[-1]), dtype=x.dtype)
     decoder_in = np.concatenate([x[:, -1, graph.agents], summed], axis=-1)   # (B, A, 4 + H)
@@ -502,9 +617,8 @@ def step_backward(d_prediction, cache):
     d_summed = d_decoder_in[..., D:]                               # (B, A, H)
     dh = np.zeros((B, N, c_conv[-1][1].shape[-1]), dtype=d_prediction.dtype)   # (B, N, C)
     dh_agents = 0                                                  # (B, A, C), added into dh once
-    collect = graph.collect(config.aggregation)
     for t, c in c_msg.items():
-        d_messages = collect[t].T @ d_summed                       # (B, E_t, H)
+        d_messages = graph.into_destinations_backward(d_summed, t, config.aggregation)   # (B, E_t, H)
         dh_t, dh_agents_t, layer_grads = messages_backward(d_messages, c)
         dh += dh_t
         dh_agents = dh_agents + dh_agents_t
@@ -655,6 +769,24 @@ def graph_groups(data):
     layouts, which = np.unique(np.concatenate([kinds, edges], axis=1), axis=0, return_inverse=True)
     return [(Graph.build(layout[:N], layout[N:].reshape(N, N)), np.flatnonzero(which.ravel() == g))
             for g, layout in enumerate(layouts)]
+
+
+def shape_groups(groups, episodes):
+    """graph_groups() gathered by swarm shape (the same nodes and kinds, any edges): [(LayoutTable,
+    episode indices, layout (episodes,): each episode's place in the table, -1 if not in it)].
+    Windows of one shape can share a batch whatever their edges (a BatchGraph)."""
+    shapes = {}
+    for graph, members in groups:
+        key = (len(graph.agents) + len(graph.context), graph.agents.tobytes(), graph.obstacles.tobytes())
+        shapes.setdefault(key, []).append((graph, members))
+    result = []
+    for layouts in shapes.values():
+        layout = np.full(episodes, -1)
+        for i, (_, members) in enumerate(layouts):
+            layout[members] = i
+        result.append((LayoutTable.build([g for g, _ in layouts]), np.sort(np.concatenate([m for _, m in layouts])),
+                       layout))
+    return result
 
 
 def _agent_mask(data):
@@ -893,16 +1025,22 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
     return loss, grads
 
 
-def _batches(parts, config, horizon, batch, rng):
+def _batches(parts, config, horizon, batch, rng, shapes=None):
     """Shuffled batches of training windows: [(file, graph, index (B, 2))], each batch within one
-    file and one graph group."""
+    file and one swarm shape. A batch whose windows have different edges gets a BatchGraph, so
+    that any mix of edge layouts keeps the configured batch size. `shapes`: each part's
+    shape_groups, when the caller has them already."""
     batches = []
     for p, part in enumerate(parts):
-        for graph, members in part.groups:
+        for table, members, layout in (part.shapes if shapes is None else shapes[p]):
             index = window_index(np.intersect1d(members, part.split["train"]), part.states.shape[1],
                                  config.window, horizon)
             index = index[rng.permutation(len(index))]
-            batches += [(p, graph, index[i:i + batch]) for i in range(0, len(index), batch)]
+            for i in range(0, len(index), batch):
+                rows = index[i:i + batch]
+                which = layout[rows[:, 0]]
+                one = (which == which[0]).all()
+                batches.append((p, table.graphs[which[0]] if one else BatchGraph.build(table, which), rows))
     order = rng.permutation(len(batches))
     return [batches[i] for i in order]
 
@@ -924,6 +1062,10 @@ class Part:
     states: np.ndarray                 # (E, T, N, 4)
     groups: list                       # graph_groups(data)
     split: dict                        # "train", "val", "test" -> episode indices
+
+    @property
+    def shapes(self):
+        return shape_groups(self.groups, len(self.states))
 
 
 def _as_files(data):
@@ -1033,17 +1175,19 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
         for part in parts]
     planned = sum(n * len(window_index(part.split["train"], part.states.shape[1], config.window, h)) * h
                   for h, n, _, _ in stages for part in parts)
+    shapes = [part.shapes for part in parts]
     done_before = state.done
     while state.stage <= len(stages):
         horizon, epochs, batch, lr = stages[state.stage - 1]
         if state.batch == 0:
             state.epoch_rng = state.rng.bit_generator.state
-            batches = _batches(parts, config, horizon, batch, state.rng)
+            batches = _batches(parts, config, horizon, batch, state.rng, shapes)
         else:                                                      # the same batches as when it began
             now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
-            batches = _batches(parts, config, horizon, batch, state.rng)
+            batches = _batches(parts, config, horizon, batch, state.rng, shapes)
             state.rng.bit_generator.state = now
         epoch_start, out_of_time = time.perf_counter(), False
+        mean_batch = sum(len(index) for _, _, index in batches) / max(len(batches), 1)
         for p, graph, index in batches[state.batch:]:
             loss, grads = batch_gradients(Model(state.params, config, model.scales), parts[p].states, graph, index,
                                           horizon, state.rng)
@@ -1096,7 +1240,9 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
         left = (elapsed - state.elapsed_s) / max(state.done - done_before, 1) * (planned - state.done)
         log(f"stage {record['stage']}/{len(stages)}  horizon {horizon:2d}  epoch {record['epoch']}/{epochs}"
             f"{' (part)' if not complete else ''}  train {record['train']:.4f}  val({val_horizon}) {score:.4f}"
-            f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left")
+            f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left"
+            + (f"  (batches of {mean_batch:.0f} windows on average, not {batch}: {sum(len(s) for s in shapes)} "
+               f"swarm shapes, which cannot share a batch)" if mean_batch < 0.9 * batch else ""))
         if out_of_time:
             log(f"stopping: the budget of {max_minutes} minutes is used up; keeping the best model "
                 f"(val {min(score, state.best):.4f})" + (f"; `train --resume` goes on from {out}" if out else ""))

@@ -157,6 +157,65 @@ def test_only_the_mean_is_the_same_for_a_swarm_of_identical_agents_of_any_size(r
     assert np.allclose(predictions[0], predictions[1], rtol=1e-12) == same
 
 
+# ---- a batch whose windows have different edges ----
+
+def chase_layouts(rng, count, agents=4):
+    """`count` graphs of agents only, each agent hearing one other at random (a chaser's graphs)."""
+    kind = np.full(agents, sims.AGENT)
+    graphs = []
+    for _ in range(count):
+        edges = np.zeros((agents, agents), dtype=int)
+        for i in range(agents):
+            edges[rng.choice([j for j in range(agents) if j != i]), i] = sims.AGENT_EDGE
+        graphs.append(sn.Graph.build(kind, edges, dtype=np.float64))
+    return graphs
+
+
+@pytest.mark.parametrize("aggregation", ["sum", "mean"])
+def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggregation):
+    graphs = chase_layouts(rng, 3)
+    layout = np.array([0, 2, 1, 2, 0])
+    batch_graph = sn.BatchGraph.build(sn.LayoutTable.build(graphs), layout, dtype=np.float64)
+    config = dataclasses.replace(TINY, aggregation=aggregation)
+    params, scales = random_params(config, rng), random_scales(rng)
+    window = rng.standard_normal((5, config.window, 4, 4))
+    G = rng.standard_normal((5, 4, 4))
+    out, cache = sn.step_forward(window, params, config, batch_graph, scales)
+    d_window, grads = sn.step_backward(G, cache)
+    alone = [sn.step_forward(window[b:b + 1], params, config, graphs[layout[b]], scales) for b in range(5)]
+    backward = [sn.step_backward(G[b:b + 1], cache_b) for b, (_, cache_b) in enumerate(alone)]
+    np.testing.assert_allclose(out, np.concatenate([o for o, _ in alone]), rtol=1e-12)
+    np.testing.assert_allclose(d_window, np.concatenate([d for d, _ in backward]), rtol=1e-10, atol=1e-14)
+    for name in grads:
+        np.testing.assert_allclose(grads[name], sum(g[name] for _, g in backward), rtol=1e-10, atol=1e-14)
+
+
+def batch_graph_step_error(rng, backward=sn.step_backward):
+    graphs = chase_layouts(rng, 2)
+    graph = sn.BatchGraph.build(sn.LayoutTable.build(graphs), np.array([0, 1, 1]), dtype=np.float64)
+    params, scales = random_params(TINY, rng), random_scales(rng)
+    window = rng.standard_normal((3, TINY.window, 4, 4))
+    G = rng.standard_normal((3, 4, 4))
+
+    def loss():
+        return np.sum(sn.step_forward(window, params, TINY, graph, scales)[0] * G)
+
+    _, cache = sn.step_forward(window, params, TINY, graph, scales)
+    d_window, grads = backward(G, cache)
+    used = {name: params[name] for name in grads}                  # agents only: no goal or obstacle edges
+    return worst_error(loss, {**used, "window": window}, {**grads, "window": d_window})
+
+
+def test_graph_step_gradients_on_a_batch_graph(rng):
+    assert batch_graph_step_error(rng) < GOOD
+
+
+def test_batch_graph_checker_rejects_messages_whose_gradient_skips_the_destination(rng, monkeypatch):
+    monkeypatch.setattr(sn.BatchGraph, "destinations_backward",
+                        lambda self, d_edges, t: np.zeros((self.windows, len(self.agents), d_edges.shape[-1])))
+    assert batch_graph_step_error(rng) > BAD
+
+
 # ---- loss and penalty ----
 
 def test_mse_gradient_and_value(rng):

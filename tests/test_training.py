@@ -663,3 +663,38 @@ def test_cli_trains_on_two_files(two_sizes, tmp_path, capsys):
     assert "in 2 files" in capsys.readouterr().out
     assert sn.main(["eval", "--model", str(tmp_path / "m.npz"), "--data", paths[1], "--steps", "5"]) == 0
     assert "evaluating its 2 held-out test episodes" in capsys.readouterr().out   # 10% of 24
+
+
+# ---- batches that mix edge layouts ----
+
+def chaser_with_its_own_graphs(episodes=40):
+    """Chaser episodes whose edges are each episode's true chase graph: one layout per episode."""
+    data = sims.validate(sims.simulate("chaser", episodes, agents=4, steps=20, seed=1))
+    edges = np.where(data["chase_graph"] == 1, sims.AGENT_EDGE, sims.NO_EDGE).astype(np.int8)   # [e, target, chaser]
+    return sims.validate({**data, "edge_type": edges})
+
+
+def test_windows_with_different_edges_share_full_batches():
+    data = chaser_with_its_own_graphs()
+    assert len(sn.graph_groups(data)) > 5                          # many layouts, one swarm shape
+    split = {k: v for k, v in sn.split_episodes(40, 0).items()}
+    part = sn.Part(data["states"].astype(np.float32), sn.graph_groups(data), split)
+    batches = sn._batches([part], QUICK, 3, 64, np.random.default_rng(0))
+    sizes = sorted(len(index) for _, _, index in batches)
+    assert sizes[1:] == [64] * (len(sizes) - 1)                    # every batch full but one
+    assert sum(sizes) == len(split["train"]) * (20 - 7 - 3 + 1)
+    assert any(isinstance(graph, sn.BatchGraph) for _, graph, _ in batches)
+    lines = []
+    model = sn.train(data, QUICK, seed=0, log=lines.append)
+    assert np.isfinite(model.info["history"][-1]["val"]) and not any("cannot share" in line for line in lines)
+
+
+def test_the_progress_line_says_when_swarm_shapes_keep_batches_small():
+    data = sims.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=3))
+    kinds = np.broadcast_to(data["node_kind"], (40, 5)).copy()
+    kinds[::2, 1] = sims.AGENT                                     # half the episodes: the obstacle is an agent
+    edges = np.stack([sims.edge_types(k) for k in kinds])
+    mixed = sims.validate({**data, "node_kind": kinds, "edge_type": edges})
+    lines = []
+    sn.train(mixed, dataclasses.replace(QUICK, batch=(64, 64)), seed=0, log=lines.append)
+    assert any("2 swarm shapes, which cannot share a batch" in line for line in lines)
