@@ -1,15 +1,17 @@
 """swarmnet.py: SwarmNet (Zhou et al., 2019) in NumPy, every backward pass written by hand.
 
     python swarmnet.py --demo                                   # data, training, table, picture
-    python swarmnet.py train --data boids.npz --out model.npz [--config default|paper] [--seed S]
-                             [--epoch-scale F] [--max-minutes M]
-    python swarmnet.py eval --model model.npz --data boids.npz --steps 5 40 [--json] [--breakdown]
+    python swarmnet.py train --data boids.npz [more.npz ...] --out model.npz [--config default|paper]
+                             [--seed S] [--split-seed S] [--epoch-scale F] [--max-minutes M]
+    python swarmnet.py train --data boids.npz --out model.npz --resume   # go on after a stop
+    python swarmnet.py eval --model model.npz [more.npz ...] --data boids.npz --steps 5 40 [--json] [--breakdown]
+    python swarmnet.py eval --model model.npz --sizes 3 5 10 20 40      # error against swarm size
     python swarmnet.py predict --model model.npz --data boids.npz --episode 3 --out rollout.png
     python swarmnet.py bench
 
-Read it top to bottom: layers (each forward beside its backward) -> the graph -> the graph step ->
-rollout and backpropagation through time -> loss and Adam -> windows -> training and checkpoints
--> evaluation and pictures -> speed -> command line.
+Read it top to bottom: layers (each forward beside its backward) -> the graph (one layout, or a
+batch of layouts) -> the graph step -> rollout and backpropagation through time -> loss and Adam
+-> windows -> training, checkpoints and resuming -> evaluation and pictures -> speed -> command line.
 
 The network (paper Fig. 3): a Conv1D encoder over each node's window of W = 7 states, one message
 MLP per edge type (goal -> agent, obstacle -> agent, agent -> agent) on [h_src, h_dst], a sum of
@@ -23,8 +25,11 @@ switched it off); no Kipf/LSTM baselines (the table compares against copy-last-s
 velocity, which need no training and cannot be mis-tuned).
 Our additions to the paper, each explained where it is made: fixed input and output scales,
 Adam's learning rate lowered on the long-horizon stages (with the authors' constant 1e-3 the
-10-step stage's loss jumps, 4.33 against 1.65 in its first epoch, see the README), and the edge
-MLP's first layer applied to nodes before edges.
+10-step stage's loss jumps, 4.33 against 1.65 in its first epoch, see the README), the edge
+MLP's first layer applied to nodes before edges, a mean over incoming edges beside the paper's
+sum (Config.aggregation), and batches whose windows have different edges (BatchGraph).
+Every table gives the normalised MSE in two conventions, ours and the authors' (whose code made
+the paper's Table I); `evaluate` says how each is computed.
 """
 import argparse
 import ctypes
