@@ -741,8 +741,9 @@ def _move_apart(rng, pos, spread, gap, obstacles, clearance):
                 break
             pos[todo, i] = rng.uniform(-spread, spread, (len(todo), 2))
         else:
-            raise ValueError(f"agents = {pos.shape[1]}: could not place agent {i} at least {gap} from the others "
-                             f"and clear of the obstacles; expected fewer agents or obstacles, or a larger start_spread")
+            raise ValueError(f"agents = {pos.shape[1]}: could not place agent {i} at least {gap} from the "
+                             f"others and clear of the obstacles; expected fewer agents or obstacles, or a "
+                             f"larger start_spread")
 
 
 def _authors_obstacles(rng, flock, goal, count, radius):
@@ -1184,7 +1185,8 @@ def run(args):
                     args.seed, params, workers=args.workers, progress=progress, variant=args.variant)
     save(args.out, data)
     size = os.path.getsize(args.out)
-    print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x {args.agents} agents "
+    print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x "
+          f"{args.agents} agents "
           f"({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'}) -> {args.out}, {size / 2**20:.1f} MiB, "
           f"{time.perf_counter() - start:.1f} s")
 

@@ -310,7 +310,8 @@ class Config:
                                  f"as many as horizons")
             good = (lambda v: number(v) and v > 0) if name == "lr" else (lambda v: whole(v) and v >= 1)
             if not all(good(v) for v in values):
-                raise ValueError(f"{name} = {values!r}: expected {'numbers > 0' if name == 'lr' else 'whole numbers >= 1'}")
+                expected = "numbers > 0" if name == "lr" else "whole numbers >= 1"
+                raise ValueError(f"{name} = {values!r}: expected {expected}")
         return self
 
 
@@ -857,11 +858,10 @@ def training_files(info):
 def trained_on(model, data):
     """The index of `data` among the files the model was trained on, or None. Checkpoints written
     before the fingerprint covered node kinds, edges and dt hold a hash of the states alone."""
+    legacy = hashlib.sha256(np.ascontiguousarray(data["states"])).hexdigest()[:16]
     for i, known in enumerate(training_files(model.info)):
         stored = known.get("data", "")
-        if stored.startswith("v2:") and stored == fingerprint(data):
-            return i
-        if not stored.startswith("v2:") and stored == hashlib.sha256(np.ascontiguousarray(data["states"])).hexdigest()[:16]:
+        if stored == (fingerprint(data) if stored.startswith("v2:") else legacy):
             return i
     return None
 
@@ -912,8 +912,8 @@ def save_checkpoint(path, model, state=None):
         arrays.update({f"resume/adam/{name}": value for name, value in state.adam.items() if name != "t"})
         if state.best_params is not model.params:                  # only after a budget's partial epoch
             arrays.update({f"resume/best/{name}": value for name, value in state.best_params.items()})
-        progress = {name: getattr(state, name) for name in
-                    ("best", "stage", "epoch", "batch", "epoch_rng", "losses", "windows", "done", "elapsed_s", "finished")}
+        progress = {name: getattr(state, name) for name in ("best", "stage", "epoch", "batch", "epoch_rng",
+                                                            "losses", "windows", "done", "elapsed_s", "finished")}
         progress.update(adam_t=state.adam.get("t", 0), rng=state.rng.bit_generator.state)
         arrays["resume"] = np.array(json.dumps(progress))
     sims.write_npz(path, arrays)
@@ -953,8 +953,8 @@ def _read_scales(path, arrays):
         if value is None:
             raise CheckpointError(f"'{path}': '{key}' is missing")
         if value.shape != shape or not np.issubdtype(value.dtype, np.floating) or not np.isfinite(value).all():
-            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected {'a number' if name == 'skip' else 'four numbers'}, "
-                                  f"finite floating point")
+            what = "a number" if name == "skip" else "four numbers"
+            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected {what}, finite floating point")
         if name != "mean" and not (value > 0).all():
             raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected values > 0 (states are divided by them)")
         values[name] = float(value) if name == "skip" else value
@@ -1120,7 +1120,8 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
         log(f"note: episodes of {T} steps fit horizons up to {T - config.window}; the stages at horizon "
             f"{', '.join(map(str, dropped))} are left out")
     count = lambda key: sum(len(split[key]) for split in splits)
-    sizes = f" in {len(files)} files ({', '.join(f'{n} agents' for n in _agent_counts(files))})" if len(files) > 1 else ""
+    counts = ", ".join(f"{n} agents" for n in _agent_counts(files))
+    sizes = f" in {len(files)} files ({counts})" if len(files) > 1 else ""
     log(f"training {sum(p.size for p in model.params.values()):,} weights on {count('train')} episodes{sizes} "
         f"({count('val')} validation, {count('test')} test held out), "
         f"{len(_stages(config, epoch_scale, T))} stages, seed {seed}, split seed {split_seed}")
@@ -1129,8 +1130,8 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
 
 def _agent_counts(files):
     """The number of agents in each file's first episode."""
-    return [int((np.broadcast_to(one["node_kind"], one["states"].shape[::2][:1] + one["states"].shape[2:3])[0]
-                 == sims.AGENT).sum()) for one in files]
+    first_kinds = [np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])[0] for one in files]
+    return [int((kinds == sims.AGENT).sum()) for kinds in first_kinds]
 
 
 def resume(path, data, max_minutes=None, log=print):
