@@ -252,8 +252,10 @@ def read_npz(path, error=DatasetError, what="an episode file"):
     except FileNotFoundError:
         raise error(f"'{path}': no such file") from None
     except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, UnicodeDecodeError) as err:
-        if isinstance(err, DatasetError) or isinstance(err, error):
+        if isinstance(err, (DatasetError, error)):
             raise
+        if isinstance(err, PermissionError):
+            raise unreadable(f"it cannot be opened: {err.strerror}") from None
         with open(path, "rb") as f:
             start = f.read(6)
         reason = ("it is a single .npy array (numpy.save); an episode file is an .npz archive of named arrays"

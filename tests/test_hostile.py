@@ -778,3 +778,18 @@ def test_malformed_arrays_keep_their_clear_messages(main, template, arrays, frag
     assert code == 2, err
     assert fragment in err and str(bad) in err, err
     assert files_in(tmp_path) == ["bad.npz"]
+
+
+def test_a_file_that_cannot_be_opened_gets_the_same_clear_answer(inputs, tmp_path, monkeypatch):
+    # Tests run as root, whom chmod does not stop: the refusal is simulated where the file is opened.
+    path = tmp_path / "locked.npz"
+    path.write_bytes(inputs.data_path.read_bytes())
+    real_zip = zipfile.ZipFile
+
+    def locked(file, *args, **kwargs):
+        if os.fspath(file) == str(path):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
+        return real_zip(file, *args, **kwargs)
+    monkeypatch.setattr(sims.zipfile, "ZipFile", locked)
+    with pytest.raises(sims.DatasetError, match="not a readable .npz file .*cannot be opened"):
+        sims.load(str(path))
