@@ -258,7 +258,7 @@ def relative_error(analytic, numeric):
 # ---- 2. Configuration and parameters ----------------------------------------------------------
 
 EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sims.edge_types)
-AGGREGATIONS = ("sum", "mean")
+AGGREGATIONS = ("sum", "mean", "attention")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -269,8 +269,9 @@ class Config:
     edge: tuple = (128, 128, 128)     # hidden widths of each edge type's MLP (authors: 256, 256, 128)
     node: tuple = (128, 128)          # hidden widths of the node decoder, before the read-out (authors)
     dropout: float = 0.0              # SwarmNet+: inverted dropout after every MLP hidden layer
-    # How each agent gathers the messages of each edge type: "sum" (the paper's), or "mean" over
-    # its incoming edges of that type, which does not grow with the number of neighbours.
+    # How each agent gathers the messages of each edge type: "sum" (the paper's), "mean" over its
+    # incoming edges of that type, which does not grow with the number of neighbours, or
+    # "attention", an average weighted by a learned softmax over them (gather_forward).
     aggregation: str = "sum"
     weight_decay: float = 1e-4        # L2 penalty on the MLPs' hidden weights (authors: 1e-3)
     horizons: tuple = (1, 3, 5, 10)   # curriculum: prediction steps of each stage (authors)
@@ -342,6 +343,8 @@ def param_layout(config):
         for i, hidden in enumerate(config.edge):
             layer(f"edge{t}.{i}", width, (width, hidden))
             width = hidden
+        if config.aggregation == "attention":
+            layout[f"edge{t}.score"] = ((width,), width)      # scores messages; zero at first: the mean
     width = 4 + config.edge[-1]                               # [last state, summed messages]
     for i, hidden in enumerate(config.node):
         layer(f"node.{i}", width, (width, hidden))
@@ -356,7 +359,7 @@ def init_params(config, rng, dtype=np.float32):
     learns the change."""
     params = {}
     for name, (shape, fan_in) in param_layout(config).items():
-        if name.endswith(".b"):
+        if name.endswith((".b", ".score")):
             params[name] = np.zeros(shape, dtype=dtype)
         else:
             std = (0.01 if name == "out.W" else np.sqrt(2.0)) / np.sqrt(fan_in)
@@ -442,6 +445,13 @@ class Graph:
     def into_destinations_backward(self, d_summed, t, aggregation):
         """The backward of into_destinations: (B, A, H) -> (B, E_t, H)."""
         return self.collect(aggregation)[t].T @ d_summed
+
+    def max_into(self, values, t):
+        """values (B, E_t) -> (B, A): the largest value on each agent's incoming edges of type t
+        (-inf for an agent without any); the softmax over an agent's edges subtracts it."""
+        top = np.full((len(values), len(self.agents)), -np.inf, dtype=values.dtype)
+        np.maximum.at(top, (slice(None), self.dst[t]), values)
+        return top
 
 
 @dataclasses.dataclass(frozen=True)
@@ -529,6 +539,11 @@ class BatchGraph:
     def into_destinations_backward(self, d_summed, t, aggregation):   # (B, A, H) -> (E, H)
         return np.asarray(self._collect(t, aggregation).T @ d_summed.reshape(-1, d_summed.shape[-1]))
 
+    def max_into(self, values, t):                                 # (E,) -> (B, A)
+        top = np.full(self.windows * len(self.agents), -np.inf, dtype=values.dtype)
+        np.maximum.at(top, self.flat_dst[t], values)
+        return top.reshape(self.windows, len(self.agents))
+
 
 # ---- 4. The graph step: forward and backward ---------------------------------------------------
 
@@ -565,6 +580,47 @@ def messages_backward(d_messages, cache):
     return dh, dh_agents, [(np.concatenate([dW_src, dW_dst]), db)] + rest_grads
 
 
+def edge_softmax(scores, graph, t):
+    """Softmax of the edges' scores among each agent's incoming edges of type t: weights that sum
+    to one over every agent's edges. scores (B, E_t), or (E,) on a BatchGraph; so are the weights."""
+    top = graph.from_destinations(graph.max_into(scores, t)[..., None], t)[..., 0]   # each edge's agent's max
+    exp = np.exp(scores - top)
+    total = graph.into_destinations(exp[..., None], t, "sum")      # (B, A, 1)
+    return exp / graph.from_destinations(total, t)[..., 0]
+
+
+def gather_forward(messages, graph, t, aggregation, score=None):
+    """Each agent's incoming messages of type t gathered into one vector: (B, E_t, H) -> (B, A, H).
+
+    "sum" and "mean" are fixed weights on the edges (1, and 1 / in-degree). "attention" weighs
+    edge e by softmax_e(messages_e . score) over the agent's incoming edges: still an average, so it
+    does not grow with the swarm, but one that can single out the few neighbours that matter (the
+    one about to collide) where the mean dilutes them by the number of agents. With the score at
+    zero, where it starts, it is the mean.
+    """
+    if aggregation != "attention":
+        return graph.into_destinations(messages, t, aggregation), (graph, t, aggregation)
+    weights = edge_softmax(messages @ score, graph, t)             # (B, E_t)
+    gathered = graph.into_destinations(messages * weights[..., None], t, "sum")   # (B, A, H)
+    return gathered, (graph, t, aggregation, messages, weights, score)
+
+
+def gather_backward(d_gathered, cache):
+    """d_gathered (B, A, H) -> d_messages (B, E_t, H), d_score (H,) (None unless attention)."""
+    graph, t, aggregation = cache[:3]
+    if aggregation != "attention":
+        return graph.into_destinations_backward(d_gathered, t, aggregation), None
+    messages, weights, score = cache[3:]
+    d_weighted = graph.into_destinations_backward(d_gathered, t, "sum")   # (B, E_t, H)
+    d_weights = (d_weighted * messages).sum(axis=-1)               # (B, E_t)
+    # The softmax's backward within each agent's edges: d_score_e = w_e (d_w_e - sum_k w_k d_w_k).
+    expected = graph.into_destinations((weights * d_weights)[..., None], t, "sum")  # (B, A, 1)
+    d_scores = weights * (d_weights - graph.from_destinations(expected, t)[..., 0])
+    d_messages = d_weighted * weights[..., None] + d_scores[..., None] * score
+    d_score = d_scores.reshape(-1) @ messages.reshape(-1, messages.shape[-1])
+    return d_messages, d_score
+
+
 @dataclasses.dataclass(frozen=True)
 class Scales:
     """Fixed (not learned) units: inputs are (state - mean) / std, the read-out is in units of
@@ -592,12 +648,14 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
         c_conv.append((c, c_relu))
     h = h.reshape(B, N, -1)                                        # (B, N, C): W' is 1 now
     h_agents = np.take(h, graph.agents, axis=1)                    # (B, A, C)
-    summed, c_msg = 0, {}
+    summed, c_msg, c_gather = 0, {}, {}
     for t in EDGE_TYPES:
         if graph.has(t):
             layers = _layers(params, f"edge{t}", len(config.edge))
             messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active)
-            summed = summed + graph.into_destinations(messages, t, config.aggregation)   # (B, A, H)
+            gathered, c_gather[t] = gather_forward(messages, graph, t, config.aggregation,
+                                                   params.get(f"edge{t}.score"))
+            summed = summed + gathered                             # (B, A, H)
     if isinstance(summed, int):                                    # a graph without edges
         summed = np.zeros((B, len(graph.agents), config.edge[-1]), dtype=x.dtype)
     decoder_in = np.concatenate([x[:, -1, graph.agents], summed], axis=-1)   # (B, A, 4 + H)
@@ -605,12 +663,12 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
                                  config.dropout, rng, active)      # (B, A, H_node)
     change, c_out = dense_forward(hidden, params["out.W"], params["out.b"])  # (B, A, 4), units of delta
     prediction = window[:, -1, graph.agents] + change * scales.delta        # (B, A, 4)
-    return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales)
+    return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather)
 
 
 def step_backward(d_prediction, cache):
     """d_prediction (B, A, 4) -> d_window (B, W, N, 4), grads (dict like params)."""
-    (B, W, N, D), c_conv, c_msg, c_node, c_out, config, graph, scales = cache
+    (B, W, N, D), c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather = cache
     grads = {}
     d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
     d_window[:, -1, graph.agents] = d_prediction                   # the residual: last state + change
@@ -624,7 +682,9 @@ def step_backward(d_prediction, cache):
     dh = np.zeros((B, N, c_conv[-1][1].shape[-1]), dtype=d_prediction.dtype)   # (B, N, C)
     dh_agents = 0                                                  # (B, A, C), added into dh once
     for t, c in c_msg.items():
-        d_messages = graph.into_destinations_backward(d_summed, t, config.aggregation)   # (B, E_t, H)
+        d_messages, d_score = gather_backward(d_summed, c_gather[t])   # (B, E_t, H)
+        if d_score is not None:
+            grads[f"edge{t}.score"] = d_score
         dh_t, dh_agents_t, layer_grads = messages_backward(d_messages, c)
         dh += dh_t
         dh_agents = dh_agents + dh_agents_t
@@ -1193,7 +1253,9 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
             batches = _batches(parts, config, horizon, batch, state.rng, shapes)
             state.rng.bit_generator.state = now
         epoch_start, out_of_time = time.perf_counter(), False
-        mean_batch = sum(len(index) for _, _, index in batches) / max(len(batches), 1)
+        windows = sum(len(index) for _, _, index in batches)
+        mean_batch = windows / max(len(batches), 1)
+        split_by_shapes = len(batches) > 1.1 * -(-windows // batch)  # more batches than the windows need
         for p, graph, index in batches[state.batch:]:
             loss, grads = batch_gradients(Model(state.params, config, model.scales), parts[p].states, graph, index,
                                           horizon, state.rng)
@@ -1248,7 +1310,7 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
             f"{' (part)' if not complete else ''}  train {record['train']:.4f}  val({val_horizon}) {score:.4f}"
             f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left"
             + (f"  (batches of {mean_batch:.0f} windows on average, not {batch}: {sum(len(s) for s in shapes)} "
-               f"swarm shapes, which cannot share a batch)" if mean_batch < 0.9 * batch else ""))
+               f"swarm shapes, which cannot share a batch)" if split_by_shapes else ""))
         if out_of_time:
             log(f"stopping: the budget of {max_minutes} minutes is used up; keeping the best model "
                 f"(val {min(score, state.best):.4f})" + (f"; `train --resume` goes on from {out}" if out else ""))
@@ -1844,7 +1906,8 @@ def main(argv=None):
                    help="wall-clock budget; training then ends cleanly with its best checkpoint (default none)")
     p.add_argument("--dropout", type=float, default=None, help="dropout probability (SwarmNet+; default: the config's)")
     p.add_argument("--aggregation", choices=AGGREGATIONS, default=None,
-                   help="gather each edge type's messages by their sum (the paper's) or mean (default: the config's)")
+                   help="gather each edge type's messages by their sum (the paper's), mean, or attention "
+                        "(a learned softmax over each agent's edges; default: the config's)")
     p.add_argument("--horizons", type=int, nargs="+", help="curriculum horizons, e.g. 1 3 5 10 (default: the config's)")
     p.add_argument("--epochs", type=int, nargs="+", help="epochs of each stage, e.g. 10 5 3 3 (default: the config's)")
     p.add_argument("--batch", type=int, nargs="+", help="batch size: one for all stages, or one per stage")

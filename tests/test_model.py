@@ -135,15 +135,55 @@ def test_graph_step_gradients_with_mean_aggregation(rng):
 def test_mean_aggregation_checker_rejects_a_backward_that_sums(rng):
     def summing_backward(d, cache):
         cache = list(cache)
-        cache[5] = dataclasses.replace(cache[5], aggregation="sum")   # forward took the mean
+        cache[8] = {t: (graph, t, "sum") for t, (graph, _, _) in cache[8].items()}   # forward took the mean
         return sn.step_backward(d, tuple(cache))
     assert step_error(rng, summing_backward, dataclasses.replace(TINY, aggregation="mean")) > BAD
 
 
-@pytest.mark.parametrize("aggregation, same", [("mean", True), ("sum", False)])
-def test_only_the_mean_is_the_same_for_a_swarm_of_identical_agents_of_any_size(rng, aggregation, same):
-    """Agents that all have one history: with the mean, each hears the same messages whatever their
-    number, so a swarm of 3 and one of 10 predict the same; the sum (negative control) grows."""
+ATTENTION = dataclasses.replace(TINY, aggregation="attention")
+
+
+def test_graph_step_gradients_with_attention(rng):
+    assert step_error(rng, config=ATTENTION) < GOOD               # random_params: the scores are not zero
+
+
+def test_attention_checker_rejects_a_backward_that_holds_the_weights_fixed(rng, monkeypatch):
+    def fixed_weights(d_gathered, cache):                          # forgets the gradient through the softmax
+        graph, t, _, messages, weights, score = cache
+        d_weighted = graph.into_destinations_backward(d_gathered, t, "sum")
+        return d_weighted * weights[..., None], np.zeros_like(score)
+    monkeypatch.setattr(sn, "gather_backward", fixed_weights)
+    assert step_error(rng, config=ATTENTION) > BAD
+
+
+def test_edge_softmax_weighs_each_agents_edges_to_one_and_survives_large_scores(rng):
+    kind, graph = boids_layout(agents=4)
+    for scale in (1.0, 1e4):                                       # exp(1e4) overflows without the max
+        scores = rng.standard_normal((2, len(graph.src[3]))) * scale
+        weights = sn.edge_softmax(scores, graph, 3)
+        expected = np.zeros_like(scores)
+        for a in range(4):                                         # the slow, obvious way
+            mine = graph.dst[3] == a
+            e = np.exp(scores[:, mine] - scores[:, mine].max(axis=1, keepdims=True))
+            expected[:, mine] = e / e.sum(axis=1, keepdims=True)
+        np.testing.assert_allclose(weights, expected, rtol=1e-12)
+        np.testing.assert_allclose(graph.into_agents[3] @ weights[..., None], 1.0, rtol=1e-12)
+
+
+def test_attention_with_a_zero_score_is_the_mean(rng):
+    kind, graph = boids_layout(agents=4)
+    messages = rng.standard_normal((2, len(graph.src[3]), 6))
+    attended, _ = sn.gather_forward(messages, graph, 3, "attention", np.zeros(6))
+    mean, _ = sn.gather_forward(messages, graph, 3, "mean")
+    np.testing.assert_allclose(attended, mean, rtol=1e-12)
+    assert not np.allclose(sn.gather_forward(messages, graph, 3, "attention", np.ones(6))[0], mean)
+
+
+@pytest.mark.parametrize("aggregation, same", [("mean", True), ("attention", True), ("sum", False)])
+def test_only_averages_are_the_same_for_a_swarm_of_identical_agents_of_any_size(rng, aggregation, same):
+    """Agents that all have one history: with the mean (or any average, attention's too), each
+    hears the same messages whatever their number, so a swarm of 3 and one of 10 predict the same;
+    the sum (negative control) grows."""
     config = dataclasses.replace(TINY, aggregation=aggregation)
     params, scales = random_params(config, rng), random_scales(rng)
     history = rng.standard_normal((1, config.window, 1, 4))
@@ -159,21 +199,21 @@ def test_only_the_mean_is_the_same_for_a_swarm_of_identical_agents_of_any_size(r
 
 # ---- a batch whose windows have different edges ----
 
-def chase_layouts(rng, count, agents=4):
-    """`count` graphs of agents only, each agent hearing one other at random (a chaser's graphs)."""
+def chase_layouts(rng, count, agents=4, hears=1):
+    """`count` graphs of agents only, each agent hearing `hears` others at random (one: a chaser's)."""
     kind = np.full(agents, sims.AGENT)
     graphs = []
     for _ in range(count):
         edges = np.zeros((agents, agents), dtype=int)
         for i in range(agents):
-            edges[rng.choice([j for j in range(agents) if j != i]), i] = sims.AGENT_EDGE
+            edges[rng.choice([j for j in range(agents) if j != i], hears, replace=False), i] = sims.AGENT_EDGE
         graphs.append(sn.Graph.build(kind, edges, dtype=np.float64))
     return graphs
 
 
-@pytest.mark.parametrize("aggregation", ["sum", "mean"])
+@pytest.mark.parametrize("aggregation", ["sum", "mean", "attention"])
 def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggregation):
-    graphs = chase_layouts(rng, 3)
+    graphs = chase_layouts(rng, 3, hears=2)                         # two each: attention has a choice
     layout = np.array([0, 2, 1, 2, 0])
     batch_graph = sn.BatchGraph.build(sn.LayoutTable.build(graphs), layout, dtype=np.float64)
     config = dataclasses.replace(TINY, aggregation=aggregation)

@@ -618,6 +618,28 @@ def test_cli_eval_sizes_prints_a_row_per_size_and_draws_them(trained, tmp_path, 
     assert "--sizes [1]: expected numbers of agents >= 2" in capsys.readouterr().err
 
 
+@pytest.fixture(scope="module")
+def five_agents():
+    return sims.validate(sims.simulate("boids", 200, agents=5, steps=30, seed=3))
+
+
+@pytest.mark.parametrize("aggregation, generalises", [("mean", True), ("sum", False)])
+def test_a_model_trained_on_five_agents_keeps_its_error_on_twelve(five_agents, aggregation, generalises):
+    """The failure of issue 10 in small: trained on 5 agents with the paper's sum, a model's 5-step
+    error on 12 agents was 18-30x its error on 5 (three seeds, 6.2-10.7 against 0.34-0.36); with
+    the mean, 1.0-1.03x (0.33-0.35 against 0.32-0.34). The bound, 1.5x and below constant velocity,
+    sits between the two, and the sum is the negative control that must break it."""
+    config = dataclasses.replace(QUICK, epochs=(6, 3), aggregation=aggregation)
+    model = quiet(five_agents, config, seed=0)
+    errors = {}
+    for agents in (5, 12):
+        fresh = sims.validate(sims.simulate("boids", 20, agents=agents, steps=30, seed=11))
+        errors[agents] = sn.evaluate(model, fresh, np.arange(20), (5,))["horizons"][5]["ours"]
+    assert errors[5]["swarmnet"] < errors[5]["constant_velocity"] / 2      # it learned something on 5
+    within = errors[12]["swarmnet"] < min(1.5 * errors[5]["swarmnet"], errors[12]["constant_velocity"])
+    assert within == generalises, errors
+
+
 # ---- several files: swarms of different sizes ----
 
 @pytest.fixture(scope="module")
@@ -698,3 +720,6 @@ def test_the_progress_line_says_when_swarm_shapes_keep_batches_small():
     lines = []
     sn.train(mixed, dataclasses.replace(QUICK, batch=(64, 64)), seed=0, log=lines.append)
     assert any("2 swarm shapes, which cannot share a batch" in line for line in lines)
+    lines = []                                                     # one shape, fewer windows than a batch:
+    sn.train(data, dataclasses.replace(QUICK, batch=(1024, 1024)), seed=0, log=lines.append)   # not the shapes' fault
+    assert not any("cannot share a batch" in line for line in lines)
