@@ -259,6 +259,7 @@ def relative_error(analytic, numeric):
 
 EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sims.edge_types)
 AGGREGATIONS = ("sum", "mean", "attention")
+READOUTS = ("change", "kinematic")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -282,6 +283,13 @@ class Config:
     # rises) and leaves 40-step rollouts worse (18.2 against 16.6 normalised MSE; README, "Results"),
     # so the long stages step more gently.
     lr: tuple = (1e-3, 1e-3, 5e-4, 2.5e-4)
+    # Not in the paper, each off by default (issue 11 measures them):
+    # "change": the read-out is the change of all four components (the paper's); "kinematic": it is
+    # the change of velocity, and the position moves by dt x the new velocity plus a learned
+    # correction (the simulators' semi-implicit Euler step, x += v dt, built in).
+    readout: str = "change"
+    input_noise: float = 0.0          # training: N(0, s^2) on the input windows, s in units of delta
+    clip_norm: float = 0.0            # training: the gradient's L2 norm clipped to this before Adam (0: off)
 
     @property
     def window(self):
@@ -301,8 +309,11 @@ class Config:
             raise ValueError(f"kernel = {self.kernel!r}: expected a whole number >= 1")
         if not (number(self.dropout) and 0 <= self.dropout < 1):
             raise ValueError(f"dropout = {self.dropout!r}: expected a probability in [0, 1)")
-        if not (number(self.weight_decay) and self.weight_decay >= 0):
-            raise ValueError(f"weight_decay = {self.weight_decay!r}: expected a number >= 0")
+        for name in ("weight_decay", "input_noise", "clip_norm"):
+            if not (number(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} = {getattr(self, name)!r}: expected a number >= 0")
+        if self.readout not in READOUTS:
+            raise ValueError(f"readout = {self.readout!r}: expected one of {', '.join(READOUTS)}")
         stages = len(self.horizons) if isinstance(self.horizons, tuple) else -1
         for name in ("horizons", "epochs", "batch", "lr"):
             values = getattr(self, name)
@@ -630,6 +641,7 @@ class Scales:
     std: np.ndarray           # (4,)
     delta: np.ndarray         # (4,)
     skip: float
+    dt: float = 0.0           # seconds between states (the kinematic read-out needs it); 0: not recorded
 
 
 def step_forward(window, params, config, graph, scales, rng=None, active=False):
@@ -663,6 +675,8 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
                                  config.dropout, rng, active)      # (B, A, H_node)
     change, c_out = dense_forward(hidden, params["out.W"], params["out.b"])  # (B, A, 4), units of delta
     prediction = window[:, -1, graph.agents] + change * scales.delta        # (B, A, 4)
+    if config.readout == "kinematic":                              # x_next = x + dt v_next + correction
+        prediction[..., :2] += prediction.dtype.type(scales.dt) * prediction[..., 2:]
     return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather)
 
 
@@ -670,6 +684,9 @@ def step_backward(d_prediction, cache):
     """d_prediction (B, A, 4) -> d_window (B, W, N, 4), grads (dict like params)."""
     (B, W, N, D), c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather = cache
     grads = {}
+    if config.readout == "kinematic":                              # the new velocity also moved the position
+        d_prediction = d_prediction.copy()
+        d_prediction[..., 2:] += d_prediction.dtype.type(scales.dt) * d_prediction[..., :2]
     d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
     d_window[:, -1, graph.agents] = d_prediction                   # the residual: last state + change
     d_hidden, grads["out.W"], grads["out.b"] = dense_backward(d_prediction * scales.delta, c_out)
@@ -767,6 +784,17 @@ def l2_forward(params, coefficient):
     names = [n for n in params if n.endswith(".W") and n.startswith(("edge", "node"))]
     loss = coefficient * sum(float(np.vdot(params[n], params[n])) for n in names)   # no squared copy
     return loss, {n: params[n] * params[n].dtype.type(2 * coefficient) for n in names}
+
+
+def clip_gradients(grads, max_norm):
+    """Scale all gradients down together, in place, so that their joint L2 norm is at most
+    max_norm (the direction is kept); returns the norm before. A rare huge gradient of a long
+    rollout then moves the weights no further than a typical one."""
+    norm = float(np.sqrt(sum(float(np.vdot(g, g)) for g in grads.values())))
+    if norm > max_norm:
+        for g in grads.values():
+            g *= g.dtype.type(max_norm / norm)
+    return norm
 
 
 def adam_update(params, grads, state, lr, beta1=0.9, beta2=0.999, eps=1e-8):
@@ -875,7 +903,7 @@ def measure_scales(data, episodes, dtype=np.float32):
     floor = 1e-6
     return Scales(flat.mean(0).astype(dtype), np.maximum(flat.std(0), floor).astype(dtype),
                   np.maximum(np.sqrt((change ** 2).mean(0)), floor).astype(dtype),
-                  float(max((change ** 2).mean(), floor)))
+                  float(max((change ** 2).mean(), floor)), float(data[0]["dt"]))
 
 
 # ---- 8. Training and checkpoints ---------------------------------------------------------------
@@ -965,6 +993,7 @@ def save_checkpoint(path, model, state=None):
     arrays = {f"param/{name}": value for name, value in model.params.items()}
     arrays.update({"scales/mean": model.scales.mean, "scales/std": model.scales.std,
                    "scales/delta": model.scales.delta, "scales/skip": np.float64(model.scales.skip),
+                   "scales/dt": np.float64(model.scales.dt),
                    "config": np.array(json.dumps(dataclasses.asdict(model.config))),
                    "info": np.array(json.dumps(model.info)), "format": np.array(CHECKPOINT_FORMAT)})
     if state is not None:
@@ -998,6 +1027,8 @@ def _read_checkpoint(path):
     except ValueError as err:
         raise CheckpointError(f"'{path}': its 'config' cannot be a model's: {err}") from None
     scales = _read_scales(path, arrays)
+    if config.readout == "kinematic" and not scales.dt > 0:
+        raise CheckpointError(f"'{path}': its read-out is kinematic but 'scales/dt' is {scales.dt}; expected dt > 0")
     expected = {name: shape for name, (shape, _) in param_layout(config).items()}
     return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
 
@@ -1018,7 +1049,10 @@ def _read_scales(path, arrays):
         if name != "mean" and not (value > 0).all():
             raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected values > 0 (states are divided by them)")
         values[name] = float(value) if name == "skip" else value
-    return Scales(**values)
+    dt = arrays.get("scales/dt", np.float64(0.0))                  # older checkpoints did not keep it
+    if dt.shape != () or not np.isfinite(dt) or dt < 0:
+        raise CheckpointError(f"'{path}': 'scales/dt' is {dt!r}; expected a number >= 0")
+    return Scales(**values, dt=float(dt))
 
 
 def _weights(path, arrays, prefix, expected):
@@ -1080,6 +1114,9 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
         part = index[i:i + micro_batch]
         share = len(part) / len(index)
         window, future = gather(states, part, model.config.window, horizon)
+        if model.config.input_noise > 0:                           # what the model sees, not what it must predict
+            noise = rng.standard_normal(window.shape).astype(window.dtype)
+            window = window + noise * (model.scales.delta * window.dtype.type(model.config.input_noise))
         predictions, cache = rollout_forward(window, model.params, model.config, graph, model.scales, horizon,
                                              future[:, :, graph.context], rng, active=model.config.dropout > 0)
         part_loss, d_predictions = mse_forward(predictions, future[:, :, graph.agents], model.scales.skip)
@@ -1163,6 +1200,10 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     if not _stages(config, epoch_scale, T):
         raise ValueError(f"horizons {' '.join(map(str, config.horizons))}: none fits in episodes of {T} steps "
                          f"(a window of {config.window} and the horizon); expected at most {T - config.window}")
+    dts = sorted({float(one["dt"]) for one in files})
+    if config.readout == "kinematic" and len(dts) > 1:
+        raise ValueError(f"readout 'kinematic' moves positions by dt x velocity: expected files of one dt, "
+                         f"not {', '.join(map(str, dts))}")
     rng = np.random.default_rng(seed)
     splits = [split_episodes(len(one["states"]), split_seed) for one in files]
     known = [{"data": fingerprint(one), "data_meta": one.get("meta", {}),
@@ -1269,6 +1310,8 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
             if not np.isfinite(loss) or bad:
                 what = f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'"
                 _non_finite(what, state, horizon, lr, out)
+            if config.clip_norm > 0:
+                clip_gradients(grads, config.clip_norm)
             adam_update(state.params, grads, state.adam, lr)
             state.losses.append(loss)
             state.windows += len(index)
@@ -1387,6 +1430,9 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
     "authors": {method: figure, "skip": b_authors}}}} with methods swarmnet, copy_last and
     constant_velocity.
     """
+    if model.config.readout == "kinematic" and not np.isclose(float(data["dt"]), model.scales.dt):
+        raise ValueError(f"the model moves positions by dt x velocity with the dt of its training data, "
+                         f"{model.scales.dt}; these episodes have dt {float(data['dt'])}")
     states = np.asarray(data["states"], dtype=np.float32)
     T = states.shape[1]
     episodes = np.asarray(episodes)
@@ -1823,10 +1869,14 @@ def _configure(config, args):
         config = dataclasses.replace(config, dropout=args.dropout)
     if args.aggregation is not None:
         config = dataclasses.replace(config, aggregation=args.aggregation)
-    if args.weight_decay is not None:
-        if not (np.isfinite(args.weight_decay) and args.weight_decay >= 0):
-            raise ValueError(f"--weight-decay {args.weight_decay}: expected a number >= 0")
-        config = dataclasses.replace(config, weight_decay=args.weight_decay)
+    if args.readout is not None:
+        config = dataclasses.replace(config, readout=args.readout)
+    for name in ("weight_decay", "input_noise", "clip_norm"):
+        value = getattr(args, name)
+        if value is not None:
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"--{name.replace('_', '-')} {value}: expected a number >= 0")
+            config = dataclasses.replace(config, **{name: value})
     for name in ("conv", "edge", "node"):
         widths = getattr(args, name)
         if widths is not None:
@@ -1908,6 +1958,16 @@ def main(argv=None):
     p.add_argument("--aggregation", choices=AGGREGATIONS, default=None,
                    help="gather each edge type's messages by their sum (the paper's), mean, or attention "
                         "(a learned softmax over each agent's edges; default: the config's)")
+    p.add_argument("--readout", choices=READOUTS, default=None,
+                   help="change: the decoder gives the change of all four components (the paper's); kinematic: "
+                        "of the velocity, and the position moves by dt x the new velocity plus a learned "
+                        "correction (default: the config's)")
+    p.add_argument("--input-noise", type=float, default=None,
+                   help="training only: Gaussian noise on the input windows, its std in units of each "
+                        "component's typical one-step change (default: the config's, 0)")
+    p.add_argument("--clip-norm", type=float, default=None,
+                   help="training only: clip the gradient's L2 norm to this before each Adam step "
+                        "(default: the config's, 0 = off)")
     p.add_argument("--horizons", type=int, nargs="+", help="curriculum horizons, e.g. 1 3 5 10 (default: the config's)")
     p.add_argument("--epochs", type=int, nargs="+", help="epochs of each stage, e.g. 10 5 3 3 (default: the config's)")
     p.add_argument("--batch", type=int, nargs="+", help="batch size: one for all stages, or one per stage")
@@ -1957,7 +2017,8 @@ def main(argv=None):
             sims.check_output(args.out, (".npz",))
             if args.resume:
                 given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "aggregation",
-                                           "horizons", "epochs", "batch", "lr", "weight_decay", "conv", "edge", "node")
+                                           "readout", "input_noise", "clip_norm", "horizons", "epochs", "batch",
+                                           "lr", "weight_decay", "conv", "edge", "node")
                          if getattr(args, flag) is not None]
                 if given:
                     raise ValueError(f"--resume goes on with the checkpoint's own settings; drop "

@@ -32,7 +32,8 @@ def random_params(config, rng):
 
 
 def random_scales(rng):
-    return sn.Scales(rng.standard_normal(4) * 0.1, rng.uniform(0.5, 2.0, 4), rng.uniform(0.5, 1.5, 4), 1.3)
+    return sn.Scales(rng.standard_normal(4) * 0.1, rng.uniform(0.5, 2.0, 4), rng.uniform(0.5, 1.5, 4), 1.3,
+                     dt=0.3)
 
 
 def worst_error(loss, arrays, grads):
@@ -138,6 +139,35 @@ def test_mean_aggregation_checker_rejects_a_backward_that_sums(rng):
         cache[8] = {t: (graph, t, "sum") for t, (graph, _, _) in cache[8].items()}   # forward took the mean
         return sn.step_backward(d, tuple(cache))
     assert step_error(rng, summing_backward, dataclasses.replace(TINY, aggregation="mean")) > BAD
+
+
+KINEMATIC = dataclasses.replace(TINY, readout="kinematic")
+
+
+def test_graph_step_gradients_with_the_kinematic_readout(rng):
+    assert step_error(rng, config=KINEMATIC) < GOOD
+
+
+def test_kinematic_checker_rejects_a_backward_that_forgets_velocity_moves_position(rng):
+    def forgets(d, cache):
+        cache = list(cache)
+        cache[5] = dataclasses.replace(cache[5], readout="change")  # forward was kinematic
+        return sn.step_backward(d, tuple(cache))
+    assert step_error(rng, forgets, KINEMATIC) > BAD
+
+
+def test_a_kinematic_readout_that_predicts_no_change_is_constant_velocity(rng):
+    """With a zero read-out the velocity is kept and the position moves by dt x velocity: exactly
+    the constant-velocity baseline, worked out independently by baseline_predictions."""
+    kind, graph = boids_layout(agents=3)
+    params, scales = random_params(KINEMATIC, rng), random_scales(rng)
+    params["out.W"][:], params["out.b"][:] = 0, 0
+    window = rng.standard_normal((2, KINEMATIC.window, len(kind), 4))
+    out, _ = sn.step_forward(window, params, KINEMATIC, graph, scales)
+    _, constant = sn.baseline_predictions(window, 1, scales.dt)
+    np.testing.assert_allclose(out, constant[:, 0, graph.agents], rtol=1e-12)
+    changed, _ = sn.step_forward(window, params, TINY, graph, scales)   # the paper's read-out copies instead
+    np.testing.assert_allclose(changed, window[:, -1, graph.agents], rtol=1e-12)
 
 
 ATTENTION = dataclasses.replace(TINY, aggregation="attention")

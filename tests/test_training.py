@@ -587,6 +587,79 @@ def test_cli_eval_of_several_seeds_reports_mean_and_deviation(files, capsys):
     assert "different test episodes" in capsys.readouterr().err
 
 
+# ---- training options: input noise, gradient clipping, the kinematic read-out ----
+
+def test_clipping_scales_all_gradients_together_to_the_norm(rng=np.random.default_rng(0)):
+    grads = {"a": rng.standard_normal((3, 4)), "b": rng.standard_normal(5)}
+    before = {k: v.copy() for k, v in grads.items()}
+    norm = sn.clip_gradients(grads, 0.5)
+    assert norm == pytest.approx(np.sqrt(sum((v ** 2).sum() for v in before.values())))
+    assert np.sqrt(sum((v ** 2).sum() for v in grads.values())) == pytest.approx(0.5)
+    for k in grads:                                                # the same direction
+        np.testing.assert_allclose(grads[k], before[k] * 0.5 / norm)
+    small = {k: v * 0.01 for k, v in before.items()}
+    kept = {k: v.copy() for k, v in small.items()}
+    sn.clip_gradients(small, 0.5)
+    for k in small:
+        np.testing.assert_array_equal(small[k], kept[k])
+
+
+def test_input_noise_perturbs_what_the_model_sees_and_not_what_it_must_predict(trained, boids):
+    model = trained[0]
+    noisy = sn.Model(model.params, dataclasses.replace(model.config, input_noise=0.7), model.scales)
+    graph = sn.Graph.build(boids["node_kind"], boids["edge_type"])
+    states = boids["states"].astype(np.float32)
+    index = np.array([[0, 0], [1, 3], [2, 5]])
+    loss, _ = sn.batch_gradients(noisy, states, graph, index, 3, np.random.default_rng(4))
+    window, future = sn.gather(states, index, model.config.window, 3)   # by hand, the same draws
+    window = window + np.random.default_rng(4).standard_normal(window.shape).astype(np.float32) * (
+        model.scales.delta * np.float32(0.7))
+    predictions, _ = sn.rollout_forward(window, model.params, model.config, graph, model.scales, 3,
+                                        future[:, :, graph.context])
+    expected, _ = sn.mse_forward(predictions, future[:, :, graph.agents], model.scales.skip)
+    assert loss == pytest.approx(expected, rel=1e-5)
+    clean, _ = sn.batch_gradients(model, states, graph, index, 3, np.random.default_rng(4))
+    assert clean != pytest.approx(loss, rel=1e-3)
+    untouched = np.random.default_rng(4)                           # no noise: no draws
+    sn.batch_gradients(model, states, graph, index, 3, untouched)
+    assert untouched.random() == np.random.default_rng(4).random()
+
+
+def test_the_kinematic_readout_keeps_its_dt_and_refuses_another(boids, tmp_path):
+    config = dataclasses.replace(QUICK, readout="kinematic", clip_norm=1.0, input_noise=0.3)
+    out = tmp_path / "k.npz"
+    model = quiet(boids, config, seed=0, out=str(out))
+    loaded = sn.load_checkpoint(str(out))
+    assert loaded.scales.dt == pytest.approx(float(boids["dt"])) and loaded.config == config
+    slower = sims.validate(sims.simulate("boids", 4, agents=3, steps=20, dt=0.6, seed=1))
+    with pytest.raises(ValueError, match="these episodes have dt 0.6"):
+        sn.evaluate(model, slower, np.arange(4), (5,))
+    with pytest.raises(ValueError, match="expected files of one dt"):
+        quiet([boids, slower], config, seed=0)
+    arrays = dict(np.load(out))
+    arrays["scales/dt"] = np.float64(0.0)                           # as a checkpoint from before dt was kept
+    np.savez(tmp_path / "old.npz", **arrays)
+    with pytest.raises(sn.CheckpointError, match="its read-out is kinematic but 'scales/dt' is 0.0"):
+        sn.load_checkpoint(str(tmp_path / "old.npz"))
+    del arrays["scales/dt"]
+    arrays["config"] = np.array(json.dumps({**dataclasses.asdict(QUICK)}))
+    np.savez(tmp_path / "older.npz", **arrays)
+    assert sn.load_checkpoint(str(tmp_path / "older.npz")).scales.dt == 0.0   # the paper's read-out needs none
+
+
+def test_cli_sets_the_training_options_and_refuses_bad_ones(files, capsys):
+    out = str(files / "options.npz")
+    argv = ["train", "--data", str(files / "boids.npz"), "--out", out, *TINY]
+    assert sn.main(argv + ["--readout", "kinematic", "--input-noise", "0.5", "--clip-norm", "2"]) == 0
+    config = sn.load_checkpoint(out).config
+    assert (config.readout, config.input_noise, config.clip_norm) == ("kinematic", 0.5, 2.0)
+    for flag, value in (("--input-noise", "-1"), ("--clip-norm", "nan")):
+        assert sn.main(argv + [flag, value]) == 2
+        assert f"{flag} {float(value)}: expected a number >= 0" in capsys.readouterr().err
+    assert sn.main(argv[:5] + ["--resume", "--clip-norm", "1"]) == 2
+    assert "drop --clip-norm" in capsys.readouterr().err
+
+
 # ---- error against swarm size ----
 
 def test_fresh_episodes_of_another_size_are_made_like_the_training_data(trained):
