@@ -1604,20 +1604,33 @@ def episodes_like_training(model, agents, episodes, seed):
                                        steps=meta["steps"], dt=meta["dt"], seed=seed, params=params, variant=variant))
 
 
-def evaluate_sizes(model, sizes, horizons=(5, 40), episodes=100, seed=11, log=print):
-    """evaluate() on fresh episodes of every swarm size in `sizes`: {agents: table}."""
-    tables = {}
+HOW_DATA_ARE_MADE = ("simulator", "variant", "params", "obstacles", "steps", "dt")
+
+
+def evaluate_sizes(models, sizes, horizons=(5, 40), episodes=100, seed=11, log=print):
+    """evaluate() on fresh episodes of every swarm size in `sizes`, made once per size like the
+    first model's training data and shared by all: [{agents: table}], one per model."""
+    made = [{key: (model.info.get("data_meta") or {}).get(key) for key in HOW_DATA_ARE_MADE} for model in models]
+    for i, how in enumerate(made[1:], 1):
+        differs = [key for key in HOW_DATA_ARE_MADE if how[key] != made[0][key]]
+        if differs:
+            raise ValueError(f"--sizes: model {i + 1} was trained on data made otherwise than model 1's "
+                             f"('{differs[0]}': {how[differs[0]]!r} against {made[0][differs[0]]!r}); "
+                             f"expected models of one simulator and its settings")
+    tables = [{} for _ in models]
     for agents in sizes:
         started = time.perf_counter()
-        data = episodes_like_training(model, agents, episodes, seed)
-        tables[agents] = evaluate(model, data, np.arange(episodes), horizons)
+        data = episodes_like_training(models[0], agents, episodes, seed)
+        for table, model in zip(tables, models):
+            table[agents] = evaluate(model, data, np.arange(episodes), horizons)
         log(f"  {agents:3d} agents: {episodes} fresh episodes (seed {seed}) evaluated in "
             f"{_clock(time.perf_counter() - started)}")
     return tables
 
 
 def format_sizes(tables):
-    """evaluate_sizes() as text: a row per swarm size, SwarmNet and constant velocity, both conventions."""
+    """One model's evaluate_sizes() as text: a row per swarm size, SwarmNet and constant velocity,
+    both conventions."""
     horizons = list(next(iter(tables.values()))["horizons"])
     columns = [(c, h) for c in ("ours", "authors") for h in horizons]
     lines = ["normalised MSE against swarm size: SwarmNet / constant velocity",
@@ -1632,25 +1645,28 @@ CONVENTION_NAMES = {"ours": "our convention", "authors": "the authors' conventio
 SHORT_NAMES = {"ours": "ours", "authors": "authors'"}
 
 
-def plot_sizes(tables, out, title=""):
-    """Error against swarm size, log scales: a panel per convention, a line per method and horizon."""
+def plot_sizes(tables, labels, out, title=""):
+    """Error against swarm size, log scales: a panel per convention (rows) and horizon (columns),
+    a line per model (tables[i] is labels[i]'s {agents: table}) and constant velocity, dashed."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    sizes = list(tables)
-    horizons = list(tables[sizes[0]]["horizons"])
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True, layout="constrained")
-    for ax, convention in zip(axes, ("ours", "authors")):
-        for i, horizon in enumerate(horizons):
-            for name, style in (("swarmnet", "o-"), ("constant_velocity", "s--")):
-                ax.loglog(sizes, [tables[n]["horizons"][horizon][convention][name] for n in sizes], style,
-                          color=f"C{i}", label=f"{'SwarmNet' if name == 'swarmnet' else 'constant velocity'}, "
-                                               f"{horizon} steps")
-        ax.set_xlabel("agents")
-        ax.set_ylabel(f"normalised MSE ({CONVENTION_NAMES[convention]})")
-        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())   # only the sizes measured
-        ax.set_xticks(sizes, [str(n) for n in sizes])
-        ax.legend(fontsize=7)
+    sizes = list(tables[0])
+    horizons = list(tables[0][sizes[0]]["horizons"])
+    fig, axes = plt.subplots(2, len(horizons), figsize=(5 * len(horizons), 7), sharex=True, squeeze=False,
+                             layout="constrained")
+    for row, convention in enumerate(("ours", "authors")):
+        for ax, horizon in zip(axes[row], horizons):
+            figure = lambda table, name: [table[n]["horizons"][horizon][convention][name] for n in sizes]
+            for i, (table, label) in enumerate(zip(tables, labels)):
+                ax.loglog(sizes, figure(table, "swarmnet"), "o-", color=f"C{i}", label=label)
+            ax.loglog(sizes, figure(tables[0], "constant_velocity"), "s--", color="0.4", label="constant velocity")
+            ax.set_title(f"{horizon} steps, {CONVENTION_NAMES[convention]}", fontsize=9)
+            ax.set_xlabel("agents")
+            ax.set_ylabel("normalised MSE")
+            ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())   # only the sizes measured
+            ax.set_xticks(sizes, [str(n) for n in sizes])
+            ax.legend(fontsize=7)
     fig.suptitle(title or "error against swarm size")
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -1978,7 +1994,8 @@ def main(argv=None):
     p.add_argument("--node", type=int, nargs="+", help="hidden widths of the node decoder, e.g. 128 128")
     p = sub.add_parser("eval", help="normalised MSE against the baselines, in our and the authors' conventions")
     p.add_argument("--model", required=True, nargs="+",
-                   help="checkpoint (.npz); several (e.g. one per training seed) give the mean ± standard deviation")
+                   help="checkpoint (.npz); several (e.g. one per training seed) give the mean ± standard deviation, "
+                        "or with --sizes a table and a line each, on the same fresh episodes")
     p.add_argument("--data", help="episode file; its test split if it is the training file, else all its "
                                   "episodes (not needed with --sizes)")
     p.add_argument("--steps", type=int, nargs="+", default=[5, 40], help="horizons (default 5 40)")
@@ -2036,16 +2053,21 @@ def main(argv=None):
             log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "
                 f"and its learning curve {curve}")
         elif args.command == "eval" and args.sizes:
-            if len(args.model) > 1 or args.data or args.breakdown:
-                raise ValueError("--sizes: give one --model, and no --data or --breakdown (it makes its own data)")
+            if args.data or args.breakdown:
+                raise ValueError("--sizes: give no --data or --breakdown (it makes its own data)")
             plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
             sims.check_output(plot, (".png",))
-            model = load_checkpoint(args.model[0])
-            tables = evaluate_sizes(model, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
+            models = [load_checkpoint(path) for path in args.model]
+            tables = evaluate_sizes(models, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
                                     (lambda t: None) if args.json else log)
-            plot_sizes(tables, plot, f"{args.model[0]}: {args.size_episodes} fresh episodes per size")
-            print(json.dumps({"sizes": tables, "plot": plot}) if args.json else format_sizes(tables))
-            if not args.json:
+            plot_sizes(tables, args.model, plot, f"{args.size_episodes} fresh episodes per size "
+                                                 f"(seed {args.size_seed})")
+            if args.json:
+                print(json.dumps({"sizes": tables[0], "plot": plot} if len(models) == 1 else
+                                 {"models": dict(zip(args.model, tables)), "plot": plot}))
+            else:
+                for path, table in zip(args.model, tables):
+                    print((f"{path}\n" if len(models) > 1 else "") + format_sizes(table))
                 log(f"wrote {plot}")
         elif args.command == "eval":
             if not args.data:

@@ -691,6 +691,26 @@ def test_cli_eval_sizes_prints_a_row_per_size_and_draws_them(trained, tmp_path, 
     assert "--sizes [1]: expected numbers of agents >= 2" in capsys.readouterr().err
 
 
+def test_cli_eval_sizes_compares_models_on_the_same_fresh_episodes(trained, files, tmp_path, capsys):
+    mean = str(tmp_path / "mean.npz")
+    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", mean, *TINY, "--aggregation", "mean"]) == 0
+    capsys.readouterr()
+    argv = ["eval", "--model", str(trained[1]), mean, "--sizes", "2", "6", "--size-episodes", "3", "--steps", "5",
+            "--plot", str(tmp_path / "both.png"), "--json"]
+    assert sn.main(argv) == 0
+    models = json.loads(capsys.readouterr().out)["models"]
+    fresh = sn.episodes_like_training(trained[0], 6, 3, 11)
+    for path, model in ((str(trained[1]), trained[0]), (mean, sn.load_checkpoint(mean))):
+        assert models[path]["6"]["horizons"]["5"]["ours"]["swarmnet"] == pytest.approx(
+            sn.evaluate(model, fresh, np.arange(3), (5,))["horizons"][5]["ours"]["swarmnet"])
+    assert (tmp_path / "both.png").read_bytes()[:4] == b"\x89PNG"
+    other = str(tmp_path / "other.npz")                             # trained on data made otherwise
+    assert sn.main(["train", "--data", str(files / "other.npz"), "--out", other, *TINY]) == 0
+    assert sn.main(argv[:2] + [str(trained[1]), other] + argv[4:-1]) == 2
+    assert "model 2 was trained on data made otherwise than model 1's ('obstacles': 2 against 1)" in \
+        capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def five_agents():
     return sims.validate(sims.simulate("boids", 200, agents=5, steps=30, seed=3))
