@@ -26,8 +26,10 @@ velocity, which need no training and cannot be mis-tuned).
 Our additions to the paper, each explained where it is made: fixed input and output scales,
 Adam's learning rate lowered on the long-horizon stages (with the authors' constant 1e-3 the
 10-step stage's loss jumps, 4.33 against 1.65 in its first epoch, see the README), the edge
-MLP's first layer applied to nodes before edges, a mean over incoming edges beside the paper's
-sum (Config.aggregation), and batches whose windows have different edges (BatchGraph).
+MLP's first layer applied to nodes before edges, a mean or a learned attention over incoming
+edges beside the paper's sum (Config.aggregation), batches whose windows have different edges
+(BatchGraph), and three training options, off unless asked for: a kinematic read-out (positions
+move by dt x velocity), input noise and gradient clipping (Config.readout, input_noise, clip_norm).
 Every table gives the normalised MSE in two conventions, ours and the authors' (whose code made
 the paper's Table I); `evaluate` says how each is computed.
 """
@@ -330,8 +332,12 @@ class Config:
 CONFIGS = {
     # Half the authors' weights (263k): the edge MLPs, where the time goes, are narrower. On 5,000
     # Boids episodes it beat a 66k-weight model given 40% more time (see the README's results).
-    "default": Config(),
-    # The authors' sizes and training numbers (design.md §4-5): about 575k weights.
+    # The mean over incoming edges, not the paper's sum: trained on 5 Boids agents, the mean's
+    # 40-step error on 3 to 40 agents stayed within 0.8-1.3x of its error on 5, where the sum's
+    # grew to 6e22 at 40 agents, for 5% more error on 5 agents (15.9 against 15.1; README, "Any
+    # swarm size"). `--aggregation sum` (or `--config paper`) is the paper's.
+    "default": Config(aggregation="mean"),
+    # The authors' sizes, training numbers and sum (design.md §4-5): about 575k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
                     lr=(1e-3, 1e-3, 1e-3, 1e-3)),
 }

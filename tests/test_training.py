@@ -733,6 +733,11 @@ def test_a_model_trained_on_five_agents_keeps_its_error_on_twelve(five_agents, a
     assert within == generalises, errors
 
 
+def test_the_default_gathers_by_the_mean_and_the_papers_configuration_by_the_sum():
+    assert sn.CONFIGS["default"].aggregation == "mean" and sn.CONFIGS["paper"].aggregation == "sum"
+    assert sn.Config().aggregation == "sum"                        # and so do checkpoints that never said
+
+
 # ---- several files: swarms of different sizes ----
 
 @pytest.fixture(scope="module")
