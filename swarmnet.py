@@ -28,8 +28,9 @@ Adam's learning rate lowered on the long-horizon stages (with the authors' const
 10-step stage's loss jumps, 4.33 against 1.65 in its first epoch, see the README), the edge
 MLP's first layer applied to nodes before edges, a mean or a learned attention over incoming
 edges beside the paper's sum (Config.aggregation), batches whose windows have different edges
-(BatchGraph), and three training options, off unless asked for: a kinematic read-out (positions
-move by dt x velocity), input noise and gradient clipping (Config.readout, input_noise, clip_norm).
+(BatchGraph), a kinematic read-out (positions move by dt x the predicted velocity) and input
+noise in training, both on in the default configuration, and gradient clipping, off unless asked
+for (Config.readout, input_noise, clip_norm).
 Every table gives the normalised MSE in two conventions, ours and the authors' (whose code made
 the paper's Table I); `evaluate` says how each is computed.
 """
@@ -285,7 +286,8 @@ class Config:
     # rises) and leaves 40-step rollouts worse (18.2 against 16.6 normalised MSE; README, "Results"),
     # so the long stages step more gently.
     lr: tuple = (1e-3, 1e-3, 5e-4, 2.5e-4)
-    # Not in the paper, each off by default (issue 11 measures them):
+    # Not in the paper, each off in a bare Config (so that older checkpoints load as they were
+    # trained); CONFIGS["default"] turns on the first two (issue 11 measured them):
     # "change": the read-out is the change of all four components (the paper's); "kinematic": it is
     # the change of velocity, and the position moves by dt x the new velocity plus a learned
     # correction (the simulators' semi-implicit Euler step, x += v dt, built in).
@@ -336,7 +338,12 @@ CONFIGS = {
     # 40-step error on 3 to 40 agents stayed within 0.8-1.3x of its error on 5, where the sum's
     # grew to 6e22 at 40 agents, for 5% more error on 5 agents (15.9 against 15.1; README, "Any
     # swarm size"). `--aggregation sum` (or `--config paper`) is the paper's.
-    "default": Config(aggregation="mean"),
+    # The kinematic read-out and input noise of 0.3 typical steps (issue 11): on 2,000 episodes and
+    # the same fixed curriculum they lowered the 40-step error by 31% on the authors' Boids variant
+    # (2.894 -> 1.986, their convention) and by 35% on ours (11.01 -> 7.12, our convention), and
+    # the 5-step one by 18% and 29% (README, "Beating the paper"). `--readout change
+    # --input-noise 0` is the model of the earlier results.
+    "default": Config(aggregation="mean", readout="kinematic", input_noise=0.3),
     # The authors' sizes, training numbers and sum (design.md §4-5): about 575k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
                     lr=(1e-3, 1e-3, 1e-3, 1e-3)),
@@ -1113,8 +1120,12 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
 
     The batch is worked through `micro_batch` windows at a time and the gradients are summed, each
     part weighted by its share: the same numbers as in one go, but every array of a part fits in
-    the processor's cache, which is faster than one large batch on a laptop-sized cache.
+    the processor's cache, which is faster than one large batch on a laptop-sized cache. `rng`
+    (a numpy Generator) draws the input noise and the dropout masks; it may be None without them.
     """
+    if rng is None and (model.config.input_noise > 0 or model.config.dropout > 0):
+        raise ValueError(f"input noise {model.config.input_noise} and dropout {model.config.dropout} draw random "
+                         f"numbers: expected an rng (numpy.random.Generator), not None")
     loss, grads = 0.0, {}
     for i in range(0, len(index), micro_batch):
         part = index[i:i + micro_batch]
@@ -1209,7 +1220,7 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     dts = sorted({float(one["dt"]) for one in files})
     if config.readout == "kinematic" and len(dts) > 1:
         raise ValueError(f"readout 'kinematic' moves positions by dt x velocity: expected files of one dt, "
-                         f"not {', '.join(map(str, dts))}")
+                         f"not {', '.join(map(str, dts))} (or train with --readout change)")
     rng = np.random.default_rng(seed)
     splits = [split_episodes(len(one["states"]), split_seed) for one in files]
     known = [{"data": fingerprint(one), "data_meta": one.get("meta", {}),
@@ -1788,7 +1799,7 @@ def training_step_rate(config, agents=5, batch=256, seconds=2.0, seed=0):
     adam = {}
 
     def step():
-        _, grads = batch_gradients(model, states, graph, index, 1)
+        _, grads = batch_gradients(model, states, graph, index, 1, rng)   # rng: the input noise, if any
         _, penalty_grads = l2_forward(model.params, config.weight_decay)
         for name, g in penalty_grads.items():
             grads[name] += g
@@ -1983,10 +1994,10 @@ def main(argv=None):
     p.add_argument("--readout", choices=READOUTS, default=None,
                    help="change: the decoder gives the change of all four components (the paper's); kinematic: "
                         "of the velocity, and the position moves by dt x the new velocity plus a learned "
-                        "correction (default: the config's)")
+                        "correction (default: the config's; kinematic in default, change in paper)")
     p.add_argument("--input-noise", type=float, default=None,
                    help="training only: Gaussian noise on the input windows, its std in units of each "
-                        "component's typical one-step change (default: the config's, 0)")
+                        "component's typical one-step change (default: the config's; 0.3 in default, 0 in paper)")
     p.add_argument("--clip-norm", type=float, default=None,
                    help="training only: clip the gradient's L2 norm to this before each Adam step "
                         "(default: the config's, 0 = off)")

@@ -623,6 +623,8 @@ def test_input_noise_perturbs_what_the_model_sees_and_not_what_it_must_predict(t
     untouched = np.random.default_rng(4)                           # no noise: no draws
     sn.batch_gradients(model, states, graph, index, 3, untouched)
     assert untouched.random() == np.random.default_rng(4).random()
+    with pytest.raises(ValueError, match="expected an rng"):     # noise without a generator: said, not a crash
+        sn.batch_gradients(noisy, states, graph, index, 3)
 
 
 def test_the_kinematic_readout_keeps_its_dt_and_refuses_another(boids, tmp_path):
@@ -736,6 +738,12 @@ def test_a_model_trained_on_five_agents_keeps_its_error_on_twelve(five_agents, a
 def test_the_default_gathers_by_the_mean_and_the_papers_configuration_by_the_sum():
     assert sn.CONFIGS["default"].aggregation == "mean" and sn.CONFIGS["paper"].aggregation == "sum"
     assert sn.Config().aggregation == "sum"                        # and so do checkpoints that never said
+
+
+def test_the_default_reads_out_kinematically_with_input_noise_and_the_paper_does_not():
+    default, paper, bare = sn.CONFIGS["default"], sn.CONFIGS["paper"], sn.Config()
+    assert (default.readout, default.input_noise) == ("kinematic", 0.3)
+    assert (paper.readout, paper.input_noise) == (bare.readout, bare.input_noise) == ("change", 0.0)
 
 
 # ---- several files: swarms of different sizes ----
