@@ -33,6 +33,10 @@ noise in training, both on in the default configuration, and gradient clipping, 
 for (Config.readout, input_noise, clip_norm).
 Every table gives the normalised MSE in two conventions, ours and the authors' (whose code made
 the paper's Table I); `evaluate` says how each is computed.
+For the rivals and ablations (baselines.py, which this file never imports): `Config.conv = ()`
+is Kipf's Markovian decoder, `Config.context = False` drops the goal's and obstacles' edges, and
+a model of another kind is a Config subclass with its own `layout`, `step_forward` and
+`step_backward`, which rollout, training, checkpoints and evaluation call.
 """
 import argparse
 import ctypes
@@ -42,6 +46,7 @@ import json
 import os
 import sys
 import time
+import typing
 
 import numpy as np
 
@@ -261,6 +266,7 @@ def relative_error(analytic, numeric):
 # ---- 2. Configuration and parameters ----------------------------------------------------------
 
 EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sims.edge_types)
+CONTEXT_EDGE_TYPES = (1, 2)   # the edges from context nodes, which Config.context=False drops
 AGGREGATIONS = ("sum", "mean", "attention")
 READOUTS = ("change", "kinematic")
 
@@ -270,6 +276,8 @@ class Config:
     """Model sizes and the training curriculum. `CONFIGS` holds the two named ones."""
     conv: tuple = (32, 64, 128)       # filters of the Conv1D layers over time (authors)
     kernel: int = 3                   # window W = 1 + len(conv) * (kernel - 1) = 7
+    # conv=() is a Markovian model, Kipf's decoder: it sees the last state only (W = 1), and the
+    # edge MLPs act on the nodes' normalised states.
     edge: tuple = (128, 128, 128)     # hidden widths of each edge type's MLP (authors: 256, 256, 128)
     node: tuple = (128, 128)          # hidden widths of the node decoder, before the read-out (authors)
     dropout: float = 0.0              # SwarmNet+: inverted dropout after every MLP hidden layer
@@ -294,10 +302,37 @@ class Config:
     readout: str = "change"
     input_noise: float = 0.0          # training: N(0, s^2) on the input windows, s in units of delta
     clip_norm: float = 0.0            # training: the gradient's L2 norm clipped to this before Adam (0: off)
+    # False: the goal's and obstacles' edges are left out of the graph, so the agents must infer
+    # them from how they move (Table I's "SwarmNet" without context). Their states stay in the
+    # window and are carried as with context, so every metric is computed the same way.
+    context: bool = True
+
+    # What the model computes in one step. A model of another kind (baselines.py's LSTM) is a
+    # subclass of Config with its own ARCH, fields and these methods; rollout, training,
+    # checkpoints and evaluation call them and serve it unchanged.
+    ARCH: typing.ClassVar[str] = "swarmnet"
 
     @property
     def window(self):
         return 1 + len(self.conv) * (self.kernel - 1)
+
+    def layout(self):
+        """Every weight: {name: (shape, fan_in)} (param_layout)."""
+        return param_layout(self)
+
+    def step_forward(self, window, params, graph, scales, rng=None, active=False):
+        """window (B, W, N, 4) -> the agents' next states (B, A, 4), cache (step_forward)."""
+        return step_forward(window, params, self, graph, scales, rng, active)
+
+    @staticmethod
+    def step_backward(d_prediction, cache):
+        """d_prediction (B, A, 4) -> d_window (B, W, N, 4), grads (step_backward)."""
+        return step_backward(d_prediction, cache)
+
+    def for_data(self, files):
+        """The configuration to train on these episode files: itself (SwarmNet serves any swarm);
+        a model of fixed size takes its sizes from them here."""
+        return self
 
     def check(self):
         """Raise ValueError naming the first field that no model can be built or trained with."""
@@ -305,8 +340,13 @@ class Config:
         number = lambda v: isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and np.isfinite(v)
         for name in ("conv", "edge", "node"):
             widths = getattr(self, name)
-            if not isinstance(widths, tuple) or not widths or not all(whole(w) and w >= 1 for w in widths):
-                raise ValueError(f"{name} = {widths!r}: expected one or more layer widths >= 1")
+            empty_ok = name == "conv"                              # no Conv1D: the last state only
+            if (not isinstance(widths, tuple) or not (widths or empty_ok)
+                    or not all(whole(w) and w >= 1 for w in widths)):
+                expected = "zero or more" if empty_ok else "one or more"
+                raise ValueError(f"{name} = {widths!r}: expected {expected} layer widths >= 1")
+        if not isinstance(self.context, (bool, np.bool_)):
+            raise ValueError(f"context = {self.context!r}: expected True or False")
         if self.aggregation not in AGGREGATIONS:
             raise ValueError(f"aggregation = {self.aggregation!r}: expected one of {', '.join(AGGREGATIONS)}")
         if not (whole(self.kernel) and self.kernel >= 1):
@@ -362,7 +402,7 @@ def param_layout(config):
     for i, filters in enumerate(config.conv):
         layer(f"conv{i}", config.kernel * channels, (config.kernel, channels, filters))
         channels = filters
-    for t in EDGE_TYPES:
+    for t in edge_types(config):
         width = 2 * channels                                  # [h_src, h_dst]
         for i, hidden in enumerate(config.edge):
             layer(f"edge{t}.{i}", width, (width, hidden))
@@ -377,12 +417,17 @@ def param_layout(config):
     return layout
 
 
+def edge_types(config):
+    """The edge types the model sends messages along: all, or only agent -> agent without context."""
+    return EDGE_TYPES if config.context else tuple(t for t in EDGE_TYPES if t not in CONTEXT_EDGE_TYPES)
+
+
 def init_params(config, rng, dtype=np.float32):
     """He-initialised weights for ReLU layers, zero biases, and a near-zero read-out (0.01 of He's
     scale), so that an untrained model predicts about the last state (the copy baseline) and
     learns the change."""
     params = {}
-    for name, (shape, fan_in) in param_layout(config).items():
+    for name, (shape, fan_in) in config.layout().items():
         if name.endswith((".b", ".score")):
             params[name] = np.zeros(shape, dtype=dtype)
         else:
@@ -671,10 +716,10 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
         h, c = conv_time_forward(h, params[f"conv{i}.W"], params[f"conv{i}.b"])   # (B*N, W', C_i)
         h, c_relu = relu_forward(h, inplace=True)
         c_conv.append((c, c_relu))
-    h = h.reshape(B, N, -1)                                        # (B, N, C): W' is 1 now
+    h = h.reshape(B, N, -1)                                        # (B, N, C): W' is 1 now (C = 4 without conv)
     h_agents = np.take(h, graph.agents, axis=1)                    # (B, A, C)
     summed, c_msg, c_gather = 0, {}, {}
-    for t in EDGE_TYPES:
+    for t in edge_types(config):
         if graph.has(t):
             layers = _layers(params, f"edge{t}", len(config.edge))
             messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active)
@@ -687,29 +732,44 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
     hidden, c_node = mlp_forward(decoder_in, _layers(params, "node", len(config.node)),
                                  config.dropout, rng, active)      # (B, A, H_node)
     change, c_out = dense_forward(hidden, params["out.W"], params["out.b"])  # (B, A, 4), units of delta
-    prediction = window[:, -1, graph.agents] + change * scales.delta        # (B, A, 4)
+    prediction = readout_forward(window[:, -1, graph.agents], change, config, scales)   # (B, A, 4)
+    return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather)
+
+
+def readout_forward(last, change, config, scales):
+    """The next state from the last (B, A, 4) and the decoder's change (B, A, 4), in units of delta:
+    their sum; with the kinematic read-out the position also moves by dt x the new velocity."""
+    prediction = last + change * scales.delta
     if config.readout == "kinematic":                              # x_next = x + dt v_next + correction
         prediction[..., :2] += prediction.dtype.type(scales.dt) * prediction[..., 2:]
-    return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather)
+    return prediction
+
+
+def readout_backward(d_prediction, config, scales):
+    """The backward of readout_forward: the gradient on the next state (B, A, 4) -> on the last
+    state (the residual path) and on the change, in delta units: (d_last, d_change)."""
+    if config.readout == "kinematic":                              # the new velocity also moved the position
+        d_prediction = d_prediction.copy()
+        d_prediction[..., 2:] += d_prediction.dtype.type(scales.dt) * d_prediction[..., :2]
+    return d_prediction, d_prediction * scales.delta
 
 
 def step_backward(d_prediction, cache):
     """d_prediction (B, A, 4) -> d_window (B, W, N, 4), grads (dict like params)."""
     (B, W, N, D), c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather = cache
     grads = {}
-    if config.readout == "kinematic":                              # the new velocity also moved the position
-        d_prediction = d_prediction.copy()
-        d_prediction[..., 2:] += d_prediction.dtype.type(scales.dt) * d_prediction[..., :2]
+    d_last, d_change = readout_backward(d_prediction, config, scales)
     d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
-    d_window[:, -1, graph.agents] = d_prediction                   # the residual: last state + change
-    d_hidden, grads["out.W"], grads["out.b"] = dense_backward(d_prediction * scales.delta, c_out)
+    d_window[:, -1, graph.agents] = d_last                         # the residual: last state + change
+    d_hidden, grads["out.W"], grads["out.b"] = dense_backward(d_change, c_out)
     d_decoder_in, node_grads = mlp_backward(d_hidden, c_node)      # (B, A, 4 + H)
     for i, (dW, db) in enumerate(node_grads):
         grads[f"node.{i}.W"], grads[f"node.{i}.b"] = dW, db
     dx = np.zeros((B, W, N, D), dtype=d_prediction.dtype)          # gradient w.r.t. the normalised window
     dx[:, -1, graph.agents] = d_decoder_in[..., :D]
     d_summed = d_decoder_in[..., D:]                               # (B, A, H)
-    dh = np.zeros((B, N, c_conv[-1][1].shape[-1]), dtype=d_prediction.dtype)   # (B, N, C)
+    channels = config.conv[-1] if config.conv else D              # without conv, h is the last state
+    dh = np.zeros((B, N, channels), dtype=d_prediction.dtype)      # (B, N, C)
     dh_agents = 0                                                  # (B, A, C), added into dh once
     for t, c in c_msg.items():
         d_messages, d_score = gather_backward(d_summed, c_gather[t])   # (B, E_t, H)
@@ -742,7 +802,7 @@ def rollout_forward(window, params, config, graph, scales, steps, context=None, 
     """
     predictions, caches = [], []
     for s in range(steps):
-        prediction, cache = step_forward(window, params, config, graph, scales, rng, active)   # (B, A, 4)
+        prediction, cache = config.step_forward(window, params, graph, scales, rng, active)   # (B, A, 4)
         following = window[:, -1].copy()                           # (B, N, 4)
         if context is not None:
             following[:, graph.context] = context[:, s]
@@ -751,7 +811,7 @@ def rollout_forward(window, params, config, graph, scales, steps, context=None, 
         predictions.append(prediction)
         if keep:
             caches.append(cache)
-    return np.stack(predictions, axis=1), (caches, context is None)
+    return np.stack(predictions, axis=1), (caches, context is None, config, graph)
 
 
 def rollout_backward(d_predictions, cache):
@@ -760,8 +820,7 @@ def rollout_backward(d_predictions, cache):
     Backpropagation through time: step s's window holds the predictions of the steps before it, so
     the gradient reaching a window's newest slot flows on into the prediction that filled it.
     """
-    caches, context_carried = cache
-    graph = caches[0][6]
+    caches, context_carried, config, graph = cache
     grads = {}
     d_window = None                                                # w.r.t. the window after the last step
     for s in reversed(range(len(caches))):
@@ -773,7 +832,7 @@ def rollout_backward(d_predictions, cache):
             d_previous[:, 1:] = d_window[:, :-1]                   # the window moved one step
             if context_carried:                                    # context copied from the last slot
                 d_previous[:, -1, graph.context] += d_window[:, -1, graph.context]
-        d_step, step_grads = step_backward(d_prediction, caches[s])
+        d_step, step_grads = config.step_backward(d_prediction, caches[s])
         d_window = d_previous + d_step
         for name, g in step_grads.items():
             grads[name] = grads[name] + g if name in grads else g
@@ -1008,6 +1067,7 @@ def save_checkpoint(path, model, state=None):
                    "scales/delta": model.scales.delta, "scales/skip": np.float64(model.scales.skip),
                    "scales/dt": np.float64(model.scales.dt),
                    "config": np.array(json.dumps(dataclasses.asdict(model.config))),
+                   "arch": np.array(model.config.ARCH),
                    "info": np.array(json.dumps(model.info)), "format": np.array(CHECKPOINT_FORMAT)})
     if state is not None:
         arrays.update({f"resume/param/{name}": value for name, value in state.params.items()})
@@ -1021,15 +1081,21 @@ def save_checkpoint(path, model, state=None):
     sims.write_npz(path, arrays)
 
 
-def _read_checkpoint(path):
-    """A checkpoint's arrays, its Model, and the expected shape of every weight."""
+def _read_checkpoint(path, kinds=None):
+    """A checkpoint's arrays, its Model, and the expected shape of every weight. `kinds` maps each
+    model kind's ARCH to its Config class (baselines.py passes its own); default: SwarmNet only."""
+    kinds = {Config.ARCH: Config} if kinds is None else kinds
     arrays = sims.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
     if str(arrays.get("format", "")) != CHECKPOINT_FORMAT:
         raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
                               f"{CHECKPOINT_FORMAT}; keys: {sorted(arrays)[:6]})")
+    arch = str(arrays.get("arch", Config.ARCH))                    # older checkpoints are all SwarmNet
+    if arch not in kinds:
+        raise CheckpointError(f"'{path}': a model of kind '{arch}', which this program does not know "
+                              f"(it knows {', '.join(kinds)}); baselines.py reads the baselines' checkpoints")
     try:
         fields = json.loads(str(arrays["config"]))
-        config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+        config = kinds[arch](**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
         info = json.loads(str(arrays["info"]))
         if not isinstance(info, dict):
             raise TypeError(f"'info' is {type(info).__name__}, not a JSON object")
@@ -1042,7 +1108,7 @@ def _read_checkpoint(path):
     scales = _read_scales(path, arrays)
     if config.readout == "kinematic" and not scales.dt > 0:
         raise CheckpointError(f"'{path}': its read-out is kinematic but 'scales/dt' is {scales.dt}; expected dt > 0")
-    expected = {name: shape for name, (shape, _) in param_layout(config).items()}
+    expected = {name: shape for name, (shape, _) in config.layout().items()}
     return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
 
 
@@ -1085,14 +1151,14 @@ def _weights(path, arrays, prefix, expected):
     return params
 
 
-def load_checkpoint(path):
+def load_checkpoint(path, kinds=None):
     """Read a checkpoint and check it fully: keys, the configuration, every weight's shape and values."""
-    return _read_checkpoint(path)[1]
+    return _read_checkpoint(path, kinds)[1]
 
 
-def load_training_state(path):
+def load_training_state(path, kinds=None):
     """A checkpoint's Model and the TrainingState to go on from, both checked like the weights."""
-    arrays, model, expected = _read_checkpoint(path)
+    arrays, model, expected = _read_checkpoint(path, kinds)
     if "resume" not in arrays:
         raise CheckpointError(f"'{path}': holds a model but no training state to resume from "
                               f"(written by a version before `train --resume`)")
@@ -1209,6 +1275,7 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     last good epoch) when the loss, a gradient or the validation score becomes non-finite.
     """
     files = _as_files(data)
+    config = config.for_data(files).check()
     steps = [one["states"].shape[1] for one in files]
     T = min(steps)
     if T < config.window + 1:
@@ -1252,10 +1319,10 @@ def _agent_counts(files):
     return [int((kinds == sims.AGENT).sum()) for kinds in first_kinds]
 
 
-def resume(path, data, max_minutes=None, log=print):
+def resume(path, data, max_minutes=None, log=print, kinds=None):
     """Go on with the training whose checkpoint is `path`, on the file(s) it was trained on, in the
     same order, to the same weights as a run that never stopped; `max_minutes` is this run's budget."""
-    model, state = load_training_state(path)
+    model, state = load_training_state(path, kinds)
     files, known = _as_files(data), training_files(model.info)
     if len(files) != len(known) or any(trained_on(model, one) != i for i, one in enumerate(files)):
         raise ValueError(f"'{path}' was trained on another data set: {len(known)} file(s) with fingerprints "
@@ -1760,7 +1827,7 @@ def forward_flops(config, graph):
         steps -= config.kernel - 1
         flops += 2 * N * steps * config.kernel * channels * filters
         channels = filters
-    for t in EDGE_TYPES:
+    for t in edge_types(config):
         edges = len(graph.src[t])
         if edges:
             flops += 2 * (N + A) * channels * config.edge[0]     # the first layer, on the nodes
@@ -1961,7 +2028,11 @@ def _check_flags(args):
         need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
 
 
-def main(argv=None):
+def main(argv=None, configs=None, kinds=None):
+    """The command line. `configs` replaces CONFIGS as what --config names (baselines.py passes
+    the configurations of its --arch), and `kinds` the model kinds checkpoints may hold
+    (load_checkpoint)."""
+    configs = CONFIGS if configs is None else configs
     parser = argparse.ArgumentParser(
         description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
         epilog="Start with: python swarmnet.py --demo")
@@ -1977,7 +2048,7 @@ def main(argv=None):
     p.add_argument("--resume", action="store_true",
                    help="go on with the interrupted training whose checkpoint is --out, with its own settings, "
                         "to the same weights as a run that never stopped")
-    p.add_argument("--config", choices=sorted(CONFIGS), default=None,
+    p.add_argument("--config", choices=sorted(configs), default=None,
                    help="model sizes: default (small, minutes) or paper (the authors', ~575k weights)")
     p.add_argument("--seed", type=int, default=None, help="seed of the weights, the shuffling and dropout (default 0)")
     p.add_argument("--split-seed", type=int, default=None,
@@ -2059,9 +2130,9 @@ def main(argv=None):
                                      f"--{given[0].replace('_', '-')}")
                 if not os.path.exists(args.out):
                     raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
-                model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log)
+                model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log, kinds)
             else:
-                config = _configure(CONFIGS[args.config or "default"], args)
+                config = _configure(configs[args.config or "default"], args)
                 data = [sims.load(path) for path in args.data]
                 model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
                               log, split_seed=args.split_seed or 0)
@@ -2074,7 +2145,7 @@ def main(argv=None):
                 raise ValueError("--sizes: give no --data or --breakdown (it makes its own data)")
             plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
             sims.check_output(plot, (".png",))
-            models = [load_checkpoint(path) for path in args.model]
+            models = [load_checkpoint(path, kinds) for path in args.model]
             tables = evaluate_sizes(models, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
                                     (lambda t: None) if args.json else log)
             plot_sizes(tables, args.model, plot, f"{args.size_episodes} fresh episodes per size "
@@ -2089,7 +2160,7 @@ def main(argv=None):
         elif args.command == "eval":
             if not args.data:
                 raise ValueError("eval: give --data (an episode file) or --sizes")
-            models, data = [load_checkpoint(path) for path in args.model], sims.load(args.data)
+            models, data = [load_checkpoint(path, kinds) for path in args.model], sims.load(args.data)
             quiet = (lambda t: None) if args.json else log
             chosen = [_choose_episodes(model, data, quiet if i == 0 else (lambda t: None))
                       for i, model in enumerate(models)]
@@ -2111,7 +2182,7 @@ def main(argv=None):
                 print(format_breakdown(table["breakdown"]))
         elif args.command == "predict":
             sims.check_output(args.out, (".png",))
-            model, data = load_checkpoint(args.model), sims.load(args.data)
+            model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
             E = len(data["states"])
             if not 0 <= args.episode < E:
                 raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")

@@ -309,19 +309,19 @@ def test_l2_penalty_gradient_and_what_it_covers(rng):
 
 # ---- the whole model through a 3-step rollout ----
 
-def rollout_error(rng, backward=sn.rollout_backward, context=True):
+def rollout_error(rng, backward=sn.rollout_backward, context=True, config=TINY):
     kind, graph = boids_layout(agents=3)
-    params, scales = random_params(TINY, rng), random_scales(rng)
-    window = rng.standard_normal((2, TINY.window, len(kind), 4))
+    params, scales = random_params(config, rng), random_scales(rng)
+    window = rng.standard_normal((2, config.window, len(kind), 4))
     future = rng.standard_normal((2, 3, len(kind), 4)) if context else None
     target = rng.standard_normal((2, 3, 3, 4))
     ctx = future[:, :, graph.context] if context else None
 
     def loss():
-        predictions, _ = sn.rollout_forward(window, params, TINY, graph, scales, 3, ctx)
+        predictions, _ = sn.rollout_forward(window, params, config, graph, scales, 3, ctx)
         return sn.mse_forward(predictions, target, scales.skip)[0]
 
-    predictions, cache = sn.rollout_forward(window, params, TINY, graph, scales, 3, ctx)
+    predictions, cache = sn.rollout_forward(window, params, config, graph, scales, 3, ctx)
     _, d_predictions = sn.mse_forward(predictions, target, scales.skip)
     d_window, grads = backward(d_predictions, cache)
     return worst_error(loss, {**params, "window": window}, {**grads, "window": d_window})
@@ -335,7 +335,7 @@ def test_rollout_gradients_through_three_steps(rng, context):
 def test_rollout_checker_rejects_truncated_backpropagation(rng):
     def truncated(d_predictions, cache):
         """Every step on its own: the gradient never flows from a step into the one before it."""
-        caches, _ = cache
+        caches = cache[0]
         grads = {}
         for s, c in enumerate(caches):
             d_window, step_grads = sn.step_backward(d_predictions[:, s], c)
@@ -426,3 +426,57 @@ def test_adam_flushes_weights_that_decay_into_denormals():
     params = {"w": np.array([tiny * 0.5, 1.0, -tiny * 3], dtype=np.float32)}
     sn.adam_update(params, {"w": np.zeros(3, np.float32)}, {}, lr=0.1)
     assert params["w"][0] == 0 and params["w"][2] == np.float32(-tiny * 3) and params["w"][1] == 1.0
+
+
+# ---- the ladder's configurations: no Conv1D (Kipf's Markovian decoder), no context ----
+
+MARKOVIAN = dataclasses.replace(TINY, conv=())
+NO_CONTEXT = dataclasses.replace(TINY, context=False)
+
+
+def no_residual(d, cache):
+    """A wrong backward for any configuration: it forgets the "last state +" of the residual."""
+    d_window, grads = sn.step_backward(d, cache)
+    d_window[:, -1, cache[6].agents] -= d
+    return d_window, grads
+
+
+@pytest.mark.parametrize("config", [MARKOVIAN, NO_CONTEXT, dataclasses.replace(MARKOVIAN, context=False)],
+                         ids=["markovian", "no-context", "markovian-no-context"])
+def test_the_ladders_configurations_have_correct_gradients_and_catch_a_wrong_one(rng, config):
+    assert step_error(rng, config=config) < GOOD
+    assert rollout_error(rng, config=config) < GOOD
+    assert step_error(rng, no_residual, config) > BAD
+
+
+def test_a_markovian_model_sees_only_the_last_state(rng):
+    assert MARKOVIAN.window == 1 and not any(name.startswith("conv") for name in sn.init_params(MARKOVIAN, rng))
+    kind, graph = boids_layout(agents=3)
+    params, scales = random_params(MARKOVIAN, rng), random_scales(rng)
+    history = rng.standard_normal((2, 5, len(kind), 4))
+    last = rng.standard_normal((2, 1, len(kind), 4))
+    out, _ = sn.rollout_forward(last, params, MARKOVIAN, graph, scales, 2)
+    again, _ = sn.rollout_forward(np.concatenate([history, last], 1)[:, -1:], params, MARKOVIAN, graph, scales, 2)
+    np.testing.assert_array_equal(out, again)
+
+
+def test_without_context_the_goal_and_obstacles_change_nothing(rng):
+    kind, graph = boids_layout(agents=3)
+    params, scales = random_params(NO_CONTEXT, rng), random_scales(rng)
+    assert sorted({name.split(".")[0] for name in params if name.startswith("edge")}) == ["edge3"]
+    window = rng.standard_normal((2, NO_CONTEXT.window, len(kind), 4))
+    moved = window.copy()
+    moved[:, :, graph.context] += 10 * rng.standard_normal((2, NO_CONTEXT.window, len(graph.context), 4))
+    out, _ = sn.step_forward(window, params, NO_CONTEXT, graph, scales)
+    out_moved, _ = sn.step_forward(moved, params, NO_CONTEXT, graph, scales)
+    np.testing.assert_array_equal(out, out_moved)
+    with_context = random_params(TINY, rng)                        # and with context they do
+    a, _ = sn.step_forward(window, with_context, TINY, graph, scales)
+    b, _ = sn.step_forward(moved, with_context, TINY, graph, scales)
+    assert np.abs(a - b).max() > 1e-3
+
+
+def test_a_config_refuses_no_edge_or_decoder_layers_and_a_context_that_is_not_a_bool():
+    for bad, message in (({"edge": ()}, "edge = ()"), ({"node": ()}, "node = ()"), ({"context": "no"}, "context = 'no'")):
+        with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+            dataclasses.replace(TINY, **bad).check()
