@@ -1,0 +1,230 @@
+"""baselines.py: the ladder of Table II as configurations of SwarmNet, each trained on a small Boids
+file and measured against constant velocity, and its command line."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import baselines as bl
+import sims
+import swarmnet as sn
+
+# Small widths so that every rung trains in seconds; the ladder changes only what its names say.
+SMALL = sn.Config(conv=(8, 8, 8), edge=(32, 32), node=(32,), horizons=(1, 3, 5), epochs=(12, 6, 4),
+                  batch=(64, 64, 64), lr=(2e-3, 2e-3, 1e-3))
+
+
+@pytest.fixture(scope="module")
+def boids():
+    return sims.validate(sims.simulate("boids", 200, agents=4, steps=30, seed=21))
+
+
+def test_each_rung_changes_only_what_its_name_says():
+    base = sn.CONFIGS["default"]
+    configs = {arch: bl.arch_config(arch, base) for arch in bl.ARCHS if arch != "lstm"}
+    assert configs["swarmnet"] == base
+    for arch, config in configs.items():
+        assert (config.conv == ()) == (arch in ("decoder", "decoder-context"))
+        assert config.context == (arch in ("decoder-context", "decoder-conv-context", "swarmnet"))
+        curriculum = arch.startswith("swarmnet")
+        assert (config.horizons == base.horizons) == curriculum and (config.horizons == (10,)) != curriculum
+        same = dict(edge=config.edge, node=config.node, aggregation=config.aggregation, readout=config.readout,
+                    input_noise=config.input_noise, weight_decay=config.weight_decay)
+        assert same == dict(edge=base.edge, node=base.node, aggregation=base.aggregation, readout=base.readout,
+                            input_noise=base.input_noise, weight_decay=base.weight_decay), arch
+
+
+def test_nri_training_does_the_work_of_the_curriculum_it_replaces():
+    base = sn.CONFIGS["default"]                                   # 10x1 + 5x3 + 3x5 + 3x10 = 70 window-steps
+    config = bl.arch_config("decoder", base)
+    assert (config.horizons, config.epochs, config.lr) == ((10,), (7,), (5e-4,))
+    longer = dataclasses.replace(base, epochs=(20, 10, 6, 6))
+    assert bl.arch_config("decoder-conv", longer).epochs == (14,)
+
+
+@pytest.mark.parametrize("arch", list(bl.ARCHS))
+def test_every_model_trains_and_beats_constant_velocity_at_five_steps(boids, arch):
+    """Each kind of model learns from a small file in seconds. The NRI-trained rungs get more
+    epochs and a faster rate than their default here: a budget this small is a few dozen steps."""
+    config = bl.arch_config(arch, SMALL, (64,) if arch == "lstm" else None)
+    if config.horizons == (bl.NRI_SEGMENT,):
+        config = dataclasses.replace(config, epochs=(12,), lr=(2e-3,))
+    model = sn.train(boids, config, seed=0, log=lambda text: None)
+    test = np.array(sn.training_files(model.info)[0]["split"]["test"])
+    errors = sn.evaluate(model, boids, test, (5,))["horizons"][5]["ours"]
+    assert errors["swarmnet"] < errors["constant_velocity"], errors
+
+
+def test_the_command_line_trains_a_rung_evaluates_it_and_refuses_what_it_cannot_do(boids, tmp_path, capsys):
+    data, out = str(tmp_path / "boids.npz"), str(tmp_path / "decoder.npz")
+    sims.save(data, boids)
+    assert bl.main(["train", "--arch", "decoder", "--data", data, "--out", out, "--edge", "16", "16",
+                    "--node", "16", "--epochs", "1"]) == 0
+    config = sn.load_checkpoint(out).config
+    assert (config.conv, config.context, config.horizons, config.edge) == ((), False, (10,), (16, 16))
+    capsys.readouterr()
+    assert bl.main(["eval", "--model", out, "--data", data, "--steps", "5"]) == 0
+    assert "constant velocity" in capsys.readouterr().out
+    for argv, message in ((["train", "--data", data, "--out", out], "expected --arch and one of lstm"),
+                          (["train", "--arch", "lstm2", "--data", data, "--out", out], "--arch 'lstm2': expected"),
+                          (["train", "--arch", "decoder", "--data", data, "--out", out, "--resume"],
+                           "belong to `train`")):
+        with pytest.raises(SystemExit, match=message):
+            bl.main(argv)
+    bl.main(["archs"])
+    listing = capsys.readouterr().out
+    assert all(arch in listing for arch in bl.ARCHS) and "last state only; no context" in listing
+
+
+# ---- the LSTM layer ----
+
+GOOD, BAD = 1e-6, 1e-3
+
+
+def lstm_error(backward, rng):
+    B, T, C, H = 3, 5, 4, 6
+    arrays = {"x": rng.standard_normal((B, T, C)), "Wx": rng.standard_normal((C, 4 * H)) * 0.5,
+              "Wh": rng.standard_normal((H, 4 * H)) * 0.5, "b": rng.standard_normal(4 * H) * 0.5}
+    G = rng.standard_normal((B, T, H))
+
+    def loss():
+        hs, _ = bl.lstm_forward(arrays["x"], arrays["Wx"], arrays["Wh"], arrays["b"])
+        return np.sum(hs * G)
+
+    _, cache = bl.lstm_forward(arrays["x"], arrays["Wx"], arrays["Wh"], arrays["b"])
+    dx, dWx, dWh, db = backward(G, cache)
+    analytic = {"x": dx, "Wx": dWx, "Wh": dWh, "b": db}
+    return max(sn.relative_error(analytic[k], sn.numerical_gradient(loss, arrays[k])) for k in arrays)
+
+
+def test_lstm_gradients_through_time():
+    assert lstm_error(bl.lstm_backward, np.random.default_rng(3)) < GOOD
+
+
+def test_lstm_checker_rejects_a_backward_that_cuts_the_cell_path():
+    """A backward that believes the forget gate was shut (f = 0): no gradient flows along the cell
+    from step t to t-1 (dc_{t-1} = f dc_t = 0), and none into the forget gate."""
+    def cut(d_hs, cache):
+        x, Wx, Wh, steps = cache
+        steps = [(i, 0 * f, o, g, c_prev, h_prev, tanh_c) for i, f, o, g, c_prev, h_prev, tanh_c in steps]
+        return bl.lstm_backward(d_hs, (x, Wx, Wh, steps))
+    assert lstm_error(cut, np.random.default_rng(3)) > BAD
+
+
+def test_an_lstm_step_is_the_textbook_cell():
+    """One step by the equations, written out slowly, against lstm_forward."""
+    rng = np.random.default_rng(4)
+    x, Wx, Wh, b = rng.standard_normal((2, 1, 3)), rng.standard_normal((3, 8)), rng.standard_normal((2, 8)), rng.standard_normal(8)
+    hs, _ = bl.lstm_forward(x, Wx, Wh, b)
+    z = x[:, 0] @ Wx + b                                           # h_0 = c_0 = 0
+    s = lambda v: 1 / (1 + np.exp(-v))
+    c = s(z[:, 0:2]) * np.tanh(z[:, 6:8])                          # i * g (the forget gate meets c_0 = 0)
+    np.testing.assert_allclose(hs[:, 0], s(z[:, 4:6]) * np.tanh(c), rtol=1e-12)
+
+
+# ---- the LSTM model ----
+
+def lstm_model_case(rng, readout="change"):
+    kinds = (sims.GOAL, sims.OBSTACLE, sims.AGENT, sims.AGENT, sims.AGENT)
+    config = bl.LSTMConfig(hidden=(5, 4), steps=4, nodes=kinds, readout=readout).check()
+    graph = sn.Graph.build(np.array(kinds), sims.edge_types(np.array(kinds)), dtype=np.float64)
+    params = {k: rng.standard_normal(v.shape) * 0.5 for k, v in sn.init_params(config, rng, np.float64).items()}
+    scales = sn.Scales(rng.standard_normal(4) * 0.1, rng.uniform(0.5, 2.0, 4), rng.uniform(0.5, 1.5, 4), 1.3, dt=0.3)
+    return config, graph, params, scales
+
+
+def lstm_rollout_error(backward, readout="change"):
+    rng = np.random.default_rng(5)
+    config, graph, params, scales = lstm_model_case(rng, readout)
+    window = rng.standard_normal((2, config.window, 5, 4))
+    target = rng.standard_normal((2, 3, 3, 4))
+
+    def loss():
+        predictions, _ = sn.rollout_forward(window, params, config, graph, scales, 3)
+        return sn.mse_forward(predictions, target, scales.skip)[0]
+
+    predictions, cache = sn.rollout_forward(window, params, config, graph, scales, 3)
+    d_window, grads = backward(sn.mse_forward(predictions, target, scales.skip)[1], cache)
+    arrays, analytic = {**params, "window": window}, {**grads, "window": d_window}
+    return max(sn.relative_error(analytic[k], sn.numerical_gradient(loss, arrays[k])) for k in arrays)
+
+
+@pytest.mark.parametrize("readout", ["change", "kinematic"])
+def test_lstm_model_gradients_through_a_rollout(readout):
+    """Two stacked layers, three rollout steps: SwarmNet's rollout and loss around the LSTM step."""
+    assert lstm_rollout_error(sn.rollout_backward, readout) < GOOD
+
+
+def test_lstm_model_checker_rejects_a_backward_without_the_residual(monkeypatch):
+    right = bl.LSTMConfig.step_backward
+
+    def no_residual(d, cache):
+        d_window, grads = right(d, cache)
+        d_window[:, -1, cache[4].agents] -= d
+        return d_window, grads
+    monkeypatch.setattr(bl.LSTMConfig, "step_backward", staticmethod(no_residual))
+    assert lstm_rollout_error(sn.rollout_backward) > BAD
+
+
+def test_the_lstm_refuses_another_swarm_size_and_mixed_sizes(boids):
+    config = bl.arch_config("lstm", SMALL, (8,)).for_data([boids])
+    assert config.nodes == tuple(int(k) for k in boids["node_kind"]) and config.agents == 4
+    params, scales = sn.init_params(config, np.random.default_rng(0)), sn.measure_scales(boids, np.arange(10))
+    other = sims.validate(sims.simulate("boids", 2, agents=6, steps=30, seed=1))
+    graph = sn.graph_groups(other)[0][0]
+    window = other["states"][:, :config.window].astype(np.float32)
+    with pytest.raises(ValueError, match="trained on a swarm of 4 agents .* these windows have 6 agents"):
+        config.step_forward(window, params, graph, scales)
+    with pytest.raises(ValueError, match="fixed swarm.*expected one"):
+        bl.arch_config("lstm", SMALL).for_data([boids, other])
+
+
+def test_an_lstm_checkpoint_round_trips_and_swarmnet_alone_names_what_can_read_it(boids, tmp_path):
+    config = bl.arch_config("lstm", dataclasses.replace(SMALL, epochs=(1, 1, 1)), (8,))
+    path = str(tmp_path / "lstm.npz")
+    model = sn.train(boids, config, seed=0, out=path, log=lambda text: None)
+    again = sn.load_checkpoint(path, bl.KINDS)
+    assert type(again.config) is bl.LSTMConfig and again.config == model.config
+    for name, value in model.params.items():
+        np.testing.assert_array_equal(again.params[name], value)
+    with pytest.raises(sn.CheckpointError, match="a model of kind 'lstm'.*baselines.py"):
+        sn.load_checkpoint(path)
+
+
+# ---- NRI's Gumbel-softmax and KL term ----
+
+def test_gumbel_softmax_gradients_with_the_noise_held_fixed_and_a_wrong_one_caught():
+    rng = np.random.default_rng(8)
+    logits, noise, G = rng.standard_normal((6, 4)), bl.gumbel_noise(rng, (6, 4)), rng.standard_normal((6, 4))
+    loss = lambda: np.sum(bl.gumbel_softmax_forward(logits, noise, 0.5)[0] * G)
+    numeric = sn.numerical_gradient(loss, logits)
+    _, cache = bl.gumbel_softmax_forward(logits, noise, 0.5)
+    assert sn.relative_error(bl.gumbel_softmax_backward(G, cache), numeric) < GOOD
+    forgets_tau = bl.gumbel_softmax_backward(G, cache) * 0.5          # the backward without the 1/tau
+    assert sn.relative_error(forgets_tau, numeric) > BAD
+
+
+def test_hard_samples_are_one_hot_and_follow_the_categorical_distribution():
+    rng = np.random.default_rng(9)
+    logits = np.log(np.array([0.1, 0.2, 0.3, 0.4]))
+    hard, cache = bl.gumbel_softmax_forward(np.broadcast_to(logits, (40000, 4)), bl.gumbel_noise(rng, (40000, 4)),
+                                            0.5, hard=True)
+    assert set(np.unique(hard)) == {0.0, 1.0} and (hard.sum(axis=1) == 1).all()
+    np.testing.assert_allclose(hard.mean(axis=0), [0.1, 0.2, 0.3, 0.4], atol=0.01)   # the Gumbel-max trick
+    soft = cache[0]
+    np.testing.assert_allclose(soft.sum(axis=1), 1.0)
+
+
+def test_kl_gradients_against_central_differences_and_known_values():
+    rng = np.random.default_rng(10)
+    logits = rng.standard_normal((5, 3, 4))
+    prior = np.log(np.array([0.7, 0.1, 0.1, 0.1]))
+    for log_prior in (None, prior):
+        value, cache = bl.kl_forward(logits, log_prior)
+        numeric = sn.numerical_gradient(lambda: bl.kl_forward(logits, log_prior)[0], logits)
+        assert sn.relative_error(bl.kl_backward(1.0, cache), numeric) < GOOD
+    q, _, _ = cache
+    assert sn.relative_error(bl.kl_backward(1.0, cache) + q / q.size, numeric) > BAD   # a stray term caught
+    assert bl.kl_forward(np.zeros((2, 4)))[0] == pytest.approx(0.0, abs=1e-15)        # q = prior: no divergence
+    sure = np.array([[30.0, 0, 0, 0]])                                                  # q = one-hot
+    assert bl.kl_forward(sure)[0] == pytest.approx(np.log(4), rel=1e-9)
