@@ -284,6 +284,8 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None):
     if lstm_hidden is not None:
         if arch != "lstm":
             raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
+        if not lstm_hidden or min(lstm_hidden) < 1:
+            raise ValueError(f"--lstm-hidden {' '.join(map(str, lstm_hidden))}: expected widths >= 1")
         config = dataclasses.replace(config, hidden=tuple(lstm_hidden))
     return config.check()
 
@@ -320,18 +322,18 @@ def main(argv=None):
         if "-h" in rest or "--help" in rest:
             own.print_help()
             print("\nand every option of swarmnet.py train, which apply on top of the --arch:\n")
-            return sn.main(argv, kinds=KINDS)
+            return sn.main(argv, kinds=KINDS, prog="baselines.py")
         if mine.arch is None:
             raise SystemExit(f"baselines.py train: expected --arch and one of {', '.join(ARCHS)}")
         try:
             configs = {name: arch_config(mine.arch, base, mine.lstm_hidden) for name, base in sn.CONFIGS.items()}
         except ValueError as err:
             raise SystemExit(f"baselines.py train: {err}") from None
-        return sn.main(argv[:1] + rest, configs=configs, kinds=KINDS)
+        return sn.main(argv[:1] + rest, configs=configs, kinds=KINDS, prog="baselines.py")
     if mine.arch is not None or mine.lstm_hidden is not None:
         raise SystemExit("baselines.py: --arch and --lstm-hidden belong to `train` (a checkpoint knows its own "
                          "configuration; `--resume` goes on with it)")
-    return sn.main(argv, kinds=KINDS)
+    return sn.main(argv, kinds=KINDS, prog="baselines.py")
 
 
 if __name__ == "__main__":

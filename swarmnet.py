@@ -2028,12 +2028,12 @@ def _check_flags(args):
         need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
 
 
-def main(argv=None, configs=None, kinds=None):
+def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     """The command line. `configs` replaces CONFIGS as what --config names (baselines.py passes
-    the configurations of its --arch), and `kinds` the model kinds checkpoints may hold
-    (load_checkpoint)."""
+    the configurations of its --arch), `kinds` the model kinds checkpoints may hold
+    (load_checkpoint), and `prog` the program's name in its messages."""
     configs = CONFIGS if configs is None else configs
-    parser = argparse.ArgumentParser(
+    parser = argparse.ArgumentParser(prog=prog,
         description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
         epilog="Start with: python swarmnet.py --demo")
     parser.add_argument("--demo", action="store_true",
@@ -2197,10 +2197,10 @@ def main(argv=None, configs=None, kinds=None):
                 "malloc: the system's defaults (not glibc, so reuse_freed_memory() does nothing)")
             bench(args.batch, args.seconds, log)
     except TrainingError as err:
-        print(f"swarmnet.py: training stopped: {err}", file=sys.stderr)
+        print(f"{prog}: training stopped: {err}", file=sys.stderr)
         return 1
     except (ValueError, OSError) as err:
-        print(f"swarmnet.py: error: {err}", file=sys.stderr)
+        print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
     return 0
 

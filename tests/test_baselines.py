@@ -228,3 +228,31 @@ def test_kl_gradients_against_central_differences_and_known_values():
     assert bl.kl_forward(np.zeros((2, 4)))[0] == pytest.approx(0.0, abs=1e-15)        # q = prior: no divergence
     sure = np.array([[30.0, 0, 0, 0]])                                                  # q = one-hot
     assert bl.kl_forward(sure)[0] == pytest.approx(np.log(4), rel=1e-9)
+
+
+# ---- hostile input ----
+
+def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_path, capsys):
+    data, other = str(tmp_path / "boids.npz"), str(tmp_path / "six.npz")
+    sims.save(data, boids)
+    sims.save(other, sims.validate(sims.simulate("boids", 12, agents=6, steps=30, seed=2)))
+    for argv, message in (
+            (["train", "--arch", "lstm", "--lstm-hidden", "0", "--data", data, "--out", "m.npz"],
+             "--lstm-hidden 0: expected widths >= 1"),
+            (["train", "--arch", "decoder", "--lstm-hidden", "8", "--data", data, "--out", "m.npz"],
+             "--lstm-hidden is the LSTM's; --arch decoder has none"),
+            (["eval", "--arch", "lstm", "--model", "m.npz", "--data", data], "belong to `train`")):
+        with pytest.raises(SystemExit, match=message):
+            bl.main(argv)
+    lstm = str(tmp_path / "lstm.npz")
+    small = ["--edge", "8", "--node", "8", "--horizons", "1", "--epochs", "1", "--lstm-hidden", "8"]
+    assert bl.main(["train", "--arch", "lstm", "--data", data, other, "--out", lstm] + small) == 2
+    assert "baselines.py: error: the LSTM reads a fixed swarm" in capsys.readouterr().err
+    assert bl.main(["train", "--arch", "lstm", "--data", data, "--out", lstm] + small) == 0
+    capsys.readouterr()
+    assert bl.main(["eval", "--model", lstm, "--data", other, "--steps", "5"]) == 2
+    assert "it reads a fixed number of nodes" in capsys.readouterr().err
+    assert sn.main(["eval", "--model", lstm, "--data", data, "--steps", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "swarmnet.py: error: " in err and "a model of kind 'lstm'" in err and "baselines.py reads" in err
+    assert bl.main(["eval", "--model", lstm, "--data", data, "--steps", "5"]) == 0
