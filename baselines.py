@@ -1,6 +1,7 @@
 """baselines.py: the rivals and ablations of the paper's Tables I and II, built from swarmnet.py.
 
     python baselines.py train --arch decoder --data boids.npz --out decoder.npz [swarmnet.py train's flags]
+    python baselines.py train --arch nri --edge-types 4 [--soft] ...  |  --arch lstm [--lstm-hidden 256]
     python baselines.py eval --model decoder.npz --data boids.npz --steps 5 40     # as swarmnet.py eval
     python baselines.py archs                                                       # what each --arch is
 
@@ -25,8 +26,9 @@ base configuration's (`--config`, and every flag of `swarmnet.py train` still ap
 so the rungs differ only in what their names say; `--config paper` gives the paper's sum and
 read-out.
 
-Not built yet (issue 12 goes on): the LSTM over the whole swarm and Kipf's full NRI (the encoder
-that infers the edges). swarmnet.py never imports this file.
+Beside them, Table I's rivals: the LSTM over the whole swarm (LSTMConfig) and Kipf's full NRI
+(NRIConfig), each a Config subclass whose methods the shared rollout and training call.
+swarmnet.py never imports this file.
 """
 import argparse
 import dataclasses
@@ -190,12 +192,12 @@ class LSTMConfig(sn.Config):
         return d_window, grads
 
 
-# ---- 3. NRI's two new pieces: sampling edge types, and the KL term -----------------------------
+# ---- 3. Kipf's NRI: sampled edge types, the KL term, the encoder and the decoder ---------------
 #
 # Kipf et al.'s NRI infers, for every edge, a distribution q over K edge types from the observed
 # trajectories, samples one type per edge with the Gumbel-softmax trick, and adds to the
 # reconstruction loss the KL divergence from q to a prior. Both are written out here, forward
-# beside backward; the encoder and the decoder that use them come next (issue 12).
+# beside backward, then the encoder and the decoder that use them.
 
 def gumbel_noise(rng, shape, dtype=np.float64):
     """Samples of the Gumbel(0, 1) distribution, -log(-log u), u uniform in (0, 1)."""
@@ -249,6 +251,222 @@ def kl_backward(d_value, cache):
     return d_value / per_row.size * q * (ratio - per_row[..., None])
 
 
+def full_graph(graph, N):
+    """NRI's graph: an edge into every agent from every other node, whatever edges the data hold
+    (their types are what NRI infers). One edge type (3) carries them all in a swarmnet.Graph."""
+    kinds = np.full(N, sims.GOAL)
+    kinds[graph.obstacles], kinds[graph.agents] = sims.OBSTACLE, sims.AGENT
+    into_agent = (kinds == sims.AGENT)[None, :] & ~np.eye(N, dtype=bool)   # [src, dst]
+    return sn.Graph.build(kinds, np.where(into_agent, 3, 0), dtype=np.float64)
+
+
+def _as(graph, dtype):
+    """The graph's one-hot matrices in `dtype` (float32 training must stay float32)."""
+    if graph.into_agents[3].dtype == dtype:
+        return graph
+    cast = lambda d: {t: m.astype(dtype) for t, m in d.items()}
+    return dataclasses.replace(graph, into_agents=cast(graph.into_agents), from_nodes=cast(graph.from_nodes),
+                               mean_into=cast(graph.mean_into))
+
+
+@dataclasses.dataclass(frozen=True)
+class NRIConfig(sn.Config):
+    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN").
+
+    An encoder reads the first window (W states of every node) and gives, for every edge into an
+    agent, logits over `types` edge types: node MLP -> edge MLP on [sender, receiver] -> the mean
+    of each agent's incoming edges -> node MLP -> edge MLP on [sender, receiver, the first edge
+    features] (NRI's factor-graph encoder with its skip connection) -> a linear layer. One type per
+    edge is drawn with the Gumbel-softmax (temperature `tau`, one-hot forward if `hard`) and kept
+    for the whole rollout; at evaluation, without noise, it is the most likely type. The decoder is
+    Kipf's Markovian MLP decoder: for every type k an edge MLP on [x_src, x_dst] of the last
+    state, weighted by the edge's sample for k, summed over types, gathered into each agent, and
+    SwarmNet's node decoder and read-out. The loss adds kl_weight x the mean KL divergence from the
+    edges' posteriors to the uniform prior. Goals and obstacles are ordinary senders whose edges it
+    must infer (their states are carried, as for SwarmNet). Left out: NRI's ELU and batch norm
+    (ReLU here, as in SwarmNet's MLPs) and edges into goals and obstacles, which predict nothing.
+    """
+    ARCH: typing.ClassVar[str] = "nri"
+    types: int = 4                    # edge types (the authors' 4 on Boids; 2 on chaser)
+    encoder: tuple = (256, 256)       # widths of each of the encoder's four MLPs (NRI's: 256, 256)
+    tau: float = 0.5                  # the Gumbel-softmax temperature (NRI's)
+    hard: bool = True                 # one-hot samples forward, soft gradients backward
+    kl_weight: float = 1e-3           # the KL term's weight against the normalised MSE
+    steps: int = 7                    # the encoder's window: the decoder's input window
+    conv: tuple = ()                  # the decoder is Markovian
+
+    @property
+    def window(self):
+        return self.steps
+
+    def check(self):
+        super().check()
+        if self.aggregation == "attention":
+            raise ValueError("aggregation = 'attention': NRI gathers by the sum or the mean")
+        if not (isinstance(self.types, int) and self.types >= 2):
+            raise ValueError(f"types = {self.types!r}: expected a whole number of edge types >= 2")
+        if not self.encoder or not all(isinstance(w, int) and w >= 1 for w in self.encoder):
+            raise ValueError(f"encoder = {self.encoder!r}: expected one or more widths >= 1")
+        for name in ("tau", "kl_weight"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0 and (value > 0 or name != "tau")):
+                raise ValueError(f"{name} = {value!r}: expected a number {'> 0' if name == 'tau' else '>= 0'}")
+        if self.conv:
+            raise ValueError(f"conv = {self.conv!r}: NRI's decoder is Markovian (conv = ())")
+        return self
+
+    def layout(self):
+        layout = {}
+
+        def mlp(prefix, width, widths):
+            for i, hidden in enumerate(widths):
+                layout[f"{prefix}.{i}.W"], layout[f"{prefix}.{i}.b"] = ((width, hidden), width), ((hidden,), width)
+                width = hidden
+            return width
+
+        H = mlp("enc1", 4 * self.steps, self.encoder)              # each node's window, flattened
+        mlp("enc2", 2 * H, self.encoder)                           # [sender, receiver]
+        mlp("enc3", H, self.encoder)
+        mlp("enc4", 3 * H, self.encoder)                           # [sender, receiver, skip]
+        layout["enc.out.W"], layout["enc.out.b"] = ((H, self.types), H), ((self.types,), H)
+        for k in range(self.types):
+            width = mlp(f"edge_type{k}", 2 * 4, self.edge)         # [x_src, x_dst]
+        width = mlp("node", 4 + width, self.node)
+        layout["out.W"], layout["out.b"] = ((width, 4), width), ((4,), width)
+        return layout
+
+    # -- the encoder: the first window -> logits over edge types for every edge into an agent --
+
+    def rollout_begin(self, window, params, graph, scales, rng=None, active=False):
+        B, W, N, D = window.shape
+        full = _as(full_graph(graph, N), window.dtype)
+        logits, c_encoder = encoder_forward(window, params, self, full, scales)      # (B, E, K)
+        noise = gumbel_noise(rng, logits.shape, logits.dtype) if rng is not None else np.zeros_like(logits)
+        edges, c_gumbel = gumbel_softmax_forward(logits, noise, self.tau, self.hard)  # (B, E, K)
+        return NRIDecoder(self, full, edges), (c_encoder, c_gumbel, logits)
+
+    def rollout_begin_backward(self, d_window, grads, cache, d_penalty=0.0):
+        c_encoder, c_gumbel, logits = cache
+        d_edges = grads.pop("nri.edges")                           # summed over the rollout's steps
+        d_logits = gumbel_softmax_backward(d_edges, c_gumbel)
+        if d_penalty and self.kl_weight:
+            d_logits = d_logits + kl_backward(d_penalty * self.kl_weight, kl_forward(logits)[1])
+        d_window_encoder, encoder_grads = encoder_backward(d_logits, c_encoder)
+        grads.update(encoder_grads)
+        return d_window + d_window_encoder, grads
+
+    def penalty(self, cache):
+        return self.kl_weight * kl_forward(cache[2])[0] if self.kl_weight else 0.0
+
+
+def _mlp_layers(params, prefix, count):
+    return [(params[f"{prefix}.{i}.W"], params[f"{prefix}.{i}.b"]) for i in range(count)]
+
+
+def encoder_forward(window, params, config, full, scales):
+    """window (B, W, N, 4) -> logits (B, E, K) over edge types of every edge of `full`, cache."""
+    B, W, N, D = window.shape
+    depth = len(config.encoder)
+    x = ((window - scales.mean) / scales.std).transpose(0, 2, 1, 3).reshape(B, N, W * D)   # (B, N, W*4)
+    nodes, c1 = sn.mlp_forward(x, _mlp_layers(params, "enc1", depth))                     # (B, N, H)
+    skip, c2 = sn.messages_forward(nodes, nodes[:, full.agents], _mlp_layers(params, "enc2", depth), full, 3)
+    into, c_mean = sn.gather_forward(skip, full, 3, "mean")                               # (B, A, H)
+    gathered = np.zeros((B, N, into.shape[-1]), dtype=into.dtype)
+    gathered[:, full.agents] = into                                # goals and obstacles receive nothing
+    nodes2, c3 = sn.mlp_forward(gathered, _mlp_layers(params, "enc3", depth))             # (B, N, H)
+    # [sender, receiver, skip] @ W = sender @ W_s + receiver @ W_r + skip @ W_k, the first two on nodes
+    (W4, b4), rest = _mlp_layers(params, "enc4", depth)[0], _mlp_layers(params, "enc4", depth)[1:]
+    H = nodes2.shape[-1]
+    from_src, c_src = sn.dense_forward(nodes2, W4[:H], b4)                                 # (B, N, H1)
+    from_dst = sn.matmul_last(nodes2[:, full.agents], W4[H:2 * H])                         # (B, A, H1)
+    from_skip = sn.matmul_last(skip, W4[2 * H:])                                           # (B, E, H1)
+    pre = full.from_sources(from_src, 3) + full.from_destinations(from_dst, 3) + from_skip
+    hidden, c_relu = sn.relu_forward(pre)
+    edges, c4 = sn.mlp_forward(hidden, rest)                                               # (B, E, H)
+    logits, c_out = sn.dense_forward(edges, params["enc.out.W"], params["enc.out.b"])      # (B, E, K)
+    return logits, (window.shape, scales, full, depth, c1, c2, c_mean, c3, c_src, nodes2, W4, skip, c_relu, c4, c_out)
+
+
+def encoder_backward(d_logits, cache):
+    """d_logits (B, E, K) -> d_window (B, W, N, 4), the encoder's grads."""
+    (B, W, N, D), scales, full, depth, c1, c2, c_mean, c3, c_src, nodes2, W4, skip, c_relu, c4, c_out = cache
+    grads = {}
+    d_edges, grads["enc.out.W"], grads["enc.out.b"] = sn.dense_backward(d_logits, c_out)
+    d_hidden, rest_grads = sn.mlp_backward(d_edges, c4)
+    d_pre = sn.relu_backward(d_hidden, c_relu)                                             # (B, E, H1)
+    H = nodes2.shape[-1]
+    d_from_src, d_from_dst = full.sources_backward(d_pre, 3), full.destinations_backward(d_pre, 3)
+    d_nodes2, dW_src, db4 = sn.dense_backward(d_from_src, c_src)                           # (B, N, H)
+    d_nodes2[:, full.agents] += sn.matmul_last(d_from_dst, W4[H:2 * H].T)
+    agents2 = nodes2[:, full.agents]
+    dW_dst = agents2.reshape(-1, H).T @ d_from_dst.reshape(-1, W4.shape[1])
+    d_skip = sn.matmul_last(d_pre, W4[2 * H:].T)                                           # (B, E, H)
+    dW_skip = skip.reshape(-1, H).T @ d_pre.reshape(-1, W4.shape[1])
+    enc4 = [(np.concatenate([dW_src, dW_dst, dW_skip]), db4)] + rest_grads
+    d_gathered, enc3 = sn.mlp_backward(d_nodes2, c3)
+    d_skip = d_skip + sn.gather_backward(d_gathered[:, full.agents], c_mean)[0]
+    dh, dh_agents, enc2 = sn.messages_backward(d_skip, c2)
+    dh[:, full.agents] += dh_agents
+    dx, enc1 = sn.mlp_backward(dh, c1)                                                     # (B, N, W*4)
+    for prefix, layer_grads in (("enc1", enc1), ("enc2", enc2), ("enc3", enc3), ("enc4", enc4)):
+        for i, (dW, db) in enumerate(layer_grads):
+            grads[f"{prefix}.{i}.W"], grads[f"{prefix}.{i}.b"] = dW, db
+    d_window = dx.reshape(B, N, W, D).transpose(0, 2, 1, 3) / scales.std                   # (B, W, N, 4)
+    return d_window, grads
+
+
+class NRIDecoder:
+    """NRI's decoder for one rollout, with that rollout's sampled edges (B, E, K): what
+    rollout_forward runs the steps with. Its backward hands the edges' gradient back as the
+    pseudo-weight "nri.edges", which the rollout sums over the steps like a weight's."""
+
+    def __init__(self, config, full, edges):
+        self.config, self.full, self.edges = config, full, edges
+
+    def step_forward(self, window, params, graph, scales, rng=None, active=False):
+        config, full, edges = self.config, self.full, self.edges
+        B, W, N, D = window.shape
+        x = (window[:, -1] - scales.mean) / scales.std             # (B, N, 4): Markovian
+        total, c_types = 0, []
+        for k in range(config.types):
+            layers = _mlp_layers(params, f"edge_type{k}", len(config.edge))
+            messages, c = sn.messages_forward(x, x[:, full.agents], layers, full, 3)     # (B, E, H)
+            total = total + messages * edges[..., k:k + 1]
+            c_types.append((c, messages))
+        gathered, c_gather = sn.gather_forward(total, full, 3, config.aggregation)       # (B, A, H)
+        decoder_in = np.concatenate([x[:, full.agents], gathered], axis=-1)              # (B, A, 4 + H)
+        hidden, c_node = sn.mlp_forward(decoder_in, _mlp_layers(params, "node", len(config.node)))
+        change, c_out = sn.dense_forward(hidden, params["out.W"], params["out.b"])       # (B, A, 4)
+        prediction = sn.readout_forward(window[:, -1, full.agents], change, config, scales)
+        return prediction, (window.shape, c_types, c_gather, c_node, c_out, scales)
+
+    def step_backward(self, d_prediction, cache):
+        config, full, edges = self.config, self.full, self.edges
+        (B, W, N, D), c_types, c_gather, c_node, c_out, scales = cache
+        grads = {}
+        d_last, d_change = sn.readout_backward(d_prediction, config, scales)
+        d_hidden, grads["out.W"], grads["out.b"] = sn.dense_backward(d_change, c_out)
+        d_decoder_in, node_grads = sn.mlp_backward(d_hidden, c_node)
+        for i, (dW, db) in enumerate(node_grads):
+            grads[f"node.{i}.W"], grads[f"node.{i}.b"] = dW, db
+        dx = np.zeros((B, N, D), dtype=d_prediction.dtype)
+        dx[:, full.agents] = d_decoder_in[..., :D]
+        d_total, _ = sn.gather_backward(d_decoder_in[..., D:], c_gather)                 # (B, E, H)
+        d_edges = np.zeros_like(edges)
+        for k, (c, messages) in enumerate(c_types):
+            d_edges[..., k] = (d_total * messages).sum(axis=-1)
+            dh, dh_agents, layer_grads = sn.messages_backward(d_total * edges[..., k:k + 1], c)
+            dh[:, full.agents] += dh_agents
+            dx += dh
+            for i, (dW, db) in enumerate(layer_grads):
+                grads[f"edge_type{k}.{i}.W"], grads[f"edge_type{k}.{i}.b"] = dW, db
+        grads["nri.edges"] = d_edges
+        d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
+        d_window[:, -1] = dx / scales.std
+        d_window[:, -1, full.agents] += d_last                     # the residual: last state + change
+        return d_window, grads
+
+
 # ---- 4. The ladder of Table II: configurations of SwarmNet -------------------------------------
 
 # Adam's rate in Kipf et al.'s NRI code, and the length of its decoder's free-running segments.
@@ -264,6 +482,7 @@ def nri_training(config):
 
 # Each --arch as a function of the base configuration (NRI's epochs depend on its curriculum).
 ARCHS = {
+    "nri": lambda c: NRIConfig(**{**dataclasses.asdict(c), "conv": (), **nri_training(c)}),
     "lstm": lambda c: LSTMConfig(**dataclasses.asdict(c)),
     "decoder": lambda c: dataclasses.replace(c, conv=(), context=False, **nri_training(c)),
     "decoder-context": lambda c: dataclasses.replace(c, conv=(), **nri_training(c)),
@@ -273,14 +492,23 @@ ARCHS = {
     "swarmnet-no-context": lambda c: dataclasses.replace(c, context=False),
 }
 # The kinds of model a checkpoint may hold, by Config.ARCH.
-KINDS = {sn.Config.ARCH: sn.Config, LSTMConfig.ARCH: LSTMConfig}
+KINDS = {sn.Config.ARCH: sn.Config, LSTMConfig.ARCH: LSTMConfig, NRIConfig.ARCH: NRIConfig}
 
 
-def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None):
-    """The configuration of `arch` built on `base` (and the LSTM's widths, if given)."""
+def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, edge_types=None, soft=False):
+    """The configuration of `arch` built on `base` (the LSTM's widths, NRI's number of edge types
+    and soft samples, if given)."""
     if arch not in ARCHS:
         raise ValueError(f"--arch {arch!r}: expected one of {', '.join(ARCHS)}")
     config = ARCHS[arch](base)
+    if (edge_types is not None or soft) and arch != "nri":
+        raise ValueError(f"--edge-types and --soft are NRI's; --arch {arch} has none")
+    if edge_types is not None:
+        if edge_types < 2:
+            raise ValueError(f"--edge-types {edge_types}: expected a whole number >= 2")
+        config = dataclasses.replace(config, types=edge_types)
+    if soft:
+        config = dataclasses.replace(config, hard=False)
     if lstm_hidden is not None:
         if arch != "lstm":
             raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
@@ -292,6 +520,11 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None):
 
 def describe(config):
     """A configuration in words: what it reads, whether it has context, how it is trained."""
+    if isinstance(config, NRIConfig):
+        return (f"an encoder over {config.window} states infers {config.types} edge types per edge "
+                f"({'hard' if config.hard else 'soft'} Gumbel-softmax, tau {config.tau}, KL weight {config.kl_weight}); "
+                f"Kipf's decoder on the last state; goal and obstacles are senders whose edges it infers; "
+                f"{config.epochs[0]} epochs at horizon {config.horizons[0]}; lr {', '.join(map(str, config.lr))}")
     if isinstance(config, LSTMConfig):
         encoder = f"LSTM {'-'.join(map(str, config.hidden))} over {config.window} states of the whole swarm"
     elif config.conv:
@@ -317,6 +550,9 @@ def main(argv=None):
     own = argparse.ArgumentParser(prog="baselines.py train", add_help=False, allow_abbrev=False)
     own.add_argument("--arch", help=f"the model: {', '.join(ARCHS)} (`python baselines.py archs` says what each is)")
     own.add_argument("--lstm-hidden", type=int, nargs="+", help="the LSTM's layer widths (default 256)")
+    own.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
+    own.add_argument("--soft", action="store_true", help="NRI: soft Gumbel-softmax samples (default: hard, "
+                                                         "straight-through)")
     mine, rest = own.parse_known_args(argv[1:])
     if argv[:1] == ["train"] and "--resume" not in rest:
         if "-h" in rest or "--help" in rest:
@@ -326,13 +562,14 @@ def main(argv=None):
         if mine.arch is None:
             raise SystemExit(f"baselines.py train: expected --arch and one of {', '.join(ARCHS)}")
         try:
-            configs = {name: arch_config(mine.arch, base, mine.lstm_hidden) for name, base in sn.CONFIGS.items()}
+            configs = {name: arch_config(mine.arch, base, mine.lstm_hidden, mine.edge_types, mine.soft)
+                       for name, base in sn.CONFIGS.items()}
         except ValueError as err:
             raise SystemExit(f"baselines.py train: {err}") from None
         return sn.main(argv[:1] + rest, configs=configs, kinds=KINDS, prog="baselines.py")
-    if mine.arch is not None or mine.lstm_hidden is not None:
-        raise SystemExit("baselines.py: --arch and --lstm-hidden belong to `train` (a checkpoint knows its own "
-                         "configuration; `--resume` goes on with it)")
+    if mine.arch is not None or mine.lstm_hidden is not None or mine.edge_types is not None or mine.soft:
+        raise SystemExit("baselines.py: --arch, --lstm-hidden, --edge-types and --soft belong to `train` (a "
+                         "checkpoint knows its own configuration; `--resume` goes on with it)")
     return sn.main(argv, kinds=KINDS, prog="baselines.py")
 
 

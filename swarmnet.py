@@ -36,7 +36,8 @@ the paper's Table I); `evaluate` says how each is computed.
 For the rivals and ablations (baselines.py, which this file never imports): `Config.conv = ()`
 is Kipf's Markovian decoder, `Config.context = False` drops the goal's and obstacles' edges, and
 a model of another kind is a Config subclass with its own `layout`, `step_forward` and
-`step_backward`, which rollout, training, checkpoints and evaluation call.
+`step_backward` (and `rollout_begin`, where NRI infers its edges), which rollout, training,
+checkpoints and evaluation call.
 """
 import argparse
 import ctypes
@@ -333,6 +334,20 @@ class Config:
         """The configuration to train on these episode files: itself (SwarmNet serves any swarm);
         a model of fixed size takes its sizes from them here."""
         return self
+
+    def rollout_begin(self, window, params, graph, scales, rng=None, active=False):
+        """What a rollout computes once, from its first window, before the steps: (what runs the
+        steps, cache). SwarmNet computes nothing and runs them itself; NRI infers the edges here."""
+        return self, None
+
+    def rollout_begin_backward(self, d_window, grads, cache, d_penalty=0.0):
+        """The backward of rollout_begin, given the steps' gradients: the first window's and the
+        weights' gradients, completed (and the penalty's, weighted by d_penalty)."""
+        return d_window, grads
+
+    def penalty(self, cache):
+        """A loss term besides the prediction error, from rollout_begin's cache (NRI's KL): none."""
+        return 0.0
 
     def check(self):
         """Raise ValueError naming the first field that no model can be built or trained with."""
@@ -800,9 +815,10 @@ def rollout_forward(window, params, config, graph, scales, steps, context=None, 
     steps when the data knows them, else they stay where they were -> predictions (B, P, A, 4).
     keep=False drops every step's cache at once (prediction only: memory stays one step's worth).
     """
+    stepper, c_begin = config.rollout_begin(window, params, graph, scales, rng, active)
     predictions, caches = [], []
     for s in range(steps):
-        prediction, cache = config.step_forward(window, params, graph, scales, rng, active)   # (B, A, 4)
+        prediction, cache = stepper.step_forward(window, params, graph, scales, rng, active)   # (B, A, 4)
         following = window[:, -1].copy()                           # (B, N, 4)
         if context is not None:
             following[:, graph.context] = context[:, s]
@@ -811,16 +827,22 @@ def rollout_forward(window, params, config, graph, scales, steps, context=None, 
         predictions.append(prediction)
         if keep:
             caches.append(cache)
-    return np.stack(predictions, axis=1), (caches, context is None, config, graph)
+    return np.stack(predictions, axis=1), (caches, context is None, stepper, graph, config, c_begin)
 
 
-def rollout_backward(d_predictions, cache):
-    """d_predictions (B, P, A, 4) -> d_window (B, W, N, 4), grads summed over all steps.
+def rollout_penalty(cache):
+    """The rollout's loss term besides its error (Config.penalty): 0 for SwarmNet."""
+    return cache[4].penalty(cache[5])
+
+
+def rollout_backward(d_predictions, cache, d_penalty=0.0):
+    """d_predictions (B, P, A, 4) -> d_window (B, W, N, 4), grads summed over all steps; with
+    d_penalty, also the gradient of d_penalty x rollout_penalty.
 
     Backpropagation through time: step s's window holds the predictions of the steps before it, so
     the gradient reaching a window's newest slot flows on into the prediction that filled it.
     """
-    caches, context_carried, config, graph = cache
+    caches, context_carried, stepper, graph, config, c_begin = cache
     grads = {}
     d_window = None                                                # w.r.t. the window after the last step
     for s in reversed(range(len(caches))):
@@ -832,11 +854,11 @@ def rollout_backward(d_predictions, cache):
             d_previous[:, 1:] = d_window[:, :-1]                   # the window moved one step
             if context_carried:                                    # context copied from the last slot
                 d_previous[:, -1, graph.context] += d_window[:, -1, graph.context]
-        d_step, step_grads = config.step_backward(d_prediction, caches[s])
+        d_step, step_grads = stepper.step_backward(d_prediction, caches[s])
         d_window = d_previous + d_step
         for name, g in step_grads.items():
             grads[name] = grads[name] + g if name in grads else g
-    return d_window, grads
+    return config.rollout_begin_backward(d_window, grads, c_begin, d_penalty)
 
 
 # ---- 6. Loss, penalty and optimizer -------------------------------------------------------------
@@ -1203,8 +1225,8 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
         predictions, cache = rollout_forward(window, model.params, model.config, graph, model.scales, horizon,
                                              future[:, :, graph.context], rng, active=model.config.dropout > 0)
         part_loss, d_predictions = mse_forward(predictions, future[:, :, graph.agents], model.scales.skip)
-        _, part_grads = rollout_backward(d_predictions * d_predictions.dtype.type(share), cache)
-        loss += share * part_loss
+        _, part_grads = rollout_backward(d_predictions * d_predictions.dtype.type(share), cache, share)
+        loss += share * (part_loss + rollout_penalty(cache))
         for name, g in part_grads.items():
             grads[name] = grads[name] + g if name in grads else g
     return loss, grads

@@ -21,7 +21,7 @@ def boids():
 
 def test_each_rung_changes_only_what_its_name_says():
     base = sn.CONFIGS["default"]
-    configs = {arch: bl.arch_config(arch, base) for arch in bl.ARCHS if arch != "lstm"}
+    configs = {arch: bl.arch_config(arch, base) for arch in bl.ARCHS if arch not in ("lstm", "nri")}
     assert configs["swarmnet"] == base
     for arch, config in configs.items():
         assert (config.conv == ()) == (arch in ("decoder", "decoder-context"))
@@ -49,6 +49,8 @@ def test_every_model_trains_and_beats_constant_velocity_at_five_steps(boids, arc
     config = bl.arch_config(arch, SMALL, (64,) if arch == "lstm" else None)
     if config.horizons == (bl.NRI_SEGMENT,):
         config = dataclasses.replace(config, epochs=(12,), lr=(2e-3,))
+    if arch == "nri":
+        config = dataclasses.replace(config, encoder=(32, 32))
     model = sn.train(boids, config, seed=0, log=lambda text: None)
     test = np.array(sn.training_files(model.info)[0]["split"]["test"])
     errors = sn.evaluate(model, boids, test, (5,))["horizons"][5]["ours"]
@@ -65,7 +67,7 @@ def test_the_command_line_trains_a_rung_evaluates_it_and_refuses_what_it_cannot_
     capsys.readouterr()
     assert bl.main(["eval", "--model", out, "--data", data, "--steps", "5"]) == 0
     assert "constant velocity" in capsys.readouterr().out
-    for argv, message in ((["train", "--data", data, "--out", out], "expected --arch and one of lstm"),
+    for argv, message in ((["train", "--data", data, "--out", out], "expected --arch and one of nri, lstm"),
                           (["train", "--arch", "lstm2", "--data", data, "--out", out], "--arch 'lstm2': expected"),
                           (["train", "--arch", "decoder", "--data", data, "--out", out, "--resume"],
                            "belong to `train`")):
@@ -241,6 +243,10 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
              "--lstm-hidden 0: expected widths >= 1"),
             (["train", "--arch", "decoder", "--lstm-hidden", "8", "--data", data, "--out", "m.npz"],
              "--lstm-hidden is the LSTM's; --arch decoder has none"),
+            (["train", "--arch", "nri", "--edge-types", "1", "--data", data, "--out", "m.npz"],
+             "--edge-types 1: expected a whole number >= 2"),
+            (["train", "--arch", "decoder", "--soft", "--data", data, "--out", "m.npz"],
+             "--edge-types and --soft are NRI's; --arch decoder has none"),
             (["eval", "--arch", "lstm", "--model", "m.npz", "--data", data], "belong to `train`")):
         with pytest.raises(SystemExit, match=message):
             bl.main(argv)
@@ -256,3 +262,73 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
     err = capsys.readouterr().err
     assert "swarmnet.py: error: " in err and "a model of kind 'lstm'" in err and "baselines.py reads" in err
     assert bl.main(["eval", "--model", lstm, "--data", data, "--steps", "5"]) == 0
+
+
+# ---- Kipf's NRI ----
+
+def nri_case(rng, **fields):
+    kinds = np.array([sims.GOAL, sims.OBSTACLE, sims.AGENT, sims.AGENT, sims.AGENT])
+    config = bl.NRIConfig(types=3, encoder=(5, 4), edge=(4, 3), node=(4,), steps=3, **fields).check()
+    graph = sn.Graph.build(kinds, sims.edge_types(kinds), dtype=np.float64)
+    params = {k: rng.standard_normal(v.shape) * 0.5 for k, v in sn.init_params(config, rng, np.float64).items()}
+    scales = sn.Scales(rng.standard_normal(4) * 0.1, rng.uniform(0.5, 2.0, 4), rng.uniform(0.5, 1.5, 4), 1.3, dt=0.3)
+    return config, graph, params, scales
+
+
+def nri_error(**fields):
+    """NRI through a 3-step rollout with the Gumbel noise held fixed (a fresh generator of the same
+    seed for every evaluation), the loss = normalised MSE + the KL term."""
+    rng = np.random.default_rng(6)
+    config, graph, params, scales = nri_case(rng, **fields)
+    window = rng.standard_normal((2, config.window, 5, 4))
+    target = rng.standard_normal((2, 3, 3, 4))
+
+    def run():
+        predictions, cache = sn.rollout_forward(window, params, config, graph, scales, 3, rng=np.random.default_rng(1))
+        loss, d_predictions = sn.mse_forward(predictions, target, scales.skip)
+        return loss + sn.rollout_penalty(cache), d_predictions, cache
+
+    _, d_predictions, cache = run()
+    d_window, grads = sn.rollout_backward(d_predictions, cache, 1.0)
+    arrays, analytic = {**params, "window": window}, {**grads, "window": d_window}
+    assert set(grads) == set(params)                               # no pseudo-weight left over
+    return max(sn.relative_error(analytic[k], sn.numerical_gradient(lambda: run()[0], arrays[k])) for k in arrays)
+
+
+def test_nri_gradients_through_encoder_gumbel_softmax_decoder_and_kl():
+    assert nri_error(hard=False, kl_weight=0.7) < GOOD
+
+
+def test_nri_checker_rejects_a_decoder_that_sends_no_gradient_to_the_edges(monkeypatch):
+    right = bl.NRIDecoder.step_backward
+
+    def no_edges(self, d, cache):
+        d_window, grads = right(self, d, cache)
+        grads["nri.edges"] = 0 * grads["nri.edges"]
+        return d_window, grads
+    monkeypatch.setattr(bl.NRIDecoder, "step_backward", no_edges)
+    assert nri_error(hard=False, kl_weight=0.7) > BAD
+
+
+def test_nri_edge_posteriors_sum_to_one_and_hard_samples_are_one_hot():
+    rng = np.random.default_rng(7)
+    config, graph, params, scales = nri_case(rng)
+    window = rng.standard_normal((4, config.window, 5, 4))
+    decoder, (c_encoder, c_gumbel, logits) = config.rollout_begin(window, params, graph, scales, np.random.default_rng(2))
+    assert logits.shape == (4, 3 * 4, 3)                           # every other node into each of 3 agents
+    posterior = bl.softmax(logits)
+    np.testing.assert_allclose(posterior.sum(axis=-1), 1.0, rtol=1e-12)
+    assert set(np.unique(decoder.edges)) == {0.0, 1.0} and (decoder.edges.sum(axis=-1) == 1).all()
+    evaluation, _ = config.rollout_begin(window, params, graph, scales)    # no noise: the most likely type
+    np.testing.assert_array_equal(evaluation.edges.argmax(-1), logits.argmax(-1))
+
+
+def test_nri_trains_from_the_command_line_with_its_own_flags_and_its_checkpoint_reads_back(boids, tmp_path):
+    data, out = str(tmp_path / "boids.npz"), str(tmp_path / "nri.npz")
+    sims.save(data, boids)
+    assert bl.main(["train", "--arch", "nri", "--edge-types", "2", "--soft", "--data", data, "--out", out,
+                    "--edge", "8", "8", "--node", "8", "--epochs", "1"]) == 0
+    model = sn.load_checkpoint(out, bl.KINDS)
+    assert type(model.config) is bl.NRIConfig
+    assert (model.config.types, model.config.hard, model.config.horizons) == (2, False, (10,))
+    assert "enc.out.W" in model.params and model.params["enc.out.W"].shape[-1] == 2
