@@ -4,6 +4,7 @@
     python baselines.py train --arch nri --edge-types 4 [--soft] ...  |  --arch lstm [--lstm-hidden 256]
     python baselines.py eval --model decoder.npz --data boids.npz --steps 5 40     # as swarmnet.py eval
     python baselines.py archs                                                       # what each --arch is
+    python baselines.py edges --model nri.npz --data chaser.npz                     # NRI's edge accuracy
 
 The ladder of Table II, from Kipf et al.'s decoder to SwarmNet, is a set of configurations of
 swarmnet.py's own model, not copies of it; each rung changes one of the paper's three ideas:
@@ -32,6 +33,7 @@ swarmnet.py never imports this file.
 """
 import argparse
 import dataclasses
+import json
 import sys
 import typing
 
@@ -467,6 +469,50 @@ class NRIDecoder:
         return d_window, grads
 
 
+def edge_accuracy(model, data, episodes, batch=512):
+    """How often NRI's inferred edge types match the data's true graph (NRI's edge accuracy).
+
+    Every window of `episodes` is encoded (without noise: each edge's most likely type), and each
+    edge into an agent is compared with whether the data's edge_type has that edge (on chaser
+    data: whether the receiver chases the sender). The type labels are arbitrary, so the accuracy
+    is the best over the assignments of the K types to the two classes (K = 2: the two
+    permutations). Returns {"accuracy", "windows", "edges", "true_share" (the share of true
+    edges), "majority" (the accuracy of always guessing the larger class), "counts" [[type x
+    class]]}.
+    """
+    config = model.config
+    if not isinstance(config, NRIConfig):
+        raise ValueError(f"edge accuracy is NRI's: this checkpoint holds a '{config.ARCH}' model, which is "
+                         f"given its edges (train one with `baselines.py train --arch nri`)")
+    states = np.asarray(data["states"], dtype=np.float32)
+    E, T, N, _ = states.shape
+    kinds = np.unique(np.asarray(data["node_kind"]).reshape(-1, N), axis=0)
+    if len(kinds) > 1:
+        raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
+    graph = sn.Graph.build(kinds[0], sims.edge_types(kinds[0]))
+    full = full_graph(graph, N)
+    receivers = full.agents[full.dst[3]]
+    truth = np.broadcast_to(np.asarray(data["edge_type"]), (E, N, N))
+    index = sn.window_index(np.asarray(episodes), T, config.window, 1)
+    counts = np.zeros((config.types, 2))
+    for start in range(0, len(index), batch):
+        part = index[start:start + batch]
+        window, _ = sn.gather(states, part, config.window, 1)
+        _, (_, _, logits) = config.rollout_begin(window, model.params, graph, model.scales)
+        inferred = logits.argmax(axis=-1)                          # (B, E_full)
+        true = truth[part[:, 0]][:, full.src[3], receivers] != 0   # (B, E_full)
+        np.add.at(counts, (inferred.ravel(), true.ravel().astype(int)), 1)
+    total = counts.sum()
+    # Each type to the class it agrees with most: the best assignment (for K = 2, a permutation
+    # unless both types agree most with one class, which the assignment then allows).
+    assignments = [np.array(a) for a in np.ndindex(*(2,) * config.types)]
+    accuracy = max(counts[np.arange(config.types), a].sum() for a in assignments) / total
+    true_share = counts[:, 1].sum() / total
+    return {"accuracy": float(accuracy), "windows": len(index), "edges": int(total),
+            "true_share": float(true_share), "majority": float(max(true_share, 1 - true_share)),
+            "counts": counts.astype(int).tolist()}
+
+
 # ---- 4. The ladder of Table II: configurations of SwarmNet -------------------------------------
 
 # Adam's rate in Kipf et al.'s NRI code, and the length of its decoder's free-running segments.
@@ -567,10 +613,37 @@ def main(argv=None):
         except ValueError as err:
             raise SystemExit(f"baselines.py train: {err}") from None
         return sn.main(argv[:1] + rest, configs=configs, kinds=KINDS, prog="baselines.py")
+    if argv[:1] == ["edges"]:
+        return _edges_command(argv[1:])
     if mine.arch is not None or mine.lstm_hidden is not None or mine.edge_types is not None or mine.soft:
         raise SystemExit("baselines.py: --arch, --lstm-hidden, --edge-types and --soft belong to `train` (a "
                          "checkpoint knows its own configuration; `--resume` goes on with it)")
     return sn.main(argv, kinds=KINDS, prog="baselines.py")
+
+
+def _edges_command(argv):
+    """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
+    episodes (all of them if it is not the model's training file)."""
+    p = argparse.ArgumentParser(prog="baselines.py edges",
+                                description="how often NRI's inferred edge types match the data's true graph")
+    p.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
+    p.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    args = p.parse_args(argv)
+    try:
+        model, data = sn.load_checkpoint(args.model, KINDS), sims.load(args.data)
+        episodes = sn.held_out_episodes(model, data, (lambda t: None) if args.json else print)
+        result = edge_accuracy(model, data, episodes)
+    except (ValueError, OSError) as err:
+        print(f"baselines.py: error: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
+              f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
+              f"{result['majority']:.4f}); inferred type x true class: {result['counts']}")
+    return 0
 
 
 if __name__ == "__main__":

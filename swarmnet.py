@@ -1973,7 +1973,7 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.2
     return table
 
 
-def _choose_episodes(model, data, log):
+def held_out_episodes(model, data, log):
     """The test split when `data` is a file the model was trained on, else every episode."""
     which = trained_on(model, data)
     if which is not None:
@@ -2184,7 +2184,7 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
                 raise ValueError("eval: give --data (an episode file) or --sizes")
             models, data = [load_checkpoint(path, kinds) for path in args.model], sims.load(args.data)
             quiet = (lambda t: None) if args.json else log
-            chosen = [_choose_episodes(model, data, quiet if i == 0 else (lambda t: None))
+            chosen = [held_out_episodes(model, data, quiet if i == 0 else (lambda t: None))
                       for i, model in enumerate(models)]
             if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
                 raise ValueError("--model: these checkpoints hold different test episodes of this file (other "

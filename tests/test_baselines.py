@@ -332,3 +332,36 @@ def test_nri_trains_from_the_command_line_with_its_own_flags_and_its_checkpoint_
     assert type(model.config) is bl.NRIConfig
     assert (model.config.types, model.config.hard, model.config.horizons) == (2, False, (10,))
     assert "enc.out.W" in model.params and model.params["enc.out.W"].shape[-1] == 2
+
+
+# ---- NRI's edge accuracy ----
+
+def test_edge_accuracy_against_a_known_graph_under_either_labelling(monkeypatch, tmp_path, capsys):
+    """An encoder that outputs the true graph scores 1 whichever type it calls "chase"; one that
+    calls every edge the same type scores the larger class's share; the counts add up."""
+    data = sims.validate(sims.simulate("chaser", 6, agents=4, steps=12, seed=0))
+    ring = np.zeros((4, 4), dtype=np.int8)
+    ring[[1, 2, 3, 0], [0, 1, 2, 3]] = sims.AGENT_EDGE             # agent i chases agent i+1 (mod 4)
+    data = {**data, "edge_type": ring}
+    config = bl.NRIConfig(types=2, encoder=(4,), edge=(4,), node=(4,), steps=3, horizons=(1,), epochs=(1,),
+                          batch=(8,), lr=(1e-3,))
+    model = sn.Model(sn.init_params(config, np.random.default_rng(0)), config, sn.measure_scales(data, np.arange(6)))
+    full = bl.full_graph(sn.Graph.build(data["node_kind"], sims.edge_types(data["node_kind"])), 4)
+    true = (ring[full.src[3], full.agents[full.dst[3]]] != 0).astype(float)   # (E,) one chase edge into each agent
+    assert true.sum() == 4 and len(true) == 12
+    for logits_of_type_1, expected in ((true, 1.0), (1 - true, 1.0), (np.zeros(12), 8 / 12)):
+        def fake(self, window, params, graph, scales, rng=None, active=False, on=logits_of_type_1):
+            logits = np.stack([np.zeros_like(on), 2 * on - 0.5], axis=-1)     # type 1 where `on`
+            return None, (None, None, np.broadcast_to(logits, (len(window),) + logits.shape))
+        monkeypatch.setattr(bl.NRIConfig, "rollout_begin", fake)
+        result = bl.edge_accuracy(model, data, np.arange(6))
+        assert result["accuracy"] == pytest.approx(expected), result
+        assert result["edges"] == 12 * result["windows"] and result["majority"] == pytest.approx(8 / 12)
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match="edge accuracy is NRI's: this checkpoint holds a 'swarmnet' model"):
+        bl.edge_accuracy(sn.Model(sn.init_params(SMALL, np.random.default_rng(0)), SMALL, model.scales), data, [0])
+    path, file = str(tmp_path / "nri.npz"), str(tmp_path / "chaser.npz")
+    sn.save_checkpoint(path, model)
+    sims.save(file, data)
+    assert bl.main(["edges", "--model", path, "--data", file]) == 0
+    assert "edge accuracy" in capsys.readouterr().out

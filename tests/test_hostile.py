@@ -707,14 +707,14 @@ def test_a_file_with_the_same_states_and_another_graph_is_not_the_training_file(
     other = sims.validate(change(inputs.data))              # a legitimate file of its own
     assert np.array_equal(other["states"], inputs.data["states"])
     lines = []
-    chosen = sn._choose_episodes(inputs.model, other, lines.append)
+    chosen = sn.held_out_episodes(inputs.model, other, lines.append)
     assert np.array_equal(chosen, np.arange(len(other["states"])))
     assert not any("training file" in line for line in lines)
 
 
 def test_the_training_file_itself_is_still_recognised(inputs):
     lines = []
-    chosen = sn._choose_episodes(inputs.model, sims.load(str(inputs.data_path)), lines.append)
+    chosen = sn.held_out_episodes(inputs.model, sims.load(str(inputs.data_path)), lines.append)
     assert sorted(chosen.tolist()) == sorted(inputs.model.info["split"]["test"])
     assert len(chosen) < len(inputs.data["states"]) and any("training file" in line for line in lines)
 

@@ -766,7 +766,7 @@ def test_training_on_two_swarm_sizes_splits_each_file_and_shares_the_scales(two_
     assert model.scales.skip == pytest.approx(both.skip) and model.scales.skip != pytest.approx(one.skip)
     for i, data in enumerate(two_sizes):                           # eval picks each file's own test episodes
         assert sn.trained_on(model, data) == i
-        np.testing.assert_array_equal(sn._choose_episodes(model, data, lambda t: None), files[i]["split"]["test"])
+        np.testing.assert_array_equal(sn.held_out_episodes(model, data, lambda t: None), files[i]["split"]["test"])
 
 
 def test_a_run_on_two_sizes_resumes_only_on_the_same_files_in_the_same_order(two_sizes, tmp_path):
