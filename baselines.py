@@ -473,8 +473,9 @@ def edge_accuracy(model, data, episodes, batch=512):
     """How often NRI's inferred edge types match the data's true graph (NRI's edge accuracy).
 
     Every window of `episodes` is encoded (without noise: each edge's most likely type), and each
-    edge into an agent is compared with whether the data's edge_type has that edge (on chaser
-    data: whether the receiver chases the sender). The type labels are arbitrary, so the accuracy
+    edge into an agent is compared with the data's true graph: a chaser file's `chase_graph`
+    (whether the receiver chases the sender; its edge_type lets everyone see everyone), else the
+    file's edge_type. The type labels are arbitrary, so the accuracy
     is the best over the assignments of the K types to the two classes (K = 2: the two
     permutations). Returns {"accuracy", "windows", "edges", "true_share" (the share of true
     edges), "majority" (the accuracy of always guessing the larger class), "counts" [[type x
@@ -492,7 +493,11 @@ def edge_accuracy(model, data, episodes, batch=512):
     graph = sn.Graph.build(kinds[0], sims.edge_types(kinds[0]))
     full = full_graph(graph, N)
     receivers = full.agents[full.dst[3]]
-    truth = np.broadcast_to(np.asarray(data["edge_type"]), (E, N, N))
+    if "chase_graph" in data:                                      # (E, A, A) [target, chaser]
+        truth = np.zeros((E, N, N), dtype=np.int8)
+        truth[:, graph.agents[:, None], graph.agents[None, :]] = np.asarray(data["chase_graph"])
+    else:
+        truth = np.broadcast_to(np.asarray(data["edge_type"]), (E, N, N))
     index = sn.window_index(np.asarray(episodes), T, config.window, 1)
     counts = np.zeros((config.types, 2))
     for start in range(0, len(index), batch):

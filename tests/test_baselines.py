@@ -341,8 +341,9 @@ def test_edge_accuracy_against_a_known_graph_under_either_labelling(monkeypatch,
     calls every edge the same type scores the larger class's share; the counts add up."""
     data = sims.validate(sims.simulate("chaser", 6, agents=4, steps=12, seed=0))
     ring = np.zeros((4, 4), dtype=np.int8)
-    ring[[1, 2, 3, 0], [0, 1, 2, 3]] = sims.AGENT_EDGE             # agent i chases agent i+1 (mod 4)
-    data = {**data, "edge_type": ring}
+    ring[[1, 2, 3, 0], [0, 1, 2, 3]] = 1                           # [target, chaser]: i chases i+1 (mod 4)
+    assert (data["edge_type"][~np.eye(4, dtype=bool)] != 0).all()  # a chaser file lets everyone see everyone
+    data = {**data, "chase_graph": np.broadcast_to(ring, (6, 4, 4))}
     config = bl.NRIConfig(types=2, encoder=(4,), edge=(4,), node=(4,), steps=3, horizons=(1,), epochs=(1,),
                           batch=(8,), lr=(1e-3,))
     model = sn.Model(sn.init_params(config, np.random.default_rng(0)), config, sn.measure_scales(data, np.arange(6)))
@@ -365,3 +366,5 @@ def test_edge_accuracy_against_a_known_graph_under_either_labelling(monkeypatch,
     sims.save(file, data)
     assert bl.main(["edges", "--model", path, "--data", file]) == 0
     assert "edge accuracy" in capsys.readouterr().out
+    without = {k: v for k, v in data.items() if k != "chase_graph"}   # then edge_type is the truth: all edges
+    assert bl.edge_accuracy(model, without, np.arange(6))["true_share"] == 1.0
