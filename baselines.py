@@ -120,6 +120,7 @@ class LSTMConfig(sn.Config):
     which covers the MLPs' hidden weights.
     """
     ARCH: typing.ClassVar[str] = "lstm"
+    LABEL: typing.ClassVar[str] = "LSTM"
     hidden: tuple = (256,)            # widths of the stacked LSTM layers (--lstm-hidden)
     steps: int = 7                    # the window it reads: SwarmNet's 7
     nodes: tuple = ()                 # node kinds (sims.AGENT, GOAL, OBSTACLE) of its swarm, in order
@@ -289,6 +290,7 @@ class NRIConfig(sn.Config):
     (ReLU here, as in SwarmNet's MLPs) and edges into goals and obstacles, which predict nothing.
     """
     ARCH: typing.ClassVar[str] = "nri"
+    LABEL: typing.ClassVar[str] = "NRI"
     types: int = 4                    # edge types (the authors' 4 on Boids; 2 on chaser)
     encoder: tuple = (256, 256)       # widths of each of the encoder's four MLPs (NRI's: 256, 256)
     tau: float = 0.5                  # the Gumbel-softmax temperature (NRI's)

@@ -312,6 +312,7 @@ class Config:
     # subclass of Config with its own ARCH, fields and these methods; rollout, training,
     # checkpoints and evaluation call them and serve it unchanged.
     ARCH: typing.ClassVar[str] = "swarmnet"
+    LABEL: typing.ClassVar[str] = "SwarmNet"                      # its row in eval's table
 
     @property
     def window(self):
@@ -1610,9 +1611,10 @@ def paper_reference(data):
     return None
 
 
-def format_table(table, paper=None, paper_label="paper (Table I)"):
+def format_table(table, paper=None, paper_label="paper (Table I)", model_label="SwarmNet"):
     """The evaluation table as text: one row per method, a column per horizon in each convention.
-    `paper` ({P: figure}) is printed in the authors' columns only, where it belongs."""
+    `paper` ({P: figure}) is printed in the authors' columns only, where it belongs; the trained
+    model's row is called `model_label`."""
     horizons = list(table["horizons"])
     rows = [table["horizons"][h] for h in horizons]
     spread = "models" in table and table["models"] > 1
@@ -1630,6 +1632,7 @@ def format_table(table, paper=None, paper_label="paper (Table I)"):
         return f"{value:{width - 8}.4f}±{std:<7.4f}" if spread and std is not None else f"{value:{width}.4f}"
 
     for name, label in METHODS:
+        label = model_label if name == "swarmnet" else label
         lines.append(f"{label:26}" + "".join(cell(r, "ours", name) for r in rows) + "   "
                      + "".join(cell(r, "authors", name) for r in rows))
     if paper:
@@ -2196,7 +2199,9 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
             if args.breakdown:
                 table["breakdown"] = error_breakdown(models[0], data, chosen[0], max(args.steps))
             paper = paper_reference(data)
-            print(json.dumps({**table, "paper": paper}) if args.json else format_table(table, paper))
+            labels = sorted({model.config.LABEL for model in models})
+            print(json.dumps({**table, "paper": paper}) if args.json else
+                  format_table(table, paper, model_label=" / ".join(labels)))
             if not args.json and paper is None:
                 print("(the paper's Table I is in the authors' convention on data of the authors' variant: "
                       "compare with a file made by `sims.py ... --variant authors`)")

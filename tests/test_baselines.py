@@ -262,6 +262,7 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
     err = capsys.readouterr().err
     assert "swarmnet.py: error: " in err and "a model of kind 'lstm'" in err and "baselines.py reads" in err
     assert bl.main(["eval", "--model", lstm, "--data", data, "--steps", "5"]) == 0
+    assert "\nLSTM " in capsys.readouterr().out                    # its row is named after it
 
 
 # ---- Kipf's NRI ----
