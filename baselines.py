@@ -311,10 +311,11 @@ class NRIConfig(sn.Config):
             raise ValueError(f"types = {self.types!r}: expected a whole number of edge types >= 2")
         if not self.encoder or not all(isinstance(w, int) and w >= 1 for w in self.encoder):
             raise ValueError(f"encoder = {self.encoder!r}: expected one or more widths >= 1")
-        for name in ("tau", "kl_weight"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0 and (value > 0 or name != "tau")):
-                raise ValueError(f"{name} = {value!r}: expected a number {'> 0' if name == 'tau' else '>= 0'}")
+        number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+        if not (number(self.tau) and self.tau > 0):
+            raise ValueError(f"tau = {self.tau!r}: expected a temperature > 0")
+        if not (number(self.kl_weight) and self.kl_weight >= 0):
+            raise ValueError(f"kl_weight = {self.kl_weight!r}: expected a number >= 0")
         if self.conv:
             raise ValueError(f"conv = {self.conv!r}: NRI's decoder is Markovian (conv = ())")
         return self

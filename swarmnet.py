@@ -308,7 +308,7 @@ class Config:
     # window and are carried as with context, so every metric is computed the same way.
     context: bool = True
 
-    # What the model computes in one step. A model of another kind (baselines.py's LSTM) is a
+    # What the model computes in one step. A model of another kind (baselines.py's LSTM, NRI) is a
     # subclass of Config with its own ARCH, fields and these methods; rollout, training,
     # checkpoints and evaluation call them and serve it unchanged.
     ARCH: typing.ClassVar[str] = "swarmnet"

@@ -369,3 +369,13 @@ def test_edge_accuracy_against_a_known_graph_under_either_labelling(monkeypatch,
     assert "edge accuracy" in capsys.readouterr().out
     without = {k: v for k, v in data.items() if k != "chase_graph"}   # then edge_type is the truth: all edges
     assert bl.edge_accuracy(model, without, np.arange(6))["true_share"] == 1.0
+
+
+def test_an_nri_config_refuses_what_no_nri_can_be():
+    for bad, message in (({"tau": 0.0}, "tau = 0.0: expected a temperature > 0"),
+                         ({"kl_weight": -1.0}, "kl_weight = -1.0: expected a number >= 0"),
+                         ({"types": 1}, "types = 1: expected a whole number of edge types >= 2"),
+                         ({"aggregation": "attention"}, "NRI gathers by the sum or the mean"),
+                         ({"conv": (4,)}, "NRI's decoder is Markovian")):
+        with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+            bl.NRIConfig(**bad).check()
