@@ -364,23 +364,19 @@ class NRIConfig(sn.Config):
         return self.kl_weight * kl_forward(cache[2])[0] if self.kl_weight else 0.0
 
 
-def _mlp_layers(params, prefix, count):
-    return [(params[f"{prefix}.{i}.W"], params[f"{prefix}.{i}.b"]) for i in range(count)]
-
-
 def encoder_forward(window, params, config, full, scales):
     """window (B, W, N, 4) -> logits (B, E, K) over edge types of every edge of `full`, cache."""
     B, W, N, D = window.shape
     depth = len(config.encoder)
     x = ((window - scales.mean) / scales.std).transpose(0, 2, 1, 3).reshape(B, N, W * D)   # (B, N, W*4)
-    nodes, c1 = sn.mlp_forward(x, _mlp_layers(params, "enc1", depth))                     # (B, N, H)
-    skip, c2 = sn.messages_forward(nodes, nodes[:, full.agents], _mlp_layers(params, "enc2", depth), full, 3)
+    nodes, c1 = sn.mlp_forward(x, sn.mlp_layers(params, "enc1", depth))                     # (B, N, H)
+    skip, c2 = sn.messages_forward(nodes, nodes[:, full.agents], sn.mlp_layers(params, "enc2", depth), full, 3)
     into, c_mean = sn.gather_forward(skip, full, 3, "mean")                               # (B, A, H)
     gathered = np.zeros((B, N, into.shape[-1]), dtype=into.dtype)
     gathered[:, full.agents] = into                                # goals and obstacles receive nothing
-    nodes2, c3 = sn.mlp_forward(gathered, _mlp_layers(params, "enc3", depth))             # (B, N, H)
+    nodes2, c3 = sn.mlp_forward(gathered, sn.mlp_layers(params, "enc3", depth))             # (B, N, H)
     # [sender, receiver, skip] @ W = sender @ W_s + receiver @ W_r + skip @ W_k, the first two on nodes
-    (W4, b4), rest = _mlp_layers(params, "enc4", depth)[0], _mlp_layers(params, "enc4", depth)[1:]
+    (W4, b4), rest = sn.mlp_layers(params, "enc4", depth)[0], sn.mlp_layers(params, "enc4", depth)[1:]
     H = nodes2.shape[-1]
     from_src, c_src = sn.dense_forward(nodes2, W4[:H], b4)                                 # (B, N, H1)
     from_dst = sn.matmul_last(nodes2[:, full.agents], W4[H:2 * H])                         # (B, A, H1)
@@ -434,13 +430,13 @@ class NRIDecoder:
         x = (window[:, -1] - scales.mean) / scales.std             # (B, N, 4): Markovian
         total, c_types = 0, []
         for k in range(config.types):
-            layers = _mlp_layers(params, f"edge_type{k}", len(config.edge))
+            layers = sn.mlp_layers(params, f"edge_type{k}", len(config.edge))
             messages, c = sn.messages_forward(x, x[:, full.agents], layers, full, 3)     # (B, E, H)
             total = total + messages * edges[..., k:k + 1]
             c_types.append((c, messages))
         gathered, c_gather = sn.gather_forward(total, full, 3, config.aggregation)       # (B, A, H)
         decoder_in = np.concatenate([x[:, full.agents], gathered], axis=-1)              # (B, A, 4 + H)
-        hidden, c_node = sn.mlp_forward(decoder_in, _mlp_layers(params, "node", len(config.node)))
+        hidden, c_node = sn.mlp_forward(decoder_in, sn.mlp_layers(params, "node", len(config.node)))
         change, c_out = sn.dense_forward(hidden, params["out.W"], params["out.b"])       # (B, A, 4)
         prediction = sn.readout_forward(window[:, -1, full.agents], change, config, scales)
         return prediction, (window.shape, c_types, c_gather, c_node, c_out, scales)

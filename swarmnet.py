@@ -452,7 +452,8 @@ def init_params(config, rng, dtype=np.float32):
     return params
 
 
-def _layers(params, prefix, count):
+def mlp_layers(params, prefix, count):
+    """The (W, b) pairs of an MLP's `count` layers named prefix.0, prefix.1, ... in params."""
     return [(params[f"{prefix}.{i}.W"], params[f"{prefix}.{i}.b"]) for i in range(count)]
 
 
@@ -737,7 +738,7 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
     summed, c_msg, c_gather = 0, {}, {}
     for t in edge_types(config):
         if graph.has(t):
-            layers = _layers(params, f"edge{t}", len(config.edge))
+            layers = mlp_layers(params, f"edge{t}", len(config.edge))
             messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active)
             gathered, c_gather[t] = gather_forward(messages, graph, t, config.aggregation,
                                                    params.get(f"edge{t}.score"))
@@ -745,7 +746,7 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
     if isinstance(summed, int):                                    # a graph without edges
         summed = np.zeros((B, len(graph.agents), config.edge[-1]), dtype=x.dtype)
     decoder_in = np.concatenate([x[:, -1, graph.agents], summed], axis=-1)   # (B, A, 4 + H)
-    hidden, c_node = mlp_forward(decoder_in, _layers(params, "node", len(config.node)),
+    hidden, c_node = mlp_forward(decoder_in, mlp_layers(params, "node", len(config.node)),
                                  config.dropout, rng, active)      # (B, A, H_node)
     change, c_out = dense_forward(hidden, params["out.W"], params["out.b"])  # (B, A, 4), units of delta
     prediction = readout_forward(window[:, -1, graph.agents], change, config, scales)   # (B, A, 4)
