@@ -285,9 +285,15 @@ class NRIConfig(sn.Config):
     Kipf's Markovian MLP decoder: for every type k an edge MLP on [x_src, x_dst] of the last
     state, weighted by the edge's sample for k, summed over types, gathered into each agent, and
     SwarmNet's node decoder and read-out. The loss adds kl_weight x the mean KL divergence from the
-    edges' posteriors to the uniform prior. Goals and obstacles are ordinary senders whose edges it
-    must infer (their states are carried, as for SwarmNet). Left out: NRI's ELU and batch norm
-    (ReLU here, as in SwarmNet's MLPs) and edges into goals and obstacles, which predict nothing.
+    edges' posteriors to the prior (uniform unless `prior` is given). Goals and obstacles are
+    ordinary senders whose edges it must infer (their states are carried, as for SwarmNet).
+    NRI's own options: `skip_first` makes type 0 "no edge" (it carries no message; NRI's
+    --skip-first), `prior` a sparse prior such as (0.75, 0.25), and `steps` a longer window for
+    the encoder than the decoder's one state (the rollout then starts from `steps` states, of
+    which the decoder reads the last). Left out: NRI's ELU and batch norm (ReLU here, as in
+    SwarmNet's MLPs), edges into goals and obstacles, which predict nothing, and NRI's training
+    encoder, which reads the very steps its decoder reconstructs; ours reads only the past, as
+    at prediction time.
     """
     ARCH: typing.ClassVar[str] = "nri"
     LABEL: typing.ClassVar[str] = "NRI"
@@ -298,6 +304,17 @@ class NRIConfig(sn.Config):
     kl_weight: float = 1e-3           # the KL term's weight against the normalised MSE
     steps: int = 7                    # the encoder's window: the decoder's input window
     conv: tuple = ()                  # the decoder is Markovian
+    skip_first: bool = False          # type 0 means "no edge": it carries no message
+    prior: tuple = ()                 # the prior over the types; () = uniform
+
+    @property
+    def log_prior(self):
+        return np.log(np.asarray(self.prior, dtype=np.float64)) if self.prior else None
+
+    @property
+    def message_types(self):
+        """The types that carry a message (all but type 0 if skip_first)."""
+        return range(1 if self.skip_first else 0, self.types)
 
     @property
     def window(self):
@@ -318,6 +335,12 @@ class NRIConfig(sn.Config):
             raise ValueError(f"kl_weight = {self.kl_weight!r}: expected a number >= 0")
         if self.conv:
             raise ValueError(f"conv = {self.conv!r}: NRI's decoder is Markovian (conv = ())")
+        if not (isinstance(self.steps, int) and self.steps >= 1):
+            raise ValueError(f"steps = {self.steps!r}: expected the encoder's window, a whole number >= 1")
+        if self.prior and not (len(self.prior) == self.types and all(number(p) and p > 0 for p in self.prior)
+                               and abs(sum(self.prior) - 1) < 1e-6):
+            raise ValueError(f"prior = {self.prior!r}: expected {self.types} probabilities > 0 (one per edge "
+                             f"type) that sum to 1")
         return self
 
     def layout(self):
@@ -334,7 +357,7 @@ class NRIConfig(sn.Config):
         mlp("enc3", H, self.encoder)
         mlp("enc4", 3 * H, self.encoder)                           # [sender, receiver, skip]
         layout["enc.out.W"], layout["enc.out.b"] = ((H, self.types), H), ((self.types,), H)
-        for k in range(self.types):
+        for k in self.message_types:
             width = mlp(f"edge_type{k}", 2 * 4, self.edge)         # [x_src, x_dst]
         width = mlp("node", 4 + width, self.node)
         layout["out.W"], layout["out.b"] = ((width, 4), width), ((4,), width)
@@ -355,13 +378,13 @@ class NRIConfig(sn.Config):
         d_edges = grads.pop("nri.edges")                           # summed over the rollout's steps
         d_logits = gumbel_softmax_backward(d_edges, c_gumbel)
         if d_penalty and self.kl_weight:
-            d_logits = d_logits + kl_backward(d_penalty * self.kl_weight, kl_forward(logits)[1])
+            d_logits = d_logits + kl_backward(d_penalty * self.kl_weight, kl_forward(logits, self.log_prior)[1])
         d_window_encoder, encoder_grads = encoder_backward(d_logits, c_encoder)
         grads.update(encoder_grads)
         return d_window + d_window_encoder, grads
 
     def penalty(self, cache):
-        return self.kl_weight * kl_forward(cache[2])[0] if self.kl_weight else 0.0
+        return self.kl_weight * kl_forward(cache[2], self.log_prior)[0] if self.kl_weight else 0.0
 
 
 def encoder_forward(window, params, config, full, scales):
@@ -429,7 +452,7 @@ class NRIDecoder:
         B, W, N, D = window.shape
         x = (window[:, -1] - scales.mean) / scales.std             # (B, N, 4): Markovian
         total, c_types = 0, []
-        for k in range(config.types):
+        for k in config.message_types:
             layers = sn.mlp_layers(params, f"edge_type{k}", len(config.edge))
             messages, c = sn.messages_forward(x, x[:, full.agents], layers, full, 3)     # (B, E, H)
             total = total + messages * edges[..., k:k + 1]
@@ -454,7 +477,7 @@ class NRIDecoder:
         dx[:, full.agents] = d_decoder_in[..., :D]
         d_total, _ = sn.gather_backward(d_decoder_in[..., D:], c_gather)                 # (B, E, H)
         d_edges = np.zeros_like(edges)
-        for k, (c, messages) in enumerate(c_types):
+        for k, (c, messages) in zip(config.message_types, c_types):
             d_edges[..., k] = (d_total * messages).sum(axis=-1)
             dh, dh_agents, layer_grads = sn.messages_backward(d_total * edges[..., k:k + 1], c)
             dh[:, full.agents] += dh_agents
@@ -545,20 +568,29 @@ ARCHS = {
 KINDS = {sn.Config.ARCH: sn.Config, LSTMConfig.ARCH: LSTMConfig, NRIConfig.ARCH: NRIConfig}
 
 
-def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, edge_types=None, soft=False):
-    """The configuration of `arch` built on `base` (the LSTM's widths, NRI's number of edge types
-    and soft samples, if given)."""
+# NRI's command-line options, as {flag: the NRIConfig field it sets}.
+NRI_FLAGS = {"--edge-types": "types", "--soft": "hard", "--encoder-window": "steps", "--skip-first": "skip_first",
+             "--prior": "prior"}
+
+
+def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, nri=None):
+    """The configuration of `arch` built on `base`: the LSTM's widths if given, and NRI's fields
+    in `nri` ({field: value}, e.g. {"types": 2, "hard": False}; see NRI_FLAGS)."""
     if arch not in ARCHS:
         raise ValueError(f"--arch {arch!r}: expected one of {', '.join(ARCHS)}")
     config = ARCHS[arch](base)
-    if (edge_types is not None or soft) and arch != "nri":
-        raise ValueError(f"--edge-types and --soft are NRI's; --arch {arch} has none")
-    if edge_types is not None:
-        if edge_types < 2:
-            raise ValueError(f"--edge-types {edge_types}: expected a whole number >= 2")
-        config = dataclasses.replace(config, types=edge_types)
-    if soft:
-        config = dataclasses.replace(config, hard=False)
+    if nri:
+        if arch != "nri":
+            raise ValueError(f"{', '.join(NRI_FLAGS)} are NRI's; --arch {arch} has none")
+        if nri.get("types", 2) < 2:
+            raise ValueError(f"--edge-types {nri['types']}: expected a whole number >= 2")
+        if nri.get("steps", 1) < 1:
+            raise ValueError(f"--encoder-window {nri['steps']}: expected a whole number of states >= 1")
+        prior, types = nri.get("prior"), nri.get("types", config.types)
+        if prior is not None and not (len(prior) == types and min(prior) > 0 and abs(sum(prior) - 1) < 1e-6):
+            raise ValueError(f"--prior {' '.join(map(str, prior))}: expected {types} probabilities > 0 (one per "
+                             f"edge type, --edge-types {types}) that sum to 1")
+        config = dataclasses.replace(config, **nri)
     if lstm_hidden is not None:
         if arch != "lstm":
             raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
@@ -572,7 +604,9 @@ def describe(config):
     """A configuration in words: what it reads, whether it has context, how it is trained."""
     if isinstance(config, NRIConfig):
         return (f"an encoder over {config.window} states infers {config.types} edge types per edge "
-                f"({'hard' if config.hard else 'soft'} Gumbel-softmax, tau {config.tau}, KL weight {config.kl_weight}); "
+                f"({'hard' if config.hard else 'soft'} Gumbel-softmax, tau {config.tau}, KL weight {config.kl_weight} "
+                f"to a {'prior ' + '/'.join(map(str, config.prior)) if config.prior else 'uniform prior'}"
+                f"{', type 0 = no edge' if config.skip_first else ''}); "
                 f"Kipf's decoder on the last state; goal and obstacles are senders whose edges it infers; "
                 f"{config.epochs[0]} epochs at horizon {config.horizons[0]}; lr {', '.join(map(str, config.lr))}")
     if isinstance(config, LSTMConfig):
@@ -603,7 +637,19 @@ def main(argv=None):
     own.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
     own.add_argument("--soft", action="store_true", help="NRI: soft Gumbel-softmax samples (default: hard, "
                                                          "straight-through)")
+    own.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7, the "
+                                                        "decoder's window; at most T - 40 for 40-step evaluation)")
+    own.add_argument("--skip-first", action="store_true", help="NRI: edge type 0 means no edge and carries no "
+                                                               "message (NRI's --skip-first)")
+    own.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types, one probability "
+                                                            "each (default uniform; e.g. 0.75 0.25)")
     mine, rest = own.parse_known_args(argv[1:])
+    nri = {field: getattr(mine, flag[2:].replace("-", "_")) for flag, field in NRI_FLAGS.items()}
+    nri = {field: value for field, value in nri.items() if value is not None and value is not False}
+    if "hard" in nri:
+        nri["hard"] = False                                        # --soft
+    if "prior" in nri:
+        nri["prior"] = tuple(nri["prior"])
     if argv[:1] == ["train"] and "--resume" not in rest:
         if "-h" in rest or "--help" in rest:
             own.print_help()
@@ -612,16 +658,16 @@ def main(argv=None):
         if mine.arch is None:
             raise SystemExit(f"baselines.py train: expected --arch and one of {', '.join(ARCHS)}")
         try:
-            configs = {name: arch_config(mine.arch, base, mine.lstm_hidden, mine.edge_types, mine.soft)
+            configs = {name: arch_config(mine.arch, base, mine.lstm_hidden, nri)
                        for name, base in sn.CONFIGS.items()}
         except ValueError as err:
             raise SystemExit(f"baselines.py train: {err}") from None
         return sn.main(argv[:1] + rest, configs=configs, kinds=KINDS, prog="baselines.py")
     if argv[:1] == ["edges"]:
         return _edges_command(argv[1:])
-    if mine.arch is not None or mine.lstm_hidden is not None or mine.edge_types is not None or mine.soft:
-        raise SystemExit("baselines.py: --arch, --lstm-hidden, --edge-types and --soft belong to `train` (a "
-                         "checkpoint knows its own configuration; `--resume` goes on with it)")
+    if mine.arch is not None or mine.lstm_hidden is not None or nri:
+        raise SystemExit(f"baselines.py: --arch, --lstm-hidden, {', '.join(NRI_FLAGS)} belong to `train` (a "
+                         f"checkpoint knows its own configuration; `--resume` goes on with it)")
     return sn.main(argv, kinds=KINDS, prog="baselines.py")
 
 

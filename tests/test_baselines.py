@@ -246,7 +246,7 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
             (["train", "--arch", "nri", "--edge-types", "1", "--data", data, "--out", "m.npz"],
              "--edge-types 1: expected a whole number >= 2"),
             (["train", "--arch", "decoder", "--soft", "--data", data, "--out", "m.npz"],
-             "--edge-types and --soft are NRI's; --arch decoder has none"),
+             "--edge-types, --soft, --encoder-window, --skip-first, --prior are NRI.s; --arch decoder has none"),
             (["eval", "--arch", "lstm", "--model", "m.npz", "--data", data], "belong to `train`")):
         with pytest.raises(SystemExit, match=message):
             bl.main(argv)
@@ -300,6 +300,24 @@ def test_nri_gradients_through_encoder_gumbel_softmax_decoder_and_kl():
     assert nri_error(hard=False, kl_weight=0.7) < GOOD
 
 
+def test_nri_gradients_with_a_no_edge_type_and_a_sparse_prior():
+    """Type 0 carries no message (it has no weights), and the KL term is taken to the given prior."""
+    config = nri_case(np.random.default_rng(0), skip_first=True, prior=(0.6, 0.3, 0.1))[0]
+    assert "edge_type0.0.W" not in config.layout() and "edge_type1.0.W" in config.layout()
+    assert nri_error(hard=False, kl_weight=0.7, skip_first=True, prior=(0.6, 0.3, 0.1)) < GOOD
+
+
+def test_nri_penalty_is_the_kl_to_its_own_prior():
+    rng = np.random.default_rng(3)
+    logits = rng.standard_normal((2, 12, 3))
+    q = bl.softmax(logits)
+    for prior in ((), (0.6, 0.3, 0.1)):
+        config = bl.NRIConfig(types=3, prior=prior, kl_weight=0.5).check()
+        p = np.array(prior) if prior else np.full(3, 1 / 3)
+        by_hand = 0.5 * np.mean(np.sum(q * np.log(q / p), axis=-1))
+        assert config.penalty((None, None, logits)) == pytest.approx(by_hand, rel=1e-12)
+
+
 def test_nri_checker_rejects_a_decoder_that_sends_no_gradient_to_the_edges(monkeypatch):
     right = bl.NRIDecoder.step_backward
 
@@ -333,6 +351,13 @@ def test_nri_trains_from_the_command_line_with_its_own_flags_and_its_checkpoint_
     assert type(model.config) is bl.NRIConfig
     assert (model.config.types, model.config.hard, model.config.horizons) == (2, False, (10,))
     assert "enc.out.W" in model.params and model.params["enc.out.W"].shape[-1] == 2
+    longer = str(tmp_path / "nri12.npz")
+    assert bl.main(["train", "--arch", "nri", "--edge-types", "2", "--encoder-window", "12", "--skip-first",
+                    "--prior", "0.75", "0.25", "--data", data, "--out", longer, "--edge", "8", "--node", "8",
+                    "--epochs", "1"]) == 0
+    config = sn.load_checkpoint(longer, bl.KINDS).config
+    assert (config.window, config.skip_first, config.prior) == (12, True, (0.75, 0.25))
+    assert model.params["enc1.0.W"].shape[0] == 4 * 7 and sn.load_checkpoint(longer, bl.KINDS).params["enc1.0.W"].shape[0] == 4 * 12
 
 
 # ---- NRI's edge accuracy ----
@@ -376,6 +401,8 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
                          ({"kl_weight": -1.0}, "kl_weight = -1.0: expected a number >= 0"),
                          ({"types": 1}, "types = 1: expected a whole number of edge types >= 2"),
                          ({"aggregation": "attention"}, "NRI gathers by the sum or the mean"),
-                         ({"conv": (4,)}, "NRI's decoder is Markovian")):
+                         ({"conv": (4,)}, "NRI's decoder is Markovian"),
+                         ({"types": 2, "prior": (0.5, 0.4)}, "prior = (0.5, 0.4): expected 2 probabilities"),
+                         ({"steps": 0}, "steps = 0: expected the encoder's window")):
         with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
             bl.NRIConfig(**bad).check()
