@@ -1,0 +1,511 @@
+"""experiments.py: the paper's tables and its figure, each rerun by one command.
+
+    python experiments.py table1  [--scale tiny|small|paper] [--seeds 1] [--out results/]
+    python experiments.py table2  ...      # the ladder from Kipf's decoder to SwarmNet, Boids
+    python experiments.py samples ...      # error against the number of training demonstrations
+    python experiments.py list             # what each experiment runs at each scale
+
+An experiment is a list of steps, each a command of sims.py or baselines.py run in this process
+exactly as it is printed and recorded: make the data (seeded), train each model (one checkpoint
+per model and training seed), evaluate it (`eval --json`). Everything a step makes lives in
+OUT/work/, named after what made it, so an interrupted run goes on where it stopped: data and
+evaluations already made are read back, an unfinished training is resumed (`train --resume`, to
+the same weights as a run that never stopped), a finished one is not redone, and experiments
+that need the same training (table1's and table2's SwarmNet on Boids) share it. `--seeds 3` after
+`--seeds 1` adds the two missing seeds. At the end OUT/NAME.json holds every number with the
+commands, seeds, package versions, machine and wall time, and OUT/NAME.md the table or figure
+beside the paper's numbers.
+
+Scales (`list` prints them): `tiny` is for the tests (seconds: a few episodes, one epoch, narrow
+layers); `small` is what this machine runs (1,000 episodes per file, a shortened curriculum; each
+experiment within about two hours on two cores with --seeds 1); `paper` is the paper's 50,000
+demonstrations and the authors' full curriculum, documented and runnable, but days of CPU here.
+
+Every model is trained with its own way of training (baselines.py: the curriculum for SwarmNet
+and the LSTM, NRI's 10-step segments for NRI and the decoder rungs, with the same training work),
+on top of the default configuration of the day, which the JSON names.
+"""
+import argparse
+import contextlib
+import dataclasses
+import io
+import json
+import math
+import os
+import platform
+import shlex
+import sys
+import time
+
+import numpy as np
+
+import baselines as bl
+import sims
+import swarmnet as sn
+
+# ---- 1. Scales ---------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """How big an experiment is: data sizes, the training budget, and what it costs."""
+    episodes: int               # episodes per file of table1 and table2 (80% trained on)
+    epochs: tuple               # epochs of the curriculum's stages at `horizons`
+    horizons: tuple             # the curriculum's horizons (NRI-trained models: equal work at 10)
+    samples: tuple              # `samples`: training demonstrations of each model
+    test_episodes: int          # `samples`: the one fresh test file every model is measured on
+    flags: tuple = ()           # extra training flags (tiny: narrow layers)
+    lstm_flags: tuple = ()      # extra flags of the LSTM
+    about: str = ""             # what it costs, measured
+
+
+SCALES = {
+    "tiny": Scale(episodes=20, epochs=(1,), horizons=(1,), samples=(16, 24), test_episodes=6,
+                  flags=("--edge", "8", "--node", "8"), lstm_flags=("--lstm-hidden", "8"),
+                  about="seconds; for the tests only (its numbers mean nothing)"),
+    "small": Scale(episodes=1000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(1000, 2000, 4000),
+                   test_episodes=500, about="each experiment within about two hours on two cores with --seeds 1"),
+    "paper": Scale(episodes=50000, epochs=sn.Config.epochs, horizons=sn.Config.horizons,
+                   samples=(1000, 2000, 5000, 10000, 20000, 50000, 100000), test_episodes=5000,
+                   about="the paper's 50,000 demonstrations: days of CPU on two cores (README, 'Experiments')"),
+}
+
+# The paper's numbers (authors' convention, authors' data), mean and standard deviation.
+PAPER_TABLE1 = {  # method -> simulator -> horizon -> (mean, std)
+    "nri": {"boids": {5: (0.4288, 0.0182), 40: (17.45, 1.00)}, "social": {5: (0.4374, 0.0179), 40: (19.61, 0.43)},
+            "chaser": {5: (0.1391, 0.0006), 40: (14.23, 0.05)}},
+    "lstm": {"boids": {5: (0.8992, 0.0098), 40: (41.20, 0.24)}, "social": {5: (1.2241, 0.0098), 40: (42.88, 0.75)},
+             "chaser": {5: (0.2013, 0.0020), 40: (126.3, 3.5)}},
+    "swarmnet-no-context": {"boids": {5: (0.2813, 0.0012), 40: (10.47, 0.91)},
+                            "social": {5: (0.1000, 0.0050), 40: (3.855, 0.305)},
+                            "chaser": {5: (0.0152, 0.0002), 40: (3.691, 0.042)}},
+    "swarmnet": {"boids": {5: (0.2338, 0.0024), 40: (2.778, 0.066)}, "social": {5: (0.0317, 0.0019), 40: (0.484, 0.023)},
+                 "chaser": {5: (0.0152, 0.0002), 40: (3.691, 0.042)}},
+}
+PAPER_TABLE2 = {  # method -> horizon -> (mean, std), Boids
+    "nri": {5: (0.4288, 0.0182), 40: (17.45, 1.00)},
+    "decoder": {5: (0.2654, 0.0070), 40: (3.639, 0.075)},
+    "decoder-context": {5: (0.2717, 0.0034), 40: (3.873, 0.090)},
+    "decoder-conv": {5: (0.2584, 0.0040), 40: (3.916, 0.388)},
+    "decoder-conv-context": {5: (0.2491, 0.0018), 40: (3.101, 0.046)},
+    "swarmnet": {5: (0.2338, 0.0024), 40: (2.778, 0.066)},
+}
+NAMES = {"nri": "Kipf's NRI", "lstm": "LSTM", "swarmnet-no-context": "SwarmNet", "swarmnet": "SwarmNet (Context)",
+         "decoder": "Decoder", "decoder-context": "Decoder (Context)", "decoder-conv": "Decoder+Conv1D",
+         "decoder-conv-context": "Decoder+Conv1D (Context)", "copy_last": "copy last state",
+         "constant_velocity": "constant velocity"}
+SIMULATORS = {"boids": "Boids", "social": "Helbing", "chaser": "Chaser"}
+VARIANT_NAMES = {"authors": "the authors' variant (the paper's data)", "ours": "our variant"}
+HORIZONS = (5, 40)
+SAMPLE_HORIZONS = (1, 5, 10, 20, 40)
+NRI_TRAINED = {"nri", "decoder", "decoder-context", "decoder-conv", "decoder-conv-context"}
+
+
+# ---- 2. Steps: the commands an experiment runs ------------------------------------------------
+
+
+class ExperimentError(RuntimeError):
+    """A step failed; the files of the steps before it are kept."""
+
+
+@dataclasses.dataclass
+class Step:
+    """One command: `argv` (as printed), the file it makes, and `work`, its expected share of the
+    run's time (window-steps trained), from which the time left is estimated."""
+    kind: str                   # "data", "train" or "eval"
+    argv: list
+    out: str
+    work: float = 0.0
+    label: str = ""
+
+    @property
+    def command(self):
+        return "python " + " ".join(shlex.quote(str(a)) for a in self.argv)
+
+
+def data_step(work, simulator, variant, episodes, seed):
+    """The episode file of `simulator` (the paper's 5 agents, 1 obstacle or none for chaser)."""
+    out = os.path.join(work, f"{simulator}-{variant}-{episodes}-seed{seed}.npz")
+    argv = ["sims.py", simulator, "--variant", variant, "--episodes", str(episodes), "--seed", str(seed),
+            "--out", out]
+    return Step("data", argv, out, label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant})")
+
+
+def training_flags(arch, scale):
+    """--horizons/--epochs for `arch` at `scale`: the curriculum, or for the NRI-trained models
+    one stage at NRI's 10-step segments with the same training work (baselines.nri_training)."""
+    if arch in NRI_TRAINED:
+        base = dataclasses.replace(sn.CONFIGS["default"], horizons=scale.horizons, epochs=scale.epochs)
+        flags = ["--epochs", str(bl.nri_training(base)["epochs"][0])]
+    else:
+        flags = ["--horizons", *map(str, scale.horizons), "--epochs", *map(str, scale.epochs)]
+    return flags + list(scale.flags) + (list(scale.lstm_flags) if arch == "lstm" else [])
+
+
+def window_steps(arch, scale):
+    """Window-steps trained per training window (the horizons times their epochs)."""
+    if arch in NRI_TRAINED:
+        return bl.NRI_SEGMENT * int(training_flags(arch, scale)[1])
+    return sum(h * e for h, e in zip(scale.horizons, scale.epochs))
+
+
+def train_step(work, arch, data, episodes, seed, scale, extra=()):
+    """Train `arch` on the file `data` (`episodes` of them) with training seed `seed`."""
+    tag = "-".join(map(str, scale.epochs))
+    stem = os.path.splitext(os.path.basename(data))[0]
+    out = os.path.join(work, f"{stem}__{arch}{''.join(extra).replace('-', '')}__e{tag}__seed{seed}.npz")
+    argv = ["baselines.py", "train", "--arch", arch, *extra, "--data", data, "--out", out, "--seed", str(seed),
+            *training_flags(arch, scale)]
+    return Step("train", argv, out, work=0.8 * episodes * window_steps(arch, scale),
+                label=f"{NAMES[arch]} on {stem}, seed {seed}")
+
+
+def eval_step(model, data, horizons):
+    """Evaluate checkpoint `model` on `data` (its test split if it is the training file)."""
+    out = os.path.splitext(model)[0] + "__on__" + os.path.splitext(os.path.basename(data))[0] \
+        + "__steps" + "-".join(map(str, horizons)) + ".json"
+    argv = ["baselines.py", "eval", "--model", model, "--data", data, "--steps", *map(str, horizons), "--json"]
+    return Step("eval", argv, out, label=f"evaluate {os.path.basename(model)}")
+
+
+MAINS = {"sims.py": sims.main, "baselines.py": bl.main}
+
+
+def _call(argv, capture=False):
+    """Run one command of sims.py or baselines.py in this process; its printed output, if asked."""
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer) if capture else contextlib.nullcontext():
+        try:
+            code = MAINS[argv[0]](list(argv[1:]))
+        except SystemExit as stop:
+            code = stop.code
+    if code not in (0, None):
+        raise ExperimentError(f"this step failed (exit code {code}): python {' '.join(map(shlex.quote, argv))}")
+    return buffer.getvalue()
+
+
+def _write_json(path, value):
+    """Write JSON beside its target and rename: a file that exists is always whole."""
+    partial = f"{path}.partial-{os.getpid()}"
+    with open(partial, "w") as f:
+        json.dump(value, f, indent=1)
+    os.replace(partial, path)
+
+
+def _finished(checkpoint):
+    try:
+        return sn.load_training_state(checkpoint, bl.KINDS)[1].finished
+    except (ValueError, OSError):
+        return None                                                # unreadable: train it afresh
+
+
+def run_step(step, log=print):
+    """Make what `step` makes, unless it is there: returns (what it made, whether it ran)."""
+    if step.kind == "data":
+        if os.path.exists(step.out):
+            return step.out, False
+        _call(step.argv)
+        return step.out, True
+    if step.kind == "train":
+        finished = _finished(step.out) if os.path.exists(step.out) else None
+        if finished:
+            return step.out, False
+        if finished is False:
+            data = step.argv[step.argv.index("--data") + 1]
+            log(f"  resuming {step.out}")
+            _call(["baselines.py", "train", "--data", data, "--out", step.out, "--resume"])
+        else:
+            _call(step.argv)
+        return step.out, True
+    if os.path.exists(step.out):
+        with open(step.out) as f:
+            return json.load(f), False
+    table = json.loads(_call(step.argv, capture=True))
+    _write_json(step.out, table)
+    return table, True
+
+
+def run_steps(name, steps, log=print):
+    """Run every step in order with progress and the time left (from the rate of this run's
+    trainings, in window-steps per second); returns {step.out: result}."""
+    results, started, done_work, spent = {}, time.perf_counter(), 0.0, 0.0
+    total = sum(s.work for s in steps)
+    for i, step in enumerate(steps, 1):
+        rate = done_work / spent if spent > 0 else None
+        left = sum(s.work for s in steps[i - 1:])
+        eta = f", about {sn._clock(left / rate)} left" if rate and left else ""
+        log(f"[{name} {i}/{len(steps)}] {step.label}  ({sn._clock(time.perf_counter() - started)} elapsed{eta})")
+        t0 = time.perf_counter()
+        results[step.out], ran = run_step(step, log)
+        if ran and step.work:
+            done_work, spent = done_work + step.work, spent + time.perf_counter() - t0
+        elif not ran and step.kind != "data":
+            log("  already made: read back")
+    log(f"[{name}] all {len(steps)} steps done in {sn._clock(time.perf_counter() - started)}"
+        + (f" ({total:,.0f} window-steps of training)" if total else ""))
+    return results
+
+
+# ---- 3. Combining seeds -----------------------------------------------------------------------
+
+def mean_std(values):
+    """{"mean", "std" (sample, ddof 1; None for one value), "values"}."""
+    values = [float(v) for v in values]
+    return {"mean": float(np.mean(values)), "std": float(np.std(values, ddof=1)) if len(values) > 1 else None,
+            "values": values}
+
+
+def rows_from_tables(tables_by_arch, horizons):
+    """{arch: [eval tables, one per seed]} -> {method: {convention: {horizon: mean_std}}}, with the
+    copy-last-state and constant-velocity rows from the first table (the same test episodes)."""
+    rows = {}
+    for arch, tables in tables_by_arch.items():
+        rows[arch] = {c: {h: mean_std(t["horizons"][str(h)][c]["swarmnet"] for t in tables) for h in horizons}
+                      for c in ("ours", "authors")}
+    first = next(iter(tables_by_arch.values()))[0]
+    for method in ("copy_last", "constant_velocity"):
+        rows[method] = {c: {h: mean_std([first["horizons"][str(h)][c][method]]) for h in horizons}
+                        for c in ("ours", "authors")}
+    return rows
+
+
+def _cell(stat, paper=None):
+    text = f"{stat['mean']:.4g}" + (f" ± {stat['std']:.2g}" if stat["std"] is not None else "")
+    if paper is not None:
+        text += f" ({paper[0]:.4g} ± {paper[1]:.2g})"
+    return text
+
+
+def environment():
+    """Package versions and the machine, for the JSON."""
+    import matplotlib
+    import scipy
+    return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+            "matplotlib": matplotlib.__version__, "machine": platform.platform(), "processor": platform.processor(),
+            "cpus": os.cpu_count(), "memory_gib": round(sims.machine_memory() / 2 ** 30, 1),
+            "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
+
+
+# ---- 4. The experiments -----------------------------------------------------------------------
+
+def table1_steps(work, scale, seeds):
+    """Table I: every simulator, both data variants; NRI, the LSTM, SwarmNet with and without
+    context. Chaser has no goal or obstacles, so its SwarmNet without context is SwarmNet (the
+    paper's table shows one figure for both): it is trained once."""
+    steps, plan = [], {}
+    for variant in ("authors", "ours"):
+        for simulator in SIMULATORS:
+            data = data_step(work, simulator, variant, scale.episodes, 0)
+            steps.append(data)
+            archs = ["nri", "lstm", "swarmnet"] + ([] if simulator == "chaser" else ["swarmnet-no-context"])
+            for arch in archs:
+                extra = ("--edge-types", "2") if arch == "nri" and simulator == "chaser" else ()
+                for seed in range(seeds):
+                    train = train_step(work, arch, data.out, scale.episodes, seed, scale, extra)
+                    evaluation = eval_step(train.out, data.out, HORIZONS)
+                    steps += [train, evaluation]
+                    plan.setdefault((variant, simulator, arch), []).append(evaluation.out)
+    return steps, plan
+
+
+def table2_steps(work, scale, seeds):
+    """Table II: the ladder from Kipf's decoder to SwarmNet (Context), and NRI, on the authors'
+    Boids (the paper's data)."""
+    data = data_step(work, "boids", "authors", scale.episodes, 0)
+    steps, plan = [data], {}
+    for arch in PAPER_TABLE2:
+        for seed in range(seeds):
+            train = train_step(work, arch, data.out, scale.episodes, seed, scale)
+            evaluation = eval_step(train.out, data.out, HORIZONS)
+            steps += [train, evaluation]
+            plan.setdefault(arch, []).append(evaluation.out)
+    return steps, plan
+
+
+def samples_steps(work, scale, seeds):
+    """The training-set-size figure: SwarmNet (Context) on the authors' Boids with each number of
+    training demonstrations (a file of n / 0.8 episodes, since 80% of a file is trained on), all
+    measured on one fresh test file (another seed) at horizons 1, 5, 10, 20 and 40."""
+    test = data_step(work, "boids", "authors", scale.test_episodes, 1)
+    steps, plan = [test], {}
+    for n in scale.samples:
+        data = data_step(work, "boids", "authors", math.ceil(n / 0.8), 0)
+        steps.append(data)
+        for seed in range(seeds):
+            train = train_step(work, "swarmnet", data.out, math.ceil(n / 0.8), seed, scale)
+            evaluation = eval_step(train.out, test.out, SAMPLE_HORIZONS)
+            steps += [train, evaluation]
+            plan.setdefault(n, []).append(evaluation.out)
+    return steps, plan
+
+
+# ---- 5. Reports: NAME.json and NAME.md ---------------------------------------------------------
+
+def table1_report(plan, results):
+    rows = {}
+    for variant in ("authors", "ours"):
+        for simulator in SIMULATORS:
+            tables = {arch: [results[p] for p in plan[(variant, simulator, arch)]]
+                      for arch in ("nri", "lstm", "swarmnet-no-context", "swarmnet")
+                      if (variant, simulator, arch) in plan}
+            rows.setdefault(variant, {})[simulator] = rows_from_tables(tables, HORIZONS)
+            if simulator == "chaser":        # no context to remove: the same model, as in the paper
+                rows[variant][simulator]["swarmnet-no-context"] = rows[variant][simulator]["swarmnet"]
+    lines = ["# Table I: normalised MSE at 5 and 40 steps", ""]
+    for variant in ("authors", "ours"):
+        for convention in ("authors", "ours"):
+            paper = variant == "authors" and convention == "authors"
+            lines += [f"## {VARIANT_NAMES[variant]}, {sn.CONVENTION_NAMES[convention]}"
+                      + (" (the paper's numbers in brackets: like for like)" if paper else ""), "",
+                      "| method | " + " | ".join(f"{SIMULATORS[s]}, {h} steps" for h in HORIZONS for s in SIMULATORS)
+                      + " |", "|---" * (1 + len(HORIZONS) * len(SIMULATORS)) + "|"]
+            for method in ("nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last", "constant_velocity"):
+                cells = [_cell(rows[variant][s][method][convention][h],
+                               PAPER_TABLE1.get(method, {}).get(s, {}).get(h) if paper else None)
+                         for h in HORIZONS for s in SIMULATORS]
+                lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
+            lines.append("")
+    return {"rows": rows, "paper": PAPER_TABLE1}, lines
+
+
+def table2_report(plan, results):
+    rows = rows_from_tables({arch: [results[p] for p in paths] for arch, paths in plan.items()}, HORIZONS)
+    lines = ["# Table II: from Kipf's decoder to SwarmNet, Boids of the authors' variant", ""]
+    for convention in ("authors", "ours"):
+        paper = convention == "authors"
+        lines += [f"## {sn.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)" if paper else ""),
+                  "", "| method | 5 steps | 40 steps |", "|---|---|---|"]
+        for method in list(PAPER_TABLE2) + ["copy_last", "constant_velocity"]:
+            cells = [_cell(rows[method][convention][h], PAPER_TABLE2.get(method, {}).get(h) if paper else None)
+                     for h in HORIZONS]
+            lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return {"rows": rows, "paper": PAPER_TABLE2}, lines
+
+
+def samples_report(plan, results, out_png):
+    rows = {n: rows_from_tables({"swarmnet": [results[p] for p in paths]}, SAMPLE_HORIZONS)["swarmnet"]
+            for n, paths in plan.items()}
+    plot_samples(rows, out_png)
+    lines = ["# Error against the number of training demonstrations (SwarmNet (Context), the authors' Boids)", "",
+             f"![error against training demonstrations]({os.path.basename(out_png)})", ""]
+    for convention in ("authors", "ours"):
+        lines += [f"## {sn.CONVENTION_NAMES[convention]}", "",
+                  "| demonstrations | " + " | ".join(f"{h} steps" for h in SAMPLE_HORIZONS) + " |",
+                  "|---" * (1 + len(SAMPLE_HORIZONS)) + "|"]
+        for n, row in rows.items():
+            lines.append(f"| {n:,} | " + " | ".join(_cell(row[convention][h]) for h in SAMPLE_HORIZONS) + " |")
+        lines.append("")
+    return {"rows": rows}, lines
+
+
+def plot_samples(rows, out):
+    """Error against training demonstrations, a line per horizon, a panel per convention."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    counts = list(rows)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for ax, convention in zip(axes, ("authors", "ours")):
+        for h in SAMPLE_HORIZONS:
+            stats = [rows[n][convention][h] for n in counts]
+            mean = np.array([s["mean"] for s in stats])
+            std = np.array([s["std"] or 0.0 for s in stats])
+            ax.errorbar(counts, mean, yerr=std, marker="o", capsize=3, label=f"{h} steps")
+        ax.set(xscale="log", yscale="log", xlabel="training demonstrations (episodes)",
+               ylabel="normalised MSE", title=sn.CONVENTION_NAMES[convention])
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+EXPERIMENTS = {
+    "table1": (table1_steps, table1_report, "Table I: NRI, LSTM, SwarmNet without and with context on Boids, "
+                                            "Helbing and Chaser, both data variants, 5 and 40 steps"),
+    "table2": (table2_steps, table2_report, "Table II: Kipf's decoder, + context, + Conv1D, + both, SwarmNet "
+                                            "(Context), and NRI, on the authors' Boids"),
+    "samples": (samples_steps, samples_report, "the training-set-size figure: error against training "
+                                               "demonstrations at horizons 1, 5, 10, 20, 40"),
+}
+
+
+def run(name, scale_name="small", seeds=1, out="results", log=print):
+    """Run experiment `name` (resuming whatever an earlier run left) and write OUT/NAME.json and
+    OUT/NAME.md; returns the JSON's dictionary."""
+    if name not in EXPERIMENTS:
+        raise ValueError(f"experiment {name!r}: expected one of {', '.join(EXPERIMENTS)}")
+    if scale_name not in SCALES:
+        raise ValueError(f"--scale {scale_name!r}: expected one of {', '.join(SCALES)}")
+    if not (isinstance(seeds, int) and seeds >= 1):
+        raise ValueError(f"--seeds {seeds!r}: expected a whole number of training seeds >= 1")
+    scale = SCALES[scale_name]
+    work = os.path.join(out, "work", scale_name)
+    os.makedirs(work, exist_ok=True)
+    sims.check_output(os.path.join(out, f"{name}.json"), (".json",))
+    make_steps, report, what = EXPERIMENTS[name]
+    steps, plan = make_steps(work, scale, seeds)
+    log(f"{name} at scale {scale_name} ({scale.about}), {seeds} training seed(s): {len(steps)} steps; "
+        f"files in {work}")
+    started = time.perf_counter()
+    results = run_steps(name, steps, log)
+    extra = (os.path.join(out, f"{name}.png"),) if name == "samples" else ()
+    numbers, lines = report(plan, results, *extra)
+    trained = {}                                                   # each kind of model, as trained
+    for step in steps:
+        if step.kind == "train":
+            arch = step.argv[step.argv.index("--arch") + 1]
+            trained.setdefault(arch, bl.describe(sn.load_checkpoint(step.out, bl.KINDS).config))
+    record = {"experiment": name, "what": what, "scale": scale_name, "scale_settings": dataclasses.asdict(scale),
+              "seeds": list(range(seeds)), "data_seed": 0, "split_seed": 0,
+              "default_config": dataclasses.asdict(sn.CONFIGS["default"]), "models": trained,
+              **numbers, "commands": [s.command for s in steps],
+              "wall_seconds_this_run": round(time.perf_counter() - started, 1), "environment": environment(),
+              "written": time.strftime("%Y-%m-%d %H:%M:%S")}
+    _write_json(os.path.join(out, f"{name}.json"), record)
+    commands = ["", "## How this was made", "",
+                f"`python experiments.py {name} --scale {scale_name} --seeds {seeds} --out {out}` ran these steps "
+                f"(training seeds {', '.join(map(str, range(seeds)))}; data seed 0, split seed 0; this run "
+                f"{sn._clock(record['wall_seconds_this_run'])} on {record['environment']['cpus']} CPUs, "
+                f"earlier runs' steps read back). Cells are the mean ± sample standard deviation over the seeds.",
+                "", "```", *[s.command for s in steps if s.kind != "eval"], "```", ""]
+    with open(os.path.join(out, f"{name}.md"), "w") as f:
+        f.write("\n".join(lines + commands))
+    log(f"wrote {os.path.join(out, name + '.json')} and {os.path.join(out, name + '.md')}")
+    return record
+
+
+# ---- 6. Command line ----------------------------------------------------------------------------
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="experiments.py", description=__doc__.split("\n")[0],
+                                     epilog="`python experiments.py list` says what each experiment runs.")
+    parser.add_argument("name", choices=list(EXPERIMENTS) + ["list"], help="the experiment to run, or list")
+    parser.add_argument("--scale", choices=list(SCALES), default="small",
+                        help="tiny (tests), small (this machine: about two hours each with --seeds 1; the "
+                             "default) or paper (the paper's 50,000 demonstrations)")
+    parser.add_argument("--seeds", type=int, default=1, help="training seeds 0 .. N-1 (default 1); more "
+                                                             "seeds later add only the missing trainings")
+    parser.add_argument("--out", default="results", help="folder of NAME.json, NAME.md and work/ (default results)")
+    args = parser.parse_args(argv)
+    if args.name == "list":
+        for name, (make_steps, _, what) in EXPERIMENTS.items():
+            print(f"{name}: {what}")
+            for scale_name, scale in SCALES.items():
+                steps, _ = make_steps(os.path.join(args.out, "work", scale_name), scale, args.seeds)
+                trainings = sum(s.kind == "train" for s in steps)
+                print(f"  --scale {scale_name:5s}  {trainings:3d} trainings, {sum(s.work for s in steps):14,.0f} "
+                      f"window-steps; {scale.about}")
+        return 0
+    if args.seeds < 1:
+        parser.error(f"--seeds {args.seeds}: expected a whole number of training seeds >= 1")
+    try:
+        run(args.name, args.scale, args.seeds, args.out)
+    except (ValueError, OSError, ExperimentError, sn.TrainingError) as err:
+        print(f"experiments.py: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,135 @@
+"""experiments.py at its tiny scale: every experiment runs end to end, writes finite numbers and
+every row, reads back what it made, adds seeds, resumes an interrupted training, and refuses bad
+arguments before any work. (The real runs are not tests; their numbers are in RESULTS.md.)"""
+import json
+import math
+import os
+
+import pytest
+
+import experiments as ex
+import swarmnet as sn
+
+quiet = lambda text: None
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("results"))
+    for name in ex.EXPERIMENTS:
+        ex.run(name, "tiny", 1, out, log=quiet)
+    return out
+
+
+def numbers(tree):
+    """Every number in a nested JSON value."""
+    if isinstance(tree, dict):
+        return [n for v in tree.values() for n in numbers(v)]
+    if isinstance(tree, list):
+        return [n for v in tree for n in numbers(v)]
+    return [tree] if isinstance(tree, (int, float)) and not isinstance(tree, bool) else []
+
+
+def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_with_every_row(tiny):
+    for name in ex.EXPERIMENTS:
+        with open(os.path.join(tiny, f"{name}.json")) as f:
+            record = json.load(f)
+        for key in ("experiment", "scale", "seeds", "rows", "commands", "environment", "wall_seconds_this_run",
+                    "default_config", "models"):
+            assert key in record, (name, key)
+        assert record["experiment"] == name and record["scale"] == "tiny" and record["seeds"] == [0]
+        values = numbers(record["rows"])
+        assert values and all(math.isfinite(v) for v in values), name
+        assert all(c.startswith("python sims.py ") or c.startswith("python baselines.py ") for c in record["commands"])
+        assert record["environment"]["numpy"] and record["environment"]["cpus"] >= 1
+        with open(os.path.join(tiny, f"{name}.md")) as f:
+            page = f.read()
+        methods = {"table1": ["nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last", "constant_velocity"],
+                   "table2": list(ex.PAPER_TABLE2) + ["copy_last", "constant_velocity"], "samples": []}[name]
+        tables = {"table1": 4, "table2": 2, "samples": 2}[name]
+        for method in methods:
+            assert page.count(f"| {ex.NAMES[method]} |") == tables, (name, method)
+        assert f"python experiments.py {name} --scale tiny --seeds 1" in page
+
+
+def test_table1_covers_both_variants_every_simulator_and_both_horizons_with_the_papers_numbers(tiny):
+    with open(os.path.join(tiny, "table1.json")) as f:
+        rows = json.load(f)["rows"]
+    assert set(rows) == {"authors", "ours"}
+    for variant in rows:
+        assert set(rows[variant]) == {"boids", "social", "chaser"}
+        for simulator, methods in rows[variant].items():
+            assert set(methods) == {"nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last", "constant_velocity"}
+            assert set(methods["swarmnet"]["authors"]) == {"5", "40"}
+    # chaser has no context: its SwarmNet without context is the same model, as in the paper
+    assert rows["authors"]["chaser"]["swarmnet-no-context"] == rows["authors"]["chaser"]["swarmnet"]
+    with open(os.path.join(tiny, "table1.md")) as f:
+        page = f.read()
+    assert "(0.2338 ± 0.0024)" in page and "(126.3 ± 3.5)" in page      # the paper's cells, like for like
+
+
+def test_samples_measures_every_size_on_one_test_file_and_draws_the_figure(tiny):
+    with open(os.path.join(tiny, "samples.json")) as f:
+        record = json.load(f)
+    assert set(record["rows"]) == {str(n) for n in ex.SCALES["tiny"].samples}
+    for row in record["rows"].values():
+        assert set(row["ours"]) == {str(h) for h in ex.SAMPLE_HORIZONS}
+    evaluations = [c for c in record["commands"] if " eval " in c]
+    assert len({c.split("--data ")[1].split()[0] for c in evaluations}) == 1   # the same test file for all
+    with open(os.path.join(tiny, "samples.png"), "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_trainings(tiny):
+    logs = []
+    before = {f: os.path.getmtime(os.path.join(tiny, "work", "tiny", f))
+              for f in os.listdir(os.path.join(tiny, "work", "tiny")) if f.endswith(".npz")}
+    with open(os.path.join(tiny, "table2.json")) as f:
+        first = json.load(f)["rows"]
+    again = ex.run("table2", "tiny", 1, tiny, log=logs.append)
+    assert sum("already made" in line for line in logs) == 2 * len(ex.PAPER_TABLE2)   # trainings and evaluations
+    assert json.loads(json.dumps(again["rows"])) == first
+    logs.clear()
+    two = ex.run("table2", "tiny", 2, tiny, log=logs.append)
+    assert sum("already made" in line for line in logs) == 2 * len(ex.PAPER_TABLE2)   # seed 0's
+    after = {f: os.path.getmtime(os.path.join(tiny, "work", "tiny", f)) for f in before}
+    assert after == before
+    assert two["seeds"] == [0, 1] and two["rows"]["swarmnet"]["ours"][5]["std"] is not None
+    assert two["rows"]["swarmnet"]["ours"][5]["values"][0] == first["swarmnet"]["ours"]["5"]["values"][0]
+
+
+def test_an_interrupted_training_is_resumed_to_its_end(tmp_path):
+    scale = ex.SCALES["tiny"]
+    data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
+    ex.run_step(data)
+    longer = ex.dataclasses.replace(scale, horizons=(1, 3), epochs=(1, 1))
+    train = ex.train_step(str(tmp_path), "swarmnet", data.out, scale.episodes, 0, longer)
+    ex._call(train.argv + ["--max-minutes", "1e-9"])             # stopped by its budget after one batch
+    assert ex._finished(train.out) is False
+    logs = []
+    ex.run_step(train, logs.append)
+    assert any("resuming" in line for line in logs) and ex._finished(train.out) is True
+
+
+def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
+    for argv, message in ((["table1", "--seeds", "0"], "--seeds 0: expected a whole number"),
+                          (["table9"], "invalid choice: 'table9'"),
+                          (["table1", "--scale", "huge"], "invalid choice: 'huge'")):
+        with pytest.raises(SystemExit):
+            ex.main(argv + ["--out", str(tmp_path)])
+        assert message in capsys.readouterr().err
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert ex.main(["table2", "--scale", "tiny", "--out", str(blocker)]) == 2
+    assert "experiments.py: error:" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="experiment 'x': expected one of table1, table2, samples"):
+        ex.run("x", "tiny", 1, str(tmp_path))
+    assert not os.path.exists(tmp_path / "work")                  # nothing was made
+
+
+def test_list_says_what_each_experiment_trains_at_each_scale(capsys):
+    assert ex.main(["list"]) == 0
+    text = capsys.readouterr().out
+    for name in ex.EXPERIMENTS:
+        assert f"{name}: " in text
+    assert text.count("--scale paper") == len(ex.EXPERIMENTS)
