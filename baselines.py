@@ -650,7 +650,7 @@ def main(argv=None):
         nri["hard"] = False                                        # --soft
     if "prior" in nri:
         nri["prior"] = tuple(nri["prior"])
-    if argv[:1] == ["train"] and "--resume" not in rest:
+    if argv[:1] == ["train"] and "--resume" not in rest and "--init" not in rest:   # those keep their config
         if "-h" in rest or "--help" in rest:
             own.print_help()
             print("\nand every option of swarmnet.py train, which apply on top of the --arch:\n")

@@ -307,6 +307,10 @@ class Config:
     # them from how they move (Table I's "SwarmNet" without context). Their states stay in the
     # window and are carried as with context, so every metric is computed the same way.
     context: bool = True
+    # Fine-tuning: the weight groups that train (weight_group: "conv", "edge", "node", "out"; the
+    # authors' transfer to other swarm sizes trained ("node", "out")); the others stay as they
+    # are. () trains every weight.
+    trainable: tuple = ()
 
     # What the model computes in one step. A model of another kind (baselines.py's LSTM, NRI) is a
     # subclass of Config with its own ARCH, fields and these methods; rollout, training,
@@ -374,6 +378,14 @@ class Config:
                 raise ValueError(f"{name} = {getattr(self, name)!r}: expected a number >= 0")
         if self.readout not in READOUTS:
             raise ValueError(f"readout = {self.readout!r}: expected one of {', '.join(READOUTS)}")
+        if not (isinstance(self.trainable, tuple) and all(isinstance(g, str) for g in self.trainable)):
+            raise ValueError(f"trainable = {self.trainable!r}: expected a tuple of weight groups' names")
+        if self.trainable:
+            groups = sorted({weight_group(name) for name in self.layout()})
+            unknown = [g for g in self.trainable if g not in groups]
+            if unknown:
+                raise ValueError(f"trainable {unknown[0]!r}: expected weight groups of this model: "
+                                 f"{', '.join(groups)}")
         stages = len(self.horizons) if isinstance(self.horizons, tuple) else -1
         for name in ("horizons", "epochs", "batch", "lr"):
             values = getattr(self, name)
@@ -431,6 +443,12 @@ def param_layout(config):
         width = hidden
     layer("out", width, (width, 4))
     return layout
+
+
+def weight_group(name):
+    """The group a weight belongs to, for fine-tuning: its name's first part without the layer
+    number ("conv1.W" -> "conv", "edge3.0.W" -> "edge", "node.1.b" -> "node", "out.W" -> "out")."""
+    return name.split(".")[0].rstrip("0123456789")
 
 
 def edge_types(config):
@@ -1283,7 +1301,7 @@ def _as_files(data):
 
 
 def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, max_minutes=None,
-          log=print, val_windows=2048, split_seed=0):
+          log=print, val_windows=2048, split_seed=0, init=None):
     """Train SwarmNet on an episode dict, or a list of them, with the curriculum of `config`;
     returns the best Model.
 
@@ -1297,6 +1315,10 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     `epoch_scale` multiplies every stage's epochs; after `max_minutes` of wall-clock time training
     stops cleanly with the best model so far. Raises TrainingError (keeping the checkpoint of the
     last good epoch) when the loss, a gradient or the validation score becomes non-finite.
+
+    `init`, a trained Model, fine-tunes it: training starts from its weights and keeps its scales
+    (the input normalisation its weights were learned with); `config` must have its architecture
+    and usually trains only some weight groups (`config.trainable`).
     """
     files = _as_files(data)
     config = config.for_data(files).check()
@@ -1320,6 +1342,9 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     scales = measure_scales(files, [split["train"] for split in splits])
     info = {"seed": seed, "split_seed": split_seed, **known[0], "epoch_scale": epoch_scale,
             "val_windows": val_windows, "history": []}
+    if init is not None:
+        params, scales = _fine_tuning_start(init, config, dts), init.scales
+        info["fine_tuned_from"] = {key: init.info.get(key) for key in ("data", "data_meta", "seed")}
     if len(files) > 1:
         info["more_files"] = known[1:]
     model = Model({k: v.copy() for k, v in params.items()}, config, scales, info)
@@ -1335,6 +1360,23 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
         f"({count('val')} validation, {count('test')} test held out), "
         f"{len(_stages(config, epoch_scale, T))} stages, seed {seed}, split seed {split_seed}")
     return _run_curriculum(files, model, state, out, max_minutes, log)
+
+
+def _fine_tuning_start(init, config, dts):
+    """The weights a fine-tuning starts from: a copy of `init`'s, which must fit `config`."""
+    if type(init.config) is not type(config):
+        raise ValueError(f"--init holds a '{init.config.ARCH}' model; this training is of a '{config.ARCH}' model")
+    expected = {name: shape for name, (shape, _) in config.layout().items()}
+    found = {name: value.shape for name, value in init.params.items()}
+    for name in sorted(set(expected) | set(found)):
+        if expected.get(name) != found.get(name):
+            raise ValueError(f"--init: its weight '{name}' is {found.get(name, 'missing')}, this configuration's "
+                             f"{expected.get(name, 'missing')}; fine-tuning keeps the model's architecture (its "
+                             f"widths, edge types and gathering)")
+    if config.readout == "kinematic" and not np.isclose(dts[0], init.scales.dt):
+        raise ValueError(f"--init moves positions by dt x velocity with dt {init.scales.dt}; these files have dt "
+                         f"{dts[0]}")
+    return {name: value.astype(np.float32, copy=True) for name, value in init.params.items()}
 
 
 def _agent_counts(files):
@@ -1414,6 +1456,8 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
                     grads[name] += g                               # the backward's own array
                 else:
                     grads[name] = g                                # an edge type the graph lacks
+            if config.trainable:                                   # fine-tuning: the rest stays as it is
+                grads = {name: g for name, g in grads.items() if weight_group(name) in config.trainable}
             bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
             if not np.isfinite(loss) or bad:
                 what = f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'"
@@ -2009,6 +2053,8 @@ def _configure(config, args):
             if not widths or min(widths) < 1:
                 raise ValueError(f"--{name} {' '.join(map(str, widths))}: expected widths >= 1")
             config = dataclasses.replace(config, **{name: tuple(widths)})
+    if args.trainable is not None:
+        config = dataclasses.replace(config, trainable=tuple(args.trainable))
     stages = len(args.horizons or config.horizons)
     if args.epochs and len(args.epochs) != stages:
         raise ValueError(f"--epochs: expected {stages} numbers, one per stage of --horizons")
@@ -2106,6 +2152,11 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     p.add_argument("--conv", type=int, nargs="+", help="Conv1D filters per layer, e.g. 32 64 128 (default: the config's)")
     p.add_argument("--edge", type=int, nargs="+", help="hidden widths of each edge MLP, e.g. 128 128 128")
     p.add_argument("--node", type=int, nargs="+", help="hidden widths of the node decoder, e.g. 128 128")
+    p.add_argument("--init", help="fine-tune this checkpoint: start from its weights and scales, with its "
+                                  "configuration (the flags above still apply on top)")
+    p.add_argument("--trainable", nargs="+", help="train only these weight groups (conv, edge, node, out), e.g. "
+                                                  "node out, the authors' transfer to other swarm sizes "
+                                                  "(default: every weight)")
     p = sub.add_parser("eval", help="normalised MSE against the baselines, in our and the authors' conventions")
     p.add_argument("--model", required=True, nargs="+",
                    help="checkpoint (.npz); several (e.g. one per training seed) give the mean ± standard deviation, "
@@ -2149,7 +2200,7 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
             if args.resume:
                 given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "aggregation",
                                            "readout", "input_noise", "clip_norm", "horizons", "epochs", "batch",
-                                           "lr", "weight_decay", "conv", "edge", "node")
+                                           "lr", "weight_decay", "conv", "edge", "node", "init", "trainable")
                          if getattr(args, flag) is not None]
                 if given:
                     raise ValueError(f"--resume goes on with the checkpoint's own settings; drop "
@@ -2158,10 +2209,17 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
                     raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
                 model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log, kinds)
             else:
-                config = _configure(configs[args.config or "default"], args)
+                init = None
+                if args.init:
+                    if args.config:
+                        raise ValueError("--init fine-tunes the checkpoint's own configuration; drop --config")
+                    init = load_checkpoint(args.init, kinds)
+                    log(f"fine-tuning {args.init}" + (f": only {', '.join(args.trainable)} train"
+                                                      if args.trainable else ""))
+                config = _configure(init.config if init else configs[args.config or "default"], args)
                 data = [sims.load(path) for path in args.data]
                 model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
-                              log, split_seed=args.split_seed or 0)
+                              log, split_seed=args.split_seed or 0, init=init)
             curve = os.path.splitext(args.out)[0] + "_history.png"
             plot_history(model.info["history"], curve)
             log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "

@@ -829,3 +829,48 @@ def test_the_progress_line_says_when_swarm_shapes_keep_batches_small():
     lines = []                                                     # one shape, fewer windows than a batch:
     sn.train(data, dataclasses.replace(QUICK, batch=(1024, 1024)), seed=0, log=lines.append)   # not the shapes' fault
     assert not any("cannot share a batch" in line for line in lines)
+
+
+# ---- fine-tuning: the authors' transfer to other swarm sizes ----
+
+def test_fine_tuning_trains_only_the_chosen_groups_and_keeps_the_scales(trained, tmp_path):
+    model, _, _ = trained
+    seven = sims.validate(sims.simulate("boids", 30, agents=7, steps=20, seed=4))
+    config = dataclasses.replace(model.config, trainable=("node", "out"), horizons=(1,), epochs=(2,),
+                                 batch=(64,), lr=(3e-3,))
+    tuned = quiet(seven, config, seed=1, init=model)
+    for name, before in model.params.items():
+        changed = not np.array_equal(tuned.params[name], before)
+        assert changed == (sn.weight_group(name) in ("node", "out")), name
+    for field in ("mean", "std", "delta", "skip", "dt"):
+        np.testing.assert_array_equal(getattr(tuned.scales, field), getattr(model.scales, field))
+    assert tuned.info["fine_tuned_from"]["data"] == model.info["data"]
+    assert tuned.info["data_meta"]["agents"] == 7                     # what eval --sizes makes data like
+    # and it learned something: on the 7-agent validation windows it beats the model it started from
+    test = sn.split_episodes(30, 0)["val"]
+    before, after = (sn.evaluate(m, seven, test, (3,))["horizons"][3]["ours"]["swarmnet"] for m in (model, tuned))
+    assert after < before
+
+
+def test_weight_groups_name_layers_without_their_numbers():
+    assert [sn.weight_group(n) for n in ("conv1.W", "edge3.0.W", "edge1.score", "node.1.b", "out.W")] == \
+        ["conv", "edge", "edge", "node", "out"]
+    with pytest.raises(ValueError, match="trainable 'nodes': expected weight groups of this model: conv, edge, node, out"):
+        sn.Config(trainable=("nodes",)).check()
+
+
+def test_cli_fine_tunes_from_a_checkpoint_and_refuses_what_does_not_fit(trained, files, capsys):
+    _, path, _ = trained
+    out = files / "tuned.npz"
+    argv = ["train", "--data", str(files / "other.npz"), "--out", str(out), "--init", str(path)]
+    assert sn.main(argv + ["--trainable", "node", "out", "--horizons", "1", "--epochs", "1"]) == 0
+    assert "fine-tuning" in capsys.readouterr().out
+    tuned = sn.load_checkpoint(str(out))
+    assert tuned.config.trainable == ("node", "out") and tuned.config.edge == QUICK.edge
+    for extra, message in ((["--edge", "8"], "its weight 'edge1.0.W' is (16, 16), this configuration's (16, 8)"),
+                           (["--trainable", "decoder"], "trainable 'decoder': expected weight groups"),
+                           (["--config", "paper"], "--init fine-tunes the checkpoint's own configuration")):
+        assert sn.main(argv + extra) == 2
+        assert message in capsys.readouterr().err, extra
+    assert sn.main(["train", "--data", str(files / "other.npz"), "--out", str(out), "--resume", "--init", str(path)]) == 2
+    assert "drop --init" in capsys.readouterr().err
