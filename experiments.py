@@ -3,6 +3,7 @@
     python experiments.py table1  [--scale tiny|small|paper] [--seeds 1] [--out results/]
     python experiments.py table2  ...      # the ladder from Kipf's decoder to SwarmNet, Boids
     python experiments.py samples ...      # error against the number of training demonstrations
+    python experiments.py sizes   ...      # one model on 3 to 40 agents, before and after fine-tuning
     python experiments.py list             # what each experiment runs at each scale
 
 An experiment is a list of steps, each a command of sims.py or baselines.py run in this process
@@ -56,17 +57,24 @@ class Scale:
     test_episodes: int          # `samples`: the one fresh test file every model is measured on
     flags: tuple = ()           # extra training flags (tiny: narrow layers)
     lstm_flags: tuple = ()      # extra flags of the LSTM
+    sizes: tuple = (3, 5, 7, 10, 20, 40)     # `sizes`: the swarm sizes evaluated (the authors')
+    size_episodes: int = 100    # `sizes`: fresh episodes per size
+    tune_episodes: int = 100    # `sizes`: episodes of each larger size to fine-tune on
+    tune_horizons: tuple = (1, 3)            # ... and the fine-tuning's short curriculum
+    tune_epochs: tuple = (2, 1)
     about: str = ""             # what it costs, measured
 
 
 SCALES = {
     "tiny": Scale(episodes=20, epochs=(1,), horizons=(1,), samples=(16, 24), test_episodes=6,
-                  flags=("--edge", "8", "--node", "8"), lstm_flags=("--lstm-hidden", "8"),
+                  flags=("--edge", "8", "--node", "8"), lstm_flags=("--lstm-hidden", "8"), sizes=(3, 5, 7),
+                  size_episodes=4, tune_episodes=10, tune_horizons=(1,), tune_epochs=(1,),
                   about="seconds; for the tests only (its numbers mean nothing)"),
     "small": Scale(episodes=1000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(1000, 2000, 4000),
                    test_episodes=500, about="each experiment within about two hours on two cores with --seeds 1"),
     "paper": Scale(episodes=50000, epochs=sn.Config.epochs, horizons=sn.Config.horizons,
                    samples=(1000, 2000, 5000, 10000, 20000, 50000, 100000), test_episodes=5000,
+                   size_episodes=1000, tune_episodes=5000, tune_horizons=sn.Config.horizons, tune_epochs=(2, 1, 1, 1),
                    about="the paper's 50,000 demonstrations: days of CPU on two cores (README, 'Experiments')"),
 }
 
@@ -123,12 +131,15 @@ class Step:
         return "python " + " ".join(shlex.quote(str(a)) for a in self.argv)
 
 
-def data_step(work, simulator, variant, episodes, seed):
-    """The episode file of `simulator` (the paper's 5 agents, 1 obstacle or none for chaser)."""
-    out = os.path.join(work, f"{simulator}-{variant}-{episodes}-seed{seed}.npz")
+def data_step(work, simulator, variant, episodes, seed, agents=5):
+    """The episode file of `simulator` (the paper's 1 obstacle, or none for chaser; 5 agents
+    unless told)."""
+    size = "" if agents == 5 else f"-a{agents}"
+    out = os.path.join(work, f"{simulator}-{variant}{size}-{episodes}-seed{seed}.npz")
     argv = ["sims.py", simulator, "--variant", variant, "--episodes", str(episodes), "--seed", str(seed),
-            "--out", out]
-    return Step("data", argv, out, label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant})")
+            *(["--agents", str(agents)] if agents != 5 else []), "--out", out]
+    return Step("data", argv, out, label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant}, "
+                                         f"{agents} agents)")
 
 
 def training_flags(arch, scale):
@@ -149,12 +160,14 @@ def window_steps(arch, scale):
     return sum(h * e for h, e in zip(scale.horizons, scale.epochs))
 
 
-def train_step(work, arch, data, episodes, seed, scale, extra=()):
-    """Train `arch` on the file `data` (`episodes` of them) with training seed `seed`."""
+def train_step(work, arch, data, episodes, seed, scale, extra=(), stem=None):
+    """Train `arch` on the file `data` (or a list of files; `episodes` in all) with training seed
+    `seed`; `stem` names the checkpoint (default: after the data file)."""
     tag = "-".join(map(str, scale.epochs))
-    stem = os.path.splitext(os.path.basename(data))[0]
+    files = [data] if isinstance(data, str) else list(data)
+    stem = stem or os.path.splitext(os.path.basename(files[0]))[0]
     out = os.path.join(work, f"{stem}__{arch}{''.join(extra).replace('-', '')}__e{tag}__seed{seed}.npz")
-    argv = ["baselines.py", "train", "--arch", arch, *extra, "--data", data, "--out", out, "--seed", str(seed),
+    argv = ["baselines.py", "train", "--arch", arch, *extra, "--data", *files, "--out", out, "--seed", str(seed),
             *training_flags(arch, scale)]
     return Step("train", argv, out, work=0.8 * episodes * window_steps(arch, scale),
                 label=f"{NAMES[arch]} on {stem}, seed {seed}")
@@ -168,7 +181,26 @@ def eval_step(model, data, horizons):
     return Step("eval", argv, out, label=f"evaluate {os.path.basename(model)}")
 
 
-MAINS = {"sims.py": sims.main, "baselines.py": bl.main}
+def tune_step(work, model, data, agents, scale):
+    """Fine-tune checkpoint `model` on `data` (episodes of `agents` agents): only the node decoder
+    and the read-out train (the authors' transfer experiment), with a short curriculum."""
+    out = os.path.splitext(model)[0] + f"__tuned{agents}.npz"
+    argv = ["swarmnet.py", "train", "--init", model, "--trainable", "node", "out", "--data", data, "--out", out,
+            "--seed", "0", "--horizons", *map(str, scale.tune_horizons), "--epochs", *map(str, scale.tune_epochs)]
+    work_done = 0.8 * scale.tune_episodes * sum(h * e for h, e in zip(scale.tune_horizons, scale.tune_epochs))
+    return Step("train", argv, out, work=work_done * agents * (agents - 1) / 20,   # edges, against 5 agents'
+                label=f"fine-tune {os.path.basename(model)} on {agents} agents")
+
+
+def sizes_eval_step(models, sizes, scale, out):
+    """`eval --sizes`: every model on the same fresh episodes of each size."""
+    argv = ["swarmnet.py", "eval", "--model", *models, "--sizes", *map(str, sizes), "--steps",
+            *map(str, HORIZONS), "--size-episodes", str(scale.size_episodes), "--json",
+            "--plot", os.path.splitext(out)[0] + ".png"]
+    return Step("eval", argv, out, label=f"evaluate {len(models)} model(s) on {', '.join(map(str, sizes))} agents")
+
+
+MAINS = {"sims.py": sims.main, "baselines.py": bl.main, "swarmnet.py": sn.main}
 
 
 def _call(argv, capture=False):
@@ -211,9 +243,10 @@ def run_step(step, log=print):
         if finished:
             return step.out, False
         if finished is False:
-            data = step.argv[step.argv.index("--data") + 1]
+            start = step.argv.index("--data") + 1
+            data = step.argv[start:step.argv.index("--out")]           # every file, in order
             log(f"  resuming {step.out}")
-            _call(["baselines.py", "train", "--data", data, "--out", step.out, "--resume"])
+            _call(["baselines.py", "train", "--data", *data, "--out", step.out, "--resume"])
         else:
             _call(step.argv)
         return step.out, True
@@ -339,6 +372,39 @@ def samples_steps(work, scale, seeds):
     return steps, plan
 
 
+MIX = (3, 5, 7, 10, 20)
+
+
+def sizes_steps(work, scale, seeds):
+    """One model for any swarm size: SwarmNet (Context) trained on 5 agents, and one trained on a
+    mix of 3, 5, 7, 10 and 20 agents (as many episodes in all), on our Boids (agents go round the
+    obstacle at any size), evaluated on fresh episodes of every size in `scale.sizes`; then each
+    fine-tuned on every size larger than 5 (node decoder and read-out only) and evaluated again
+    on that size's same fresh episodes."""
+    single = data_step(work, "boids", "ours", scale.episodes, 0)
+    mix = [data_step(work, "boids", "ours", max(10, scale.episodes // len(MIX)), 100 + n, agents=n) for n in MIX]
+    steps, plan = [single, *mix], {"before": [], "tuned": {}}
+    larger = [n for n in scale.sizes if n > 5]
+    tune_data = {n: data_step(work, "boids", "ours", scale.tune_episodes, 200 + n, agents=n) for n in larger}
+    steps += list(tune_data.values())
+    for seed in range(seeds):
+        models = [train_step(work, "swarmnet", single.out, scale.episodes, seed, scale),
+                  train_step(work, "swarmnet", [m.out for m in mix], len(MIX) * max(10, scale.episodes // len(MIX)),
+                             seed, scale, stem=f"boids-ours-mix{'-'.join(map(str, MIX))}")]
+        steps += models
+        before = sizes_eval_step([m.out for m in models], scale.sizes, scale,
+                                 os.path.join(work, f"sizes__seed{seed}__{os.path.basename(models[0].out)[:-4]}.json"))
+        steps.append(before)
+        plan["before"].append(before.out)
+        for kind, model in zip(("single", "mix"), models):
+            for n in larger:
+                tune = tune_step(work, model.out, tune_data[n].out, n, scale)
+                evaluation = sizes_eval_step([tune.out], [n], scale, os.path.splitext(tune.out)[0] + "__sizes.json")
+                steps += [tune, evaluation]
+                plan["tuned"].setdefault((kind, n), []).append(evaluation.out)
+    return steps, plan
+
+
 # ---- 5. Reports: NAME.json and NAME.md ---------------------------------------------------------
 
 def table1_report(plan, results):
@@ -420,6 +486,52 @@ def plot_samples(rows, out):
     plt.close(fig)
 
 
+SIZE_ROWS = {"single": "trained on 5 agents", "mix": "trained on the mix of 3-20",
+             "single_tuned": "5 agents, fine-tuned on that size", "mix_tuned": "the mix, fine-tuned on that size",
+             "constant_velocity": "constant velocity"}
+
+
+def sizes_report(plan, results, out_png):
+    """{row: {agents: {convention: {horizon: mean_std}}}} and the table: every size's 5 / 40-step
+    error before and after fine-tuning."""
+    def size_rows(tables):                                          # [{agents: eval table}] -> stats
+        sizes = sorted({int(n) for t in tables for n in t})
+        return {n: {c: {h: mean_std(t[str(n)]["horizons"][str(h)][c]["swarmnet"] for t in tables) for h in HORIZONS}
+                    for c in ("ours", "authors")} for n in sizes}
+    before = [results[p]["models"] for p in plan["before"]]
+    paths = list(before[0])                                         # single, then mix
+    rows = {"single": size_rows([b[paths[0]] for b in before]), "mix": size_rows([b[paths[1]] for b in before])}
+    first = before[0][paths[0]]
+    rows["constant_velocity"] = {int(n): {c: {h: mean_std([t["horizons"][str(h)][c]["constant_velocity"]])
+                                              for h in HORIZONS} for c in ("ours", "authors")}
+                                 for n, t in first.items()}
+    for kind in ("single", "mix"):
+        tuned = {}
+        for (k, n), evaluations in plan["tuned"].items():
+            if k == kind:
+                tuned.update(size_rows([results[p]["sizes"] for p in evaluations]))
+        rows[f"{kind}_tuned"] = tuned
+    # the figure, from the first seed's tables
+    as_tables = lambda stats: {n: {"horizons": {h: {c: {"swarmnet": stats[n][c][h]["mean"],
+                                                        "constant_velocity": rows["constant_velocity"][n][c][h]["mean"]}
+                                                    for c in ("ours", "authors")} for h in HORIZONS}} for n in stats}
+    order = ("single", "mix", "single_tuned", "mix_tuned")
+    sn.plot_sizes([as_tables(rows[r]) for r in order], [SIZE_ROWS[r] for r in order], out_png,
+                  "SwarmNet (Context) on our Boids: error against swarm size, before and after fine-tuning")
+    sizes = sorted(rows["single"])
+    lines = ["# One model for any swarm size (our Boids variant)", "",
+             f"![error against swarm size]({os.path.basename(out_png)})", ""]
+    for convention in ("ours", "authors"):
+        lines += [f"## {sn.CONVENTION_NAMES[convention]}: 5 / 40 steps", "",
+                  "| model | " + " | ".join(f"{n} agents" for n in sizes) + " |", "|---" * (1 + len(sizes)) + "|"]
+        for row, label in SIZE_ROWS.items():
+            cells = [" / ".join(_cell(rows[row][n][convention][h]) for h in HORIZONS) if n in rows[row] else ""
+                     for n in sizes]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return {"rows": rows}, lines
+
+
 EXPERIMENTS = {
     "table1": (table1_steps, table1_report, "Table I: NRI, LSTM, SwarmNet without and with context on Boids, "
                                             "Helbing and Chaser, both data variants, 5 and 40 steps"),
@@ -427,6 +539,8 @@ EXPERIMENTS = {
                                             "(Context), and NRI, on the authors' Boids"),
     "samples": (samples_steps, samples_report, "the training-set-size figure: error against training "
                                                "demonstrations at horizons 1, 5, 10, 20, 40"),
+    "sizes": (sizes_steps, sizes_report, "one model for any swarm size: trained on 5 agents or a mix, on 3 to 40 "
+                                         "agents, before and after fine-tuning the node decoder and read-out"),
 }
 
 
@@ -449,13 +563,15 @@ def run(name, scale_name="small", seeds=1, out="results", log=print):
         f"files in {work}")
     started = time.perf_counter()
     results = run_steps(name, steps, log)
-    extra = (os.path.join(out, f"{name}.png"),) if name == "samples" else ()
+    extra = (os.path.join(out, f"{name}.png"),) if name in ("samples", "sizes") else ()
     numbers, lines = report(plan, results, *extra)
     trained = {}                                                   # each kind of model, as trained
     for step in steps:
         if step.kind == "train":
-            arch = step.argv[step.argv.index("--arch") + 1]
-            trained.setdefault(arch, bl.describe(sn.load_checkpoint(step.out, bl.KINDS).config))
+            config = sn.load_checkpoint(step.out, bl.KINDS).config
+            arch = step.argv[step.argv.index("--arch") + 1] if "--arch" in step.argv else \
+                f"{config.ARCH}, fine-tuned (only {', '.join(config.trainable)} train)"
+            trained.setdefault(arch, bl.describe(config))
     record = {"experiment": name, "what": what, "scale": scale_name, "scale_settings": dataclasses.asdict(scale),
               "seeds": list(range(seeds)), "data_seed": 0, "split_seed": 0,
               "default_config": dataclasses.asdict(sn.CONFIGS["default"]), "models": trained,

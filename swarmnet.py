@@ -1801,20 +1801,23 @@ SHORT_NAMES = {"ours": "ours", "authors": "authors'"}
 
 def plot_sizes(tables, labels, out, title=""):
     """Error against swarm size, log scales: a panel per convention (rows) and horizon (columns),
-    a line per model (tables[i] is labels[i]'s {agents: table}) and constant velocity, dashed."""
+    a line per model (tables[i] is labels[i]'s {agents: table}, over any of the sizes; e.g. a
+    model fine-tuned on each larger size) and the first model's constant velocity, dashed."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    sizes = list(tables[0])
-    horizons = list(tables[0][sizes[0]]["horizons"])
+    sizes = sorted({n for table in tables for n in table})
+    first = next(iter(tables[0].values()))
+    horizons = list(first["horizons"])
     fig, axes = plt.subplots(2, len(horizons), figsize=(5 * len(horizons), 7), sharex=True, squeeze=False,
                              layout="constrained")
     for row, convention in enumerate(("ours", "authors")):
         for ax, horizon in zip(axes[row], horizons):
-            figure = lambda table, name: [table[n]["horizons"][horizon][convention][name] for n in sizes]
+            line = lambda table, name: ([n for n in sizes if n in table],
+                                        [table[n]["horizons"][horizon][convention][name] for n in sizes if n in table])
             for i, (table, label) in enumerate(zip(tables, labels)):
-                ax.loglog(sizes, figure(table, "swarmnet"), "o-", color=f"C{i}", label=label)
-            ax.loglog(sizes, figure(tables[0], "constant_velocity"), "s--", color="0.4", label="constant velocity")
+                ax.loglog(*line(table, "swarmnet"), "o-", color=f"C{i}", label=label)
+            ax.loglog(*line(tables[0], "constant_velocity"), "s--", color="0.4", label="constant velocity")
             ax.set_title(f"{horizon} steps, {CONVENTION_NAMES[convention]}", fontsize=9)
             ax.set_xlabel("agents")
             ax.set_ylabel("normalised MSE")

@@ -40,15 +40,17 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
         assert record["experiment"] == name and record["scale"] == "tiny" and record["seeds"] == [0]
         values = numbers(record["rows"])
         assert values and all(math.isfinite(v) for v in values), name
-        assert all(c.startswith("python sims.py ") or c.startswith("python baselines.py ") for c in record["commands"])
+        assert all(c.split()[1] in ("sims.py", "baselines.py", "swarmnet.py") for c in record["commands"])
         assert record["environment"]["numpy"] and record["environment"]["cpus"] >= 1
         with open(os.path.join(tiny, f"{name}.md")) as f:
             page = f.read()
-        methods = {"table1": ["nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last", "constant_velocity"],
-                   "table2": list(ex.PAPER_TABLE2) + ["copy_last", "constant_velocity"], "samples": []}[name]
-        tables = {"table1": 4, "table2": 2, "samples": 2}[name]
-        for method in methods:
-            assert page.count(f"| {ex.NAMES[method]} |") == tables, (name, method)
+        rows = {"table1": [ex.NAMES[m] for m in ("nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last",
+                                                 "constant_velocity")],
+                "table2": [ex.NAMES[m] for m in list(ex.PAPER_TABLE2) + ["copy_last", "constant_velocity"]],
+                "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values())}[name]
+        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2}[name]
+        for row in rows:
+            assert page.count(f"| {row} |") == tables, (name, row)
         assert f"python experiments.py {name} --scale tiny --seeds 1" in page
 
 
@@ -78,6 +80,24 @@ def test_samples_measures_every_size_on_one_test_file_and_draws_the_figure(tiny)
     assert len({c.split("--data ")[1].split()[0] for c in evaluations}) == 1   # the same test file for all
     with open(os.path.join(tiny, "samples.png"), "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sizes_fine_tunes_only_the_node_decoder_and_read_out_on_each_larger_size(tiny):
+    with open(os.path.join(tiny, "sizes.json")) as f:
+        rows = json.load(f)["rows"]
+    sizes = [str(n) for n in ex.SCALES["tiny"].sizes]
+    assert list(rows["single"]) == list(rows["mix"]) == sizes
+    assert list(rows["single_tuned"]) == list(rows["mix_tuned"]) == [n for n in sizes if int(n) > 5]
+    work = os.path.join(tiny, "work", "tiny")
+    tuned = [f for f in os.listdir(work) if f.endswith("__tuned7.npz")]
+    assert len(tuned) == 2
+    for name in tuned:
+        after = sn.load_checkpoint(os.path.join(work, name))
+        before = sn.load_checkpoint(os.path.join(work, name.replace("__tuned7", "")))
+        assert after.info["data_meta"]["agents"] == 7
+        for weight, value in before.params.items():
+            assert (value == after.params[weight]).all() != (sn.weight_group(weight) in ("node", "out")), weight
+    assert os.path.exists(os.path.join(tiny, "sizes.png"))
 
 
 def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_trainings(tiny):
@@ -122,7 +142,7 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
     blocker.write_text("not a folder")
     assert ex.main(["table2", "--scale", "tiny", "--out", str(blocker)]) == 2
     assert "experiments.py: error:" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="experiment 'x': expected one of table1, table2, samples"):
+    with pytest.raises(ValueError, match="experiment 'x': expected one of table1, table2, samples, sizes"):
         ex.run("x", "tiny", 1, str(tmp_path))
     assert not os.path.exists(tmp_path / "work")                  # nothing was made
 
