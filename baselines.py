@@ -5,6 +5,7 @@
     python baselines.py eval --model decoder.npz --data boids.npz --steps 5 40     # as swarmnet.py eval
     python baselines.py archs                                                       # what each --arch is
     python baselines.py edges --model nri.npz --data chaser.npz                     # NRI's edge accuracy
+    python baselines.py probe --data chaser.npz --encoder-window 20                 # ... its ceiling
 
 The ladder of Table II, from Kipf et al.'s decoder to SwarmNet, is a set of configurations of
 swarmnet.py's own model, not copies of it; each rung changes one of the paper's three ideas:
@@ -491,44 +492,56 @@ class NRIDecoder:
         return d_window, grads
 
 
+class EdgeTruth:
+    """A file's true graph, edge by edge of NRI's full graph: a chaser file's `chase_graph`
+    (whether the receiver chases the sender; its edge_type lets everyone see everyone), else the
+    file's edge_type."""
+
+    def __init__(self, data):
+        states = np.asarray(data["states"])
+        E, T, N, _ = states.shape
+        kinds = np.unique(np.asarray(data["node_kind"]).reshape(-1, N), axis=0)
+        if len(kinds) > 1:
+            raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
+        self.graph = sn.Graph.build(kinds[0], sims.edge_types(kinds[0]))
+        self.full = full_graph(self.graph, N)
+        self.receivers = self.full.agents[self.full.dst[3]]
+        if "chase_graph" in data:                                  # (E, A, A) [target, chaser]
+            self.truth = np.zeros((E, N, N), dtype=np.int8)
+            agents = self.graph.agents
+            self.truth[:, agents[:, None], agents[None, :]] = np.asarray(data["chase_graph"])
+        else:
+            self.truth = np.broadcast_to(np.asarray(data["edge_type"]), (E, N, N))
+
+    def of_windows(self, index):
+        """Whether each edge of the full graph is a true edge, for windows `index` (B, 2): (B, E_full)."""
+        return self.truth[index[:, 0]][:, self.full.src[3], self.receivers] != 0
+
+
 def edge_accuracy(model, data, episodes, batch=512):
     """How often NRI's inferred edge types match the data's true graph (NRI's edge accuracy).
 
     Every window of `episodes` is encoded (without noise: each edge's most likely type), and each
-    edge into an agent is compared with the data's true graph: a chaser file's `chase_graph`
-    (whether the receiver chases the sender; its edge_type lets everyone see everyone), else the
-    file's edge_type. The type labels are arbitrary, so the accuracy
-    is the best over the assignments of the K types to the two classes (K = 2: the two
-    permutations). Returns {"accuracy", "windows", "edges", "true_share" (the share of true
-    edges), "majority" (the accuracy of always guessing the larger class), "counts" [[type x
-    class]]}.
+    edge into an agent is compared with the data's true graph (EdgeTruth). The type labels are
+    arbitrary, so the accuracy is the best over the assignments of the K types to the two classes
+    (K = 2: the two permutations). Returns {"accuracy", "windows", "edges", "true_share" (the
+    share of true edges), "majority" (the accuracy of always guessing the larger class), "counts"
+    [[type x class]]}.
     """
     config = model.config
     if not isinstance(config, NRIConfig):
         raise ValueError(f"edge accuracy is NRI's: this checkpoint holds a '{config.ARCH}' model, which is "
                          f"given its edges (train one with `baselines.py train --arch nri`)")
     states = np.asarray(data["states"], dtype=np.float32)
-    E, T, N, _ = states.shape
-    kinds = np.unique(np.asarray(data["node_kind"]).reshape(-1, N), axis=0)
-    if len(kinds) > 1:
-        raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
-    graph = sn.Graph.build(kinds[0], sims.edge_types(kinds[0]))
-    full = full_graph(graph, N)
-    receivers = full.agents[full.dst[3]]
-    if "chase_graph" in data:                                      # (E, A, A) [target, chaser]
-        truth = np.zeros((E, N, N), dtype=np.int8)
-        truth[:, graph.agents[:, None], graph.agents[None, :]] = np.asarray(data["chase_graph"])
-    else:
-        truth = np.broadcast_to(np.asarray(data["edge_type"]), (E, N, N))
-    index = sn.window_index(np.asarray(episodes), T, config.window, 1)
+    truth = EdgeTruth(data)
+    index = sn.window_index(np.asarray(episodes), states.shape[1], config.window, 1)
     counts = np.zeros((config.types, 2))
     for start in range(0, len(index), batch):
         part = index[start:start + batch]
         window, _ = sn.gather(states, part, config.window, 1)
-        _, (_, _, logits) = config.rollout_begin(window, model.params, graph, model.scales)
+        _, (_, _, logits) = config.rollout_begin(window, model.params, truth.graph, model.scales)
         inferred = logits.argmax(axis=-1)                          # (B, E_full)
-        true = truth[part[:, 0]][:, full.src[3], receivers] != 0   # (B, E_full)
-        np.add.at(counts, (inferred.ravel(), true.ravel().astype(int)), 1)
+        np.add.at(counts, (inferred.ravel(), truth.of_windows(part).ravel().astype(int)), 1)
     total = counts.sum()
     # Each type to the class it agrees with most: the best assignment (for K = 2, a permutation
     # unless both types agree most with one class, which the assignment then allows).
@@ -538,6 +551,46 @@ def edge_accuracy(model, data, episodes, batch=512):
     return {"accuracy": float(accuracy), "windows": len(index), "edges": int(total),
             "true_share": float(true_share), "majority": float(max(true_share, 1 - true_share)),
             "counts": counts.astype(int).tolist()}
+
+
+def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=print):
+    """NRI's encoder trained *with* the answer: cross-entropy between its logits over two types
+    and the file's true graph (EdgeTruth), on random windows of the training split (split seed
+    0), then its edge accuracy on up to 2,000 validation windows. What the encoder can read from
+    windows of config.window states when told what to look for: the ceiling for the edge
+    accuracy of an NRI trained without the answer. Returns {"accuracy", "majority",
+    "iterations", "loss"}."""
+    config = dataclasses.replace(config, types=2).check()
+    states = np.asarray(data["states"], dtype=np.float32)
+    E, T = states.shape[:2]
+    truth = EdgeTruth(data)
+    full = _as(truth.full, np.float32)
+    split = sn.split_episodes(E, 0)
+    scales = sn.measure_scales(data, split["train"])
+    rng = np.random.default_rng(seed)
+    params = {k: v for k, v in sn.init_params(config, rng).items() if k.startswith("enc")}
+    train, val = (sn.window_index(split[k], T, config.window, 1) for k in ("train", "val"))
+    val = val[np.random.default_rng([seed, 1]).permutation(len(val))[:2000]]
+    adam, loss = {}, np.nan
+
+    def accuracy(index):
+        window, _ = sn.gather(states, index, config.window, 1)
+        logits, _ = encoder_forward(window, params, config, full, scales)
+        return float((logits.argmax(-1) == truth.of_windows(index)).mean())
+
+    for step in range(1, iterations + 1):
+        part = train[rng.integers(0, len(train), batch)]
+        window, _ = sn.gather(states, part, config.window, 1)
+        logits, cache = encoder_forward(window, params, config, full, scales)          # (B, E, 2)
+        q = softmax(logits.astype(np.float64))
+        target = np.eye(2)[truth.of_windows(part).astype(int)]
+        loss = float(-np.mean(np.sum(target * np.log(q + 1e-12), axis=-1)))
+        _, grads = encoder_backward(((q - target) / (q.shape[0] * q.shape[1])).astype(np.float32), cache)
+        sn.adam_update(params, grads, adam, lr)
+        if step % 100 == 0 or step == iterations:
+            log(f"step {step}/{iterations}: cross-entropy {loss:.4f}, validation edge accuracy {accuracy(val):.4f}")
+    share = float(np.mean(truth.of_windows(val)))
+    return {"accuracy": accuracy(val), "majority": max(share, 1 - share), "iterations": iterations, "loss": loss}
 
 
 # ---- 4. The ladder of Table II: configurations of SwarmNet -------------------------------------
@@ -665,6 +718,8 @@ def main(argv=None):
         return sn.main(argv[:1] + rest, configs=configs, kinds=KINDS, prog="baselines.py")
     if argv[:1] == ["edges"]:
         return _edges_command(argv[1:])
+    if argv[:1] == ["probe"]:
+        return _probe_command(argv[1:])
     if mine.arch is not None or mine.lstm_hidden is not None or nri:
         raise SystemExit(f"baselines.py: --arch, --lstm-hidden, {', '.join(NRI_FLAGS)} belong to `train` (a "
                          f"checkpoint knows its own configuration; `--resume` goes on with it)")
@@ -693,6 +748,33 @@ def _edges_command(argv):
         print(f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
               f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
               f"{result['majority']:.4f}); inferred type x true class: {result['counts']}")
+    return 0
+
+
+def _probe_command(argv):
+    """`baselines.py probe --data chaser.npz`: NRI's encoder trained with the true graph."""
+    p = argparse.ArgumentParser(prog="baselines.py probe",
+                                description="how well NRI's encoder reads the true graph when trained with it "
+                                            "(the ceiling for an NRI trained without it)")
+    p.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
+    p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states the encoder reads "
+                                                                               "(default %(default)s)")
+    p.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    args = p.parse_args(argv)
+    try:
+        if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
+            raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
+        config = NRIConfig(steps=args.encoder_window)
+        result = edge_probe(sims.load(args.data), config, args.iterations, seed=args.seed,
+                            log=(lambda t: None) if args.json else print)
+    except (ValueError, OSError) as err:
+        print(f"baselines.py: error: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps(result) if args.json else
+          f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing the larger "
+          f"class: {result['majority']:.4f})")
     return 0
 
 

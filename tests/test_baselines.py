@@ -406,3 +406,16 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
                          ({"steps": 0}, "steps = 0: expected the encoder's window")):
         with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
             bl.NRIConfig(**bad).check()
+
+
+def test_the_edge_probe_reads_the_chase_graph_when_told_it_and_not_a_shuffled_one():
+    """NRI's encoder trained with the answer finds who chases whom; trained with the graphs of
+    other episodes (labels unrelated to what it sees) it can do no better than the base rate."""
+    chaser = sims.validate(sims.simulate("chaser", 60, agents=5, seed=3))
+    config = bl.NRIConfig(steps=10, encoder=(32, 32))
+    told = bl.edge_probe(chaser, config, iterations=300, log=lambda t: None)
+    assert told["majority"] == pytest.approx(0.75, abs=0.02)
+    assert told["accuracy"] > 0.9                                     # 0.967 when written
+    shuffled = {**chaser, "chase_graph": np.roll(chaser["chase_graph"], 1, axis=0)}
+    blind = bl.edge_probe(shuffled, config, iterations=300, log=lambda t: None)
+    assert blind["accuracy"] < 0.82
