@@ -4,6 +4,7 @@
     python sims.py social --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out social.npz
     python sims.py chaser --episodes 1000 --agents 5 --seed 0 --out chaser.npz
     python sims.py boids  --variant authors ...                    (the authors' 2019 rules, bugs included)
+    python sims.py boids  --perception-noise 1 --motor-noise 2 ...  (a noisy swarm, for SwarmNet+)
     python sims.py show boids.npz --episode 0 --out boids.png      (or .gif for an animation)
     python sims.py bench
 
@@ -363,6 +364,30 @@ class ChaserParams:
     start_speed: float = 2.0          # start velocities U(-2, 2)^2
     max_speed: float = 10.0
     max_acceleration: float = 10.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Noise:
+    """A swarm whose future is uncertain (SwarmNet+'s test bed; off by default). Perceptual
+    noise: every agent sees the others' positions and velocities, the goal and the obstacles
+    through its own Gaussian error of standard deviation `perception` (arena units, and arena
+    units per second for velocities), drawn afresh at every step; it knows its own state exactly.
+    Motor noise: N(0, motor^2) on every component of every agent's acceleration (arena units per
+    second squared) before it is clipped. Not the paper's "actuation noise", which is its name for
+    SwarmNet+'s test-time dropout."""
+    perception: float = 0.0
+    motor: float = 0.0
+
+    def check(self):
+        for name in ("perception", "motor"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} noise = {value!r}: expected a standard deviation, a finite number >= 0")
+        return self
+
+    @property
+    def on(self):
+        return self.perception > 0 or self.motor > 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -782,30 +807,89 @@ RULES = {("ours", "boids"): boids_acceleration, ("ours", "social"): social_force
          ("authors", "boids"): authors_boids_acceleration, ("authors", "social"): authors_social_acceleration}
 
 
-def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop, variant="ours"):
-    """Simulate episodes start..stop-1: (agent states (E, T, A, 4), initial conditions, contacts)."""
-    init = _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant)
-    pos, vel = init["pos"], init["vel"]
-    record = np.empty((stop - start, steps, agents, 4))           # (E, T, A, 4)
+def _perceived(rule, pos, vel, context, seen, sigma, normal):
+    """The rule's accelerations when every agent sees the world through its own perceptual noise:
+    each agent gets a copy of the world (the others' states and the `seen` context entries plus
+    N(0, sigma^2)), the rule runs on all the copies at once, and each agent's own row of its own
+    copy is kept. pos, vel (E, A, 2); context {name: (E, ...)} -> (E, A, 2)."""
+    E, A, _ = pos.shape
+    me = np.arange(A)
+    copies = lambda x: np.repeat(x[:, None], A, axis=1)           # (E, A observers, ...)
+    flat = lambda x: x.reshape((E * A,) + x.shape[2:])
+    seen_pos = copies(pos) + sigma * normal((E, A, A, 2))          # (E, observer, agent, 2)
+    seen_vel = copies(vel) + sigma * normal((E, A, A, 2))
+    seen_pos[:, me, me], seen_vel[:, me, me] = pos, vel            # itself, exactly
+    world = {name: copies(value) + (sigma * normal((E, A) + value.shape[1:]) if name in seen else 0)
+             for name, value in context.items()}
+    acc = rule(flat(seen_pos), flat(seen_vel), {name: flat(value) for name, value in world.items()})
+    return acc.reshape(E, A, A, 2)[:, me, me]                      # (E, A, 2)
+
+
+def _acceleration(model, variant, p, pos, vel, init, noise, normal):
+    """Every agent's acceleration under `model`'s rule, through its perceptual noise and with its
+    motor noise; normal(shape) draws standard normal numbers."""
+    if model == "chaser":
+        rule = lambda pos, vel, c: chaser_acceleration(pos, c["chase"])
+        context, seen = {"chase": init["chase"]}, ()
+    else:
+        rule = lambda pos, vel, c: RULES[variant, model](pos, vel, c["goal"], c["obstacles"], p)
+        context, seen = {"goal": init["goal"], "obstacles": init["obstacles"]}, ("goal", "obstacles")
+    if noise.perception > 0:
+        acc = _perceived(rule, pos, vel, context, seen, noise.perception, normal)
+    else:
+        acc = rule(pos, vel, context)
+    if noise.motor > 0:
+        acc = acc + noise.motor * normal(acc.shape)
+    return acc
+
+
+def _run(model, p, pos, vel, init, steps, dt, variant, noise=Noise(), normal=None, skip_first=False):
+    """Integrate from pos, vel (E, A, 2) and record `steps` states: (record (E, T, A, 4), contacts).
+    The first recorded state is the start, or with skip_first the state one step after it."""
+    record = np.empty((len(pos), steps, pos.shape[1], 4))          # (E, T, A, 4)
     contacts = 0
     substeps = _substeps(model, p, dt)
     solid = variant == "ours" and model != "chaser"
-    # The authors' Boids and social model recorded their first state after one update.
-    skip_first = variant == "authors" and model != "chaser"
     for t in range(-int(skip_first), steps):
         if t >= 0:
             record[:, t, :, :2], record[:, t, :, 2:] = pos, vel
         if t == steps - 1:
             break
         for _ in range(substeps):
-            if model == "chaser":
-                acc = chaser_acceleration(pos, init["chase"])
-            else:
-                acc = RULES[variant, model](pos, vel, init["goal"], init["obstacles"], p)
+            acc = _acceleration(model, variant, p, pos, vel, init, noise, normal)
             pos, vel = integrate(pos, vel, acc, dt / substeps, p.max_speed, p.max_acceleration)
             if solid:
                 pos, vel, hits = keep_out_of_obstacles(pos, vel, init["obstacles"], p.obstacle_radius)
                 contacts += hits
+    return record, contacts
+
+
+class _BlockNormals:
+    """Standard normal numbers for episodes start..stop-1, block by block: block b's from
+    Generator([seed, b, 1]), drawn for all its BLOCK episodes at every call and cut, so that an
+    episode's noise is the same whatever the chunking or the number of workers."""
+
+    def __init__(self, seed, start, stop):
+        self.start, self.stop = start, stop
+        self.blocks = list(range(start // BLOCK, (stop - 1) // BLOCK + 1))
+        self.rngs = [np.random.default_rng([seed, block, 1]) for block in self.blocks]
+
+    def __call__(self, shape):
+        parts = []
+        for block, rng in zip(self.blocks, self.rngs):
+            draw = rng.standard_normal((BLOCK,) + tuple(shape[1:]))
+            lo, hi = max(self.start - block * BLOCK, 0), min(self.stop - block * BLOCK, BLOCK)
+            parts.append(draw[lo:hi])
+        return np.concatenate(parts)
+
+
+def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop, variant="ours", noise=Noise()):
+    """Simulate episodes start..stop-1: (agent states (E, T, A, 4), initial conditions, contacts)."""
+    init = _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant)
+    normal = _BlockNormals(seed, start, stop) if noise.on else None
+    # The authors' Boids and social model recorded their first state after one update.
+    skip_first = variant == "authors" and model != "chaser"
+    record, contacts = _run(model, p, init["pos"], init["vel"], init, steps, dt, variant, noise, normal, skip_first)
     return record, init, contacts
 
 
@@ -883,14 +967,15 @@ def _memory_needed(model, episodes, agents, obstacles, steps, workers, chunk=204
 
 
 def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed=0, params=None,
-             workers=1, chunk=2048, progress=None, variant="ours"):
+             workers=1, chunk=2048, progress=None, variant="ours", noise=Noise()):
     """Generate `episodes` episodes of `model` and return them as an episode dict (the file format).
 
     obstacles defaults to 1 (boids, social) or 0 (chaser, which has none); steps to the authors' 60
     (boids, social) or 50 (chaser); params to the model's dataclass of defaults in `variant`: "ours",
     or "authors" for the rules of the authors' 2019 code (VARIANTS lists the classes). workers > 1
     simulates chunks in parallel processes; the result is bit-identical for any chunk and any
-    number of workers. progress(done, total) is called after every chunk.
+    number of workers. progress(done, total) is called after every chunk. `noise` (Noise) makes
+    the agents' perception and motion noisy; it is recorded in meta.
     """
     if params is None and model in MODELS and variant in VARIANTS:
         params = VARIANTS[variant][model]()
@@ -899,6 +984,9 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
     _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant)
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk = {chunk!r}: expected a whole number >= 1")
+    if not isinstance(noise, Noise):
+        raise ValueError(f"noise: expected a sims.Noise, found {type(noise).__name__}")
+    noise.check()
     K = obstacles
     context = 0 if model == "chaser" else 1 + K
     states = np.zeros((episodes, steps, context + agents, 4), dtype=np.float32)   # (E, T, N, 4)
@@ -906,8 +994,10 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
     if model == "chaser":
         extra["chase_graph"] = np.zeros((episodes, agents, agents), dtype=np.int8)
     chunk = _chunk_episodes(agents, chunk)
+    if noise.perception > 0:                                       # every agent has its own world copy
+        chunk = max(1, chunk // agents)
     ranges = [(s, min(s + chunk, episodes)) for s in range(0, episodes, chunk)]
-    jobs = [(model, params, agents, K, steps, dt, seed, s, e, variant) for s, e in ranges]
+    jobs = [(model, params, agents, K, steps, dt, seed, s, e, variant, noise) for s, e in ranges]
     contacts = done = 0
 
     def store(start, result):
@@ -927,22 +1017,65 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
 
     if workers == 1:
         for job in jobs:
-            store(job[-3], _simulate_chunk(*job))
+            store(job[-4], _simulate_chunk(*job))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for job, result in zip(jobs, pool.map(_simulate_chunk, *zip(*jobs))):
-                store(job[-3], result)
+                store(job[-4], result)
 
     node_kind = np.array([GOAL] * (context > 0) + [OBSTACLE] * K + [AGENT] * agents, dtype=np.int8)
     meta = {"simulator": model, "variant": variant, "format_version": FORMAT_VERSION,
             "params": dataclasses.asdict(params),
             "episodes": episodes, "agents": agents, "obstacles": K, "steps": steps, "dt": dt, "seed": seed,
             "versions": {"python": platform.python_version(), "numpy": np.__version__}}
+    if noise.on:
+        meta["noise"] = dataclasses.asdict(noise)
     if variant == "ours" and model != "chaser":
         meta["obstacle_contacts"] = contacts                      # solid-surface projections
     meta["substeps"] = _substeps(model, params, dt)
     return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
             "dt": np.float64(dt), "meta": meta, **extra}
+
+
+def continuations(data, episode, start, steps, samples, seed=0, noise=None):
+    """`samples` runs of the file's own simulator (its meta: model, variant, parameters, noise)
+    from the recorded state of `episode` at step `start`, each with its own noise: the true
+    distribution of that episode's futures. -> (samples, steps, N, 4), the first step being the
+    one after `start`; goal and obstacles stay where they are. `noise` (Noise) overrides the
+    file's. Vectorised over the samples (they are the episode axis of one simulation)."""
+    meta = data.get("meta") or {}
+    missing = [key for key in ("simulator", "params") if key not in meta]
+    if missing:
+        raise ValueError(f"continuations need the file's simulator: its meta has no '{missing[0]}' (files made "
+                         f"by sims.py have it)")
+    model, variant = meta["simulator"], meta.get("variant", "ours")
+    params = VARIANTS[variant][model](**meta["params"])
+    noise = Noise(**meta.get("noise", {})) if noise is None else noise
+    states = np.asarray(data["states"])
+    E, T, N, _ = states.shape
+    for name, value, low, high in (("episode", episode, 0, E - 1), ("start", start, 0, T - 1),
+                                   ("steps", steps, 1, None), ("samples", samples, 1, None), ("seed", seed, 0, None)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low \
+                or (high is not None and value > high):
+            raise ValueError(f"{name} = {value!r}: expected a whole number from {low}"
+                             + (f" to {high}" if high is not None else " up"))
+    kinds = np.broadcast_to(np.asarray(data["node_kind"]), (E, N))[episode]
+    agents = np.flatnonzero(kinds == AGENT)
+    now = states[episode, start].astype(np.float64)                # (N, 4)
+    repeat = lambda x: np.repeat(x[None], samples, axis=0)
+    init = {}
+    if model == "chaser":
+        init["chase"] = repeat(np.asarray(data["chase_graph"])[episode])
+    else:
+        init["goal"] = repeat(now[kinds == GOAL, :2][0])
+        init["obstacles"] = repeat(now[kinds == OBSTACLE, :2])
+    rng = np.random.default_rng(seed)
+    # The state after `start` is the first step of a run that records steps + 1 states.
+    record, _ = _run(model, params, repeat(now[agents, :2]), repeat(now[agents, 2:]), init, steps + 1,
+                     float(data["dt"]), variant, noise, rng.standard_normal)
+    out = np.repeat(repeat(now)[:, None], steps, axis=1)           # (S, P, N, 4): context as it is
+    out[:, :, agents] = record[:, 1:]
+    return out.astype(np.float32)
 
 
 # ---- 6. Pictures --------------------------------------------------------------------------------
@@ -1131,6 +1264,11 @@ def main(argv=None):
                               "included, for data like the paper's (README, 'Two variants')")
         gen.add_argument("--workers", type=int, default=1,
                          help="parallel processes; the file is the same for any number (default 1)")
+        gen.add_argument("--perception-noise", type=float, default=0.0, metavar="SIGMA",
+                         help="each agent sees the others, the goal and the obstacles with N(0, SIGMA^2) errors "
+                              "(arena units; default 0)")
+        gen.add_argument("--motor-noise", type=float, default=0.0, metavar="SIGMA",
+                         help="N(0, SIGMA^2) on every agent's acceleration (arena units / s^2; default 0)")
         gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                          help="change a model parameter, e.g. --set max_speed=12 (repeatable)")
         gen.add_argument("--out", required=True, help="output file, .npz")
@@ -1173,6 +1311,10 @@ def run(args):
     params = _parse_settings(args.command, args.set, args.variant)
     _check_arguments(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
                      args.seed, params, args.workers, args.variant)
+    for flag, value in (("--perception-noise", args.perception_noise), ("--motor-noise", args.motor_noise)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{flag} {value}: expected a standard deviation, a finite number >= 0")
+    noise = Noise(args.perception_noise, args.motor_noise)
     start = last = time.perf_counter()
 
     def progress(done, total):
@@ -1184,12 +1326,15 @@ def run(args):
                   f"{elapsed * (total - done) / done:.0f} s left", file=sys.stderr, flush=True)
 
     data = simulate(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
-                    args.seed, params, workers=args.workers, progress=progress, variant=args.variant)
+                    args.seed, params, workers=args.workers, progress=progress, variant=args.variant,
+                    noise=noise)
     save(args.out, data)
     size = os.path.getsize(args.out)
     print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x "
           f"{args.agents} agents "
-          f"({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'}) -> {args.out}, {size / 2**20:.1f} MiB, "
+          f"({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'})"
+          + (f", perception noise {noise.perception:g}, motor noise {noise.motor:g}" if noise.on else "")
+          + f" -> {args.out}, {size / 2**20:.1f} MiB, "
           f"{time.perf_counter() - start:.1f} s")
 
 

@@ -713,3 +713,110 @@ def test_fifty_thousand_boids_episodes_under_a_minute(tmp_path, capsys):
     data = sims.load(path)
     assert data["states"].shape == (50000, 60, 7, 4)
     assert speeds(data).max() <= sims.BoidsParams().max_speed * (1 + FLOAT32_SLACK)
+
+
+# ---- noise: a swarm whose future is uncertain (SwarmNet+) ----
+
+NOISY = sims.Noise(perception=1.0, motor=2.0)
+
+
+@pytest.mark.parametrize("model", ["boids", "social", "chaser"])
+def test_noise_changes_the_episodes_and_is_recorded_but_is_off_by_default(model):
+    quiet = sims.simulate(model, 6, steps=20, seed=2)
+    noisy = sims.simulate(model, 6, steps=20, seed=2, noise=NOISY)
+    assert "noise" not in quiet["meta"] and noisy["meta"]["noise"] == {"perception": 1.0, "motor": 2.0}
+    np.testing.assert_array_equal(noisy["states"][:, 0], quiet["states"][:, 0])   # the same starts
+    assert not np.allclose(noisy["states"], quiet["states"])
+    sims.validate(noisy)
+
+
+def test_noisy_episodes_are_the_same_whatever_the_chunk_or_the_workers():
+    whole = sims.simulate("boids", 30, steps=12, seed=5, noise=NOISY)
+    for kwargs in ({"chunk": 7}, {"workers": 2, "chunk": 8}):
+        np.testing.assert_array_equal(sims.simulate("boids", 30, steps=12, seed=5, noise=NOISY, **kwargs)["states"],
+                                      whole["states"])
+
+
+def test_perception_noise_of_zero_spread_gives_the_noiseless_rule():
+    """Each agent's own copy of the world, with no error in it, is the world: the same
+    accelerations as the rule's, for every model."""
+    rng = np.random.default_rng(0)
+    pos, vel = rng.uniform(-20, 20, (3, 5, 2)), rng.uniform(-5, 5, (3, 5, 2))
+    init = {"goal": rng.uniform(-20, 20, (3, 2)), "obstacles": rng.uniform(-20, 20, (3, 2, 2)),
+            "chase": np.tile(np.roll(np.eye(5, dtype=np.int8), 1, axis=0), (3, 1, 1))}
+    for model in ("boids", "social", "chaser"):
+        p = sims.MODELS[model]()
+        plain = sims._acceleration(model, "ours", p, pos, vel, init, sims.Noise(), None)
+        copied = sims._acceleration(model, "ours", p, pos, vel, init, sims.Noise(perception=1e-300), np.zeros)
+        np.testing.assert_allclose(copied, plain, rtol=1e-12, atol=1e-12)
+
+
+def test_continuations_without_noise_repeat_the_recorded_episode():
+    for variant in ("ours", "authors"):
+        data = sims.simulate("boids", 3, steps=40, seed=1, variant=variant)
+        future = sims.continuations(data, 2, 10, 12, 3, noise=sims.Noise())
+        assert future.shape == (3, 12, 7, 4)
+        for sample in future:                      # float32 starts: a hair off the float64 run
+            np.testing.assert_allclose(sample, data["states"][2, 11:23], atol=2e-3)
+
+
+def test_continuations_with_noise_spread_and_the_spread_grows_with_the_horizon():
+    data = sims.simulate("boids", 2, steps=40, seed=1, noise=NOISY)
+    future = sims.continuations(data, 0, 5, 30, 200, seed=3)       # the file's own noise
+    spread = future[:, :, 2:, :2].std(axis=0).mean(axis=(1, 2))    # (P,)
+    assert spread[0] > 0 and spread[29] > 4 * spread[4] > 0
+    again = sims.continuations(data, 0, 5, 30, 200, seed=3)
+    np.testing.assert_array_equal(again, future)                   # seeded
+
+
+def head_on(agents=1):
+    """One episode by hand: agents side by side heading straight at an obstacle, the goal behind it."""
+    p = sims.BoidsParams()
+    kinds = np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * agents, dtype=np.int8)
+    states = np.zeros((1, 2, 2 + agents, 4), dtype=np.float32)
+    states[0, :, 0, :2] = (60.0, 0.0)                              # goal
+    states[0, :, 1, :2] = (0.0, 0.0)                               # obstacle
+    states[0, :, 2:, 0] = -40.0
+    states[0, :, 2:, 1] = np.linspace(-0.5, 0.5, agents) if agents > 1 else 0.0
+    states[0, :, 2:, 2] = 8.0                                      # heading +x
+    meta = {"simulator": "boids", "variant": "ours", "params": dataclasses.asdict(p), "agents": agents,
+            "obstacles": 1, "steps": 2, "dt": 0.3}
+    return sims.validate({"states": states, "node_kind": kinds, "edge_type": sims.edge_types(kinds),
+                          "dt": np.float64(0.3), "meta": meta})
+
+
+def sides(future):
+    """Which side each sample's agents pass the obstacle on: the sign of their mean y while
+    their x is within the obstacle's radius of its centre (S, A)."""
+    x, y = future[:, :, 2:, 0], future[:, :, 2:, 1]
+    beside = np.abs(x) < 8.0
+    assert beside.any(axis=1).all()                                # every agent gets there
+    return np.sign((y * beside).sum(axis=1))
+
+
+def test_the_noisy_swarm_passes_an_obstacle_on_either_side_and_the_noiseless_one_on_one():
+    data = head_on()
+    quiet = sides(sims.continuations(data, 0, 0, 30, 4, noise=sims.Noise()))
+    assert (quiet == 1).all()                                      # head-on, the rule turns left
+    # Perceptual noise moves where the agent sees the obstacle from the first step: 54% / 46%
+    # when written. (Motor noise alone, sigma 2, gives 99.5% / 0.5%: the rule has turned left at
+    # the first step, before any motor noise has moved the agent off the line.)
+    noisy = sides(sims.continuations(data, 0, 0, 30, 200, seed=0, noise=sims.Noise(perception=1.0)))
+    assert (noisy > 0).mean() > 0.25 and (noisy < 0).mean() > 0.25
+
+
+def test_noise_and_continuations_refuse_bad_arguments(tmp_path, capsys):
+    with pytest.raises(ValueError, match="motor noise = -1: expected a standard deviation"):
+        sims.simulate("boids", 2, noise=sims.Noise(motor=-1))
+    data = sims.simulate("boids", 2, steps=10, seed=0)
+    for kwargs, message in (({"episode": 2}, "episode = 2: expected a whole number from 0 to 1"),
+                            ({"start": 10}, "start = 10: expected a whole number from 0 to 9"),
+                            ({"samples": 0}, "samples = 0: expected a whole number from 1 up")):
+        args = {"episode": 0, "start": 0, "steps": 5, "samples": 2, **kwargs}
+        with pytest.raises(ValueError, match=message):
+            sims.continuations(data, **args)
+    bare = {k: v for k, v in data.items() if k != "meta"}
+    with pytest.raises(ValueError, match="continuations need the file's simulator"):
+        sims.continuations(bare, 0, 0, 5, 2)
+    assert sims.main(["boids", "--episodes", "2", "--perception-noise", "nan", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--perception-noise nan: expected a standard deviation" in capsys.readouterr().err
