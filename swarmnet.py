@@ -7,11 +7,14 @@
     python swarmnet.py eval --model model.npz [more.npz ...] --data boids.npz --steps 5 40 [--json] [--breakdown]
     python swarmnet.py eval --model model.npz --sizes 3 5 10 20 40      # error against swarm size
     python swarmnet.py predict --model model.npz --data boids.npz --episode 3 --out rollout.png
+    python swarmnet.py train --data big.npz --out tuned.npz --init model.npz --trainable node out   # fine-tune
+    python swarmnet.py sample --model plus.npz --data boids.npz --episode 3 --samples 100 --out futures.png
     python swarmnet.py bench
 
 Read it top to bottom: layers (each forward beside its backward) -> the graph (one layout, or a
 batch of layouts) -> the graph step -> rollout and backpropagation through time -> loss and Adam
--> windows -> training, checkpoints and resuming -> evaluation and pictures -> speed -> command line.
+-> windows -> training, checkpoints and resuming -> evaluation and pictures -> SwarmNet+'s sampled
+futures -> speed -> command line.
 
 The network (paper Fig. 3): a Conv1D encoder over each node's window of W = 7 states, one message
 MLP per edge type (goal -> agent, obstacle -> agent, agent -> agent) on [h_src, h_dst], a sum of
@@ -21,8 +24,8 @@ backpropagates through the whole rollout with a curriculum of growing horizons.
 
 Left out, and why: no autograd (the point is to see every gradient); no GPU and no float16 (NumPy
 on a laptop CPU, float32 for training, float64 for gradient checks); no batch norm (the authors
-switched it off); no Kipf/LSTM baselines (the table compares against copy-last-state and constant
-velocity, which need no training and cannot be mis-tuned).
+switched it off); the Kipf and LSTM rivals are in baselines.py (this file's own table compares
+against copy-last-state and constant velocity, which need no training and cannot be mis-tuned).
 Our additions to the paper, each explained where it is made: fixed input and output scales,
 Adam's learning rate lowered on the long-horizon stages (with the authors' constant 1e-3 the
 10-step stage's loss jumps, 4.33 against 1.65 in its first epoch, see the README), the edge
@@ -828,17 +831,23 @@ def step_backward(d_prediction, cache):
 # ---- 5. Rollout: predict many steps, backpropagate through all of them -------------------------
 
 def rollout_forward(window, params, config, graph, scales, steps, context=None, rng=None,
-                    active=False, keep=True):
+                    active=False, keep=True, input_noise=0.0):
     """Predict `steps` steps by feeding every prediction back in place of the oldest state.
 
     window (B, W, N, 4); context (B, P, N - A, 4), the goal's and obstacles' states at the predicted
     steps when the data knows them, else they stay where they were -> predictions (B, P, A, 4).
     keep=False drops every step's cache at once (prediction only: memory stays one step's worth).
+    input_noise > 0 (SwarmNet+'s sampling, prediction only): at every step the model sees the
+    window plus N(0, input_noise^2) in arena units, drawn from `rng`, as the authors' code did;
+    the window it feeds forward keeps what was predicted.
     """
     stepper, c_begin = config.rollout_begin(window, params, graph, scales, rng, active)
     predictions, caches = [], []
     for s in range(steps):
-        prediction, cache = stepper.step_forward(window, params, graph, scales, rng, active)   # (B, A, 4)
+        seen = window
+        if input_noise:
+            seen = window + (input_noise * rng.standard_normal(window.shape)).astype(window.dtype)
+        prediction, cache = stepper.step_forward(seen, params, graph, scales, rng, active)     # (B, A, 4)
         following = window[:, -1].copy()                           # (B, N, 4)
         if context is not None:
             following[:, graph.context] = context[:, s]
@@ -1889,7 +1898,87 @@ def plot_history(history, out):
     plt.close(fig)
 
 
-# ---- 10. Speed ---------------------------------------------------------------------------------
+# ---- 10. SwarmNet+: many possible futures ------------------------------------------------------
+#
+# The paper's SwarmNet+ keeps dropout on at prediction time (Monte-Carlo dropout) and may add
+# perceptual noise to its inputs, and rolls out many stochastic futures of one window. The
+# samples are the batch axis of one rollout, so S futures cost one batched rollout, not S.
+
+def sample_futures(model, window, graph, steps, samples, rng, context=None, input_noise=0.0, dropout=True):
+    """`samples` stochastic rollouts of one window (W, N, 4): dropout on (if the model was
+    trained with it and `dropout`), and N(0, input_noise^2) (arena units) added to what the model
+    sees at every step. context (P, N - A, 4) as for rollout_forward. -> (S, P, A, 4); with
+    neither source of randomness every sample is the deterministic rollout."""
+    batch = np.repeat(window[None], samples, axis=0)               # (S, W, N, 4)
+    given = None if context is None else np.repeat(context[None], samples, axis=0)
+    active = bool(dropout) and model.config.dropout > 0
+    predictions, _ = rollout_forward(batch, model.params, model.config, graph, model.scales, steps, given,
+                                     rng=rng, active=active, keep=False, input_noise=input_noise)
+    return predictions
+
+
+def sample_episode(model, data, episode, start, steps, samples, rng, input_noise=0.0, dropout=True):
+    """sample_futures from the window of `episode` that begins at step `start`: (samples (S, P, A,
+    4), truth (P, A, 4), graph). The first predicted step is start + W."""
+    states = np.asarray(data["states"], dtype=np.float32)
+    E, T = states.shape[:2]
+    W = model.config.window
+    if not 0 <= episode < E:
+        raise ValueError(f"--episode {episode}: expected 0 to {E - 1} (the file has {E} episodes)")
+    if not (0 <= start and start + W + steps <= T):
+        raise ValueError(f"--start {start} and --steps {steps}: a window of {W} and {steps} steps must fit in "
+                         f"episodes of {T} steps (start + {W} + steps <= {T})")
+    graph = next(g for g, members in graph_groups(data) if episode in members)
+    window, future = gather(states, np.array([[episode, start]]), W, steps)
+    futures = sample_futures(model, window[0], graph, steps, samples, rng, future[0][:, graph.context],
+                             input_noise, dropout)
+    return futures, future[0][:, graph.agents], graph
+
+
+def plot_samples(data, episode, start, window, futures, truth, graph, out, highlight=(0, 1), at=30, title=""):
+    """The paper's SwarmNet+ figure: every agent's sampled futures (thin lines: their envelope),
+    two agents highlighted, the truth dashed, and the distributions of x and y `at` steps ahead
+    for the highlighted agents."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    S, P, A, _ = futures.shape
+    at = min(at, P)
+    states = np.asarray(data["states"][episode])                   # (T, N, 4)
+    fig = plt.figure(figsize=(12, 6.5), layout="constrained")
+    grid = fig.add_gridspec(2, 3, width_ratios=[2, 1, 1])
+    ax = fig.add_subplot(grid[:, 0])
+    sims.draw_context(ax, data, episode, start + window - 1)
+    colours = plt.get_cmap("tab10")
+    lines = max(0.02, min(0.3, 8.0 / S))
+    for a, node in enumerate(graph.agents):
+        chosen = a in highlight
+        colour = colours(highlight.index(a)) if chosen else "0.6"
+        given = states[start:start + window, node, :2]
+        for sample in futures[:, :, a, :2]:
+            path = np.concatenate([given[-1:], sample])
+            ax.plot(path[:, 0], path[:, 1], "-", color=colour, lw=0.7, alpha=lines if chosen else lines / 2)
+        path = np.concatenate([given[-1:], truth[:, a, :2]])
+        ax.plot(path[:, 0], path[:, 1], "--", color="k", lw=1.2)
+        ax.plot(given[:, 0], given[:, 1], "-", color="k", lw=2.5)
+        if chosen:
+            ax.plot(*truth[at - 1, a, :2], "x", color="k", ms=9)
+    ax.plot([], [], "--", color="k", label="truth")
+    ax.plot([], [], "-", color=colours(0), label=f"{S} sampled futures")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"episode {episode}: {S} futures of {P} steps")
+    for row, a in enumerate(highlight[:2]):
+        for col, (k, name) in enumerate(((0, "x"), (1, "y"))):
+            hist = fig.add_subplot(grid[row, 1 + col])
+            hist.hist(futures[:, at - 1, a, k], bins=30, color=colours(row), alpha=0.8)
+            hist.axvline(truth[at - 1, a, k], color="k", ls="--", label="truth")
+            hist.set_title(f"agent {a}: {name} at step {at}", fontsize=9)
+            hist.legend(fontsize=7)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+# ---- 11. Speed ---------------------------------------------------------------------------------
 
 def forward_flops(config, graph):
     """Multiply-add FLOPs of one step's forward pass for one window (matrix products only; the
@@ -1989,7 +2078,7 @@ def reuse_freed_memory():
     return bool(mallopt(M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(M_TRIM_THRESHOLD, 1 << 30))
 
 
-# ---- 11. Command line --------------------------------------------------------------------------
+# ---- 12. Command line --------------------------------------------------------------------------
 
 def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.25, log=print):
     """Make a small Boids data set, train the default model, print the table, draw a rollout.
@@ -2098,6 +2187,10 @@ def _check_flags(args):
         need(args.sizes is None or min(args.sizes) >= 2, "--sizes", "numbers of agents >= 2")
         need(args.size_episodes >= 1, "--size-episodes", "a whole number >= 1")
         need(args.size_seed >= 0, "--size-seed", "a whole number >= 0")
+    if args.command == "sample":
+        need(args.samples >= 1, "--samples", "a whole number >= 1")
+        need(args.steps >= 1, "--steps", "a whole number >= 1")
+        need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
     if args.command == "bench":
         need(args.batch >= 1, "--batch", "a whole number >= 1")
         need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
@@ -2182,6 +2275,21 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     p.add_argument("--data", required=True, help="episode file (.npz)")
     p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
     p.add_argument("--out", required=True, help="picture to write (.png)")
+    p = sub.add_parser("sample", help="SwarmNet+: many stochastic futures of one episode's window, drawn; the "
+                                      "samples are saved beside the picture as .npz")
+    p.add_argument("--model", required=True, help="checkpoint (.npz), trained with --dropout for MC dropout")
+    p.add_argument("--data", required=True, help="episode file (.npz)")
+    p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
+    p.add_argument("--start", type=int, default=0, help="first step of the input window (default 0)")
+    p.add_argument("--samples", type=int, default=100, help="futures to sample (default 100)")
+    p.add_argument("--steps", type=int, default=40, help="steps of each future (default 40)")
+    p.add_argument("--input-noise", type=float, default=0.0,
+                   help="N(0, s^2) on what the model sees at every step, arena units (default 0; the paper: 1)")
+    p.add_argument("--no-dropout", action="store_true", help="dropout off: input noise is the only randomness")
+    p.add_argument("--highlight", type=int, nargs=2, default=[0, 1], help="the two agents drawn in colour "
+                                                                          "(default 0 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the dropout masks and the noise (default 0)")
+    p.add_argument("--out", required=True, help="picture to write (.png); FILE.npz gets the samples")
     p = sub.add_parser("bench", help="training speed against this machine's matrix multiply")
     p.add_argument("--batch", type=int, default=256, help="windows per training batch (default 256)")
     p.add_argument("--seconds", type=float, default=2.0, help="seconds to time each case (default 2)")
@@ -2281,6 +2389,28 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
             predictions, graph = predict_episode(model, data, args.episode)
             plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)
             log(f"wrote {args.out}")
+        elif args.command == "sample":
+            sims.check_output(args.out, (".png",))
+            model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+            if model.config.dropout == 0 and args.input_noise == 0:
+                log("note: the model has no dropout and there is no --input-noise: every sample is the same rollout")
+            elif model.config.dropout == 0 and not args.no_dropout:
+                log("note: the model was trained without dropout, so input noise is the only randomness")
+            futures, truth, graph = sample_episode(model, data, args.episode, args.start, args.steps, args.samples,
+                                                   np.random.default_rng(args.seed), args.input_noise,
+                                                   not args.no_dropout)
+            A = len(graph.agents)
+            if not all(0 <= a < A for a in args.highlight) or args.highlight[0] == args.highlight[1]:
+                raise ValueError(f"--highlight {' '.join(map(str, args.highlight))}: expected two different "
+                                 f"agents, 0 to {A - 1}")
+            arrays = os.path.splitext(args.out)[0] + ".npz"
+            sims.write_npz(arrays, {"samples": futures, "truth": truth, "episode": np.int64(args.episode),
+                                    "start": np.int64(args.start), "input_noise": np.float64(args.input_noise),
+                                    "dropout": np.float64(model.config.dropout if not args.no_dropout else 0.0),
+                                    "seed": np.int64(args.seed)})
+            plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
+                         tuple(args.highlight))
+            log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
         elif args.command == "bench":
             log("malloc: freed memory is kept for reuse (glibc)" if reused else
                 "malloc: the system's defaults (not glibc, so reuse_freed_memory() does nothing)")

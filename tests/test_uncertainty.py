@@ -1,0 +1,111 @@
+"""SwarmNet+: stochastic futures from Monte-Carlo dropout and input noise."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import sims
+import swarmnet as sn
+
+SMALL = sn.Config(conv=(8, 8, 8), edge=(16, 16), node=(16,), dropout=0.3, horizons=(1,), epochs=(1,),
+                  batch=(64,), lr=(1e-3,))
+
+
+@pytest.fixture(scope="module")
+def case():
+    data = sims.validate(sims.simulate("boids", 4, steps=40, seed=2))
+    rng = np.random.default_rng(0)
+    params = sn.init_params(SMALL, rng)
+    params["out.W"] = params["out.W"] * 100                        # a read-out that moves the swarm
+    scales = sn.measure_scales(data, np.arange(4))
+    return data, sn.Model(params, SMALL, scales, {})
+
+
+def test_without_dropout_or_noise_every_sample_is_the_deterministic_rollout(case):
+    data, model = case
+    plain = sn.Model(model.params, dataclasses.replace(SMALL, dropout=0.0), model.scales, {})
+    futures, truth, graph = sn.sample_episode(plain, data, 1, 2, 20, 6, np.random.default_rng(1))
+    assert futures.shape == (6, 20, 5, 4) and truth.shape == (20, 5, 4)
+    np.testing.assert_array_equal(futures, np.broadcast_to(futures[:1], futures.shape))
+    window, future = sn.gather(np.asarray(data["states"]), np.array([[1, 2]]), SMALL.window, 20)
+    rollout, _ = sn.rollout_forward(window, plain.params, plain.config, graph, plain.scales, 20,
+                                    future[:, :, graph.context], keep=False)
+    np.testing.assert_array_equal(futures[0], rollout[0])
+    same, _, _ = sn.sample_episode(model, data, 1, 2, 20, 6, np.random.default_rng(1), dropout=False)
+    np.testing.assert_array_equal(same, futures)                   # dropout=False: the same
+
+
+@pytest.mark.parametrize("source", ["dropout", "input noise"])
+def test_the_spread_of_the_futures_grows_with_the_horizon(case, source):
+    data, model = case
+    noise, dropout = (0.0, True) if source == "dropout" else (1.0, False)
+    futures, _, _ = sn.sample_episode(model, data, 0, 0, 30, 200, np.random.default_rng(2), noise, dropout)
+    spread = futures[..., :2].std(axis=0).mean(axis=(1, 2))        # (P,)
+    assert 0 < spread[0] < spread[4] < spread[29]
+
+
+class Recorder:
+    """A Generator that keeps every array it draws."""
+    def __init__(self, seed):
+        self.rng, self.draws = np.random.default_rng(seed), []
+
+    def random(self, shape, dtype=np.float64):
+        self.draws.append(self.rng.random(shape, dtype=dtype))
+        return self.draws[-1]
+
+    def standard_normal(self, shape):
+        self.draws.append(self.rng.standard_normal(shape))
+        return self.draws[-1]
+
+
+class Replay:
+    """Gives back recorded draws in order, or sample i's slice of each (its row of the batch)."""
+    def __init__(self, draws, sample=None):
+        self.draws, self.sample = iter(draws), sample
+
+    def _next(self, shape):
+        draw = next(self.draws)
+        draw = draw if self.sample is None else draw[self.sample:self.sample + 1]
+        assert draw.shape == tuple(shape)
+        return draw
+
+    def random(self, shape, dtype=np.float64):
+        return self._next(shape).astype(dtype)
+
+    def standard_normal(self, shape):
+        return self._next(shape)
+
+
+def test_the_vectorised_samples_equal_separate_rollouts_given_the_same_masks_and_noise(case):
+    data, model = case
+    recorder = Recorder(3)
+    batched, _, _ = sn.sample_episode(model, data, 2, 1, 12, 5, recorder, input_noise=0.5)
+    assert len(recorder.draws) > 12 and all(len(d) == 5 for d in recorder.draws)   # every draw is per sample
+    again, _, _ = sn.sample_episode(model, data, 2, 1, 12, 5, Replay(recorder.draws), input_noise=0.5)
+    np.testing.assert_array_equal(again, batched)
+    for i in range(5):
+        alone, _, _ = sn.sample_episode(model, data, 2, 1, 12, 1, Replay(recorder.draws, i), input_noise=0.5)
+        np.testing.assert_allclose(alone[0], batched[i], rtol=1e-5, atol=1e-5)
+    assert not np.allclose(batched[0], batched[1])
+
+
+def test_cli_sample_draws_the_futures_and_saves_them(case, tmp_path, capsys):
+    data, model = case
+    path, model_path = str(tmp_path / "boids.npz"), str(tmp_path / "plus.npz")
+    sims.save(path, data)
+    sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
+    out = tmp_path / "futures.png"
+    argv = ["sample", "--model", model_path, "--data", path, "--episode", "1", "--samples", "20", "--steps", "25",
+            "--input-noise", "0.5", "--out", str(out)]
+    assert sn.main(argv) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    saved = np.load(tmp_path / "futures.npz")
+    assert saved["samples"].shape == (20, 25, 5, 4) and saved["truth"].shape == (25, 5, 4)
+    assert float(saved["input_noise"]) == 0.5 and float(saved["dropout"]) == SMALL.dropout
+    capsys.readouterr()
+    for extra, message in ((["--highlight", "0", "0"], "--highlight 0 0: expected two different agents"),
+                           (["--start", "30"], "--start 30 and --steps 25: a window of 7 and 25 steps must fit"),
+                           (["--samples", "0"], "--samples 0: expected a whole number >= 1"),
+                           (["--input-noise", "-1"], "--input-noise -1.0: expected a standard deviation")):
+        assert sn.main(argv + extra) == 2
+        assert message in capsys.readouterr().err, extra
