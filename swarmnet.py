@@ -1935,6 +1935,47 @@ def sample_episode(model, data, episode, start, steps, samples, rng, input_noise
     return futures, future[0][:, graph.agents], graph
 
 
+# How good sampled futures are, against draws of the true distribution of futures (the
+# simulator's continuations of the same state). Samples (S, ...) and truths (M, ...) share the
+# trailing axes; every score is per trailing entry, so it can be read per step and component.
+
+def interval_coverage(samples, truths, level):
+    """The share of the truths (M, ...) inside the central `level` interval of the samples
+    (S, ...), per entry (...): `level` for a calibrated sampler, less if it is too narrow."""
+    low, high = np.quantile(samples, [(1 - level) / 2, (1 + level) / 2], axis=0)
+    return ((truths >= low) & (truths <= high)).mean(axis=0)
+
+
+def crps(samples, truths):
+    """The continuous ranked probability score of the samples' distribution (S, ...) at the truths
+    (M, ...), averaged over them, per entry: E|X - y| - E|X - X'| / 2 (lower is better; for a
+    point forecast it is the mean absolute error). E|X - X'| from the sorted samples,
+    2 / S^2 sum_i (2i - S - 1) x_(i), in O(S log S) rather than S^2."""
+    S = len(samples)
+    to_truth = np.abs(samples[:, None] - truths[None]).mean(axis=(0, 1))          # (...)
+    ranks = (2 * np.arange(1, S + 1) - S - 1).reshape((S,) + (1,) * (samples.ndim - 1))
+    spread = 2.0 / (S * S) * (ranks * np.sort(samples, axis=0)).sum(axis=0)
+    return to_truth - spread / 2
+
+
+def energy_score(samples, truths):
+    """The energy score of sampled positions (S, ..., 2) at true ones (M, ..., 2): E||X - y|| -
+    E||X - X'|| / 2, the CRPS of a point in the plane, per entry (...)."""
+    norm = lambda d: np.sqrt((d * d).sum(axis=-1))
+    to_truth = norm(samples[:, None] - truths[None]).mean(axis=(0, 1))
+    spread = norm(samples[:, None] - samples[None]).mean(axis=(0, 1))
+    return to_truth - spread / 2
+
+
+def wasserstein(samples, truths):
+    """The 1-Wasserstein distance between two equally many samples (S, ...) and (S, ...) of one
+    coordinate, per entry: the mean distance between their sorted values (what
+    scipy.stats.wasserstein_distance gives for equal counts, without a loop over the entries)."""
+    if len(samples) != len(truths):
+        raise ValueError(f"wasserstein: expected as many samples as truths, not {len(samples)} and {len(truths)}")
+    return np.abs(np.sort(samples, axis=0) - np.sort(truths, axis=0)).mean(axis=0)
+
+
 def plot_samples(data, episode, start, window, futures, truth, graph, out, highlight=(0, 1), at=30, title=""):
     """The paper's SwarmNet+ figure: every agent's sampled futures (thin lines: their envelope),
     two agents highlighted, the truth dashed, and the distributions of x and y `at` steps ahead

@@ -109,3 +109,51 @@ def test_cli_sample_draws_the_futures_and_saves_them(case, tmp_path, capsys):
                            (["--input-noise", "-1"], "--input-noise -1.0: expected a standard deviation")):
         assert sn.main(argv + extra) == 2
         assert message in capsys.readouterr().err, extra
+
+
+# ---- calibration scores, on cases with a known answer ----
+
+def test_a_gaussian_sampler_covers_gaussian_truths_at_its_levels_and_a_narrow_one_does_not():
+    rng = np.random.default_rng(4)
+    samples, truths = rng.standard_normal((4000, 3)), rng.standard_normal((4000, 3))
+    for level in (0.5, 0.9):
+        np.testing.assert_allclose(sn.interval_coverage(samples, truths, level), level, atol=0.03)
+    narrow = sn.interval_coverage(0.5 * samples, truths, 0.9)          # too sure of itself
+    np.testing.assert_allclose(narrow, 0.59, atol=0.03)               # P(|Z| < 0.5 * 1.645) = 0.589
+
+
+def test_crps_against_the_closed_form_for_a_gaussian_and_the_absolute_error_for_a_point():
+    from scipy.stats import norm
+    rng = np.random.default_rng(5)
+    sigma, y = 2.0, np.array([-1.0, 0.0, 3.0])
+    samples = sigma * rng.standard_normal((20000, 3))
+    z = y / sigma
+    exact = sigma * (z * (2 * norm.cdf(z) - 1) + 2 * norm.pdf(z) - 1 / np.sqrt(np.pi))
+    np.testing.assert_allclose(sn.crps(samples, y[None]), exact, rtol=0.02)
+    point = np.full((7, 3), 0.5)
+    np.testing.assert_allclose(sn.crps(point, y[None]), np.abs(0.5 - y), rtol=1e-12)
+    pairs = np.abs(samples[:300, None] - samples[None, :300]).mean(axis=(0, 1))      # E|X - X'| by brute force
+    np.testing.assert_allclose(np.abs(samples[:300, None] - y[None, None]).mean(axis=(0, 1)) - pairs / 2,
+                               sn.crps(samples[:300], y[None]), rtol=1e-9)
+    truths = sigma * rng.standard_normal((2000, 3))                  # over draws of the truth, a proper
+    right = sn.crps(samples[:2000], truths)                          # score prefers the right spread
+    assert (right < sn.crps(3 * samples[:2000], truths)).all() and (right < sn.crps(0.3 * samples[:2000], truths)).all()
+
+
+def test_the_energy_score_is_the_crps_in_one_dimension_and_the_distance_for_a_point():
+    rng = np.random.default_rng(6)
+    samples, truths = rng.standard_normal((300, 4, 1)), rng.standard_normal((5, 4, 1))
+    np.testing.assert_allclose(sn.energy_score(samples, truths), sn.crps(samples[..., 0], truths[..., 0]), rtol=1e-9)
+    point, truth = np.zeros((3, 2)), np.array([[3.0, 4.0]])
+    assert sn.energy_score(point[:, None], truth[:, None])[0] == pytest.approx(5.0)
+
+
+def test_wasserstein_matches_scipy_and_is_zero_for_the_same_samples():
+    from scipy.stats import wasserstein_distance
+    rng = np.random.default_rng(7)
+    a, b = rng.standard_normal((500, 3)), 1 + 2 * rng.standard_normal((500, 3))
+    ours = sn.wasserstein(a, b)
+    np.testing.assert_allclose(ours, [wasserstein_distance(a[:, i], b[:, i]) for i in range(3)], rtol=1e-12)
+    np.testing.assert_array_equal(sn.wasserstein(a, a[::-1]), 0.0)
+    with pytest.raises(ValueError, match="as many samples as truths"):
+        sn.wasserstein(a, b[:10])
