@@ -1976,6 +1976,67 @@ def wasserstein(samples, truths):
     return np.abs(np.sort(samples, axis=0) - np.sort(truths, axis=0)).mean(axis=0)
 
 
+# The four samplers `calibrate` compares: (dropout on, input noise on).
+SAMPLERS = {"dropout": (True, False), "input noise": (False, True), "both": (True, True),
+            "deterministic": (False, False)}
+
+
+def calibration(model, data, episodes, windows=50, samples=100, steps=40, input_noise=1.0, seed=0, at=30,
+                log=print):
+    """SwarmNet+'s futures against the simulator's: for `windows` random windows of `episodes`
+    (seeded), `samples` futures of `steps` steps from each sampler (SAMPLERS; the deterministic
+    model as a point) and as many continuations of the file's own noisy simulator from the same
+    state (sims.continuations, the truth). Returns {sampler: {"coverage50", "coverage90" (P, 4),
+    "crps" (P, 4), "energy" (P,), "wasserstein" (2,) at step `at`}}, each averaged over the
+    windows, agents and truths; `steps` {1, ..., P}."""
+    states = np.asarray(data["states"], dtype=np.float32)
+    T, W = states.shape[1], model.config.window
+    if T < W + steps:
+        raise ValueError(f"--steps {steps}: a window of {W} and {steps} steps must fit in episodes of {T} steps")
+    rng = np.random.default_rng(seed)
+    chosen = np.stack([rng.choice(np.asarray(episodes), windows), rng.integers(0, T - W - steps + 1, windows)], 1)
+    scores = {name: {"coverage50": 0.0, "coverage90": 0.0, "crps": 0.0, "energy": 0.0, "wasserstein": 0.0}
+              for name in SAMPLERS}
+    started = time.perf_counter()
+    for i, (episode, start) in enumerate(chosen):
+        truths = sims.continuations(data, int(episode), int(start + W - 1), steps, samples, seed=seed + 1 + i)
+        graph = next(g for g, members in graph_groups(data) if episode in members)
+        truths = truths[:, :, graph.agents].astype(np.float64)     # (M, P, A, 4)
+        for name, (dropout, noisy) in SAMPLERS.items():
+            futures, _, _ = sample_episode(model, data, int(episode), int(start), steps, samples, rng,
+                                           input_noise if noisy else 0.0, dropout)
+            futures = futures.astype(np.float64)                  # (S, P, A, 4)
+            score = scores[name]
+            score["coverage50"] += interval_coverage(futures, truths, 0.5).mean(axis=1) / windows   # (P, 4)
+            score["coverage90"] += interval_coverage(futures, truths, 0.9).mean(axis=1) / windows
+            score["crps"] += crps(futures, truths).mean(axis=1) / windows
+            score["energy"] += energy_score(futures[..., :2], truths[..., :2]).mean(axis=1) / windows   # (P,)
+            score["wasserstein"] += wasserstein(futures[:, at - 1, :, :2], truths[:, at - 1, :, :2]).mean(0) / windows
+        if (i + 1) % 10 == 0 or i + 1 == windows:
+            elapsed = time.perf_counter() - started
+            log(f"  {i + 1}/{windows} windows, {_clock(elapsed)} elapsed, ~{_clock(elapsed / (i + 1) * (windows - i - 1))} left")
+    return scores
+
+
+def format_calibration(scores, at=30):
+    """calibration() as text: a row per sampler, averaged over steps, and coverage by step."""
+    P = len(next(iter(scores.values()))["coverage50"])
+    lines = ["sampler        cover 50%  cover 90%   CRPS x     y      vx     vy    energy  "
+             f"W1 x, y at step {at}"]
+    for name, s in scores.items():
+        c = s["crps"].mean(axis=0)
+        lines.append(f"{name:14s} {s['coverage50'].mean():9.3f} {s['coverage90'].mean():9.3f}  "
+                     f"{c[0]:7.3f}{c[1]:7.3f}{c[2]:7.3f}{c[3]:7.3f}  {s['energy'].mean():7.3f}  "
+                     f"{s['wasserstein'][0]:6.3f} {s['wasserstein'][1]:6.3f}")
+    marks = [p for p in (1, 5, 10, 20, 40) if p <= P]
+    lines.append("coverage of the 90% interval (positions) at step " + ", ".join(map(str, marks)) + ":")
+    for name, s in scores.items():
+        lines.append(f"  {name:14s}" + "".join(f"{s['coverage90'][p - 1, :2].mean():8.3f}" for p in marks))
+    lines.append("coverage: the share of the simulator's futures inside the sampler's central interval (a "
+                 "calibrated sampler's is the level); CRPS, energy score, W1: lower is better, arena units")
+    return "\n".join(lines)
+
+
 def plot_samples(data, episode, start, window, futures, truth, graph, out, highlight=(0, 1), at=30, title=""):
     """The paper's SwarmNet+ figure: every agent's sampled futures (thin lines: their envelope),
     two agents highlighted, the truth dashed, and the distributions of x and y `at` steps ahead
@@ -2232,6 +2293,11 @@ def _check_flags(args):
         need(args.samples >= 1, "--samples", "a whole number >= 1")
         need(args.steps >= 1, "--steps", "a whole number >= 1")
         need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
+    if args.command == "calibrate":
+        need(args.windows >= 1, "--windows", "a whole number >= 1")
+        need(args.samples >= 2, "--samples", "a whole number >= 2")
+        need(args.steps >= 1, "--steps", "a whole number >= 1")
+        need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
     if args.command == "bench":
         need(args.batch >= 1, "--batch", "a whole number >= 1")
         need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
@@ -2331,6 +2397,19 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
                                                                           "(default 0 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the dropout masks and the noise (default 0)")
     p.add_argument("--out", required=True, help="picture to write (.png); FILE.npz gets the samples")
+    p = sub.add_parser("calibrate", help="SwarmNet+: how well its sampled futures match the simulator's own "
+                                         "noisy continuations, for four samplers")
+    p.add_argument("--model", required=True, help="checkpoint (.npz), trained with --dropout")
+    p.add_argument("--data", required=True, help="episode file made by sims.py (its meta says the simulator "
+                                                 "and its noise); its test split if the model was trained on it")
+    p.add_argument("--windows", type=int, default=50, help="random held-out windows (default 50)")
+    p.add_argument("--samples", type=int, default=100, help="futures per sampler and window, and as many "
+                                                            "continuations (default 100)")
+    p.add_argument("--steps", type=int, default=40, help="steps of each future (default 40)")
+    p.add_argument("--input-noise", type=float, default=1.0, help="the noisy samplers' input noise, arena "
+                                                                  "units (default 1, the paper's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the windows, masks and noise (default 0)")
+    p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     p = sub.add_parser("bench", help="training speed against this machine's matrix multiply")
     p.add_argument("--batch", type=int, default=256, help="windows per training batch (default 256)")
     p.add_argument("--seconds", type=float, default=2.0, help="seconds to time each case (default 2)")
@@ -2452,6 +2531,20 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
             plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
                          tuple(args.highlight))
             log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
+        elif args.command == "calibrate":
+            model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+            if not (data.get("meta") or {}).get("noise"):
+                log("note: the file's simulator has no noise (sims.py --perception-noise / --motor-noise): its "
+                    "continuations are all one future")
+            quiet = (lambda t: None) if args.json else log
+            episodes = held_out_episodes(model, data, quiet)
+            scores = calibration(model, data, episodes, args.windows, args.samples, args.steps, args.input_noise,
+                                 args.seed, log=quiet)
+            if args.json:
+                print(json.dumps({name: {k: np.asarray(v).tolist() for k, v in sc.items()}
+                                  for name, sc in scores.items()}))
+            else:
+                print(format_calibration(scores))
         elif args.command == "bench":
             log("malloc: freed memory is kept for reuse (glibc)" if reused else
                 "malloc: the system's defaults (not glibc, so reuse_freed_memory() does nothing)")

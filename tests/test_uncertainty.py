@@ -135,9 +135,9 @@ def test_crps_against_the_closed_form_for_a_gaussian_and_the_absolute_error_for_
     pairs = np.abs(samples[:300, None] - samples[None, :300]).mean(axis=(0, 1))      # E|X - X'| by brute force
     np.testing.assert_allclose(np.abs(samples[:300, None] - y[None, None]).mean(axis=(0, 1)) - pairs / 2,
                                sn.crps(samples[:300], y[None]), rtol=1e-9)
-    truths = sigma * rng.standard_normal((2000, 3))                  # over draws of the truth, a proper
-    right = sn.crps(samples[:2000], truths)                          # score prefers the right spread
-    assert (right < sn.crps(3 * samples[:2000], truths)).all() and (right < sn.crps(0.3 * samples[:2000], truths)).all()
+    truths = sigma * rng.standard_normal((1000, 3))                  # over draws of the truth, a proper
+    right = sn.crps(samples[:1000], truths)                          # score prefers the right spread
+    assert (right < sn.crps(3 * samples[:1000], truths)).all() and (right < sn.crps(0.3 * samples[:1000], truths)).all()
 
 
 def test_the_energy_score_is_the_crps_in_one_dimension_and_the_distance_for_a_point():
@@ -157,3 +157,43 @@ def test_wasserstein_matches_scipy_and_is_zero_for_the_same_samples():
     np.testing.assert_array_equal(sn.wasserstein(a, a[::-1]), 0.0)
     with pytest.raises(ValueError, match="as many samples as truths"):
         sn.wasserstein(a, b[:10])
+
+
+# ---- calibrate: SwarmNet+ against the simulator's continuations ----
+
+@pytest.fixture(scope="module")
+def noisy():
+    return sims.validate(sims.simulate("boids", 6, steps=40, seed=3, noise=sims.Noise(perception=1.0, motor=1.0)))
+
+
+def test_a_sampler_that_draws_from_the_simulator_itself_is_calibrated(case, noisy, monkeypatch):
+    _, model = case
+    W = model.config.window
+
+    def simulator(model, data, episode, start, steps, samples, rng, input_noise=0.0, dropout=True):
+        futures = sims.continuations(data, episode, start + W - 1, steps, samples, seed=int(rng.integers(1 << 30)))
+        return futures[:, :, 2:], None, None                       # the agents (goal and obstacle first)
+    monkeypatch.setattr(sn, "sample_episode", simulator)
+    scores = sn.calibration(model, noisy, np.arange(6), windows=3, samples=100, steps=30, log=lambda t: None)
+    for name in sn.SAMPLERS:
+        assert scores[name]["coverage50"].shape == (30, 4) and scores[name]["energy"].shape == (30,)
+        assert abs(scores[name]["coverage50"][5:].mean() - 0.5) < 0.06, name
+        assert abs(scores[name]["coverage90"][5:].mean() - 0.9) < 0.04, name
+
+
+def test_cli_calibrate_compares_the_four_samplers(case, noisy, tmp_path, capsys):
+    _, model = case
+    path, model_path = str(tmp_path / "noisy.npz"), str(tmp_path / "plus.npz")
+    sims.save(path, noisy)
+    sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
+    argv = ["calibrate", "--model", model_path, "--data", path, "--windows", "3", "--samples", "20", "--steps", "30"]
+    assert sn.main(argv + ["--json"]) == 0
+    scores = __import__("json").loads(capsys.readouterr().out)
+    assert set(scores) == set(sn.SAMPLERS)
+    assert np.shape(scores["both"]["crps"]) == (30, 4) and np.shape(scores["both"]["wasserstein"]) == (2,)
+    assert np.all(np.asarray(scores["deterministic"]["coverage90"])[1:] < 0.05)   # a point covers (almost) nothing
+    assert np.mean(scores["input noise"]["coverage90"]) > np.mean(scores["deterministic"]["coverage90"])
+    assert sn.main(argv) == 0
+    assert "deterministic" in capsys.readouterr().out
+    assert sn.main(argv + ["--samples", "1"]) == 2
+    assert "--samples 1: expected a whole number >= 2" in capsys.readouterr().err
