@@ -2215,13 +2215,15 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.2
     return table
 
 
-def held_out_episodes(model, data, log):
-    """The test split when `data` is a file the model was trained on, else every episode."""
+def held_out_episodes(model, data, log, split="test"):
+    """The test split (or the validation split, to choose settings on) when `data` is a file the
+    model was trained on, else every episode."""
     which = trained_on(model, data)
     if which is not None:
-        test = training_files(model.info)[which]["split"]["test"]
-        log(f"this is the model's training file: evaluating its {len(test)} held-out test episodes")
-        return np.array(test)
+        chosen = training_files(model.info)[which]["split"][split]
+        name = "test" if split == "test" else "validation"
+        log(f"this is the model's training file: evaluating its {len(chosen)} held-out {name} episodes")
+        return np.array(chosen)
     return np.arange(len(data["states"]))
 
 
@@ -2409,6 +2411,9 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     p.add_argument("--input-noise", type=float, default=1.0, help="the noisy samplers' input noise, arena "
                                                                   "units (default 1, the paper's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the windows, masks and noise (default 0)")
+    p.add_argument("--split", choices=("test", "val"), default="test",
+                   help="on the model's training file: its test episodes, or its validation ones to choose "
+                        "settings such as the dropout rate on (default test)")
     p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     p = sub.add_parser("bench", help="training speed against this machine's matrix multiply")
     p.add_argument("--batch", type=int, default=256, help="windows per training batch (default 256)")
@@ -2537,7 +2542,7 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
                 log("note: the file's simulator has no noise (sims.py --perception-noise / --motor-noise): its "
                     "continuations are all one future")
             quiet = (lambda t: None) if args.json else log
-            episodes = held_out_episodes(model, data, quiet)
+            episodes = held_out_episodes(model, data, quiet, args.split)
             scores = calibration(model, data, episodes, args.windows, args.samples, args.steps, args.input_noise,
                                  args.seed, log=quiet)
             if args.json:

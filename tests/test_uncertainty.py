@@ -195,5 +195,11 @@ def test_cli_calibrate_compares_the_four_samplers(case, noisy, tmp_path, capsys)
     assert np.mean(scores["input noise"]["coverage90"]) > np.mean(scores["deterministic"]["coverage90"])
     assert sn.main(argv) == 0
     assert "deterministic" in capsys.readouterr().out
+    trained = sn.Model(model.params, model.config, model.scales,
+                       {"history": [], "data": sn.fingerprint(noisy), "split": sn.split_episodes(6, 0)})
+    trained.info["split"] = {k: v.tolist() for k, v in trained.info["split"].items()}
+    sn.save_checkpoint(model_path, trained)
+    assert sn.main(argv + ["--split", "val"]) == 0
+    assert "its 1 held-out validation episodes" in capsys.readouterr().out
     assert sn.main(argv + ["--samples", "1"]) == 2
     assert "--samples 1: expected a whole number >= 2" in capsys.readouterr().err
