@@ -1559,16 +1559,27 @@ def baseline_predictions(window, horizon, dt):
     return copy, constant
 
 
+# Every model is measured on the same windows, those with at least the paper's 7 states before
+# the first predicted step, whatever its own window (a Markovian model reads only the last of
+# them), and the authors' convention divides by the change inside those 7 states. With the
+# model's own window instead, a Markovian model's "input window" has no change in it at all.
+REFERENCE_WINDOW = 7
+
+
 def _rollouts(model, states, groups, episodes, horizon, batch):
     """Batch by batch, the `horizon`-step rollouts of every window of `episodes`: yields
-    (graph, window (B, W, N, 4), future (B, P, N, 4), predictions (B, P, A, 4))."""
+    (graph, history (B, H, N, 4), future (B, P, N, 4), predictions (B, P, A, 4)), the history
+    being the H = max(W, REFERENCE_WINDOW) states before the first predicted step, of which the
+    model reads the last W."""
+    W = model.config.window
+    H = max(W, REFERENCE_WINDOW)
     for graph, members in groups:
-        index = window_index(np.intersect1d(members, episodes), states.shape[1], model.config.window, horizon)
+        index = window_index(np.intersect1d(members, episodes), states.shape[1], H, horizon)
         for i in range(0, len(index), batch):
-            window, future = gather(states, index[i:i + batch], model.config.window, horizon)
-            predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
+            history, future = gather(states, index[i:i + batch], H, horizon)
+            predictions, _ = rollout_forward(history[:, H - W:], model.params, model.config, graph, model.scales,
                                              horizon, future[:, :, graph.context], keep=False)
-            yield graph, window, future, predictions
+            yield graph, history, future, predictions
 
 
 METHODS = (("swarmnet", "SwarmNet"), ("copy_last", "copy last state"), ("constant_velocity", "constant velocity"))
@@ -1584,8 +1595,9 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
     authors  the authors' evaluation code, which made the paper's Table I: the squared error over
              all N nodes (goal and obstacles included: SwarmNet is given them, so their error is
              0), divided by b_authors, the mean squared one-step change inside the input windows
-             of the evaluated windows (W - 1 changes each), over all N nodes. A P-step evaluation
-             uses windows starting at 0 .. T - W - P only, so b_authors depends on P.
+             of the evaluated windows (6 changes each: REFERENCE_WINDOW, the paper's 7 states,
+             whatever the model's own window), over all N nodes. A P-step evaluation uses windows
+             starting at 0 .. T - 7 - P only, so b_authors depends on P.
 
     Returns {"episodes": n, "horizons": {P: {"windows": k, "ours": {method: figure, "skip": b},
     "authors": {method: figure, "skip": b_authors}}}} with methods swarmnet, copy_last and
@@ -1600,10 +1612,11 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
     skip = measure_scales(data, episodes).skip
     groups = graph_groups(data)
     table = {"episodes": len(episodes), "horizons": {}}
+    history = max(model.config.window, REFERENCE_WINDOW)
     for horizon in horizons:
-        if T < model.config.window + horizon:
+        if T < history + horizon:
             raise ValueError(f"a {horizon}-step evaluation needs episodes of at least "
-                             f"{model.config.window + horizon} steps; these have {T}")
+                             f"{history + horizon} steps; these have {T}")
         agent_error = {name: 0.0 for name, _ in METHODS}          # squared error summed over agents
         node_error = {name: 0.0 for name, _ in METHODS}           # ... over every node
         agent_count = node_count = windows = 0
@@ -1619,7 +1632,7 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
                 node_error[name] += float(error.sum())
             agent_count += predictions.size
             node_count += truth.size
-            change = np.diff(window.astype(np.float64), axis=1)        # (B, W-1, N, 4)
+            change = np.diff(window[:, -REFERENCE_WINDOW:].astype(np.float64), axis=1)   # (B, 6, N, 4)
             input_change += float(np.vdot(change, change))
             input_count += change.size
             windows += len(window)
@@ -1709,7 +1722,7 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
     windows in quarters by how close an agent comes to an obstacle's centre, truth or input)}.
     """
     states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
-    T, W = states.shape[1], model.config.window
+    T, W = states.shape[1], max(model.config.window, REFERENCE_WINDOW)
     if T < W + horizon:
         raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
     skip = measure_scales(data, episodes).skip

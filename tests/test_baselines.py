@@ -419,3 +419,21 @@ def test_the_edge_probe_reads_the_chase_graph_when_told_it_and_not_a_shuffled_on
     shuffled = {**chaser, "chase_graph": np.roll(chaser["chase_graph"], 1, axis=0)}
     blind = bl.edge_probe(shuffled, config, iterations=300, log=lambda t: None)
     assert blind["accuracy"] < 0.82
+
+
+def test_a_markovian_model_is_measured_on_the_same_windows_and_against_the_same_b_as_swarmnet(boids):
+    """The authors' b is the change inside the paper's 7 input states, whatever the model reads:
+    with the model's own window a Markovian model's would be 0 (no change inside one state)."""
+    tables = []
+    for arch in ("decoder", "swarmnet"):
+        config = bl.arch_config(arch, SMALL)
+        model = sn.Model(sn.init_params(config, np.random.default_rng(0)), config,
+                         sn.measure_scales(boids, np.arange(len(boids["states"]))), {})
+        tables.append(sn.evaluate(model, boids, np.arange(4), (5,)))
+    markovian, swarmnet = (t["horizons"][5] for t in tables)
+    assert markovian["windows"] == swarmnet["windows"]
+    assert markovian["authors"]["skip"] == swarmnet["authors"]["skip"] > 0.01
+    for convention in ("ours", "authors"):
+        for baseline in ("copy_last", "constant_velocity"):
+            assert markovian[convention][baseline] == swarmnet[convention][baseline]
+        assert markovian[convention]["swarmnet"] < 100                # an untrained model, near the copy baseline
