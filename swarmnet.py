@@ -2000,12 +2000,13 @@ def calibration(model, data, episodes, windows=50, samples=100, steps=40, input_
     (seeded), `samples` futures of `steps` steps from each sampler (SAMPLERS; the deterministic
     model as a point) and as many continuations of the file's own noisy simulator from the same
     state (sims.continuations, the truth). Returns {sampler: {"coverage50", "coverage90" (P, 4),
-    "crps" (P, 4), "energy" (P,), "wasserstein" (2,) at step `at`}}, each averaged over the
-    windows, agents and truths; `steps` {1, ..., P}."""
+    "crps" (P, 4), "energy" (P,), "wasserstein" (2,) at step `at` (or the last, if sooner)}},
+    each averaged over the windows, agents and truths; steps 1, ..., P."""
     states = np.asarray(data["states"], dtype=np.float32)
     T, W = states.shape[1], model.config.window
     if T < W + steps:
         raise ValueError(f"--steps {steps}: a window of {W} and {steps} steps must fit in episodes of {T} steps")
+    at = min(at, steps)
     rng = np.random.default_rng(seed)
     chosen = np.stack([rng.choice(np.asarray(episodes), windows), rng.integers(0, T - W - steps + 1, windows)], 1)
     scores = {name: {"coverage50": 0.0, "coverage90": 0.0, "crps": 0.0, "energy": 0.0, "wasserstein": 0.0}
@@ -2034,6 +2035,7 @@ def calibration(model, data, episodes, windows=50, samples=100, steps=40, input_
 def format_calibration(scores, at=30):
     """calibration() as text: a row per sampler, averaged over steps, and coverage by step."""
     P = len(next(iter(scores.values()))["coverage50"])
+    at = min(at, P)
     lines = ["sampler        cover 50%  cover 90%   CRPS x     y      vx     vy    energy  "
              f"W1 x, y at step {at}"]
     for name, s in scores.items():

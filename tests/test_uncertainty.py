@@ -201,5 +201,7 @@ def test_cli_calibrate_compares_the_four_samplers(case, noisy, tmp_path, capsys)
     sn.save_checkpoint(model_path, trained)
     assert sn.main(argv + ["--split", "val"]) == 0
     assert "its 1 held-out validation episodes" in capsys.readouterr().out
+    assert sn.main(argv + ["--steps", "12"]) == 0                   # shorter than step 30: W1 at the last step
+    assert "W1 x, y at step 12" in capsys.readouterr().out
     assert sn.main(argv + ["--samples", "1"]) == 2
     assert "--samples 1: expected a whole number >= 2" in capsys.readouterr().err
