@@ -565,25 +565,29 @@ def run(name, scale_name="small", seeds=1, out="results", log=print):
     results = run_steps(name, steps, log)
     extra = (os.path.join(out, f"{name}.png"),) if name in ("samples", "sizes") else ()
     numbers, lines = report(plan, results, *extra)
-    trained = {}                                                   # each kind of model, as trained
+    trained, seconds = {}, {}                                      # each kind of model, as trained
     for step in steps:
         if step.kind == "train":
-            config = sn.load_checkpoint(step.out, bl.KINDS).config
+            model = sn.load_checkpoint(step.out, bl.KINDS)
+            seconds[os.path.basename(step.out)] = round(model.info["history"][-1]["elapsed_s"], 1)
+            config = model.config
             arch = step.argv[step.argv.index("--arch") + 1] if "--arch" in step.argv else \
                 f"{config.ARCH}, fine-tuned (only {', '.join(config.trainable)} train)"
             trained.setdefault(arch, bl.describe(config))
     record = {"experiment": name, "what": what, "scale": scale_name, "scale_settings": dataclasses.asdict(scale),
               "seeds": list(range(seeds)), "data_seed": 0, "split_seed": 0,
               "default_config": dataclasses.asdict(sn.CONFIGS["default"]), "models": trained,
-              **numbers, "commands": [s.command for s in steps],
+              **numbers, "commands": [s.command for s in steps], "training_seconds": seconds,
               "wall_seconds_this_run": round(time.perf_counter() - started, 1), "environment": environment(),
               "written": time.strftime("%Y-%m-%d %H:%M:%S")}
     _write_json(os.path.join(out, f"{name}.json"), record)
     commands = ["", "## How this was made", "",
                 f"`python experiments.py {name} --scale {scale_name} --seeds {seeds} --out {out}` ran these steps "
-                f"(training seeds {', '.join(map(str, range(seeds)))}; data seed 0, split seed 0; this run "
-                f"{sn._clock(record['wall_seconds_this_run'])} on {record['environment']['cpus']} CPUs, "
-                f"earlier runs' steps read back). Cells are the mean ± sample standard deviation over the seeds.",
+                f"(training seeds {', '.join(map(str, range(seeds)))}; data seed 0, split seed 0). Its "
+                f"{len(seconds)} trainings took {sn._clock(sum(seconds.values()))} in all, as their checkpoints "
+                f"measured them (on {record['environment']['cpus']} CPUs, shared with whatever else ran; "
+                f"the JSON has each); this run took {sn._clock(record['wall_seconds_this_run'])}, reading back "
+                f"what earlier runs had made. Cells are the mean ± sample standard deviation over the seeds.",
                 "", "```", *[s.command for s in steps if s.kind != "eval"], "```", ""]
     with open(os.path.join(out, f"{name}.md"), "w") as f:
         f.write("\n".join(lines + commands))

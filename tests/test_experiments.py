@@ -34,7 +34,7 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
     for name in ex.EXPERIMENTS:
         with open(os.path.join(tiny, f"{name}.json")) as f:
             record = json.load(f)
-        for key in ("experiment", "scale", "seeds", "rows", "commands", "environment", "wall_seconds_this_run",
+        for key in ("experiment", "scale", "seeds", "rows", "commands", "environment", "wall_seconds_this_run", "training_seconds",
                     "default_config", "models"):
             assert key in record, (name, key)
         assert record["experiment"] == name and record["scale"] == "tiny" and record["seeds"] == [0]
