@@ -277,7 +277,7 @@ READOUTS = ("change", "kinematic")
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    """Model sizes and the training curriculum. `CONFIGS` holds the two named ones."""
+    """Model sizes and the training curriculum. `CONFIGS` holds the named ones."""
     conv: tuple = (32, 64, 128)       # filters of the Conv1D layers over time (authors)
     kernel: int = 3                   # window W = 1 + len(conv) * (kernel - 1) = 7
     # conv=() is a Markovian model, Kipf's decoder: it sees the last state only (W = 1), and the
@@ -415,6 +415,10 @@ CONFIGS = {
     # the 5-step one by 18% and 29% (README, "Beating the paper"). `--readout change
     # --input-noise 0` is the model of the earlier results.
     "default": Config(aggregation="mean", readout="kinematic", input_noise=0.3),
+    # SwarmNet+: the default with dropout 0.2, of 0.05, 0.1 and 0.2 the rate whose MC-dropout
+    # futures covered the noisy simulator's best on validation windows (central 90%: 0.32, 0.38,
+    # 0.43; README, "SwarmNet+"). Every rate tried is still far too narrow.
+    "plus": Config(aggregation="mean", readout="kinematic", input_noise=0.3, dropout=0.2),
     # The authors' sizes, training numbers and sum (design.md §4-5): about 575k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
                     lr=(1e-3, 1e-3, 1e-3, 1e-3)),
@@ -2160,7 +2164,8 @@ def bench(batch=256, seconds=2.0, log=print):
         f"(GFLOP/s counts 3x the forward matrix products: forward + backward)")
     log(f"{'config':8} {'weights':>8} {'windows/s':>10} {'GFLOP/s':>8} {'matmul GFLOP/s':>15} {'ratio':>6}")
     rng = np.random.default_rng(0)
-    for name, config in CONFIGS.items():
+    for name in ("default", "paper"):                              # "plus" is the default's speed
+        config = CONFIGS[name]
         rate, graph = training_step_rate(config, batch=batch, seconds=seconds)
         achieved = 3 * forward_flops(config, graph) * rate / 1e9
         # The reference: the model's main product, all edges of a batch through one edge layer.
@@ -2341,7 +2346,8 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
                    help="go on with the interrupted training whose checkpoint is --out, with its own settings, "
                         "to the same weights as a run that never stopped")
     p.add_argument("--config", choices=sorted(configs), default=None,
-                   help="model sizes: default (small, minutes) or paper (the authors', ~575k weights)")
+                   help="default (small, minutes), plus (the default with dropout 0.2, for SwarmNet+'s "
+                        "sampling) or paper (the authors' sizes, ~575k weights)")
     p.add_argument("--seed", type=int, default=None, help="seed of the weights, the shuffling and dropout (default 0)")
     p.add_argument("--split-seed", type=int, default=None,
                    help="seed of the train/validation/test split (default 0: fixed, so that trainings with "

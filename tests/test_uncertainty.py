@@ -205,3 +205,7 @@ def test_cli_calibrate_compares_the_four_samplers(case, noisy, tmp_path, capsys)
     assert "W1 x, y at step 12" in capsys.readouterr().out
     assert sn.main(argv + ["--samples", "1"]) == 2
     assert "--samples 1: expected a whole number >= 2" in capsys.readouterr().err
+
+
+def test_the_plus_configuration_is_the_default_with_dropout():
+    assert sn.CONFIGS["plus"] == dataclasses.replace(sn.CONFIGS["default"], dropout=0.2)
