@@ -242,6 +242,8 @@ def run_step(step, log=print):
         finished = _finished(step.out) if os.path.exists(step.out) else None
         if finished:
             return step.out, False
+        if finished is None and os.path.exists(step.out):
+            log(f"  {step.out} cannot be read as a checkpoint: training it afresh")
         if finished is False:
             start = step.argv.index("--data") + 1
             data = step.argv[start:step.argv.index("--out")]           # every file, in order
@@ -511,7 +513,7 @@ def sizes_report(plan, results, out_png):
             if k == kind:
                 tuned.update(size_rows([results[p]["sizes"] for p in evaluations]))
         rows[f"{kind}_tuned"] = tuned
-    # the figure, from the first seed's tables
+    # the figure: the means over the seeds, in the shape plot_sizes reads
     as_tables = lambda stats: {n: {"horizons": {h: {c: {"swarmnet": stats[n][c][h]["mean"],
                                                         "constant_velocity": rows["constant_velocity"][n][c][h]["mean"]}
                                                     for c in ("ours", "authors")} for h in HORIZONS}} for n in stats}
