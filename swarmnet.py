@@ -607,15 +607,39 @@ class BatchGraph:
     @classmethod
     def build(cls, table, layout, dtype=np.float32):
         """The batch graph of windows whose layouts are table.graphs[layout[b]]; layout (B,)."""
-        from scipy import sparse
         first = table.graphs[0]
         B, A, N = len(layout), len(first.agents), len(first.agents) + len(first.context)
-        flat_src, flat_dst, into_agents, mean_into, from_nodes = {}, {}, {}, {}, {}
+        flat_src, flat_dst = {}, {}
         window = np.arange(B)[:, None]                                                     # (B, 1)
         for t in EDGE_TYPES:
             valid = table.valid[t][layout]                                                 # (B, E_max)
             flat_src[t] = (table.src[t][layout] + window * N)[valid]                       # (E,)
             flat_dst[t] = (table.dst[t][layout] + window * A)[valid]
+        return cls._assemble(first.agents, first.context, first.obstacles, B, flat_src, flat_dst, dtype)
+
+    @classmethod
+    def from_edge_types(cls, node_kind, edge_type, dtype=np.float32):
+        """The batch graph of windows that share node_kind (N,) but each have their own edges,
+        edge_type (B, N, N) (e.g. who sees whom at that moment; robots.py's decentralised swarm)."""
+        node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
+        B, N = len(edge_type), len(node_kind)
+        agents = np.flatnonzero(node_kind == sims.AGENT)
+        position = np.full(N, -1)
+        position[agents] = np.arange(len(agents))
+        flat_src, flat_dst = {}, {}
+        for t in EDGE_TYPES:
+            window, src, dst = np.nonzero(edge_type == t)                                  # (E,) each
+            flat_src[t], flat_dst[t] = window * N + src, window * len(agents) + position[dst]
+        return cls._assemble(agents, np.flatnonzero(node_kind != sims.AGENT),
+                             np.flatnonzero(node_kind == sims.OBSTACLE), B, flat_src, flat_dst, dtype)
+
+    @classmethod
+    def _assemble(cls, agents, context, obstacles, B, flat_src, flat_dst, dtype):
+        """The sparse sums along a batch's flat edge lists."""
+        from scipy import sparse
+        A, N = len(agents), len(agents) + len(context)
+        into_agents, mean_into, from_nodes = {}, {}, {}
+        for t in EDGE_TYPES:
             edges = np.arange(len(flat_src[t]))
             ones = np.ones(len(edges), dtype=dtype)
             into_agents[t] = sparse.csr_matrix((ones, (flat_dst[t], edges)), shape=(B * A, len(edges)))
@@ -623,8 +647,7 @@ class BatchGraph:
             mean_into[t] = sparse.csr_matrix(((1 / degree[flat_dst[t]]).astype(dtype), (flat_dst[t], edges)),
                                              shape=(B * A, len(edges)))
             from_nodes[t] = sparse.csr_matrix((ones, (flat_src[t], edges)), shape=(B * N, len(edges)))
-        return cls(first.agents, first.context, first.obstacles, B, flat_src, flat_dst, into_agents, mean_into,
-                   from_nodes)
+        return cls(agents, context, obstacles, B, flat_src, flat_dst, into_agents, mean_into, from_nodes)
 
     def has(self, t):
         return len(self.flat_src[t]) > 0
@@ -2056,10 +2079,12 @@ def format_calibration(scores, at=30):
     return "\n".join(lines)
 
 
-def plot_samples(data, episode, start, window, futures, truth, graph, out, highlight=(0, 1), at=30, title=""):
+def plot_samples(data, episode, start, window, futures, truth, graph, out, highlight=(0, 1), at=30, title="",
+                 reference=None):
     """The paper's SwarmNet+ figure: every agent's sampled futures (thin lines: their envelope),
     two agents highlighted, the truth dashed, and the distributions of x and y `at` steps ahead
-    for the highlighted agents."""
+    for the highlighted agents. `reference` (M, P, A, 4), e.g. the simulator's own continuations
+    of the same state, is drawn as an outline over those distributions, to compare with."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -2091,7 +2116,15 @@ def plot_samples(data, episode, start, window, futures, truth, graph, out, highl
     for row, a in enumerate(highlight[:2]):
         for col, (k, name) in enumerate(((0, "x"), (1, "y"))):
             hist = fig.add_subplot(grid[row, 1 + col])
-            hist.hist(futures[:, at - 1, a, k], bins=30, color=colours(row), alpha=0.8)
+            values = futures[:, at - 1, a, k]
+            bins = 30
+            if reference is not None:
+                # Shared bins, both normalised: the samples and the simulator are read as densities.
+                bins = np.histogram_bin_edges(np.concatenate([values, reference[:, at - 1, a, k]]), bins=30)
+                hist.hist(reference[:, at - 1, a, k], bins=bins, density=True, histtype="step", color="k",
+                          lw=1.5, label="simulator")
+            hist.hist(values, bins=bins, density=reference is not None, color=colours(row), alpha=0.8,
+                      label="SwarmNet+")
             hist.axvline(truth[at - 1, a, k], color="k", ls="--", label="truth")
             hist.set_title(f"agent {a}: {name} at step {at}", fontsize=9)
             hist.legend(fontsize=7)
@@ -2315,6 +2348,7 @@ def _check_flags(args):
         need(args.samples >= 1, "--samples", "a whole number >= 1")
         need(args.steps >= 1, "--steps", "a whole number >= 1")
         need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
+        need(args.continuations >= 0, "--continuations", "a whole number >= 0")
     if args.command == "calibrate":
         need(args.windows >= 1, "--windows", "a whole number >= 1")
         need(args.samples >= 2, "--samples", "a whole number >= 2")
@@ -2419,6 +2453,9 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     p.add_argument("--highlight", type=int, nargs=2, default=[0, 1], help="the two agents drawn in colour "
                                                                           "(default 0 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the dropout masks and the noise (default 0)")
+    p.add_argument("--continuations", type=int, default=0,
+                   help="also run the file's own simulator this many times from the window's last state and draw "
+                        "its distribution at step 30 over the samples' (default 0: none)")
     p.add_argument("--out", required=True, help="picture to write (.png); FILE.npz gets the samples")
     p = sub.add_parser("calibrate", help="SwarmNet+: how well its sampled futures match the simulator's own "
                                          "noisy continuations, for four samplers")
@@ -2550,12 +2587,19 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
                 raise ValueError(f"--highlight {' '.join(map(str, args.highlight))}: expected two different "
                                  f"agents, 0 to {A - 1}")
             arrays = os.path.splitext(args.out)[0] + ".npz"
-            sims.write_npz(arrays, {"samples": futures, "truth": truth, "episode": np.int64(args.episode),
-                                    "start": np.int64(args.start), "input_noise": np.float64(args.input_noise),
-                                    "dropout": np.float64(model.config.dropout if not args.no_dropout else 0.0),
-                                    "seed": np.int64(args.seed)})
+            saved = {"samples": futures, "truth": truth, "episode": np.int64(args.episode),
+                     "start": np.int64(args.start), "input_noise": np.float64(args.input_noise),
+                     "dropout": np.float64(model.config.dropout if not args.no_dropout else 0.0),
+                     "seed": np.int64(args.seed)}
+            reference = None
+            if args.continuations:
+                last = args.start + model.config.window - 1
+                reference = sims.continuations(data, args.episode, last, args.steps, args.continuations,
+                                               seed=args.seed + 1)[:, :, graph.agents]
+                saved["continuations"] = reference
+            sims.write_npz(arrays, saved)
             plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
-                         tuple(args.highlight))
+                         tuple(args.highlight), reference=reference)
             log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
         elif args.command == "calibrate":
             model, data = load_checkpoint(args.model, kinds), sims.load(args.data)

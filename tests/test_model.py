@@ -260,6 +260,26 @@ def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggreg
         np.testing.assert_allclose(grads[name], sum(g[name] for _, g in backward), rtol=1e-10, atol=1e-14)
 
 
+@pytest.mark.parametrize("aggregation", ["sum", "mean", "attention"])
+def test_a_batch_graph_from_each_windows_edge_types_is_the_one_from_their_layouts(rng, aggregation):
+    # Goal, obstacle and 4 agents; each window drops edges at random (robots.py's decentralised swarm).
+    kind = np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 4)
+    full = sims.edge_types(kind)
+    edge_type = np.where(rng.random((5,) + full.shape) < 0.6, full, sims.NO_EDGE)   # (5, N, N)
+    graphs = [sn.Graph.build(kind, e, dtype=np.float64) for e in edge_type]
+    from_layouts = sn.BatchGraph.build(sn.LayoutTable.build(graphs), np.arange(5), dtype=np.float64)
+    from_edges = sn.BatchGraph.from_edge_types(kind, edge_type, dtype=np.float64)
+    for t in sn.EDGE_TYPES:
+        np.testing.assert_array_equal(from_edges.flat_src[t], from_layouts.flat_src[t])
+        np.testing.assert_array_equal(from_edges.flat_dst[t], from_layouts.flat_dst[t])
+    config = dataclasses.replace(TINY, aggregation=aggregation)
+    params, scales = random_params(config, rng), random_scales(rng)
+    window = rng.standard_normal((5, config.window, len(kind), 4))
+    out, _ = sn.step_forward(window, params, config, from_edges, scales)
+    alone = np.concatenate([sn.step_forward(window[b:b + 1], params, config, graphs[b], scales)[0] for b in range(5)])
+    np.testing.assert_allclose(out, alone, rtol=1e-12)
+
+
 def batch_graph_step_error(rng, backward=sn.step_backward):
     graphs = chase_layouts(rng, 2)
     graph = sn.BatchGraph.build(sn.LayoutTable.build(graphs), np.array([0, 1, 1]), dtype=np.float64)

@@ -166,6 +166,22 @@ def noisy():
     return sims.validate(sims.simulate("boids", 6, steps=40, seed=3, noise=sims.Noise(perception=1.0, motor=1.0)))
 
 
+def test_cli_sample_draws_the_simulators_own_continuations_beside_the_samples(case, noisy, tmp_path):
+    _, model = case
+    path, model_path = str(tmp_path / "noisy.npz"), str(tmp_path / "plus.npz")
+    sims.save(path, noisy)
+    sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
+    out = tmp_path / "futures.png"
+    assert sn.main(["sample", "--model", model_path, "--data", path, "--episode", "2", "--start", "3", "--samples",
+                    "10", "--steps", "30", "--continuations", "40", "--seed", "5", "--out", str(out)]) == 0
+    saved = np.load(tmp_path / "futures.npz")
+    expected = sims.continuations(noisy, 2, 3 + model.config.window - 1, 30, 40, seed=6)[:, :, 2:]
+    np.testing.assert_array_equal(saved["continuations"], expected)
+    assert saved["continuations"].std(axis=0)[-1].min() > 0       # noisy: the 40 futures differ
+    assert sn.main(["sample", "--model", model_path, "--data", path, "--continuations", "-1",
+                    "--out", str(out)]) == 2
+
+
 def test_a_sampler_that_draws_from_the_simulator_itself_is_calibrated(case, noisy, monkeypatch):
     _, model = case
     W = model.config.window
