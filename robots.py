@@ -1,0 +1,601 @@
+"""robots.py: a clone swarm of e-puck robots driven by a trained SwarmNet, measured against the original.
+
+    python robots.py --model boids_model.npz --episodes 20 --out clone.gif       # the clone beside the original
+    python robots.py --model chaser_model.npz --behaviour chaser --episodes 20
+    python robots.py --model boids_model.npz --agents 3 5 10 20                  # one model, other swarm sizes
+    python robots.py --model boids_model.npz --radius 80 40 20 10 --plot radius.png   # decentralised
+
+The paper's second use of SwarmNet ("SwarmNet as a Policy for Controlling Clone Swarms"): a model
+trained on recorded Boids or chaser trajectories becomes the control policy of a new swarm of
+simulated differential-drive robots, which should then behave like the swarm it learned from.
+The same robots, from the same starts, driven by the original rules (sims.boids_acceleration,
+sims.chaser_acceleration), are the reference, and behaviour metrics compare the two.
+
+Units, chosen so that the robot fits the Boids' scale: one arena unit is 2.5 cm and one time
+unit (the simulators' second) is 2 s. The e-puck's body radius of 3.7 cm is then 1.48 units (two
+bodies side by side span the Boids' separation distance of 3), and its top speed, 6.28 rad/s on
+wheels of 2.05 cm, 12.9 cm/s, is 10.3 units per time unit, just above the Boids' limit of 10.
+
+The robot (section 1): unicycle kinematics x' = v cos(th), y' = v sin(th), th' = w, integrated
+exactly along arcs; wheel speeds (v -+ w L/2) / r; when a wheel would exceed its limit, both
+wheels are scaled by the same factor, which keeps the curvature w / v (the path) and slows the
+robot along it. The controller (section 2) tracks a desired planar velocity u with the look-ahead
+point, the point d ahead of the axle's centre: v = u . e, w = u . e_perp / d makes that point move
+at exactly u while no wheel saturates. The look-ahead point is the robot's position as SwarmNet
+and the rules see it; the controller runs ten times per model step of dt = 0.3.
+
+The closed loop (section 4): the first W states come from the original rules; then each model
+step the robots' observed states fill SwarmNet's window, the predicted next state gives every
+robot its desired velocity, and the robots move. The desired velocity is the predicted change of
+position over the step divided by dt (`--command displacement`, the default): it is where the
+robot should be at the next step, measured from where it really is, so tracking errors do not
+add up; `--command velocity` uses the predicted velocity (in the training data, simulated by
+semi-implicit Euler, the two are the same). Goals and obstacles are context nodes as in training.
+
+Left out, and why: no physics at contact. Bodies that touch pass through each other, and through
+obstacles; every contact is counted instead (robot-robot: bodies closer than two radii; obstacle:
+a body overlapping an obstacle). The counts say how often a real swarm would collide, which is
+the question, and the clone and the original share this simplification, so the comparison is
+fair. No wheel slip, sensor noise or delays, for the same reason.
+"""
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+import sims
+import swarmnet as sn
+
+# Shape legend: E episodes, T recorded steps, N nodes (context first, then robots), A robots,
+# K obstacles; a pose is (x, y, th) of the axle's centre, a state (x, y, vx, vy) of the
+# look-ahead point.
+
+
+# ---- 1. The robot: units, wheels and kinematics -------------------------------------------------
+
+UNIT_METRES = 0.025      # one arena unit
+TIME_SECONDS = 2.0       # one time unit (the simulators' second)
+
+
+@dataclasses.dataclass(frozen=True)
+class EPuck:
+    """The e-puck in arena units and time units (metres / UNIT_METRES, seconds / TIME_SECONDS)."""
+    wheel_radius: float = 0.0205 / UNIT_METRES      # 0.82
+    axle: float = 0.052 / UNIT_METRES               # 2.08, between the wheels
+    max_wheel_speed: float = 6.28 * TIME_SECONDS    # 12.56 rad per time unit
+    body_radius: float = 0.037 / UNIT_METRES        # 1.48
+    look_ahead: float = 0.04 / UNIT_METRES          # 1.6: the controller's d (design.md: 3-5 cm)
+
+    @property
+    def top_speed(self):
+        """Both wheels at their limit: 10.3 units per time unit."""
+        return self.wheel_radius * self.max_wheel_speed
+
+
+def wheel_speeds(v, w, robot):
+    """Forward speed v and turn rate w (E, A) -> the left and right wheels' angular speeds."""
+    half = w * robot.axle / 2
+    return (v - half) / robot.wheel_radius, (v + half) / robot.wheel_radius
+
+
+def saturate(v, w, robot):
+    """(v, w) with both wheels scaled by the same factor when one exceeds the limit: the
+    curvature w / v is kept, and the faster wheel runs at exactly the limit."""
+    left, right = wheel_speeds(v, w, robot)
+    scale = np.maximum(1.0, np.maximum(np.abs(left), np.abs(right)) / robot.max_wheel_speed)
+    return v / scale, w / scale
+
+
+def move(pose, v, w, h):
+    """Drive for time h at constant (v, w): pose (E, A, 3) -> pose, exactly along the arc. The
+    arc's chord is 2 (v / w) sin(w h / 2) = v h sinc(w h / 2 pi) (v h when w = 0, no branch), in
+    the direction halfway through the turn."""
+    turn = w * h
+    chord = v * h * np.sinc(turn / (2 * np.pi))
+    middle = pose[..., 2] + turn / 2
+    return np.stack([pose[..., 0] + chord * np.cos(middle), pose[..., 1] + chord * np.sin(middle),
+                     pose[..., 2] + turn], axis=-1)
+
+
+# ---- 2. The controller: a desired velocity -> wheel commands ------------------------------------
+
+def _heading(pose):
+    """Unit vectors along and across the robot: e, e_perp (E, A, 2)."""
+    cos, sin = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+    return np.stack([cos, sin], axis=-1), np.stack([-sin, cos], axis=-1)
+
+
+def look_ahead_point(pose, robot):
+    """Where the robot is, as the swarm sees it: d ahead of the axle's centre (E, A, 2)."""
+    along, _ = _heading(pose)
+    return pose[..., :2] + robot.look_ahead * along
+
+
+def point_velocity(pose, v, w, robot):
+    """The look-ahead point's velocity under (v, w): v e + d w e_perp (E, A, 2)."""
+    along, across = _heading(pose)
+    return v[..., None] * along + (robot.look_ahead * w)[..., None] * across
+
+
+def look_ahead_command(pose, u, robot):
+    """The (v, w) that move the look-ahead point at the desired velocity u (E, A, 2)."""
+    along, across = _heading(pose)
+    return (u * along).sum(-1), (u * across).sum(-1) / robot.look_ahead
+
+
+def track(pose, u, duration, robot, substeps=10):
+    """Hold the desired velocity u (E, A, 2) for `duration`: `substeps` control steps, each
+    computing (v, w) from the current pose, saturating the wheels and driving along the arc.
+    -> (pose, the look-ahead point's velocity at the end (E, A, 2), whether a wheel saturated
+    during the step (E, A))."""
+    h = duration / substeps
+    saturated = np.zeros(pose.shape[:-1], dtype=bool)
+    for _ in range(substeps):
+        v, w = look_ahead_command(pose, u, robot)
+        v_wheels, w_wheels = saturate(v, w, robot)
+        saturated |= np.abs(v_wheels - v) + np.abs(w_wheels - w) > 1e-12
+        pose = move(pose, v_wheels, w_wheels, h)
+    return pose, point_velocity(pose, v_wheels, w_wheels, robot), saturated
+
+
+# ---- 3. The world: starts, context and the original rules ---------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class World:
+    """What the swarm lives in, for E episodes: the behaviour's rule and its parameters, the goal
+    (E, 2) and obstacles (E, K, 2) of Boids, the chase graph (E, A, A) of the chaser."""
+    behaviour: str
+    variant: str
+    params: object
+    dt: float
+    node_kind: np.ndarray                 # (N,) context first, then the robots, as in training
+    goal: np.ndarray = None
+    obstacles: np.ndarray = None
+    chase: np.ndarray = None
+
+    @property
+    def context(self):
+        """The context nodes' states (E, N - A, 4): goal and obstacles, standing still."""
+        E = len(self.goal) if self.goal is not None else len(self.chase)
+        if self.behaviour == "chaser":
+            return np.zeros((E, 0, 4))
+        places = np.concatenate([self.goal[:, None], self.obstacles], axis=1)       # (E, 1 + K, 2)
+        return np.concatenate([places, np.zeros_like(places)], axis=-1)
+
+    @property
+    def obstacle_radius(self):
+        return getattr(self.params, "obstacle_radius", 0.0)
+
+
+def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", obstacles=None, dt=0.3):
+    """Fresh starts and context for `episodes` episodes, drawn by the simulator (sims.simulate's
+    episode i of `seed`). -> (World, start states (E, A, 4))."""
+    data = sims.simulate(behaviour, episodes, agents=agents, obstacles=obstacles, steps=2, dt=dt, seed=seed,
+                         params=params, variant=variant)
+    first = data["states"][:, 0].astype(np.float64)                # (E, N, 4)
+    kind = data["node_kind"]
+    robots = first[:, kind == sims.AGENT]
+    params = sims.VARIANTS[variant][behaviour](**data["meta"]["params"])
+    if behaviour == "chaser":
+        world = World(behaviour, variant, params, dt, kind, chase=data["chase_graph"].astype(np.float64))
+    else:
+        world = World(behaviour, variant, params, dt, kind, goal=first[:, kind == sims.GOAL, :2][:, 0],
+                      obstacles=first[:, kind == sims.OBSTACLE, :2])
+    return world, robots
+
+
+def rules_velocity(states, world):
+    """The original rules' next velocity for every robot, from the robots' states (E, A, 4): the
+    simulator's semi-implicit Euler step, v + a dt with both clipped (sims.integrate)."""
+    pos, vel = states[..., :2], states[..., 2:]
+    if world.behaviour == "chaser":
+        acc = sims.chaser_acceleration(pos, world.chase)
+    else:
+        acc = sims.RULES[world.variant, "boids"](pos, vel, world.goal, world.obstacles, world.params)
+    return sims.integrate(pos, vel, acc, world.dt, world.params.max_speed, world.params.max_acceleration)[1]
+
+
+# ---- 4. The closed loop: policies drive the robots ----------------------------------------------
+# A policy maps the window of the swarm's observed states (E, W, N, 4), context included, to every
+# robot's desired velocity for the next step (E, A, 2).
+
+class Rules:
+    """The original swarm: its rules on the robots."""
+    window = 1
+
+    def __call__(self, window, world):
+        return rules_velocity(window[:, -1, world.node_kind == sims.AGENT], world)
+
+
+class Clone:
+    """SwarmNet as the policy. `radius` None: centralised, the model sees the whole swarm; a
+    number: decentralised, each robot's prediction hears only the robots and obstacles within
+    that distance of it (to an obstacle's surface), and the goal always. The graph step is one
+    round of messages into each robot, so dropping the edges from what a robot cannot see is
+    exactly that robot running SwarmNet on its own neighbourhood."""
+
+    def __init__(self, model, command="displacement", radius=None):
+        if command not in COMMANDS:
+            raise ValueError(f"command '{command}': expected one of {', '.join(COMMANDS)}")
+        self.model, self.command, self.radius = model, command, radius
+        self.window = model.config.window
+        self._graphs = {}
+
+    def graph(self, window, world):
+        kind = tuple(world.node_kind)
+        if kind not in self._graphs:
+            self._graphs[kind] = sn.Graph.build(world.node_kind, sims.edge_types(world.node_kind))
+        if self.radius is None:
+            return self._graphs[kind]
+        return sn.BatchGraph.from_edge_types(world.node_kind, visible_edges(window[:, -1], world, self.radius))
+
+    def __call__(self, window, world):
+        model = self.model
+        graph = self.graph(window, world)
+        prediction, _ = sn.rollout_forward(window.astype(np.float32), model.params, model.config, graph,
+                                           model.scales, 1, keep=False)
+        following = prediction[:, 0].astype(np.float64)            # (E, A, 4)
+        if self.command == "velocity":
+            return following[..., 2:]
+        return (following[..., :2] - window[:, -1, graph.agents, :2]) / world.dt
+
+
+COMMANDS = ("displacement", "velocity")
+
+
+def visible_edges(states, world, radius):
+    """Every episode's edges (E, N, N) with those from what the destination robot cannot see
+    removed: robots farther than `radius`, obstacles whose surface is farther; the goal is
+    always seen. states (E, N, 4), the nodes' latest."""
+    kind = world.node_kind
+    pos = states[..., :2]
+    distance = np.sqrt(((pos[:, :, None] - pos[:, None, :]) ** 2).sum(-1))          # (E, src, dst)
+    distance = np.where((kind == sims.OBSTACLE)[None, :, None], distance - world.obstacle_radius, distance)
+    seen = (distance <= radius) | (kind == sims.GOAL)[None, :, None]
+    return np.where(seen, sims.edge_types(kind)[None], sims.NO_EDGE)
+
+
+@dataclasses.dataclass
+class Run:
+    """One swarm's episodes: the observed states (E, T, A, 4), the robots' poses (E, T, A, 3), and
+    where a wheel saturated (E, T, A)."""
+    states: np.ndarray
+    poses: np.ndarray
+    saturated: np.ndarray
+
+
+def start_poses(starts, robot):
+    """Robots facing along their start velocities, their look-ahead points at the start
+    positions: starts (E, A, 4) -> poses (E, A, 3)."""
+    heading = np.arctan2(starts[..., 3], starts[..., 2])
+    along = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    return np.concatenate([starts[..., :2] - robot.look_ahead * along, heading[..., None]], axis=-1)
+
+
+def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10, first=None):
+    """Drive E swarms of robots for `steps` recorded states from `starts` (E, A, 4): the first
+    policy.window states under `first` (the original rules; None: the policy throughout), then
+    `policy`. -> Run. The start velocities are the look-ahead points' (robots facing along them)."""
+    first = Rules() if first is None else first
+    E, A, _ = starts.shape
+    context = world.context                                         # (E, N - A, 4)
+    robots = world.node_kind == sims.AGENT
+    pose = start_poses(starts, robot)
+    along, _ = _heading(pose)
+    # A robot starts as fast as it can go along its heading (look_ahead_command: w = 0).
+    speed = np.minimum((starts[..., 2:] * along).sum(-1), robot.top_speed)
+    state = np.concatenate([look_ahead_point(pose, robot), speed[..., None] * along], axis=-1)
+    nodes = np.zeros((E, steps, len(world.node_kind), 4))          # (E, T, N, 4)
+    nodes[:, :, ~robots] = context[:, None]
+    nodes[:, 0, robots] = state
+    poses = np.zeros((E, steps, A, 3))
+    poses[:, 0] = pose
+    saturated = np.zeros((E, steps, A), dtype=bool)
+    for t in range(1, steps):
+        driver = first if t < policy.window else policy
+        window = nodes[:, max(0, t - driver.window):t]             # (E, W, N, 4)
+        u = driver(window, world)                                  # (E, A, 2)
+        pose, velocity, saturated[:, t] = track(pose, u, world.dt, robot, substeps)
+        nodes[:, t, robots] = np.concatenate([look_ahead_point(pose, robot), velocity], axis=-1)
+        poses[:, t] = pose
+    return Run(nodes[:, :, robots], poses, saturated)
+
+
+# ---- 5. Behaviour metrics: the clone against the original ---------------------------------------
+
+REACH = 10.0             # the goal is reached when the swarm's centre comes this close (25 cm)
+
+METRICS = (
+    # name, what one value is, unit
+    ("goal reached", "episode", "share"),
+    ("time to goal", "episode that reached it", "time units"),
+    ("robot contacts", "episode", "pair-steps"),
+    ("obstacle contacts", "episode", "robot-steps"),
+    ("polarisation", "step", "|mean heading|"),
+    ("nearest neighbour", "robot-step", "units"),
+    ("speed", "robot-step", "units / time unit"),
+    ("turn rate", "robot-step", "rad / time unit"),
+    ("saturated", "robot-step", "share"),
+)
+
+
+def behaviour(run, world, robot=EPuck(), since=0):
+    """The behaviour metrics of a run as distributions: {name: 1-D array of values, one per what
+    METRICS says}. The per-step ones are taken from step `since` on (the clone's own steps)."""
+    pos, vel = run.states[..., :2], run.states[..., 2:]             # (E, T, A, 2)
+    E, T, A, _ = pos.shape
+    values = {}
+    if world.behaviour != "chaser":
+        centre = pos.mean(axis=2)                                   # (E, T, 2)
+        near = np.sqrt(((centre - world.goal[:, None]) ** 2).sum(-1)) < REACH      # (E, T)
+        reached = near.any(axis=1)
+        values["goal reached"] = reached.astype(float)
+        values["time to goal"] = np.argmax(near, axis=1)[reached] * world.dt
+    body = run.poses[..., :2]                                       # the bodies' centres (E, T, A, 2)
+    gap = np.sqrt(((body[:, :, :, None] - body[:, :, None, :]) ** 2).sum(-1))      # (E, T, A, A)
+    pairs = np.triu(np.ones((A, A), dtype=bool), 1)
+    values["robot contacts"] = ((gap < 2 * robot.body_radius) & pairs).sum(axis=(1, 2, 3)).astype(float)
+    if world.obstacles is not None and world.obstacles.shape[1]:
+        to_obstacle = np.sqrt(((body[:, :, :, None] - world.obstacles[:, None, None]) ** 2).sum(-1))  # (E, T, A, K)
+        values["obstacle contacts"] = (to_obstacle < world.obstacle_radius + robot.body_radius).sum(
+            axis=(1, 2, 3)).astype(float)
+    later = slice(since, None)
+    speed = np.sqrt((vel ** 2).sum(-1))                             # (E, T, A)
+    heading = vel / np.maximum(speed, 1e-9)[..., None]
+    values["polarisation"] = np.sqrt((heading.mean(axis=2) ** 2).sum(-1))[:, later].ravel()
+    if A > 1:
+        gap_points = np.sqrt(((pos[:, :, :, None] - pos[:, :, None, :]) ** 2).sum(-1)) + np.diag(np.full(A, np.inf))
+        values["nearest neighbour"] = gap_points.min(axis=-1)[:, later].ravel()
+    values["speed"] = speed[:, later].ravel()
+    turn = np.diff(run.poses[..., 2], axis=1)                       # unwrapped headings: (E, T - 1, A)
+    values["turn rate"] = (np.abs(turn) / world.dt)[:, max(since - 1, 0):].ravel()
+    values["saturated"] = run.saturated[:, max(since, 1):].ravel().astype(float)
+    return values
+
+
+def compare(original, clone):
+    """Rows (name, unit, original's mean, clone's mean, 1-Wasserstein distance between the two
+    distributions) for every metric both have."""
+    from scipy.stats import wasserstein_distance
+    rows = []
+    for name, _, unit in METRICS:
+        if name not in original or name not in clone:
+            continue
+        a, b = original[name], clone[name]
+        mean = lambda x: float(x.mean()) if len(x) else math.nan
+        distance = float(wasserstein_distance(a, b)) if len(a) and len(b) else math.nan
+        rows.append((name, unit, mean(a), mean(b), distance))
+    return rows
+
+
+def format_compare(rows, title, against="original"):
+    lines = [title, f"{'metric':<20}{against:>12}{'clone':>12}{'W1':>10}   unit"]
+    for name, unit, a, b, distance in rows:
+        lines.append(f"{name:<20}{a:>12.3f}{b:>12.3f}{distance:>10.3f}   {unit}")
+    return "\n".join(lines)
+
+
+# ---- 6. Pictures ---------------------------------------------------------------------------------
+
+def _draw(ax, run, world, episode, upto, robot, title):
+    import matplotlib.pyplot as plt
+    colours = plt.get_cmap("tab10")
+    if world.behaviour != "chaser":
+        for centre in world.obstacles[episode]:
+            ax.add_patch(plt.Circle(centre, world.obstacle_radius, color="0.3", alpha=0.6))
+        ax.plot(*world.goal[episode], "*", color="gold", mec="k", ms=14)
+    for a in range(run.states.shape[2]):
+        colour = colours(a % 10)
+        trace = run.states[episode, :upto, a, :2]
+        ax.plot(trace[:, 0], trace[:, 1], "-", color=colour, lw=1, alpha=0.7)
+        x, y, heading = run.poses[episode, upto - 1, a]
+        ax.add_patch(plt.Circle((x, y), robot.body_radius, fc=colour, ec="k", lw=0.8, zorder=3))
+        ax.plot([x, x + 1.6 * robot.body_radius * np.cos(heading)], [y, y + 1.6 * robot.body_radius * np.sin(heading)],
+                "-", color="k", lw=1.2, zorder=4)
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=10)
+
+
+def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10):
+    """The robots of one episode under each run {label: Run}, side by side: bodies (their
+    heading a black line), the look-ahead points' traces, goal and obstacle. .png: the whole
+    episode; .gif: an animation."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    labels = list(runs)
+    T = runs[labels[0]].states.shape[1]
+    every = np.concatenate([runs[k].states[episode, :, :, :2].reshape(-1, 2) for k in labels])
+    if world.behaviour != "chaser":
+        every = np.concatenate([every, world.goal[episode][None], world.obstacles[episode]])
+    low, high = every.min(axis=0), every.max(axis=0)
+    pad = 0.05 * (high - low).max() + world.obstacle_radius + robot.body_radius
+    fig, axes = plt.subplots(1, len(labels), figsize=(5.5 * len(labels), 5.5), squeeze=False)
+
+    def frame(t):
+        for ax, label in zip(axes[0], labels):
+            ax.clear()
+            _draw(ax, runs[label], world, episode, t, robot, f"{label}, step {t}/{T}")
+            ax.set_xlim(low[0] - pad, high[0] + pad)
+            ax.set_ylim(low[1] - pad, high[1] + pad)
+
+    if str(out).endswith(".png"):
+        frame(T)
+        fig.savefig(out, dpi=110, bbox_inches="tight")
+    else:
+        FuncAnimation(fig, frame, frames=range(1, T + 1)).save(out, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+
+
+def plot_metrics(tables, xlabel, out, title=""):
+    """Each metric's W1 distance to the original and its mean, against swarm size or sensing
+    radius: tables {x: {label: rows}} with rows from compare()."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = ["goal reached", "robot contacts", "obstacle contacts", "polarisation", "nearest neighbour", "speed"]
+    xs = list(tables)
+    first = next(iter(tables.values()))
+    names = [n for n in names if any(row[0] == n for rows in first.values() for row in rows)]
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.2), layout="constrained")
+    positions = np.arange(len(xs))
+    for ax, name in zip(np.atleast_1d(axes), names):
+        for label in first:
+            row = lambda x: next(r for r in tables[x][label] if r[0] == name)
+            ax.plot(positions, [row(x)[3] for x in xs], "o-", label=label)
+        ax.plot(positions, [row(x)[2] for x in xs], "k--", label="original")
+        ax.set_xticks(positions, [str(x) for x in xs])
+        ax.set_xlabel(xlabel)
+        ax.set_title(name, fontsize=10)
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+# ---- 7. Command line -----------------------------------------------------------------------------
+
+def world_like_training(model, behaviour, episodes, agents, seed):
+    """make_world with the simulator settings of the model's training data (its meta), so that
+    the robots live in the world the model learned."""
+    meta = model.info.get("data_meta") or {}
+    trained = meta.get("simulator")
+    if behaviour is None:
+        behaviour = trained or "boids"
+    if behaviour not in ("boids", "chaser"):
+        raise ValueError(f"--behaviour {behaviour}: expected boids or chaser")
+    if trained is not None and trained != behaviour:
+        raise ValueError(f"--behaviour {behaviour}: the model was trained on {trained} data; expected "
+                         f"--behaviour {trained}, or a model trained on {behaviour}")
+    variant = meta.get("variant", "ours")
+    params = sims.VARIANTS[variant][behaviour](**meta["params"]) if "params" in meta else None
+    obstacles = meta.get("obstacles")
+    agents = agents if agents is not None else meta.get("agents", 5)
+    return make_world(behaviour, episodes, agents, seed, params, variant, obstacles, meta.get("dt", 0.3))
+
+
+def clone_against_original(model, behaviour, episodes, agents, steps, seed, command="displacement", radii=(None,),
+                           robot=EPuck(), substeps=10, log=print):
+    """Both swarms on the same starts: (world, {label: Run}, {label: rows against the original}).
+    Labels: "original", then "clone" (radius None) or "clone, radius R"."""
+    world, starts = world_like_training(model, behaviour, episodes, agents, seed)
+    clock = time.perf_counter()
+    runs = {"original": run_swarm(Rules(), world, starts, steps, robot, substeps)}
+    for radius in radii:
+        label = "clone" if radius is None else f"clone, radius {radius:g}"
+        runs[label] = run_swarm(Clone(model, command, radius), world, starts, steps, robot, substeps)
+        log(f"  {label}: {episodes} episodes of {len(starts[0])} robots x {steps} steps, "
+            f"{time.perf_counter() - clock:.1f}s")
+    original = behaviour_of(runs["original"], world, model, robot)
+    tables = {label: compare(original, behaviour_of(run, world, model, robot))
+              for label, run in runs.items() if label != "original"}
+    return world, runs, tables
+
+
+def behaviour_of(run, world, model, robot):
+    return behaviour(run, world, robot, since=model.config.window)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="robots.py",
+        description="A clone swarm: e-puck robots driven by a trained SwarmNet, against the same robots under the "
+                    "original rules.")
+    parser.add_argument("--model", required=True, help="a SwarmNet checkpoint trained on boids or chaser data (.npz)")
+    parser.add_argument("--behaviour", choices=("boids", "chaser"), default=None,
+                        help="the original rules (default: what the model was trained on)")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes, each from its own start (default 20)")
+    parser.add_argument("--agents", type=int, nargs="+", default=None,
+                        help="robots per swarm; several: a table for each (default: the training data's count)")
+    parser.add_argument("--steps", type=int, default=100, help="recorded steps of dt each per episode (default 100)")
+    parser.add_argument("--radius", type=float, nargs="+", default=None,
+                        help="decentralised: each robot sees only this far; several: one clone each, beside the "
+                             "centralised one (default: centralised only)")
+    parser.add_argument("--command", choices=COMMANDS, default="displacement",
+                        help="which part of the prediction is the desired velocity (default displacement: the "
+                             "predicted change of position / dt)")
+    parser.add_argument("--substeps", type=int, default=10, help="control steps per model step (default 10)")
+    parser.add_argument("--seed", type=int, default=1,
+                        help="seed of the starts (default 1; training files are usually seed 0)")
+    parser.add_argument("--out", default=None, help="one episode, clone beside original (.png or .gif)")
+    parser.add_argument("--episode", type=int, default=0, help="the episode --out draws (default 0)")
+    parser.add_argument("--plot", default=None,
+                        help="the metrics against --agents or --radius (.png), when several are given")
+    parser.add_argument("--json", default=None, help="write every table to this file (.json)")
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except (ValueError, sn.CheckpointError, sims.DatasetError, OSError) as err:
+        print(f"robots.py: error: {err}", file=sys.stderr)
+        return 2
+
+
+def run(args):
+    for name, value, low in (("--episodes", args.episodes, 1), ("--steps", args.steps, 2),
+                             ("--substeps", args.substeps, 1), ("--seed", args.seed, 0)):
+        if value < low:
+            raise ValueError(f"{name} {value}: expected a whole number >= {low}")
+    if args.agents is not None and min(args.agents) < 2:
+        raise ValueError(f"--agents {' '.join(map(str, args.agents))}: expected swarms of 2 robots or more")
+    if args.radius is not None and not all(r > 0 for r in args.radius):
+        raise ValueError(f"--radius {' '.join(map(str, args.radius))}: expected distances > 0 (arena units)")
+    if not 0 <= args.episode < args.episodes:
+        raise ValueError(f"--episode {args.episode}: expected 0 to {args.episodes - 1} (--episodes {args.episodes})")
+    if args.out is not None:
+        sims.check_output(args.out, (".png", ".gif"))
+    if args.plot is not None:
+        sims.check_output(args.plot, (".png",))
+        if len(args.agents or []) < 2 and not args.radius:
+            raise ValueError("--plot: expected several --agents, or --radius, to draw the metrics against")
+    model = sn.load_checkpoint(args.model)
+    if args.steps <= model.config.window:
+        raise ValueError(f"--steps {args.steps}: expected more than the model's window of {model.config.window} "
+                         f"(the first {model.config.window} states come from the original rules)")
+    radii = [None] + sorted(args.radius or [], reverse=True)
+    sizes = args.agents or [None]
+    everything = {}
+    for agents in sizes:
+        world, runs, tables = clone_against_original(model, args.behaviour, args.episodes, agents, args.steps,
+                                                     args.seed, args.command, radii, substeps=args.substeps)
+        A = runs["original"].states.shape[2]
+        everything[A] = tables
+        for label, rows in tables.items():
+            print(format_compare(rows, f"{world.behaviour}, {A} robots, {args.episodes} episodes x {args.steps} "
+                                       f"steps (seed {args.seed}): {label} against the original"))
+            print()
+        if args.out is not None and agents == sizes[0]:
+            shown = {label: run for label, run in runs.items() if label in ("original", "clone")}
+            shown.update({label: run for label, run in runs.items() if label not in shown and len(shown) < 3})
+            plot_episode(shown, world, args.episode, args.out)
+            print(f"wrote {args.out} (episode {args.episode})")
+    print("W1: the 1-Wasserstein distance between the clone's and the original's distributions of each metric "
+          "(0: the same); per-step metrics from the clone's first own step on")
+    if args.plot is not None:
+        if len(sizes) > 1:
+            plot_metrics({A: {"clone": tables["clone"]} for A, tables in everything.items()}, "robots",
+                         args.plot, "clone against original, by swarm size")
+        elif len(radii) > 1:
+            only = next(iter(everything.values()))
+            by_radius = {("all" if r is None else f"{r:g}"): {"clone": only["clone" if r is None else
+                                                                              f"clone, radius {r:g}"]}
+                         for r in radii}
+            plot_metrics(by_radius, "sensing radius", args.plot, "decentralised clone against original")
+        print(f"wrote {args.plot}")
+    if args.json is not None:
+        with open(args.json, "w") as f:
+            json.dump({"command": " ".join(sys.argv), "model": args.model, "seed": args.seed,
+                       "tables": {str(A): {label: [dict(zip(("metric", "unit", "original", "clone", "W1"), row))
+                                                   for row in rows] for label, rows in tables.items()}
+                                  for A, tables in everything.items()}}, f, indent=1)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""robots.py: the e-puck's kinematics and wheels against independent truths, the controller, the
+original rules on robots, and a clone swarm of a small trained model, centralised and not."""
+import json
+
+import numpy as np
+import pytest
+
+import robots
+import sims
+import swarmnet as sn
+
+ROBOT = robots.EPuck()
+TINY = sn.Config(conv=(8, 8, 8), edge=(16, 16), node=(16,), aggregation="mean", readout="kinematic",
+                 horizons=(1, 3), epochs=(1, 1), batch=(64, 64), lr=(1e-3, 1e-3))
+
+
+def euler(pose, v, w, h, steps=20_000):
+    """The unicycle by many tiny forward-Euler steps: an independent check of the exact arcs."""
+    x, y, th = (pose[..., i].copy() for i in range(3))
+    dt = h / steps
+    for _ in range(steps):
+        x, y, th = x + v * np.cos(th) * dt, y + v * np.sin(th) * dt, th + w * dt
+    return np.stack([x, y, th], axis=-1)
+
+
+def test_units_make_the_epuck_fit_the_boids_scale():
+    assert ROBOT.body_radius == pytest.approx(1.48)
+    assert ROBOT.top_speed == pytest.approx(10.3, abs=0.01)         # Boids' limit: 10
+    assert 2 * ROBOT.body_radius < sims.BoidsParams().size          # two bodies fit in the separation distance
+
+
+def test_moving_along_arcs_matches_a_fine_integration_and_a_straight_line_when_not_turning():
+    rng = np.random.default_rng(0)
+    pose = rng.uniform(-5, 5, (3, 4, 3))
+    v, w = rng.uniform(-10, 10, (3, 4)), rng.uniform(-8, 8, (3, 4))
+    w[0, 0] = 0.0
+    np.testing.assert_allclose(robots.move(pose, v, w, 0.3), euler(pose, v, w, 0.3), atol=1e-3)
+    straight = robots.move(pose[:1, :1], np.array([[2.0]]), np.array([[0.0]]), 0.5)[0, 0]
+    heading = pose[0, 0, 2]
+    np.testing.assert_allclose(straight, pose[0, 0] + [np.cos(heading), np.sin(heading), 0.0])
+
+
+def test_saturation_never_exceeds_the_wheel_limit_and_keeps_the_curvature():
+    rng = np.random.default_rng(1)
+    v, w = rng.uniform(-40, 40, 1000), rng.uniform(-40, 40, 1000)
+    v[:10], w[:10] = rng.uniform(-1, 1, 10), rng.uniform(-1, 1, 10)     # some well within the limit
+    vs, ws = robots.saturate(v, w, ROBOT)
+    left, right = robots.wheel_speeds(vs, ws, ROBOT)
+    fastest = np.maximum(np.abs(left), np.abs(right))
+    assert fastest.max() <= ROBOT.max_wheel_speed * (1 + 1e-12)
+    np.testing.assert_allclose(vs * w, v * ws, atol=1e-9)            # the same w / v: the same path
+    inside = np.maximum(*map(np.abs, robots.wheel_speeds(v, w, ROBOT))) <= ROBOT.max_wheel_speed
+    assert inside[:10].all() and not inside.all()
+    np.testing.assert_array_equal(vs[inside], v[inside])            # within the limit: untouched
+    np.testing.assert_allclose(fastest[~inside], ROBOT.max_wheel_speed)   # beyond: the faster wheel at the limit
+    assert np.all(np.sign(vs) == np.sign(v)) and np.all(np.sign(ws) == np.sign(w))
+
+
+def test_the_controller_tracks_a_constant_velocity_command():
+    # Robots facing every way, asked for 6 units per time unit along (0.6, 0.8): the look-ahead
+    # point moves at exactly u (up to the control step), whatever the body's heading.
+    headings = np.linspace(-np.pi, np.pi, 9)[None, :]
+    pose = np.stack([np.zeros_like(headings), np.zeros_like(headings), headings], axis=-1)   # (1, 9, 3)
+    u = np.broadcast_to([3.6, 4.8], (1, 9, 2))
+    start = robots.look_ahead_point(pose, ROBOT)
+    for _ in range(20):                                             # 20 model steps of 0.3
+        pose, velocity, saturated = robots.track(pose, u, 0.3, ROBOT, substeps=50)
+    travelled = robots.look_ahead_point(pose, ROBOT) - start
+    assert not saturated.any()
+    np.testing.assert_allclose(velocity, u, atol=0.05)
+    np.testing.assert_allclose(travelled, u * 6.0, atol=0.1)
+    along = np.stack([np.cos(pose[..., 2]), np.sin(pose[..., 2])], axis=-1)
+    np.testing.assert_allclose(along, u / 6.0, atol=0.02)            # and the body has turned to face it
+
+
+def test_a_command_beyond_the_wheels_is_slowed_but_keeps_its_direction_of_travel():
+    pose = np.zeros((1, 1, 3))
+    u = np.array([[[30.0, 0.0]]])                                   # three times the top speed
+    pose, velocity, saturated = robots.track(pose, u, 0.3, ROBOT)
+    assert saturated.all()
+    np.testing.assert_allclose(velocity, [[[ROBOT.top_speed, 0.0]]], rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def boids_world():
+    return robots.make_world("boids", 12, 5, seed=3)
+
+
+def test_the_original_boids_rules_on_robots_reach_the_goal(boids_world):
+    world, starts = boids_world
+    run = robots.run_swarm(robots.Rules(), world, starts, 120)
+    metrics = robots.behaviour(run, world)
+    assert metrics["goal reached"].mean() >= 0.9
+    assert metrics["speed"].max() <= ROBOT.top_speed + 1e-6
+    centre = run.states[:, -1, :, :2].mean(axis=1)
+    assert np.median(np.linalg.norm(centre - world.goal, axis=-1)) < robots.REACH
+
+
+def test_contacts_are_counted_where_bodies_overlap():
+    world = robots.World("boids", "ours", sims.BoidsParams(), 0.3, np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 3),
+                         goal=np.zeros((1, 2)), obstacles=np.array([[[50.0, 0.0]]]))
+    poses = np.zeros((1, 2, 3, 3))
+    poses[0, :, :, 0] = [[0.0, 2.0, 20.0], [0.0, 4.0, 50.0 - 8.0 - 1.0]]   # two touching, then apart; one in the obstacle
+    states = np.zeros((1, 2, 3, 4))
+    run = robots.Run(states, poses, np.zeros((1, 2, 3), dtype=bool))
+    metrics = robots.behaviour(run, world)
+    assert metrics["robot contacts"].tolist() == [1.0]
+    assert metrics["obstacle contacts"].tolist() == [1.0]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("robots")
+    data = sims.simulate("boids", 40, steps=30, seed=0)
+    data_path, model_path = str(folder / "boids.npz"), str(folder / "model.npz")
+    sims.save(data_path, data)
+    model = sn.train(sims.load(data_path), TINY, seed=0, out=model_path, log=lambda text: None)
+    return model, model_path, folder
+
+
+def test_a_clone_swarm_runs_end_to_end_and_its_table_has_every_row(trained, capsys):
+    model, model_path, folder = trained
+    out, table = folder / "clone.gif", folder / "tables.json"
+    assert robots.main(["--model", model_path, "--episodes", "3", "--steps", "12", "--out", str(out),
+                        "--json", str(table)]) == 0
+    printed = capsys.readouterr().out
+    assert out.read_bytes()[:3] == b"GIF"
+    rows = json.loads(table.read_text())["tables"]["5"]["clone"]
+    assert [row["metric"] for row in rows] == [name for name, _, _ in robots.METRICS]
+    for row in rows:
+        assert row["metric"] in printed
+        if row["metric"] != "time to goal":                        # 12 steps are too few to arrive
+            assert np.isfinite([row["original"], row["clone"], row["W1"]]).all(), row
+
+
+def test_the_clone_starts_from_the_originals_first_window_and_then_follows_its_own_policy(trained, boids_world):
+    model, _, _ = trained
+    world, starts = boids_world
+    original = robots.run_swarm(robots.Rules(), world, starts, 15)
+    clone = robots.run_swarm(robots.Clone(model), world, starts, 15)
+    W = model.config.window
+    np.testing.assert_array_equal(clone.states[:, :W], original.states[:, :W])
+    assert np.abs(clone.states[:, W:] - original.states[:, W:]).max() > 1e-3
+
+
+def test_the_decentralised_clone_with_an_infinite_radius_is_the_centralised_one(trained, boids_world):
+    model, _, _ = trained
+    world, starts = boids_world
+    centralised = robots.run_swarm(robots.Clone(model), world, starts, 25)
+    everyone = robots.run_swarm(robots.Clone(model, radius=np.inf), world, starts, 25)
+    np.testing.assert_allclose(everyone.states, centralised.states, rtol=1e-5, atol=1e-4)
+    near = robots.run_swarm(robots.Clone(model, radius=5.0), world, starts, 25)
+    assert np.abs(near.states - centralised.states).max() > 0.1
+
+
+def test_a_decentralised_robot_ignores_what_it_cannot_see(trained, boids_world):
+    model, _, _ = trained
+    world, starts = boids_world
+    window = robots.run_swarm(robots.Rules(), world, starts, model.config.window).states   # (E, W, A, 4)
+    nodes = np.concatenate([np.broadcast_to(world.context[:, None], window.shape[:2] + world.context.shape[1:]),
+                            window], axis=2)
+    policy = robots.Clone(model, radius=10.0)
+    u = policy(nodes, world)
+    # Move every robot farther than the radius from robot 0 even farther away: robot 0's command stays.
+    last = nodes[:, -1, :, :2]
+    robot0 = 2                                                      # goal, obstacle, then the robots
+    far = np.linalg.norm(last - last[:, robot0:robot0 + 1], axis=-1) > 10.0
+    far[:, :2] = False
+    away = (last - last[:, robot0:robot0 + 1]) / np.linalg.norm(last - last[:, robot0:robot0 + 1], axis=-1,
+                                                                 keepdims=True).clip(1e-9)
+    moved = nodes.copy()
+    moved[:, :, :, :2] += (30.0 * far[..., None] * away)[:, None]   # straight away from robot 0
+    assert far.any()
+    np.testing.assert_allclose(policy(moved, world)[:, 0], u[:, 0], rtol=1e-5, atol=1e-5)
+    centralised = robots.Clone(model)
+    assert np.abs(centralised(moved, world)[:, 0] - centralised(nodes, world)[:, 0]).max() > 1e-4
+
+
+def test_the_same_model_drives_other_swarm_sizes(trained, capsys):
+    _, model_path, folder = trained
+    plot = folder / "sizes.png"
+    assert robots.main(["--model", model_path, "--episodes", "2", "--steps", "12", "--agents", "3", "10",
+                        "--plot", str(plot)]) == 0
+    printed = capsys.readouterr().out
+    assert "3 robots" in printed and "10 robots" in printed
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_arguments_fail_before_any_work(trained, capsys):
+    _, model_path, folder = trained
+    for extra, message in ((["--episodes", "0"], "--episodes 0: expected a whole number >= 1"),
+                           (["--agents", "1"], "--agents 1: expected swarms of 2 robots or more"),
+                           (["--radius", "0"], "--radius 0.0: expected distances > 0"),
+                           (["--steps", "5"], "--steps 5: expected more than the model's window of 7"),
+                           (["--episode", "20"], "--episode 20: expected 0 to 19"),
+                           (["--behaviour", "chaser"], "the model was trained on boids data"),
+                           (["--plot", str(folder / "x.png")], "--plot: expected several --agents"),
+                           (["--out", str(folder / "x.txt")], "expected a file name ending in")):
+        assert robots.main(["--model", model_path] + extra) == 2, extra
+        assert message in capsys.readouterr().err, extra
+    assert robots.main(["--model", str(folder / "missing.npz")]) == 2
