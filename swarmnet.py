@@ -415,9 +415,10 @@ CONFIGS = {
     # the 5-step one by 18% and 29% (README, "Beating the paper"). `--readout change
     # --input-noise 0` is the model of the earlier results.
     "default": Config(aggregation="mean", readout="kinematic", input_noise=0.3),
-    # SwarmNet+: the default with dropout 0.2, of 0.05, 0.1 and 0.2 the rate whose MC-dropout
-    # futures covered the noisy simulator's best on validation windows (central 90%: 0.32, 0.38,
-    # 0.43; README, "SwarmNet+"). Every rate tried is still far too narrow.
+    # SwarmNet+: the default with dropout 0.2. On validation windows of a noisy swarm the central
+    # 90% of its MC-dropout futures covered 0.32, 0.38, 0.43, 0.45 and 0.37 of the simulator's at
+    # rates 0.05, 0.1, 0.2, 0.3 and 0.5; 0.2 is within 2 points of the best for a validation error
+    # 14% lower than 0.3's (README, "SwarmNet+"). Every rate is far too narrow without input noise.
     "plus": Config(aggregation="mean", readout="kinematic", input_noise=0.3, dropout=0.2),
     # The authors' sizes, training numbers and sum (design.md §4-5): about 575k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
