@@ -315,6 +315,7 @@ METRICS = (
     ("goal reached", "episode", "share"),
     ("time to goal", "episode that reached it", "time units"),
     ("robot contacts", "episode", "pair-steps"),
+    ("contacts en route", "episode", "pair-steps"),
     ("obstacle contacts", "episode", "robot-steps"),
     ("polarisation", "step", "|mean heading|"),
     ("nearest neighbour", "robot-step", "units"),
@@ -330,16 +331,20 @@ def behaviour(run, world, robot=EPuck(), since=0):
     pos, vel = run.states[..., :2], run.states[..., 2:]             # (E, T, A, 2)
     E, T, A, _ = pos.shape
     values = {}
+    body = run.poses[..., :2]                                       # the bodies' centres (E, T, A, 2)
+    gap = np.sqrt(((body[:, :, :, None] - body[:, :, None, :]) ** 2).sum(-1))      # (E, T, A, A)
+    pairs = np.triu(np.ones((A, A), dtype=bool), 1)
+    contacts = ((gap < 2 * robot.body_radius) & pairs).sum(axis=(2, 3))           # (E, T)
+    values["robot contacts"] = contacts.sum(axis=1).astype(float)
     if world.behaviour != "chaser":
         centre = pos.mean(axis=2)                                   # (E, T, 2)
         near = np.sqrt(((centre - world.goal[:, None]) ** 2).sum(-1)) < REACH      # (E, T)
         reached = near.any(axis=1)
+        arrival = np.where(reached, np.argmax(near, axis=1), T)     # (E,)
         values["goal reached"] = reached.astype(float)
-        values["time to goal"] = np.argmax(near, axis=1)[reached] * world.dt
-    body = run.poses[..., :2]                                       # the bodies' centres (E, T, A, 2)
-    gap = np.sqrt(((body[:, :, :, None] - body[:, :, None, :]) ** 2).sum(-1))      # (E, T, A, A)
-    pairs = np.triu(np.ones((A, A), dtype=bool), 1)
-    values["robot contacts"] = ((gap < 2 * robot.body_radius) & pairs).sum(axis=(1, 2, 3)).astype(float)
+        values["time to goal"] = arrival[reached] * world.dt
+        # Boids crowd round the goal once there; the contacts on the way say more about flocking.
+        values["contacts en route"] = (contacts * (np.arange(T) < arrival[:, None])).sum(axis=1).astype(float)
     if world.obstacles is not None and world.obstacles.shape[1]:
         to_obstacle = np.sqrt(((body[:, :, :, None] - world.obstacles[:, None, None]) ** 2).sum(-1))  # (E, T, A, K)
         values["obstacle contacts"] = (to_obstacle < world.obstacle_radius + robot.body_radius).sum(
@@ -434,18 +439,20 @@ def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10):
 
 
 def plot_metrics(tables, xlabel, out, title=""):
-    """Each metric's W1 distance to the original and its mean, against swarm size or sensing
+    """Each metric's mean for the clone(s) and the original, against swarm size or sensing
     radius: tables {x: {label: rows}} with rows from compare()."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    names = ["goal reached", "robot contacts", "obstacle contacts", "polarisation", "nearest neighbour", "speed"]
     xs = list(tables)
     first = next(iter(tables.values()))
-    names = [n for n in names if any(row[0] == n for rows in first.values() for row in rows)]
-    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.2), layout="constrained")
+    names = [name for name, _, _ in METRICS if any(row[0] == name for rows in first.values() for row in rows)]
+    columns = math.ceil(len(names) / 2)
+    fig, axes = plt.subplots(2, columns, figsize=(3.2 * columns, 6.0), layout="constrained", squeeze=False)
     positions = np.arange(len(xs))
-    for ax, name in zip(np.atleast_1d(axes), names):
+    for ax in axes.ravel()[len(names):]:
+        ax.axis("off")
+    for ax, name in zip(axes.ravel(), names):
         for label in first:
             row = lambda x: next(r for r in tables[x][label] if r[0] == name)
             ax.plot(positions, [row(x)[3] for x in xs], "o-", label=label)
@@ -453,7 +460,7 @@ def plot_metrics(tables, xlabel, out, title=""):
         ax.set_xticks(positions, [str(x) for x in xs])
         ax.set_xlabel(xlabel)
         ax.set_title(name, fontsize=10)
-    np.atleast_1d(axes)[0].legend(fontsize=8)
+    axes[0, 0].legend(fontsize=8)
     if title:
         fig.suptitle(title)
     fig.savefig(out, dpi=110)

@@ -98,13 +98,16 @@ def test_the_original_boids_rules_on_robots_reach_the_goal(boids_world):
 
 def test_contacts_are_counted_where_bodies_overlap():
     world = robots.World("boids", "ours", sims.BoidsParams(), 0.3, np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 3),
-                         goal=np.zeros((1, 2)), obstacles=np.array([[[50.0, 0.0]]]))
+                         goal=np.array([[-100.0, 0.0]]), obstacles=np.array([[[50.0, 0.0]]]))
     poses = np.zeros((1, 2, 3, 3))
     poses[0, :, :, 0] = [[0.0, 2.0, 20.0], [0.0, 4.0, 50.0 - 8.0 - 1.0]]   # two touching, then apart; one in the obstacle
-    states = np.zeros((1, 2, 3, 4))
+    states = np.concatenate([poses[..., :2], np.zeros((1, 2, 3, 2))], axis=-1)
     run = robots.Run(states, poses, np.zeros((1, 2, 3), dtype=bool))
     metrics = robots.behaviour(run, world)
     assert metrics["robot contacts"].tolist() == [1.0]
+    assert metrics["contacts en route"].tolist() == [1.0]           # the centre never reached the goal
+    at_goal = robots.World(**{**world.__dict__, "goal": states[:, 0, :, :2].mean(axis=1)})
+    assert robots.behaviour(run, at_goal)["contacts en route"].tolist() == [0.0]   # there from the start
     assert metrics["obstacle contacts"].tolist() == [1.0]
 
 
