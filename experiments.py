@@ -597,7 +597,46 @@ def run(name, scale_name="small", seeds=1, out="results", log=print):
     return record
 
 
-# ---- 6. Command line ----------------------------------------------------------------------------
+# ---- 6. Expected time ---------------------------------------------------------------------------
+
+def _arch(step):
+    """The kind of model a training step trains (a fine-tuning: SwarmNet's, whose rate it shares)."""
+    return step.argv[step.argv.index("--arch") + 1] if "--arch" in step.argv else "swarmnet"
+
+
+def measured_rates(out):
+    """How fast each kind of model trained on this machine, in window-steps per second: from the
+    trainings of the small-scale results in OUT (their JSON's training_seconds, measured by the
+    checkpoints). {arch: rate}; empty when no small-scale result is there yet."""
+    totals = {}
+    for name, (make_steps, _, _) in EXPERIMENTS.items():
+        path = os.path.join(out, f"{name}.json")
+        if not os.path.exists(path):
+            continue
+        with open(path) as f:
+            record = json.load(f)
+        if record.get("scale") != "small":
+            continue
+        steps, _ = make_steps(os.path.join(out, "work", "small"), SCALES["small"], len(record["seeds"]))
+        by_file = {os.path.basename(s.out): s for s in steps if s.kind == "train"}
+        for file, seconds in record["training_seconds"].items():
+            step = by_file.get(file)
+            if step is not None and seconds > 0:
+                work, spent = totals.get(_arch(step), (0.0, 0.0))
+                totals[_arch(step)] = (work + step.work, spent + seconds)
+    return {arch: work / spent for arch, (work, spent) in totals.items()}
+
+
+def expected_seconds(steps, rates):
+    """The training time of `steps` at the measured `rates` (a kind not measured yet gets the
+    slowest measured rate), or None without any rate."""
+    if not rates:
+        return None
+    slowest = min(rates.values())
+    return sum(step.work / rates.get(_arch(step), slowest) for step in steps if step.kind == "train")
+
+
+# ---- 7. Command line ----------------------------------------------------------------------------
 
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="experiments.py", description=__doc__.split("\n")[0],
@@ -611,13 +650,21 @@ def main(argv=None):
     parser.add_argument("--out", default="results", help="folder of NAME.json, NAME.md and work/ (default results)")
     args = parser.parse_args(argv)
     if args.name == "list":
+        rates = measured_rates(args.out)
         for name, (make_steps, _, what) in EXPERIMENTS.items():
             print(f"{name}: {what}")
             for scale_name, scale in SCALES.items():
                 steps, _ = make_steps(os.path.join(args.out, "work", scale_name), scale, args.seeds)
                 trainings = sum(s.kind == "train" for s in steps)
+                seconds = expected_seconds(steps, rates)
+                expected = "" if seconds is None else f"; about {seconds / 3600:,.1f} h of training here" \
+                    if seconds >= 3600 else f"; about {seconds / 60:,.0f} min of training here"
                 print(f"  --scale {scale_name:5s}  {trainings:3d} trainings, {sum(s.work for s in steps):14,.0f} "
-                      f"window-steps; {scale.about}")
+                      f"window-steps{expected}; {scale.about}")
+        if rates:
+            print("expected hours: at the rates (window-steps per second) of the small-scale trainings recorded in "
+                  f"{args.out}/*.json: " + ", ".join(f"{arch} {rate:,.0f}" for arch, rate in sorted(rates.items()))
+                  + "; they ran beside other work, so a quiet machine is faster")
         return 0
     if args.seeds < 1:
         parser.error(f"--seeds {args.seeds}: expected a whole number of training seeds >= 1")

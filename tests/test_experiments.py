@@ -153,3 +153,21 @@ def test_list_says_what_each_experiment_trains_at_each_scale(capsys):
     for name in ex.EXPERIMENTS:
         assert f"{name}: " in text
     assert text.count("--scale paper") == len(ex.EXPERIMENTS)
+
+
+def test_list_expects_the_time_of_each_scale_from_the_rates_the_small_runs_measured(tmp_path, capsys):
+    out = str(tmp_path)
+    assert ex.measured_rates(out) == {} and ex.expected_seconds([], {}) is None
+    steps, _ = ex.table2_steps(os.path.join(out, "work", "small"), ex.SCALES["small"], 1)
+    trainings = [s for s in steps if s.kind == "train"]
+    record = {"scale": "small", "seeds": [0], "training_seconds": {os.path.basename(s.out): 100.0 for s in trainings}}
+    with open(os.path.join(out, "table2.json"), "w") as f:
+        json.dump(record, f)
+    rates = ex.measured_rates(out)
+    assert rates["nri"] == pytest.approx(next(s.work for s in trainings if ex._arch(s) == "nri") / 100.0)
+    assert ex.expected_seconds(steps, rates) == pytest.approx(100.0 * len(trainings))
+    paper, _ = ex.table2_steps(os.path.join(out, "work", "paper"), ex.SCALES["paper"], 1)
+    ratio = sum(s.work for s in paper) / sum(s.work for s in steps)
+    assert ex.expected_seconds(paper, rates) == pytest.approx(100.0 * len(trainings) * ratio)
+    assert ex.main(["list", "--out", out]) == 0
+    assert "h of training here" in capsys.readouterr().out
