@@ -535,7 +535,9 @@ def main(argv=None):
     parser.add_argument("--plot", default=None,
                         help="the metrics against --agents or --radius (.png), when several are given")
     parser.add_argument("--json", default=None, help="write every table to this file (.json)")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    args.command_line = "python robots.py " + " ".join(argv)
     try:
         return run(args)
     except (ValueError, sn.CheckpointError, sims.DatasetError, OSError) as err:
@@ -596,7 +598,7 @@ def run(args):
         print(f"wrote {args.plot}")
     if args.json is not None:
         with open(args.json, "w") as f:
-            json.dump({"command": " ".join(sys.argv), "model": args.model, "seed": args.seed,
+            json.dump({"command": args.command_line, "model": args.model, "seed": args.seed,
                        "tables": {str(A): {label: [dict(zip(("metric", "unit", "original", "clone", "W1"), row))
                                                    for row in rows] for label, rows in tables.items()}
                                   for A, tables in everything.items()}}, f, indent=1)

@@ -128,7 +128,9 @@ def test_a_clone_swarm_runs_end_to_end_and_its_table_has_every_row(trained, caps
                         "--json", str(table)]) == 0
     printed = capsys.readouterr().out
     assert out.read_bytes()[:3] == b"GIF"
-    rows = json.loads(table.read_text())["tables"]["5"]["clone"]
+    saved = json.loads(table.read_text())
+    assert saved["command"].startswith("python robots.py --model ") and "--episodes 3" in saved["command"]
+    rows = saved["tables"]["5"]["clone"]
     assert [row["metric"] for row in rows] == [name for name, _, _ in robots.METRICS]
     for row in rows:
         assert row["metric"] in printed
