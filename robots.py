@@ -317,7 +317,7 @@ METRICS = (
     ("robot contacts", "episode", "pair-steps"),
     ("contacts en route", "episode", "pair-steps"),
     ("obstacle contacts", "episode", "robot-steps"),
-    ("polarisation", "step", "|mean heading|"),
+    ("polarisation", "step", "0 to 1"),          # the length of the mean unit heading
     ("nearest neighbour", "robot-step", "units"),
     ("speed", "robot-step", "units / time unit"),
     ("turn rate", "robot-step", "rad / time unit"),
