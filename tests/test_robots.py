@@ -204,3 +204,18 @@ def test_bad_arguments_fail_before_any_work(trained, capsys):
         assert robots.main(["--model", model_path] + extra) == 2, extra
         assert message in capsys.readouterr().err, extra
     assert robots.main(["--model", str(folder / "missing.npz")]) == 2
+
+
+def test_the_two_commands_are_the_predicted_velocity_and_the_predicted_change_of_position(trained, boids_world):
+    model, _, _ = trained
+    world, starts = boids_world
+    window = robots.run_swarm(robots.Rules(), world, starts, model.config.window).states
+    nodes = np.concatenate([np.broadcast_to(world.context[:, None], window.shape[:2] + world.context.shape[1:]),
+                            window], axis=2)
+    graph = sn.Graph.build(world.node_kind, sims.edge_types(world.node_kind))
+    prediction, _ = sn.rollout_forward(nodes.astype(np.float32), model.params, model.config, graph, model.scales, 1)
+    np.testing.assert_allclose(robots.Clone(model, "velocity")(nodes, world), prediction[:, 0, :, 2:], rtol=1e-6)
+    np.testing.assert_allclose(robots.Clone(model)(nodes, world),
+                               (prediction[:, 0, :, :2] - nodes[:, -1, 2:, :2]) / world.dt, rtol=1e-4, atol=1e-3)
+    with pytest.raises(ValueError, match="command 'speed': expected one of displacement, velocity"):
+        robots.Clone(model, "speed")
