@@ -179,14 +179,14 @@ def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", o
                          params=params, variant=variant)
     first = data["states"][:, 0].astype(np.float64)                # (E, N, 4)
     kind = data["node_kind"]
-    robots = first[:, kind == sims.AGENT]
+    starts = first[:, kind == sims.AGENT]
     params = sims.VARIANTS[variant][behaviour](**data["meta"]["params"])
     if behaviour == "chaser":
         world = World(behaviour, variant, params, dt, kind, chase=data["chase_graph"].astype(np.float64))
     else:
         world = World(behaviour, variant, params, dt, kind, goal=first[:, kind == sims.GOAL, :2][:, 0],
                       obstacles=first[:, kind == sims.OBSTACLE, :2])
-    return world, robots
+    return world, starts
 
 
 def rules_velocity(states, world):
@@ -279,15 +279,15 @@ def start_poses(starts, robot):
 
 def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10, first=None):
     """Drive E swarms of robots for `steps` recorded states from `starts` (E, A, 4): the first
-    policy.window states under `first` (the original rules; None: the policy throughout), then
-    `policy`. -> Run. The start velocities are the look-ahead points' (robots facing along them)."""
+    policy.window states under `first` (default: the original rules), then `policy`. -> Run. The
+    start velocities are the look-ahead points' (robots facing along them)."""
     first = Rules() if first is None else first
     E, A, _ = starts.shape
     context = world.context                                         # (E, N - A, 4)
     robots = world.node_kind == sims.AGENT
     pose = start_poses(starts, robot)
     along, _ = _heading(pose)
-    # A robot starts as fast as it can go along its heading (look_ahead_command: w = 0).
+    # A robot starts moving along its heading at its start speed, within the wheels' top speed.
     speed = np.minimum((starts[..., 2:] * along).sum(-1), robot.top_speed)
     state = np.concatenate([look_ahead_point(pose, robot), speed[..., None] * along], axis=-1)
     nodes = np.zeros((E, steps, len(world.node_kind), 4))          # (E, T, N, 4)
