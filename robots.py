@@ -579,9 +579,9 @@ def run(args):
                                        f"steps (seed {args.seed}): {label} against the original"))
             print()
         if args.out is not None and agents == sizes[0]:
-            shown = {label: run for label, run in runs.items() if label in ("original", "clone")}
-            shown.update({label: run for label, run in runs.items() if label not in shown and len(shown) < 3})
-            plot_episode(shown, world, args.episode, args.out)
+            # The original, the centralised clone and, with --radius, the one that sees least.
+            shown = list(runs)[:2] + list(runs)[-1:] if len(runs) > 2 else list(runs)
+            plot_episode({label: runs[label] for label in shown}, world, args.episode, args.out)
             print(f"wrote {args.out} (episode {args.episode})")
     print("W1: the 1-Wasserstein distance between the clone's and the original's distributions of each metric "
           "(0: the same); per-step metrics from the clone's first own step on")

@@ -191,6 +191,15 @@ def test_the_same_model_drives_other_swarm_sizes(trained, capsys):
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_the_picture_with_radii_shows_the_original_the_centralised_clone_and_the_smallest_radius(trained, monkeypatch):
+    _, model_path, folder = trained
+    drawn = []
+    monkeypatch.setattr(robots, "plot_episode", lambda runs, *args, **kwargs: drawn.append(list(runs)))
+    assert robots.main(["--model", model_path, "--episodes", "2", "--steps", "10", "--radius", "20", "10", "40",
+                        "--out", str(folder / "radius.png")]) == 0
+    assert drawn == [["original", "clone", "clone, radius 10"]]
+
+
 def test_bad_arguments_fail_before_any_work(trained, capsys):
     _, model_path, folder = trained
     for extra, message in ((["--episodes", "0"], "--episodes 0: expected a whole number >= 1"),
