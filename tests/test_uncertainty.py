@@ -21,6 +21,14 @@ def case():
     return data, sn.Model(params, SMALL, scales, {})
 
 
+def files_for_cli(tmp_path, data, model, name):
+    """The episode file and the checkpoint the command line reads: (data path, model path)."""
+    path, model_path = str(tmp_path / f"{name}.npz"), str(tmp_path / "plus.npz")
+    sims.save(path, data)
+    sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
+    return path, model_path
+
+
 def test_without_dropout_or_noise_every_sample_is_the_deterministic_rollout(case):
     data, model = case
     plain = sn.Model(model.params, dataclasses.replace(SMALL, dropout=0.0), model.scales, {})
@@ -91,9 +99,7 @@ def test_the_vectorised_samples_equal_separate_rollouts_given_the_same_masks_and
 
 def test_cli_sample_draws_the_futures_and_saves_them(case, tmp_path, capsys):
     data, model = case
-    path, model_path = str(tmp_path / "boids.npz"), str(tmp_path / "plus.npz")
-    sims.save(path, data)
-    sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
+    path, model_path = files_for_cli(tmp_path, data, model, "boids")
     out = tmp_path / "futures.png"
     argv = ["sample", "--model", model_path, "--data", path, "--episode", "1", "--samples", "20", "--steps", "25",
             "--input-noise", "0.5", "--out", str(out)]
@@ -168,9 +174,7 @@ def noisy():
 
 def test_cli_sample_draws_the_simulators_own_continuations_beside_the_samples(case, noisy, tmp_path):
     _, model = case
-    path, model_path = str(tmp_path / "noisy.npz"), str(tmp_path / "plus.npz")
-    sims.save(path, noisy)
-    sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
+    path, model_path = files_for_cli(tmp_path, noisy, model, "noisy")
     out = tmp_path / "futures.png"
     assert sn.main(["sample", "--model", model_path, "--data", path, "--episode", "2", "--start", "3", "--samples",
                     "10", "--steps", "30", "--continuations", "40", "--seed", "5", "--out", str(out)]) == 0
@@ -199,9 +203,7 @@ def test_a_sampler_that_draws_from_the_simulator_itself_is_calibrated(case, nois
 
 def test_cli_calibrate_compares_the_four_samplers(case, noisy, tmp_path, capsys):
     _, model = case
-    path, model_path = str(tmp_path / "noisy.npz"), str(tmp_path / "plus.npz")
-    sims.save(path, noisy)
-    sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
+    path, model_path = files_for_cli(tmp_path, noisy, model, "noisy")
     argv = ["calibrate", "--model", model_path, "--data", path, "--windows", "3", "--samples", "20", "--steps", "30"]
     assert sn.main(argv + ["--json"]) == 0
     scores = __import__("json").loads(capsys.readouterr().out)
