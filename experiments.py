@@ -4,6 +4,7 @@
     python experiments.py table2  ...      # the ladder from Kipf's decoder to SwarmNet, Boids
     python experiments.py samples ...      # error against the number of training demonstrations
     python experiments.py sizes   ...      # one model on 3 to 40 agents, before and after fine-tuning
+    python experiments.py table1 --jobs 2  # two trainings at a time, one core each
     python experiments.py list             # what each experiment runs at each scale
 
 An experiment is a list of steps, each a command of sims.py or baselines.py run in this process
@@ -13,7 +14,10 @@ OUT/work/, named after what made it, so an interrupted run goes on where it stop
 evaluations already made are read back, an unfinished training is resumed (`train --resume`, to
 the same weights as a run that never stopped), a finished one is not redone, and experiments
 that need the same training (table1's and table2's SwarmNet on Boids) share it. `--seeds 3` after
-`--seeds 1` adds the two missing seeds. At the end OUT/NAME.json holds every number with the
+`--seeds 1` adds the two missing seeds. `--jobs 2` runs two steps at a time in worker processes of
+one BLAS thread each (a step starts once the steps that make its files are done), so that the two
+cores of a laptop train two models side by side; each worker's output goes to a .log beside the
+file it makes. At the end OUT/NAME.json holds every number with the
 commands, seeds, package versions, machine and wall time, and OUT/NAME.md the table or figure
 beside the paper's numbers.
 
@@ -260,9 +264,13 @@ def run_step(step, log=print):
     return table, True
 
 
-def run_steps(name, steps, log=print):
-    """Run every step in order with progress and the time left (from the rate of this run's
-    trainings, in window-steps per second); returns {step.out: result}."""
+def run_steps(name, steps, log=print, jobs=1):
+    """Run every step with progress and the time left (from the rate of this run's trainings, in
+    window-steps per second); returns {step.out: result}. With `jobs` > 1 the steps run in that
+    many worker processes of one BLAS thread each, every step as soon as the steps that make its
+    inputs are done (run_parallel)."""
+    if jobs > 1:
+        return run_parallel(name, steps, jobs, log)
     results, started, done_work, spent = {}, time.perf_counter(), 0.0, 0.0
     total = sum(s.work for s in steps)
     for i, step in enumerate(steps, 1):
@@ -277,6 +285,94 @@ def run_steps(name, steps, log=print):
         elif not ran and step.kind != "data":
             log("  already made: read back")
     log(f"[{name}] all {len(steps)} steps done in {sn._clock(time.perf_counter() - started)}"
+        + (f" ({total:,.0f} window-steps of training)" if total else ""))
+    return results
+
+
+def step_log(step):
+    """The file a worker process writes a step's printed output to."""
+    return os.path.splitext(step.out)[0] + ".log"
+
+
+def _run_in_worker(step):
+    """run_step in a worker process, its output appended to step_log(step); (result, ran, seconds)."""
+    t0 = time.perf_counter()
+    with open(step_log(step), "a") as f, contextlib.redirect_stdout(f), contextlib.redirect_stderr(f):
+        result, ran = run_step(step, log=print)
+    return result, ran, time.perf_counter() - t0
+
+
+def _last_line(path):
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, os.path.getsize(path) - 4096))
+            lines = f.read().decode(errors="replace").strip().splitlines()
+        return lines[-1].strip() if lines else ""
+    except OSError:
+        return ""
+
+
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def run_parallel(name, steps, jobs, log=print, report_every=60.0):
+    """run_steps over `jobs` worker processes. A step waits for the steps whose files it reads
+    (their `out` in its argv); each worker is a fresh process ("spawn") that uses one BLAS thread,
+    so that `jobs` trainings share the cores instead of fighting over them. A worker's output goes
+    to step_log(step); every `report_every` seconds the last line of each running step's log is
+    printed. If a step fails, nothing new starts, the running steps finish (their checkpoints are
+    kept either way), and ExperimentError names the failure; a rerun goes on from there."""
+    import concurrent.futures as cf
+    import multiprocessing
+    needs = [{j for j in range(i) if steps[j].out in step.argv} for i, step in enumerate(steps)]
+    results, running, done, failed = {}, {}, set(), []
+    started, done_work, spent = time.perf_counter(), 0.0, 0.0
+    total = sum(s.work for s in steps)
+    saved = {v: os.environ.get(v) for v in THREAD_VARIABLES}
+    os.environ.update({v: "1" for v in THREAD_VARIABLES})          # read by each worker's numpy at import
+    try:
+        with cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            last_report = time.perf_counter()
+            while len(done) < len(steps) and not (failed and not running):
+                for i, step in enumerate(steps):
+                    if (not failed and len(running) < jobs and i not in done and i not in running.values()
+                            and needs[i] <= done):
+                        running[pool.submit(_run_in_worker, step)] = i
+                        log(f"[{name} {i + 1}/{len(steps)}] start: {step.label}  (output: {step_log(step)})")
+                finished, _ = cf.wait(running, timeout=report_every, return_when=cf.FIRST_COMPLETED)
+                for future in finished:
+                    i = running.pop(future)
+                    step = steps[i]
+                    try:
+                        results[step.out], ran, seconds = future.result()
+                    except Exception as err:                      # the step's own error, or a dead worker
+                        failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
+                        log(f"[{name} {i + 1}/{len(steps)}] FAILED: {failed[-1]}"
+                            + (f"; waiting for the {len(running)} running step(s) to finish" if running else ""))
+                        continue
+                    done.add(i)
+                    if ran and step.work:
+                        done_work, spent = done_work + step.work, spent + seconds
+                    rate = done_work / spent if spent > 0 else None     # window-steps per second per worker
+                    left = sum(s.work for j, s in enumerate(steps) if j not in done)
+                    eta = f", about {sn._clock(left / (rate * jobs))} left" if rate and left else ""
+                    what = f"done in {sn._clock(seconds)}" if ran else "already made: read back"
+                    log(f"[{name} {i + 1}/{len(steps)}] {what}: {step.label}  ({len(done)} of {len(steps)} steps "
+                        f"done, {sn._clock(time.perf_counter() - started)} elapsed{eta})")
+                if running and time.perf_counter() - last_report >= report_every:
+                    for i in sorted(running.values()):
+                        log(f"  running {steps[i].label}: {_last_line(step_log(steps[i]))}")
+                    last_report = time.perf_counter()
+    finally:
+        for variable, value in saved.items():
+            if value is None:
+                os.environ.pop(variable, None)
+            else:
+                os.environ[variable] = value
+    if failed:
+        raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed)
+                              + f". The {len(done)} finished steps are kept: rerun the same command to go on.")
+    log(f"[{name}] all {len(steps)} steps done in {sn._clock(time.perf_counter() - started)} with {jobs} workers"
         + (f" ({total:,.0f} window-steps of training)" if total else ""))
     return results
 
@@ -546,15 +642,17 @@ EXPERIMENTS = {
 }
 
 
-def run(name, scale_name="small", seeds=1, out="results", log=print):
-    """Run experiment `name` (resuming whatever an earlier run left) and write OUT/NAME.json and
-    OUT/NAME.md; returns the JSON's dictionary."""
+def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
+    """Run experiment `name` (resuming whatever an earlier run left) with `jobs` worker processes
+    and write OUT/NAME.json and OUT/NAME.md; returns the JSON's dictionary."""
     if name not in EXPERIMENTS:
         raise ValueError(f"experiment {name!r}: expected one of {', '.join(EXPERIMENTS)}")
     if scale_name not in SCALES:
         raise ValueError(f"--scale {scale_name!r}: expected one of {', '.join(SCALES)}")
     if not (isinstance(seeds, int) and seeds >= 1):
         raise ValueError(f"--seeds {seeds!r}: expected a whole number of training seeds >= 1")
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"--jobs {jobs!r}: expected a whole number of worker processes >= 1")
     scale = SCALES[scale_name]
     work = os.path.join(out, "work", scale_name)
     os.makedirs(work, exist_ok=True)
@@ -562,9 +660,9 @@ def run(name, scale_name="small", seeds=1, out="results", log=print):
     make_steps, report, what = EXPERIMENTS[name]
     steps, plan = make_steps(work, scale, seeds)
     log(f"{name} at scale {scale_name} ({scale.about}), {seeds} training seed(s): {len(steps)} steps; "
-        f"files in {work}")
+        f"files in {work}" + (f"; {jobs} worker processes" if jobs > 1 else ""))
     started = time.perf_counter()
-    results = run_steps(name, steps, log)
+    results = run_steps(name, steps, log, jobs)
     extra = (os.path.join(out, f"{name}.png"),) if name in ("samples", "sizes") else ()
     numbers, lines = report(plan, results, *extra)
     trained, seconds = {}, {}                                      # each kind of model, as trained
@@ -580,15 +678,17 @@ def run(name, scale_name="small", seeds=1, out="results", log=print):
               "seeds": list(range(seeds)), "data_seed": 0, "split_seed": 0,
               "default_config": dataclasses.asdict(sn.CONFIGS["default"]), "models": trained,
               **numbers, "commands": [s.command for s in steps], "training_seconds": seconds,
-              "wall_seconds_this_run": round(time.perf_counter() - started, 1), "environment": environment(),
+              "wall_seconds_this_run": round(time.perf_counter() - started, 1), "jobs": jobs, "environment": environment(),
               "written": time.strftime("%Y-%m-%d %H:%M:%S")}
     _write_json(os.path.join(out, f"{name}.json"), record)
     commands = ["", "## How this was made", "",
-                f"`python experiments.py {name} --scale {scale_name} --seeds {seeds} --out {out}` ran these steps "
+                f"`python experiments.py {name} --scale {scale_name} --seeds {seeds} --out {out}"
+                + (f" --jobs {jobs}" if jobs > 1 else "") + "` ran these steps "
                 f"(training seeds {', '.join(map(str, range(seeds)))}; data seed 0, split seed 0). Its "
                 f"{len(seconds)} trainings took {sn._clock(sum(seconds.values()))} in all, as their checkpoints "
                 f"measured them (on {record['environment']['cpus']} CPUs, shared with whatever else ran; "
-                f"the JSON has each); this run took {sn._clock(record['wall_seconds_this_run'])}, reading back "
+                f"the JSON has each); this run took {sn._clock(record['wall_seconds_this_run'])}"
+                + (f" with {jobs} worker processes" if jobs > 1 else "") + ", reading back "
                 f"what earlier runs had made. Cells are the mean ± sample standard deviation over the seeds.",
                 "", "```", *[s.command for s in steps if s.kind != "eval"], "```", ""]
     with open(os.path.join(out, f"{name}.md"), "w") as f:
@@ -648,6 +748,9 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int, default=1, help="training seeds 0 .. N-1 (default 1); more "
                                                              "seeds later add only the missing trainings")
     parser.add_argument("--out", default="results", help="folder of NAME.json, NAME.md and work/ (default results)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="worker processes, each training one model on one BLAS thread (default 1; 2 uses "
+                             "both cores of a two-core machine); their output goes to a .log beside each file")
     args = parser.parse_args(argv)
     if args.name == "list":
         rates = measured_rates(args.out)
@@ -668,8 +771,10 @@ def main(argv=None):
         return 0
     if args.seeds < 1:
         parser.error(f"--seeds {args.seeds}: expected a whole number of training seeds >= 1")
+    if args.jobs < 1:
+        parser.error(f"--jobs {args.jobs}: expected a whole number of worker processes >= 1")
     try:
-        run(args.name, args.scale, args.seeds, args.out)
+        run(args.name, args.scale, args.seeds, args.out, jobs=args.jobs)
     except (ValueError, OSError, ExperimentError, sn.TrainingError) as err:
         print(f"experiments.py: error: {err}", file=sys.stderr)
         return 2

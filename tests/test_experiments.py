@@ -118,6 +118,40 @@ def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_
     assert two["rows"]["swarmnet"]["ours"][5]["values"][0] == first["swarmnet"]["ours"]["5"]["values"][0]
 
 
+def test_two_workers_give_the_same_numbers_and_run_each_step_after_the_steps_it_reads(tiny, tmp_path):
+    logs = []
+    record = ex.run("table2", "tiny", 1, str(tmp_path), log=logs.append, jobs=2)
+    with open(os.path.join(tiny, "table2.json")) as f:
+        alone = json.load(f)["rows"]
+    for method, conventions in json.loads(json.dumps(record["rows"])).items():
+        for convention, horizons in conventions.items():
+            for h, stat in horizons.items():
+                seed0 = alone[method][convention][h]["values"][0]   # (another test may add seed 1 there)
+                assert stat["values"] == [pytest.approx(seed0, rel=1e-6)], (method, convention, h)
+    assert record["jobs"] == 2
+    steps, _ = ex.table2_steps(os.path.join(str(tmp_path), "work", "tiny"), ex.SCALES["tiny"], 1)
+    position = lambda what, step: next(i for i, line in enumerate(logs) if f"] {what}" in line and
+                                       line.split(": ", 1)[1].startswith(step.label + "  "))
+    for i, step in enumerate(steps):
+        assert os.path.exists(ex.step_log(step))
+        for needed in (s for s in steps[:i] if s.out in step.argv):
+            assert position("done in", needed) < position("start", step), (needed.label, step.label)
+    assert "with 2 worker processes" in open(os.path.join(str(tmp_path), "table2.md")).read()
+
+
+def test_a_failed_step_in_a_worker_stops_new_steps_keeps_the_finished_ones_and_says_which(tmp_path):
+    good = ex.data_step(str(tmp_path), "boids", "authors", 4, 0)
+    bad = ex.data_step(str(tmp_path), "boids", "authors", 4, 1)
+    bad.argv[bad.argv.index("--episodes") + 1] = "0"
+    after = ex.train_step(str(tmp_path), "swarmnet", bad.out, 4, 0, ex.SCALES["tiny"])
+    logs = []
+    with pytest.raises(ex.ExperimentError, match="1 step.s. failed: 4 episodes of Boids .* rerun the same command"):
+        ex.run_parallel("test", [good, bad, after], 2, logs.append)
+    assert os.path.exists(good.out) and not os.path.exists(bad.out) and not os.path.exists(after.out)
+    assert any("FAILED" in line for line in logs) and not any(after.label in line for line in logs)
+    assert "episodes = 0: expected a whole number" in open(ex.step_log(bad)).read()   # the worker's own error
+
+
 def test_an_interrupted_training_is_resumed_to_its_end(tmp_path):
     scale = ex.SCALES["tiny"]
     data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
@@ -134,7 +168,8 @@ def test_an_interrupted_training_is_resumed_to_its_end(tmp_path):
 def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
     for argv, message in ((["table1", "--seeds", "0"], "--seeds 0: expected a whole number"),
                           (["table9"], "invalid choice: 'table9'"),
-                          (["table1", "--scale", "huge"], "invalid choice: 'huge'")):
+                          (["table1", "--scale", "huge"], "invalid choice: 'huge'"),
+                          (["table1", "--jobs", "0"], "--jobs 0: expected a whole number")):
         with pytest.raises(SystemExit):
             ex.main(argv + ["--out", str(tmp_path)])
         assert message in capsys.readouterr().err
