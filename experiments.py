@@ -74,7 +74,7 @@ SCALES = {
                   flags=("--edge", "8", "--node", "8"), lstm_flags=("--lstm-hidden", "8"), sizes=(3, 5, 7),
                   size_episodes=4, tune_episodes=10, tune_horizons=(1,), tune_epochs=(1,),
                   about="seconds; for the tests only (its numbers mean nothing)"),
-    "small": Scale(episodes=1000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(1000, 2000, 4000),
+    "small": Scale(episodes=1000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(1000, 2000, 4000, 8000),
                    test_episodes=500, about="each experiment within about two hours on two cores with --seeds 1"),
     "paper": Scale(episodes=50000, epochs=sn.Config.epochs, horizons=sn.Config.horizons,
                    samples=(1000, 2000, 5000, 10000, 20000, 50000, 100000), test_episodes=5000,
@@ -555,7 +555,7 @@ def samples_report(plan, results, out_png):
              f"![error against training demonstrations]({os.path.basename(out_png)})", ""]
     for convention in ("authors", "ours"):
         lines += [f"## {sn.CONVENTION_NAMES[convention]}", "",
-                  "| demonstrations | " + " | ".join(f"{h} steps" for h in SAMPLE_HORIZONS) + " |",
+                  "| demonstrations | " + " | ".join(f"{h} step{'s' * (h > 1)}" for h in SAMPLE_HORIZONS) + " |",
                   "|---" * (1 + len(SAMPLE_HORIZONS)) + "|"]
         for n, row in rows.items():
             lines.append(f"| {n:,} | " + " | ".join(_cell(row[convention][h]) for h in SAMPLE_HORIZONS) + " |")
