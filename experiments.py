@@ -569,17 +569,24 @@ def plot_samples(rows, out):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     counts = list(rows)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4), layout="constrained")
     for ax, convention in zip(axes, ("authors", "ours")):
         for h in SAMPLE_HORIZONS:
             stats = [rows[n][convention][h] for n in counts]
             mean = np.array([s["mean"] for s in stats])
             std = np.array([s["std"] or 0.0 for s in stats])
-            ax.errorbar(counts, mean, yerr=std, marker="o", capsize=3, label=f"{h} steps")
+            ax.errorbar(counts, mean, yerr=std, marker="o", capsize=3, label=f"{h} step{'s' * (h > 1)}")
+        ax.axvline(5000, color="grey", linestyle=":", label="5,000: the paper's long-horizon error\ngrows only below it")
         ax.set(xscale="log", yscale="log", xlabel="training demonstrations (episodes)",
                ylabel="normalised MSE", title=sn.CONVENTION_NAMES[convention])
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend()
+        ax.set_xticks(counts, [f"{n:,}" for n in counts])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_locator(matplotlib.ticker.LogLocator(subs=(2, 3, 5)))
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.grid(True, alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside right center")
     fig.savefig(out, dpi=110)
     plt.close(fig)
 
