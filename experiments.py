@@ -294,10 +294,15 @@ def step_log(step):
     return os.path.splitext(step.out)[0] + ".log"
 
 
+def _made(step):
+    """Whether what `step` makes is there (a training: finished)."""
+    return _finished(step.out) is True if step.kind == "train" else os.path.exists(step.out)
+
+
 def _run_in_worker(step):
     """run_step in a worker process, its output appended to step_log(step); (result, ran, seconds)."""
     t0 = time.perf_counter()
-    with open(step_log(step), "a") as f, contextlib.redirect_stdout(f), contextlib.redirect_stderr(f):
+    with open(step_log(step), "a", buffering=1) as f, contextlib.redirect_stdout(f), contextlib.redirect_stderr(f):
         result, ran = run_step(step, log=print)
     return result, ran, time.perf_counter() - t0
 
@@ -335,8 +340,14 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
             last_report = time.perf_counter()
             while len(done) < len(steps) and not (failed and not running):
                 for i, step in enumerate(steps):
-                    if (not failed and len(running) < jobs and i not in done and i not in running.values()
-                            and needs[i] <= done):
+                    if failed or i in done or i in running.values() or not needs[i] <= done:
+                        continue
+                    if _made(step):                                # read back here: no worker needed
+                        results[step.out] = run_step(step, log)[0]
+                        done.add(i)
+                        if step.kind != "data":
+                            log(f"[{name} {i + 1}/{len(steps)}] already made: read back: {step.label}")
+                    elif len(running) < jobs:
                         running[pool.submit(_run_in_worker, step)] = i
                         log(f"[{name} {i + 1}/{len(steps)}] start: {step.label}  (output: {step_log(step)})")
                 finished, _ = cf.wait(running, timeout=report_every, return_when=cf.FIRST_COMPLETED)
@@ -759,6 +770,8 @@ def main(argv=None):
                         help="worker processes, each training one model on one BLAS thread (default 1; 2 uses "
                              "both cores of a two-core machine); their output goes to a .log beside each file")
     args = parser.parse_args(argv)
+    if hasattr(sys.stdout, "reconfigure"):
+        sys.stdout.reconfigure(line_buffering=True)                # progress shows at once in a log file too
     if args.name == "list":
         rates = measured_rates(args.out)
         for name, (make_steps, _, what) in EXPERIMENTS.items():
@@ -767,14 +780,15 @@ def main(argv=None):
                 steps, _ = make_steps(os.path.join(args.out, "work", scale_name), scale, args.seeds)
                 trainings = sum(s.kind == "train" for s in steps)
                 seconds = expected_seconds(steps, rates)
-                expected = "" if seconds is None else f"; about {seconds / 3600:,.1f} h of training here" \
-                    if seconds >= 3600 else f"; about {seconds / 60:,.0f} min of training here"
+                hours = lambda t: f"{t / 3600:,.1f} h" if t >= 3600 else f"{t / 60:,.0f} min"
+                expected = "" if seconds is None else \
+                    f"; about {hours(seconds)} of training here ({hours(seconds / 2)} with --jobs 2)"
                 print(f"  --scale {scale_name:5s}  {trainings:3d} trainings, {sum(s.work for s in steps):14,.0f} "
                       f"window-steps{expected}; {scale.about}")
         if rates:
             print("expected hours: at the rates (window-steps per second) of the small-scale trainings recorded in "
                   f"{args.out}/*.json: " + ", ".join(f"{arch} {rate:,.0f}" for arch, rate in sorted(rates.items()))
-                  + "; they ran beside other work, so a quiet machine is faster")
+                  + "; some ran beside other work, which made them up to 2.8 times slower than on an idle machine")
         return 0
     if args.seeds < 1:
         parser.error(f"--seeds {args.seeds}: expected a whole number of training seeds >= 1")
