@@ -325,12 +325,13 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
     (their `out` in its argv); each worker is a fresh process ("spawn") that uses one BLAS thread,
     so that `jobs` trainings share the cores instead of fighting over them. A worker's output goes
     to step_log(step); every `report_every` seconds the last line of each running step's log is
-    printed. If a step fails, nothing new starts, the running steps finish (their checkpoints are
-    kept either way), and ExperimentError names the failure; a rerun goes on from there."""
+    printed if it has changed. If a step fails, nothing new starts, the running steps finish
+    (their checkpoints are kept either way), and ExperimentError names the failure; a rerun goes
+    on from there."""
     import concurrent.futures as cf
     import multiprocessing
     needs = [{j for j in range(i) if steps[j].out in step.argv} for i, step in enumerate(steps)]
-    results, running, done, failed = {}, {}, set(), []
+    results, running, done, failed, reported = {}, {}, set(), [], {}
     started, done_work, spent = time.perf_counter(), 0.0, 0.0
     total = sum(s.work for s in steps)
     saved = {v: os.environ.get(v) for v in THREAD_VARIABLES}
@@ -372,7 +373,10 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
                         f"done, {sn._clock(time.perf_counter() - started)} elapsed{eta})")
                 if running and time.perf_counter() - last_report >= report_every:
                     for i in sorted(running.values()):
-                        log(f"  running {steps[i].label}: {_last_line(step_log(steps[i]))}")
+                        line = _last_line(step_log(steps[i]))
+                        if line != reported.get(i):                # only what has moved on
+                            log(f"  running {steps[i].label}: {line}")
+                            reported[i] = line
                     last_report = time.perf_counter()
     finally:
         for variable, value in saved.items():

@@ -152,6 +152,18 @@ def test_a_failed_step_in_a_worker_stops_new_steps_keeps_the_finished_ones_and_s
     assert "episodes = 0: expected a whole number" in open(ex.step_log(bad)).read()   # the worker's own error
 
 
+def test_the_workers_progress_is_reported_while_they_run_and_only_when_it_moves_on(tmp_path):
+    scale = ex.SCALES["tiny"]
+    data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
+    train = ex.train_step(str(tmp_path), "swarmnet", data.out, scale.episodes, 0, scale)
+    logs = []
+    ex.run_parallel("test", [data, train], 2, logs.append, report_every=0.05)
+    progress = [line for line in logs if line.startswith(f"  running {train.label}: ")]
+    assert progress, logs                                           # the training's own lines, relayed
+    assert len(progress) == len(set(progress))                      # none repeated
+    assert ex._finished(train.out) is True
+
+
 def test_an_interrupted_training_is_resumed_to_its_end(tmp_path):
     scale = ex.SCALES["tiny"]
     data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
