@@ -331,7 +331,7 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
     import concurrent.futures as cf
     import multiprocessing
     needs = [{j for j in range(i) if steps[j].out in step.argv} for i, step in enumerate(steps)]
-    results, running, done, failed, reported = {}, {}, set(), [], {}
+    results, running, done, failed, reported, made = {}, {}, set(), [], {}, {}
     started, done_work, spent = time.perf_counter(), 0.0, 0.0
     total = sum(s.work for s in steps)
     saved = {v: os.environ.get(v) for v in THREAD_VARIABLES}
@@ -343,7 +343,9 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
                 for i, step in enumerate(steps):
                     if failed or i in done or i in running.values() or not needs[i] <= done:
                         continue
-                    if _made(step):                                # read back here: no worker needed
+                    if i not in made:                              # what a step makes changes only when it runs
+                        made[i] = _made(step)
+                    if made[i]:                                    # read back here: no worker needed
                         results[step.out] = run_step(step, log)[0]
                         done.add(i)
                         if step.kind != "data":
