@@ -533,6 +533,10 @@ class Graph:
     def has(self, t):
         return len(self.src[t]) > 0
 
+    def part(self, start, stop):
+        """The graph of windows start .. stop - 1 of a batch: every window has these edges."""
+        return self
+
     def from_sources(self, x, t):
         """x (B, N, H) -> (B, E_t, H): each edge's source's vector. np.take rather than [:, index]:
         faster, and its result is C-contiguous (fast to reshape)."""
@@ -652,6 +656,19 @@ class BatchGraph:
 
     def has(self, t):
         return len(self.flat_src[t]) > 0
+
+    def part(self, start, stop):
+        """The batch graph of windows start .. stop - 1 alone (a micro-batch of this batch): their
+        edges, numbered from that part's first node and agent. Edges are stored window by window."""
+        A, N = len(self.agents), len(self.agents) + len(self.context)
+        stop = min(stop, self.windows)
+        flat_src, flat_dst = {}, {}
+        for t in EDGE_TYPES:
+            first, last = np.searchsorted(self.flat_dst[t], [start * A, stop * A])
+            flat_src[t] = self.flat_src[t][first:last] - start * N
+            flat_dst[t] = self.flat_dst[t][first:last] - start * A
+        return self._assemble(self.agents, self.context, self.obstacles, stop - start, flat_src, flat_dst,
+                              self.into_agents[EDGE_TYPES[0]].dtype)
 
     def from_sources(self, x, t):                                  # (B, N, H) -> (E, H)
         return np.take(x.reshape(-1, x.shape[-1]), self.flat_src[t], axis=0)
@@ -1273,13 +1290,13 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
                          f"numbers: expected an rng (numpy.random.Generator), not None")
     loss, grads = 0.0, {}
     for i in range(0, len(index), micro_batch):
-        part = index[i:i + micro_batch]
+        part, part_graph = index[i:i + micro_batch], graph.part(i, i + micro_batch)
         share = len(part) / len(index)
         window, future = gather(states, part, model.config.window, horizon)
         if model.config.input_noise > 0:                           # what the model sees, not what it must predict
             noise = rng.standard_normal(window.shape).astype(window.dtype)
             window = window + noise * (model.scales.delta * window.dtype.type(model.config.input_noise))
-        predictions, cache = rollout_forward(window, model.params, model.config, graph, model.scales, horizon,
+        predictions, cache = rollout_forward(window, model.params, model.config, part_graph, model.scales, horizon,
                                              future[:, :, graph.context], rng, active=model.config.dropout > 0)
         part_loss, d_predictions = mse_forward(predictions, future[:, :, graph.agents], model.scales.skip)
         _, part_grads = rollout_backward(d_predictions * d_predictions.dtype.type(share), cache, share)

@@ -1,0 +1,147 @@
+"""Episodes that carry their own graphs (`edge_type` of shape (E, N, N)): training, evaluation,
+predict, sample, calibrate, the experiments and the decentralised robots, on batches larger than
+the micro-batch, each checked against the same windows run one layout at a time.
+
+The data are chaser episodes whose graph is the true chase graph, with extra agent edges in every
+other episode, so that the agents' in-degrees differ between episodes.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import experiments as ex
+import robots
+import sims
+import swarmnet as sn
+
+TINY = sn.Config(conv=(4, 4), edge=(6, 6), node=(6,), horizons=(1, 3), epochs=(1, 1), batch=(40, 40),
+                 lr=(1e-3, 1e-3), weight_decay=1e-3)
+quiet = lambda text: None
+
+
+def with_own_graphs(data, seed=0):
+    """`data` (a chaser file) with each episode's chase graph as its edge_type, plus agent edges
+    drawn at random in the odd episodes."""
+    chase = np.asarray(data["chase_graph"]) > 0                    # (E, A, A): chase[e, target, chaser]
+    extra = np.random.default_rng(seed).random(chase.shape) < 0.5
+    extra[0::2] = False
+    edges = (chase | extra) & ~np.eye(chase.shape[1], dtype=bool)
+    return sims.validate({**data, "edge_type": (edges * sims.AGENT_EDGE).astype(np.int8)})
+
+
+@pytest.fixture(scope="module")
+def chaser():
+    return with_own_graphs(sims.simulate("chaser", 30, agents=4, steps=24, seed=2))
+
+
+def test_the_fixture_has_many_layouts_and_in_degrees_that_differ_between_episodes(chaser):
+    degrees = (chaser["edge_type"] > 0).sum(axis=1)                # (E, A): each agent's incoming edges
+    assert len(sn.graph_groups(chaser)) > 6
+    assert len({tuple(d) for d in degrees}) > 4 and degrees.min() == 1 and degrees.max() >= 2
+
+
+def one_layout_at_a_time(model, chaser, states, index, horizon):
+    """batch_gradients of the windows of each layout alone, combined with the loss's own weights:
+    each layout's share of the windows (so the penalty, in every part, counts once)."""
+    layout_of = np.zeros(len(states), dtype=int)
+    groups = sn.graph_groups(chaser)
+    for g, (_, members) in enumerate(groups):
+        layout_of[members] = g
+    loss, grads = 0.0, {}
+    for g, (graph, _) in enumerate(groups):
+        rows = index[layout_of[index[:, 0]] == g]
+        if len(rows):
+            share = len(rows) / len(index)
+            part_loss, part_grads = sn.batch_gradients(model, states, graph, rows, horizon, micro_batch=10_000)
+            loss += share * part_loss
+            for name, value in part_grads.items():
+                grads[name] = grads.get(name, 0) + share * value
+    return loss, grads
+
+
+def mixed_batch_error(chaser, batch, micro_batch):
+    """The largest relative error between the loss and gradient of one batch that mixes layouts
+    (a BatchGraph, worked through in micro-batches) and the one-layout-at-a-time ones, float64."""
+    model = sn.Model(sn.init_params(TINY, np.random.default_rng(0), np.float64), TINY,
+                     sn.measure_scales(chaser, np.arange(12)))
+    states = chaser["states"].astype(np.float64)
+    table, _, layout = sn.shape_groups(sn.graph_groups(chaser), len(states))[0]
+    index = sn.window_index(np.arange(12), states.shape[1], TINY.window, 3)
+    index = index[np.random.default_rng(1).permutation(len(index))[:batch]]
+    graph = sn.BatchGraph.build(table, layout[index[:, 0]], dtype=np.float64)
+    loss, grads = sn.batch_gradients(model, states, graph, index, 3, micro_batch=micro_batch)
+    expected_loss, expected = one_layout_at_a_time(model, chaser, states, index, 3)
+    return max([abs(loss - expected_loss) / expected_loss]
+               + [sn.relative_error(grads[name], expected[name]) for name in expected])
+
+
+@pytest.mark.parametrize("batch, micro_batch", [(7, 16), (37, 16), (48, 16), (37, 1)])
+def test_a_batch_that_mixes_layouts_has_the_gradient_of_its_layouts_taken_one_at_a_time(chaser, batch, micro_batch):
+    assert mixed_batch_error(chaser, batch, micro_batch) < 1e-10
+
+
+def test_the_mixed_batch_check_catches_micro_batches_given_the_first_windows_edges(chaser, monkeypatch):
+    part = sn.BatchGraph.part
+    monkeypatch.setattr(sn.BatchGraph, "part", lambda self, start, stop: part(self, 0, min(stop, self.windows) - start))
+    assert mixed_batch_error(chaser, 37, 16) > 1e-3
+
+
+def test_training_evaluation_predict_and_sample_run_on_own_graphs_with_batches_past_the_micro_batch(chaser, tmp_path):
+    config = dataclasses.replace(TINY, batch=(300, 300))          # past the 256-window micro-batch
+    model = sn.train(chaser, config, seed=0, out=str(tmp_path / "m.npz"), log=quiet)
+    assert np.isfinite(model.info["history"][-1]["train"])
+    test = np.array(model.info["split"]["test"])
+    table = sn.evaluate(model, chaser, test, (1, 5), batch=3)
+    other = sn.evaluate(model, chaser, test, (1, 5), batch=512)   # the batch size changes only the rounding
+    for horizon, row in table["horizons"].items():
+        for convention in ("ours", "authors"):
+            assert row[convention] == pytest.approx(other["horizons"][horizon][convention], rel=1e-5)
+    # Evaluation's own figure at 5 steps, against every window rolled out on its own episode's Graph.
+    states = chaser["states"].astype(np.float32)
+    error = count = 0.0
+    for e in test:
+        graph = sn.Graph.build(chaser["node_kind"], chaser["edge_type"][e])
+        index = sn.window_index(np.array([e]), states.shape[1], sn.REFERENCE_WINDOW, 5)
+        window, future = sn.gather(states, index, sn.REFERENCE_WINDOW, 5)
+        predictions, _ = sn.rollout_forward(window[:, -config.window:], model.params, config, graph, model.scales,
+                                            5, keep=False)
+        error += float(((predictions - future[:, :, graph.agents]).astype(np.float64) ** 2).sum())
+        count += predictions.size
+    assert table["horizons"][5]["ours"]["swarmnet"] == pytest.approx(error / count / table["horizons"][5]["ours"]["skip"],
+                                                                    rel=1e-5)
+    episode = int(test[0])
+    predictions, graph = sn.predict_episode(model, chaser, episode)
+    assert [len(graph.src[t]) for t in sn.EDGE_TYPES] == [0, 0, int((chaser["edge_type"][episode] > 0).sum())]
+    futures, truth, _ = sn.sample_episode(model, chaser, episode, 0, 5, 4, np.random.default_rng(0), dropout=False)
+    np.testing.assert_allclose(futures[0], predictions[:5], rtol=1e-4, atol=1e-4)   # same rollout, batch of 4
+    scores = sn.calibration(model, chaser, test, windows=2, samples=8, steps=5, at=3, log=quiet)
+    assert all(np.isfinite(s["crps"]).all() for s in scores.values())
+
+
+def test_the_experiments_train_and_evaluate_a_file_with_own_graphs(chaser, tmp_path):
+    data = str(tmp_path / "chaser.npz")
+    sims.save(data, chaser)
+    scale = dataclasses.replace(ex.SCALES["tiny"], horizons=(1, 3), epochs=(1, 1))
+    step = ex.train_step(str(tmp_path), "swarmnet", data, 30, 0, scale, extra=("--batch", "300"))   # > 256
+    trained, ran = ex.run_step(step, log=quiet)
+    assert ran
+    table, _ = ex.run_step(ex.eval_step(trained, data, (1, 5)), log=quiet)
+    assert np.isfinite(table["horizons"]["5"]["authors"]["swarmnet"])
+
+
+def test_the_decentralised_clone_predicts_each_episode_as_it_would_alone():
+    world, _ = robots.make_world("boids", 3, 4, seed=0)
+    model = sn.Model(sn.init_params(TINY, np.random.default_rng(0)), TINY,
+                     sn.Scales(np.zeros(4, np.float32), np.full(4, 50, np.float32), np.ones(4, np.float32), 1.0, 0.3))
+    window = np.random.default_rng(1).uniform(-60, 60, (3, TINY.window, len(world.node_kind), 4))
+    clone = robots.Clone(model, radius=30.0)
+    together = clone(window, world)                                # one BatchGraph for the 3 episodes
+    edges = robots.visible_edges(window[:, -1], world, 30.0)
+    assert len({e.tobytes() for e in edges}) == 3                  # three different graphs
+    for e in range(3):
+        graph = sn.Graph.build(world.node_kind, edges[e])
+        alone, _ = sn.rollout_forward(window[e:e + 1].astype(np.float32), model.params, TINY, graph, model.scales,
+                                      1, keep=False)
+        expected = (alone[0, 0, :, :2].astype(np.float64) - window[e, -1, graph.agents, :2]) / world.dt
+        np.testing.assert_allclose(together[e], expected, rtol=1e-4, atol=1e-3)
