@@ -9,6 +9,9 @@ import swarmnet as sn
 
 SMALL = sn.Config(conv=(8, 8, 8), edge=(16, 16), node=(16,), dropout=0.3, horizons=(1,), epochs=(1,),
                   batch=(64,), lr=(1e-3,))
+# One float32 rollout against the same rollout at another place in a batch: float32's rounding
+# (1.2e-7), grown by the steps of the rollout; a dropout mask or input noise moves it by ~1e-1.
+FLOAT32_ROLLOUT = dict(rtol=2e-4, atol=1e-4)
 
 
 @pytest.fixture(scope="module")
@@ -34,11 +37,13 @@ def test_without_dropout_or_noise_every_sample_is_the_deterministic_rollout(case
     plain = sn.Model(model.params, dataclasses.replace(SMALL, dropout=0.0), model.scales, {})
     futures, truth, graph = sn.sample_episode(plain, data, 1, 2, 20, 6, np.random.default_rng(1))
     assert futures.shape == (6, 20, 5, 4) and truth.shape == (20, 5, 4)
-    np.testing.assert_array_equal(futures, np.broadcast_to(futures[:1], futures.shape))
+    # Equal to float32's rounding, not bit for bit: the BLAS kernel may round a sample's row by its
+    # place in the batch (under OPENBLAS_CORETYPE=Haswell up to 2.5e-5 relative after 20 steps).
+    np.testing.assert_allclose(futures, np.broadcast_to(futures[:1], futures.shape), **FLOAT32_ROLLOUT)
     window, future = sn.gather(np.asarray(data["states"]), np.array([[1, 2]]), SMALL.window, 20)
     rollout, _ = sn.rollout_forward(window, plain.params, plain.config, graph, plain.scales, 20,
                                     future[:, :, graph.context], keep=False)
-    np.testing.assert_array_equal(futures[0], rollout[0])
+    np.testing.assert_allclose(futures[0], rollout[0], **FLOAT32_ROLLOUT)   # a batch of 6 against one of 1
     same, _, _ = sn.sample_episode(model, data, 1, 2, 20, 6, np.random.default_rng(1), dropout=False)
     np.testing.assert_array_equal(same, futures)                   # dropout=False: the same
 
