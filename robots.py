@@ -180,7 +180,7 @@ def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", o
     first = data["states"][:, 0].astype(np.float64)                # (E, N, 4)
     kind = data["node_kind"]
     starts = first[:, kind == sims.AGENT]
-    params = sims.VARIANTS[variant][behaviour](**data["meta"]["params"])
+    params = sims.VARIANTS[variant][behaviour]() if params is None else params   # as simulate() took them
     if behaviour == "chaser":
         world = World(behaviour, variant, params, dt, kind, chase=data["chase_graph"].astype(np.float64))
     else:
@@ -472,8 +472,9 @@ def plot_metrics(tables, xlabel, out, title=""):
 def world_like_training(model, behaviour, episodes, agents, seed):
     """make_world with the simulator settings of the model's training data (its meta), so that
     the robots live in the world the model learned."""
+    what = "the meta of the model's training data"
     meta = model.info.get("data_meta") or {}
-    trained = meta.get("simulator")
+    trained = sims.meta_text(meta, "simulator", None)
     if behaviour is None:
         behaviour = trained or "boids"
     if behaviour not in ("boids", "chaser"):
@@ -481,11 +482,15 @@ def world_like_training(model, behaviour, episodes, agents, seed):
     if trained is not None and trained != behaviour:
         raise ValueError(f"--behaviour {behaviour}: the model was trained on {trained} data; expected "
                          f"--behaviour {trained}, or a model trained on {behaviour}")
-    variant = meta.get("variant", "ours")
-    params = sims.VARIANTS[variant][behaviour](**meta["params"]) if "params" in meta else None
-    obstacles = meta.get("obstacles")
+    if trained is None:                                            # a file written by hand: the defaults
+        return make_world(behaviour, episodes, 5 if agents is None else agents, seed)
+    _, variant, params, _ = sims.made_by(meta, what)
     agents = agents if agents is not None else meta.get("agents", 5)
-    return make_world(behaviour, episodes, agents, seed, params, variant, obstacles, meta.get("dt", 0.3))
+    try:
+        return make_world(behaviour, episodes, agents, seed, params, variant, meta.get("obstacles"),
+                          meta.get("dt", 0.3))
+    except ValueError as err:
+        raise ValueError(f"a world like the model's training data ({what}, or --agents): {err}") from None
 
 
 def clone_against_original(model, behaviour, episodes, agents, steps, seed, command="displacement", radii=(None,),

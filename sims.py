@@ -893,6 +893,24 @@ def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop, v
     return record, init, contacts
 
 
+def _check_params(params):
+    """Every parameter a finite number >= 0 (or unbounded where its default is), lengths and
+    limits > 0, and the chaser's targets a whole number."""
+    for field in dataclasses.fields(params):
+        value = getattr(params, field.name)
+        if value == math.inf and field.default == math.inf:     # unbounded by default: vision, or no limit
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ValueError(f"{field.name} = {value!r}: expected a finite number >= 0")
+    if isinstance(params, ChaserParams) and not isinstance(params.targets, int):
+        raise ValueError(f"targets = {params.targets!r}: expected a whole number")
+    positive = [f for f in ("max_speed", "max_acceleration", "obstacle_radius", "arrive_radius",
+                            "relaxation_time", "repulsion_range", "max_substep", "radius", "wall")
+                if hasattr(params, f) and getattr(params, f) <= 0]
+    if positive:
+        raise ValueError(f"{positive[0]} = {getattr(params, positive[0])}: expected a number > 0")
+
+
 def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant="ours"):
     """Fail at once, with what was wrong and what was expected, before any work is done."""
     if variant not in VARIANTS:
@@ -911,19 +929,9 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
     if type(params) is not expected:
         raise ValueError(f"params: expected a {expected.__name__} for model '{model}' ({variant} variant), "
                          f"found {type(params).__name__}")
-    for field in dataclasses.fields(params):
-        value = getattr(params, field.name)
-        if value == math.inf and field.default == math.inf:     # unbounded by default: vision, or no limit
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-            raise ValueError(f"{field.name} = {value!r}: expected a finite number >= 0")
+    _check_params(params)
     if model == "chaser" and not 1 <= params.targets <= agents - 1:
         raise ValueError(f"targets = {params.targets}: expected 1 to agents - 1 = {agents - 1}")
-    positive = [f for f in ("max_speed", "max_acceleration", "obstacle_radius", "arrive_radius",
-                            "relaxation_time", "repulsion_range", "max_substep", "radius", "wall")
-                if hasattr(params, f) and getattr(params, f) <= 0]
-    if positive:
-        raise ValueError(f"{positive[0]} = {getattr(params, positive[0])}: expected a number > 0")
     if _substeps(model, params, dt) > MAX_SUBSTEPS:
         raise ValueError(f"max_substep = {params.max_substep}: {_substeps(model, params, dt):,} sub-steps per "
                          f"recorded step of {dt} s; expected at most {MAX_SUBSTEPS:,} (max_substep >= "
@@ -1037,20 +1045,65 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
             "dt": np.float64(dt), "meta": meta, **extra}
 
 
+# ---- 5b. What a file's meta says --------------------------------------------------------------
+# `meta` is free-form and optional: whatever JSON object the file's writer chose. Readers take from
+# it only through these three, which check the form of what they take: a label or a picture's
+# radius falls back to a default, and what a computation needs is refused naming meta.
+
+def meta_text(meta, key, default):
+    """meta[key] if meta holds it as text, else `default` (a title, a label)."""
+    value = meta.get(key) if isinstance(meta, dict) else None
+    return value if isinstance(value, str) else default
+
+
+def meta_param(meta, name, default=None):
+    """The simulator parameter `name` as meta records it (meta["params"][name]), if it is a
+    finite number > 0; else `default`."""
+    params = meta.get("params") if isinstance(meta, dict) else None
+    value = params.get(name) if isinstance(params, dict) else None
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+    return value if ok else default
+
+
+def made_by(meta, what="meta"):
+    """(simulator, variant, params, noise) that made a file, from its meta: the simulator's name,
+    its variant, its parameter dataclass and its Noise, each checked as simulate() checks them.
+    ValueError naming `what` (the meta's name to the user) when meta does not say or says it in
+    a form sims.py cannot run."""
+    def refuse(found, expected):
+        raise ValueError(f"{what}: {found}; expected {expected} (files made by sims.py have it)")
+    if not isinstance(meta, dict):
+        refuse(f"a {type(meta).__name__}", "a JSON object")
+    simulator, variant = meta.get("simulator"), meta.get("variant", "ours")
+    if not isinstance(simulator, str) or simulator not in MODELS:
+        refuse(f"'simulator' is {simulator!r}", f"one of {', '.join(MODELS)}")
+    if not isinstance(variant, str) or variant not in VARIANTS:
+        refuse(f"'variant' is {variant!r}", f"one of {', '.join(VARIANTS)}")
+    kind, given, noise = VARIANTS[variant][simulator], meta.get("params"), meta.get("noise", {})
+    names = [f.name for f in dataclasses.fields(kind)]
+    if not isinstance(given, dict) or not set(given) <= set(names):
+        found = (f"'params' is {given!r}" if not isinstance(given, dict)
+                 else f"'params' has {sorted(set(given) - set(names))[0]!r}")
+        refuse(found, f"a JSON object of {simulator}'s parameters ({', '.join(names)})")
+    if not isinstance(noise, dict) or not set(noise) <= {"perception", "motor"}:
+        refuse(f"'noise' is {noise!r}", "a JSON object of 'perception' and 'motor'")
+    try:
+        params, noise = kind(**given), Noise(**noise).check()
+        _check_params(params)
+    except ValueError as err:
+        refuse(f"its {err}", "what sims.py accepts")
+    return simulator, variant, params, noise
+
+
 def continuations(data, episode, start, steps, samples, seed=0, noise=None):
     """`samples` runs of the file's own simulator (its meta: model, variant, parameters, noise)
     from the recorded state of `episode` at step `start`, each with its own noise: the true
     distribution of that episode's futures. -> (samples, steps, N, 4), the first step being the
     one after `start`; goal and obstacles stay where they are. `noise` (Noise) overrides the
     file's. Vectorised over the samples (they are the episode axis of one simulation)."""
-    meta = data.get("meta") or {}
-    missing = [key for key in ("simulator", "params") if key not in meta]
-    if missing:
-        raise ValueError(f"continuations need the file's simulator: its meta has no '{missing[0]}' (files made "
-                         f"by sims.py have it)")
-    model, variant = meta["simulator"], meta.get("variant", "ours")
-    params = VARIANTS[variant][model](**meta["params"])
-    noise = Noise(**meta.get("noise", {})) if noise is None else noise
+    model, variant, params, recorded = made_by(data.get("meta") or {}, "continuations need the file's simulator: "
+                                                                        "its meta")
+    noise = recorded if noise is None else noise
     states = np.asarray(data["states"])
     E, T, N, _ = states.shape
     for name, value, low, high in (("episode", episode, 0, E - 1), ("start", start, 0, T - 1),
@@ -1082,8 +1135,7 @@ def continuations(data, episode, start, steps, samples, seed=0, noise=None):
 
 def _context_radii(data):
     """Radius to draw each obstacle with: from meta when the simulator wrote it, else 1."""
-    params = data["meta"].get("params", {})
-    return params.get("obstacle_radius", 1.0)
+    return meta_param(data["meta"], "obstacle_radius", 1.0)
 
 
 def draw_episode(ax, data, episode, upto=None):
@@ -1134,7 +1186,7 @@ def show(data, episode, out, fps=10):
     states = data["states"][episode]
     low, high = states[..., :2].min(axis=(0, 1)), states[..., :2].max(axis=(0, 1))
     pad = 0.08 * (high - low).max() + _context_radii(data)
-    title = f"{data['meta'].get('simulator', 'episodes')}: episode {episode}"
+    title = f"{meta_text(data['meta'], 'simulator', 'episodes')}: episode {episode}"
     fig, ax = plt.subplots(figsize=(6, 6))
 
     def frame(t):
@@ -1164,7 +1216,7 @@ def describe(data, max_acceleration=5.0):
     E, T, N, _ = data["states"].shape
     kinds = np.broadcast_to(data["node_kind"], (E, N))[0]
     agents = data["states"][:, :, kinds == AGENT].astype(np.float64)          # (E, T, A, 4)
-    params = data["meta"].get("params", {})
+    max_speed, radius = meta_param(data["meta"], "max_speed"), meta_param(data["meta"], "obstacle_radius")
     speed = np.sqrt((agents[..., 2:] ** 2).sum(-1))                          # (E, T, A)
     change = np.sqrt((np.diff(agents[..., 2:], axis=1) ** 2).sum(-1)) / data["dt"]
     stats = {"episodes": E, "steps": T, "agents": int((kinds == AGENT).sum()),
@@ -1172,13 +1224,12 @@ def describe(data, max_acceleration=5.0):
                  float((change > max_acceleration * (1 + 1e-4)).mean()),
              "99th percentile of |dv|/dt": float(np.percentile(change, 99)),
              "mean speed": float(speed.mean())}
-    if "max_speed" in params:
-        stats[f"share of agent-steps at the speed cap ({params['max_speed']:g})"] = \
-            float((speed > params["max_speed"] * (1 - 1e-5)).mean())
+    if max_speed is not None:
+        stats[f"share of agent-steps at the speed cap ({max_speed:g})"] = float((speed > max_speed * (1 - 1e-5)).mean())
     obstacles = data["states"][:, 0, kinds == OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
-    if obstacles.shape[1] and "obstacle_radius" in params:
+    if obstacles.shape[1] and radius is not None:
         gap = np.sqrt(((agents[:, :, :, None, :2] - obstacles[:, None, None]) ** 2).sum(-1)).min(-1)  # (E, T, A)
-        inside = gap < params["obstacle_radius"] - 1e-3
+        inside = gap < radius - 1e-3
         stats["share of agent-steps inside an obstacle"] = float(inside.mean())
         stats["share of episodes with an agent inside an obstacle"] = float(inside.any(axis=(1, 2)).mean())
         stats["closest approach to an obstacle's centre"] = float(gap.min())
@@ -1289,8 +1340,8 @@ def main(argv=None):
             bench(args.episodes)
         elif args.command == "stats":
             data = load(args.file)
-            print(f"{args.file}: {data['meta'].get('simulator', 'episodes')}, "
-                  f"{data['meta'].get('variant', 'unknown')} variant")
+            print(f"{args.file}: {meta_text(data['meta'], 'simulator', 'episodes')}, "
+                  f"{meta_text(data['meta'], 'variant', 'unknown')} variant")
             for name, value in describe(data, args.max_acceleration).items():
                 print(f"  {name:55} {value:.4g}" if isinstance(value, float) else f"  {name:55} {value}")
         elif args.command == "show":

@@ -1715,9 +1715,9 @@ PAPER_BOIDS = PAPER["boids"]
 def paper_reference(data):
     """The paper's figures for data of the same kind: a file of the authors' variant of a model
     with the paper's agents (5) and obstacles (Boids and social 1, chaser 0); else None."""
-    meta = data.get("meta", {})
-    model = meta.get("simulator")
-    if meta.get("variant") == "authors" and model in PAPER and meta.get("agents") == 5 \
+    meta = data.get("meta") or {}
+    model = sims.meta_text(meta, "simulator", None)
+    if sims.meta_text(meta, "variant", None) == "authors" and model in PAPER and meta.get("agents") == 5 \
             and meta.get("obstacles") == (0 if model == "chaser" else 1):
         return PAPER[model]
     return None
@@ -1814,15 +1814,19 @@ def format_breakdown(breakdown):
 def episodes_like_training(model, agents, episodes, seed):
     """Fresh episodes like the model's training data but with `agents` agents: the simulator,
     variant, parameters, obstacles, steps and dt its file's meta recorded (sims.py writes them)."""
+    what = "--sizes: the meta of the model's training data"
     meta = model.info.get("data_meta") or {}
-    missing = [key for key in ("simulator", "params", "obstacles", "steps", "dt") if key not in meta]
+    simulator, variant, params, _ = sims.made_by(meta, what)
+    missing = [key for key in ("obstacles", "steps", "dt") if key not in meta]
     if missing:
-        raise ValueError(f"--sizes: the model's training data do not say how they were made (their meta has no "
-                         f"'{missing[0]}'; files made by sims.py do, and checkpoints trained since issue 10 keep it)")
-    variant = meta.get("variant", "ours")
-    params = sims.VARIANTS[variant][meta["simulator"]](**meta["params"])
-    return sims.validate(sims.simulate(meta["simulator"], episodes, agents=agents, obstacles=meta["obstacles"],
-                                       steps=meta["steps"], dt=meta["dt"], seed=seed, params=params, variant=variant))
+        raise ValueError(f"{what} has no '{missing[0]}'; expected how the data were made (files made by sims.py "
+                         f"say it)")
+    try:
+        return sims.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
+                                           steps=meta["steps"], dt=meta["dt"], seed=seed, params=params,
+                                           variant=variant))
+    except ValueError as err:
+        raise ValueError(f"{what}: {err}") from None
 
 
 HOW_DATA_ARE_MADE = ("simulator", "variant", "params", "obstacles", "steps", "dt")

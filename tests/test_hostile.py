@@ -16,7 +16,10 @@ One parametrised table per class of input, with readable ids:
 7. flags of swarmnet.py that are out of range: exit 2 naming the flag, nothing left behind;
 8. simulator extremes (terabytes of states, dt = 1e300, billions of sub-steps, 200 bodies);
 9. which file is the training file: another file with the same states but another graph is not;
-10. what already works: malformed arrays keep their clear messages through every command.
+10. what already works: malformed arrays keep their clear messages through every command;
+11. a `meta` of the wrong form (params a list, a simulator that is not a name, an unknown parameter):
+    every reader of meta (show, stats, eval, predict, sample, calibrate, eval --sizes, robots) works
+    with the defaults or refuses naming meta.
 
 Every command runs in-process (`sims.main`, `swarmnet.main`) under a deadline, so that a check made
 after the work fails the test instead of hanging it. The inputs are tiny (12 episodes of 3 agents,
@@ -793,3 +796,66 @@ def test_a_file_that_cannot_be_opened_gets_the_same_clear_answer(inputs, tmp_pat
     monkeypatch.setattr(sims.zipfile, "ZipFile", locked)
     with pytest.raises(sims.DatasetError, match="not a readable .npz file .*cannot be opened"):
         sims.load(str(path))
+
+
+# ==== 11. meta is free-form, optional, untrusted JSON ============================================
+
+# meta as a writer other than sims.py might leave it: each reader draws, counts or evaluates with
+# the defaults, or refuses naming meta; none gives a traceback.
+ODD_METAS = {
+    "params a list": {"simulator": "boids", "params": [1, 2]},
+    "simulator a list": {"simulator": ["boids"], "variant": "authors", "agents": 5, "obstacles": 1},
+    "params of the wrong kind": {"simulator": "boids", "params": {"obstacle_radius": "big", "max_speed": None}},
+    "an unknown parameter": {"simulator": "boids", "params": {"warp": 9}},
+    "a negative radius": {"simulator": "boids", "params": {"obstacle_radius": -8}},
+    "noise a number": {"simulator": "boids", "params": {}, "noise": 3},
+    "variant an object": {"simulator": "boids", "variant": {}, "params": {}},
+    "counts as text": {"simulator": "boids", "params": {}, "obstacles": "one", "steps": "12", "dt": "0.3"},
+}
+# (program, arguments; {odd} is the file with the odd meta, {oddmodel} a model trained on it)
+META_READERS = {
+    "sims show": (sims.main, ["show", "{odd}", "--out", "{tmp}/picture.png"]),
+    "sims stats": (sims.main, ["stats", "{odd}"]),
+    "eval": (sn.main, ["eval", "--model", "{model}", "--data", "{odd}", "--steps", "1"]),
+    "predict": (sn.main, ["predict", "--model", "{model}", "--data", "{odd}", "--out", "{tmp}/rollout.png"]),
+    "sample --continuations": (sn.main, ["sample", "--model", "{model}", "--data", "{odd}", "--samples", "4",
+                                         "--steps", "3", "--continuations", "4", "--out", "{tmp}/s.png"]),
+    "calibrate": (sn.main, ["calibrate", "--model", "{model}", "--data", "{odd}", "--windows", "1", "--samples", "4",
+                            "--steps", "3"]),
+    "eval --sizes of a model trained on it": (sn.main, ["eval", "--model", "{oddmodel}", "--sizes", "4",
+                                                        "--size-episodes", "2", "--steps", "1"]),
+    "robots with a model trained on it": ("robots", ["--model", "{oddmodel}", "--episodes", "1", "--steps", "9"]),
+}
+
+
+@pytest.fixture(scope="module")
+def odd_files(inputs, tmp_path_factory):
+    """{case: (episode file with that meta, a model trained on it)}."""
+    folder, files = tmp_path_factory.mktemp("odd_meta"), {}
+    for i, (case, meta) in enumerate(ODD_METAS.items()):
+        path, model = folder / f"odd{i}.npz", folder / f"odd{i}_model.npz"
+        np.savez(path, **{**inputs.arrays["episodes"], "meta": np.array(json.dumps(meta))})
+        sn.train(sims.load(str(path)), TINY, out=str(model), log=lambda text: None)
+        files[case] = (path, model)
+    return files
+
+
+@pytest.mark.parametrize("reader", META_READERS)
+@pytest.mark.parametrize("case", ODD_METAS)
+def test_an_odd_meta_is_read_with_the_defaults_or_refused_naming_meta(case, reader, odd_files, inputs, tmp_path,
+                                                                     capsys):
+    import robots
+    main, template = META_READERS[reader]
+    main = robots.main if main == "robots" else main
+    odd, odd_model = odd_files[case]
+    code, out, err = run(main, fill(template, odd=odd, oddmodel=odd_model, model=inputs.model_path, tmp=tmp_path),
+                         capsys, seconds=60)
+    assert code == 0 or (code == 2 and "meta" in err and "Traceback" not in err), (code, err)
+
+
+def test_a_reader_that_needs_the_simulator_says_what_in_meta_is_wrong(odd_files, inputs, tmp_path, capsys):
+    odd, _ = odd_files["params a list"]
+    code, _, err = run(sn.main, ["calibrate", "--model", inputs.model_path, "--data", odd, "--windows", "1",
+                                 "--samples", "4", "--steps", "3"], capsys)
+    assert code == 2 and "its meta: 'params' is [1, 2]; expected a JSON object of boids's parameters" in err, err
+    assert sims.made_by({"simulator": "boids", "params": {"obstacle_radius": 5}})[2].obstacle_radius == 5

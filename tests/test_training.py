@@ -671,7 +671,7 @@ def test_fresh_episodes_of_another_size_are_made_like_the_training_data(trained)
     direct = sims.simulate("boids", 4, agents=6, obstacles=1, steps=20, seed=11)
     np.testing.assert_array_equal(fresh["states"], direct["states"])
     without = sn.Model(model.params, model.config, model.scales, {**model.info, "data_meta": {}})
-    with pytest.raises(ValueError, match="--sizes: the model's training data do not say"):
+    with pytest.raises(ValueError, match="--sizes: the meta of the model's training data: 'simulator' is None"):
         sn.episodes_like_training(without, agents=6, episodes=4, seed=11)
 
 
