@@ -1,6 +1,6 @@
 """swarmnet.py: SwarmNet (Zhou et al., 2019) in NumPy, every backward pass written by hand.
 
-    python swarmnet.py --demo                                   # data, training, table, picture
+    python swarmnet.py --demo [--seed S] [--max-minutes M]      # data, training, table, picture (under a minute)
     python swarmnet.py train --data boids.npz [more.npz ...] --out model.npz [--config default|paper]
                              [--seed S] [--split-seed S] [--epoch-scale F] [--max-minutes M]
     python swarmnet.py train --data boids.npz --out model.npz --resume   # go on after a stop
@@ -420,6 +420,10 @@ CONFIGS = {
     # rates 0.05, 0.1, 0.2, 0.3 and 0.5; 0.2 is within 2 points of the best for a validation error
     # 14% lower than 0.3's (README, "SwarmNet+"). Every rate is far too narrow without input noise.
     "plus": Config(aggregation="mean", readout="kinematic", input_noise=0.3, dropout=0.2),
+    # The demo's: the default's mechanisms at a tenth of its weights (24k) and one epoch a stage,
+    # so that --demo is a fixed amount of work of under a minute on two cores.
+    "demo": Config(conv=(16, 32, 32), edge=(48, 48), node=(48,), aggregation="mean", readout="kinematic",
+                   input_noise=0.3, epochs=(1, 1, 1, 1)),
     # The authors' sizes, training numbers and sum (design.md §4-5): about 575k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
                     lr=(1e-3, 1e-3, 1e-3, 1e-3)),
@@ -1026,7 +1030,7 @@ def graph_groups(data):
     batches drawn from one group at a time.
     """
     E, _, N, _ = data["states"].shape
-    kinds = np.broadcast_to(data["node_kind"], (E, N))
+    kinds = node_kinds(data)
     edges = np.broadcast_to(data["edge_type"], (E, N, N)).reshape(E, N * N)
     layouts, which = np.unique(np.concatenate([kinds, edges], axis=1), axis=0, return_inverse=True)
     return [(Graph.build(layout[:N], layout[N:].reshape(N, N)), np.flatnonzero(which.ravel() == g))
@@ -1051,9 +1055,14 @@ def shape_groups(groups, episodes):
     return result
 
 
-def _agent_mask(data):
+def node_kinds(data):
+    """Every episode's node kinds, (E, N), whichever of the two forms the file gave."""
     E, _, N, _ = data["states"].shape
-    return np.broadcast_to(data["node_kind"], (E, N)) == sims.AGENT
+    return np.broadcast_to(data["node_kind"], (E, N))
+
+
+def _agent_mask(data):
+    return node_kinds(data) == sims.AGENT
 
 
 def measure_scales(data, episodes, dtype=np.float32):
@@ -2257,11 +2266,44 @@ def reuse_freed_memory():
 
 # ---- 12. Command line --------------------------------------------------------------------------
 
-def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.25, log=print):
-    """Make a small Boids data set, train the default model, print the table, draw a rollout.
+def obstacle_in_the_way(data, episode, step):
+    """Whether an obstacle of `episode` stands between the flock and the goal at `step`: the
+    segment from the agents' centre to the goal passes through it, so a prediction from there
+    must go round it."""
+    kind, now = node_kinds(data)[episode], data["states"][episode, step, :, :2].astype(np.float64)   # (N,), (N, 2)
+    if not (kind == sims.GOAL).any():
+        return False
+    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    start, goal = now[kind == sims.AGENT].mean(axis=0), now[kind == sims.GOAL][0]
+    for centre in now[kind == sims.OBSTACLE]:
+        along = np.clip(np.dot(centre - start, goal - start) / max(np.dot(goal - start, goal - start), 1e-12), 0, 1)
+        if np.linalg.norm(start + along * (goal - start) - centre) < radius:   # the segment's nearest point
+            return True
+    return False
 
-    A quarter of the authors' epochs (2, 1, 1, 1) so that the budget reaches the 10-step stage:
-    the 40-step figure depends most on training at long horizons.
+
+def route(data, episode, agents, predicted):
+    """How a rollout's agents end and pass the obstacles, each beside the truth's as (predicted,
+    true): "goal", the mean distance to the goal at the last step; "clearance", the closest
+    approach to an obstacle's surface (negative: inside); "inside", the share of agent-steps
+    inside an obstacle. predicted (P, A, 4), the episode's last P steps."""
+    states, kind = data["states"][episode].astype(np.float64), node_kinds(data)[episode]   # (T, N, 4), (N,)
+    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
+    goal, obstacles = states[0, kind == sims.GOAL, :2], states[0, kind == sims.OBSTACLE, :2]
+    gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
+            for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
+    ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]
+    return {"goal": tuple(map(float, ends)), "clearance": tuple(float(g.min()) for g in gaps),
+            "inside": tuple(float((g < 0).mean()) for g in gaps)}
+
+
+def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
+    """Make a small Boids data set, train CONFIGS["demo"], print the table, draw a rollout.
+
+    A fixed amount of work (seeded data and training, one epoch at each of the horizons 1, 3, 5
+    and 10), so that one machine prints the same table whatever its load; `max_minutes` is a
+    budget for those who want one (a budget makes the result depend on the machine's speed).
     """
     os.makedirs(folder, exist_ok=True)
     started = time.perf_counter()
@@ -2269,9 +2311,10 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.2
     data = sims.simulate("boids", episodes, agents=5, obstacles=1, seed=seed)
     sims.save(os.path.join(folder, "boids.npz"), data)
     data = sims.validate(data)
-    log(f"2/4 training the default configuration for at most {minutes} minutes")
-    model = train(data, CONFIGS["default"], seed=seed, out=os.path.join(folder, "model.npz"),
-                  epoch_scale=epoch_scale, max_minutes=minutes, log=log)
+    budget = "" if max_minutes is None else f", for at most {max_minutes} minutes"
+    log(f"2/4 training the demo configuration (the default's mechanisms in narrower layers; one epoch a stage{budget})")
+    model = train(data, CONFIGS["demo"], seed=seed, out=os.path.join(folder, "model.npz"), max_minutes=max_minutes,
+                  log=log)
     test = np.array(model.info["split"]["test"])
     log("3/4 evaluating on the held-out test episodes")
     table = evaluate(model, data, test, (5, 40))
@@ -2279,15 +2322,24 @@ def demo(seed=0, folder="runs/demo", episodes=1000, minutes=2.0, epoch_scale=0.2
     log("the paper's figures are the authors' convention on the authors' Boids; these episodes are our "
         "variant's, so they compare only roughly (README, 'Two metrics')")
     picture = os.path.join(folder, "demo.png")
-    predictions, graph = predict_episode(model, data, int(test[0]))
-    plot_prediction(data, int(test[0]), predictions, graph, model.config.window, picture,
-                    f"Boids test episode {test[0]}: SwarmNet's {len(predictions)}-step rollout")
-    log(f"4/4 wrote {picture} (predicted against true trajectories)")
+    W = model.config.window
+    episode = next((int(e) for e in test if obstacle_in_the_way(data, e, W - 1)), int(test[0]))
+    predictions, graph = predict_episode(model, data, episode)
+    plot_prediction(data, episode, predictions, graph, W, picture,
+                    f"Boids test episode {episode}: SwarmNet's {len(predictions)}-step rollout")
+    way = route(data, episode, graph.agents, predictions)
+    log(f"4/4 wrote {picture}: test episode {episode}, the first whose obstacle stands between the flock and the "
+        f"goal; at the last step the predicted agents are {way['goal'][0]:.1f} from the goal on average (the true "
+        f"ones {way['goal'][1]:.1f}); {way['inside'][0]:.0%} of the predicted agent-steps are inside the obstacle "
+        f"(the true ones {way['inside'][1]:.0%}), {-way['clearance'][0]:.1f} deep at most")
     beaten = all(row[c]["swarmnet"] < min(row[c]["copy_last"], row[c]["constant_velocity"])
                  for row in table["horizons"].values() for c in ("ours", "authors"))
+    result = {**table, "picture": {"episode": episode, **way}, "seed": seed, "episodes_simulated": episodes}
+    with open(os.path.join(folder, "demo.json"), "w") as f:
+        json.dump(result, f, indent=1)
     log(f"SwarmNet {'beats' if beaten else 'does NOT beat'} both baselines at 5 and 40 steps in both conventions; "
-        f"{_clock(time.perf_counter() - started)} in all. Files are in {folder}/.")
-    return table
+        f"{_clock(time.perf_counter() - started)} in all. Files (the table in demo.json) are in {folder}/.")
+    return result
 
 
 def held_out_episodes(model, data, log, split="test"):
@@ -2392,6 +2444,9 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     parser.add_argument("--demo", action="store_true",
                         help="simulate a small Boids data set, train, print the table, write runs/demo/demo.png")
     parser.add_argument("--seed", type=int, default=0, help="random seed for --demo (default 0)")
+    parser.add_argument("--max-minutes", type=float, default=None, dest="demo_minutes",
+                        help="--demo: stop training after this many minutes (default: none; the demo is a fixed "
+                             "amount of work, the same table on every run)")
     sub = parser.add_subparsers(dest="command")
     p = sub.add_parser("train", help="train on an episode file")
     p.add_argument("--data", required=True, nargs="+",
@@ -2506,7 +2561,9 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     try:
         _check_flags(args)
         if args.demo:
-            demo(args.seed, log=log)
+            if args.demo_minutes is not None and not args.demo_minutes > 0:
+                raise ValueError(f"--max-minutes {args.demo_minutes}: expected a number of minutes > 0")
+            demo(args.seed, max_minutes=args.demo_minutes, log=log)
         elif args.command == "train":
             for path in args.data:
                 if os.path.exists(path) and os.path.exists(args.out) and os.path.samefile(path, args.out):

@@ -11,6 +11,7 @@ import pytest
 import sims
 import swarmnet as sn
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 QUICK = sn.Config(conv=(8, 8, 8), edge=(16, 16), node=(16,), horizons=(1, 3), epochs=(2, 1),
                   batch=(64, 64), lr=(3e-3, 1e-3), weight_decay=1e-5)
 
@@ -370,22 +371,70 @@ def test_flop_count_of_the_paper_configuration():
     assert 3e6 < per_node < 6e6
 
 
-def test_demo_runs_end_to_end_on_a_tiny_budget(tmp_path):
+def test_the_demo_is_a_fixed_amount_of_work_whatever_the_clock_says(tmp_path, monkeypatch):
     lines = []
-    table = sn.demo(seed=1, folder=str(tmp_path), episodes=30, minutes=0.02, log=lines.append)
+    table = sn.demo(seed=1, folder=str(tmp_path / "idle"), episodes=40, log=lines.append)
     assert set(table["horizons"]) == {5, 40}
-    assert (tmp_path / "demo.png").read_bytes()[:4] == b"\x89PNG"
-    assert (tmp_path / "model.npz").exists() and (tmp_path / "boids.npz").exists()
+    assert (tmp_path / "idle" / "demo.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "idle" / "model.npz").exists() and (tmp_path / "idle" / "boids.npz").exists()
+    assert json.loads((tmp_path / "idle" / "demo.json").read_text())["horizons"]["40"] == \
+        json.loads(json.dumps(table))["horizons"]["40"]
     assert any("baselines" in line for line in lines)
+    # A machine so busy that every reading of the clock is an hour later: the same computation,
+    # so the same table, bit for bit. Only --max-minutes lets the clock stop the training.
+    hours = iter(range(0, 10**9, 3600))
+    monkeypatch.setattr(sn.time, "perf_counter", lambda: float(next(hours)))
+    busy = sn.demo(seed=1, folder=str(tmp_path / "busy"), episodes=40, log=lambda text: None)
+    assert busy == table
+    cut = sn.demo(seed=1, folder=str(tmp_path / "cut"), episodes=40, max_minutes=1, log=lambda text: None)
+    assert cut["horizons"][40]["ours"]["swarmnet"] != table["horizons"][40]["ours"]["swarmnet"]
+
+
+# The demo's table under other BLAS kernels (OPENBLAS_CORETYPE Sandybridge and Prescott) differed
+# from results/demo.json's by up to 0.5%: training passes the rounding on.
+DEMO_TOLERANCE = 0.02
 
 
 @pytest.mark.slow
-def test_the_demo_beats_both_baselines(tmp_path):
-    """The README's promise: python swarmnet.py --demo beats both baselines at 5 and 40 steps."""
-    table = sn.demo(seed=0, folder=str(tmp_path), log=lambda text: None)
-    for row in table["horizons"].values():
+def test_the_demo_gives_its_committed_table_and_beats_both_baselines(tmp_path):
+    """The README's promise: python swarmnet.py --demo prints results/demo.json's table."""
+    table = json.loads(json.dumps(sn.demo(seed=0, folder=str(tmp_path), log=lambda text: None)))
+    with open(os.path.join(ROOT, "results", "demo.json")) as f:
+        committed = json.load(f)
+    for horizon, row in table["horizons"].items():
         for convention in ("ours", "authors"):
             assert row[convention]["swarmnet"] < min(row[convention]["copy_last"], row[convention]["constant_velocity"])
+            assert row[convention]["swarmnet"] == pytest.approx(committed["horizons"][horizon][convention]["swarmnet"],
+                                                                rel=DEMO_TOLERANCE)
+    assert table["picture"]["episode"] == committed["picture"]["episode"]
+
+
+def test_the_committed_demo_beats_both_baselines_and_its_picture_reaches_the_goal():
+    with open(os.path.join(ROOT, "results", "demo.json")) as f:
+        demo = json.load(f)
+    for row in demo["horizons"].values():
+        for convention in ("ours", "authors"):
+            assert row[convention]["swarmnet"] < min(row[convention]["copy_last"], row[convention]["constant_velocity"])
+    predicted, true = demo["picture"]["goal"]
+    assert predicted < 2 * true                                    # the predicted agents get to the goal too
+
+
+def test_the_readmes_demo_output_is_the_committed_run():
+    with open(os.path.join(ROOT, "results", "demo.json")) as f:
+        demo = json.load(f)
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as f:
+        readme = f.read()
+    block = readme[readme.index("It\nends like this"):readme.index("![the demo's picture")]
+    rows = {line[:30].strip(): line[30:].split() for line in block.splitlines() if line.startswith(
+        ("SwarmNet   ", "copy last state", "constant velocity"))}
+    names = {"SwarmNet": "swarmnet", "copy last state": "copy_last", "constant velocity": "constant_velocity"}
+    assert set(rows) == set(names)
+    for label, method in names.items():
+        expected = [demo["horizons"][h][c][method] for c in ("ours", "authors") for h in ("5", "40")]
+        assert [float(x) for x in rows[label]] == pytest.approx(expected, abs=1e-4, rel=1e-4), label
+    picture = demo["picture"]
+    assert f"test episode {picture['episode']}," in block and f"are {picture['goal'][0]:.1f} from the goal" in block
+    assert f"{picture['inside'][0]:.0%} of the predicted agent-steps are inside" in block
 
 
 def test_micro_batches_give_the_gradients_of_the_whole_batch(boids):
