@@ -4,6 +4,7 @@ arguments before any work. (The real runs are not tests; their numbers are in RE
 import json
 import math
 import os
+import shutil
 
 import pytest
 
@@ -100,7 +101,8 @@ def test_sizes_fine_tunes_only_the_node_decoder_and_read_out_on_each_larger_size
     assert os.path.exists(os.path.join(tiny, "sizes.png"))
 
 
-def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_trainings(tiny):
+def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_trainings(tiny, tmp_path):
+    tiny = shutil.copytree(tiny, tmp_path / "results", copy_function=shutil.copy2)   # the fixture stays one seed's
     logs = []
     before = {f: os.path.getmtime(os.path.join(tiny, "work", "tiny", f))
               for f in os.listdir(os.path.join(tiny, "work", "tiny")) if f.endswith(".npz")}

@@ -305,13 +305,11 @@ def test_cli_sets_sizes_and_curriculum(files):
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--edge", "0"], "widths >= 1"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--weight-decay", "-1"], ">= 0"),
     (["eval", "--model", "{d}/boids.npz", "--data", "{d}/boids.npz"], "not a SwarmNet checkpoint"),
-    (["predict", "--model", "{d}/cli_model.npz", "--data", "{d}/boids.npz", "--episode", "99",
-      "--out", "{d}/x.png"], "expected 0 to 39"),
+    (["predict", "--model", "{model}", "--data", "{d}/boids.npz", "--episode", "99", "--out", "{d}/x.png"],
+     "expected 0 to 39"),
 ])
-def test_cli_errors_exit_2_with_a_message(files, capsys, argv, message):
-    if "cli_model" in " ".join(argv) and not (files / "cli_model.npz").exists():
-        pytest.skip("needs the model of test_cli_train_eval_predict")
-    assert sn.main([a.format(d=files) for a in argv]) == 2
+def test_cli_errors_exit_2_with_a_message(files, trained, capsys, argv, message):
+    assert sn.main([a.format(d=files, model=trained[1]) for a in argv]) == 2
     assert message in capsys.readouterr().err
     assert not (files / "m.npz").exists()
 
