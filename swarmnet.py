@@ -1948,6 +1948,38 @@ def plot_prediction(data, episode, predictions, graph, window, out, title=""):
     plt.close(fig)
 
 
+def obstacle_in_the_way(data, episode, step):
+    """Whether an obstacle of `episode` stands between the flock and the goal at `step`: the
+    segment from the agents' centre to the goal passes through it, so a prediction from there
+    must go round it."""
+    kind, now = node_kinds(data)[episode], data["states"][episode, step, :, :2].astype(np.float64)   # (N,), (N, 2)
+    if not (kind == sims.GOAL).any():
+        return False
+    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    start, goal = now[kind == sims.AGENT].mean(axis=0), now[kind == sims.GOAL][0]
+    for centre in now[kind == sims.OBSTACLE]:
+        along = np.clip(np.dot(centre - start, goal - start) / max(np.dot(goal - start, goal - start), 1e-12), 0, 1)
+        if np.linalg.norm(start + along * (goal - start) - centre) < radius:   # the segment's nearest point
+            return True
+    return False
+
+
+def route(data, episode, agents, predicted):
+    """How a rollout's agents end and pass the obstacles, each beside the truth's as (predicted,
+    true): "goal", the mean distance to the goal at the last step; "clearance", the closest
+    approach to an obstacle's surface (negative: inside); "inside", the share of agent-steps
+    inside an obstacle. predicted (P, A, 4), the episode's last P steps."""
+    states, kind = data["states"][episode].astype(np.float64), node_kinds(data)[episode]   # (T, N, 4), (N,)
+    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
+    goal, obstacles = states[0, kind == sims.GOAL, :2], states[0, kind == sims.OBSTACLE, :2]
+    gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
+            for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
+    ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]
+    return {"goal": tuple(map(float, ends)), "clearance": tuple(float(g.min()) for g in gaps),
+            "inside": tuple(float((g < 0).mean()) for g in gaps)}
+
+
 def plot_history(history, out):
     """Training loss and validation score per epoch, log scale, one shade per curriculum stage."""
     import matplotlib
@@ -2265,38 +2297,6 @@ def reuse_freed_memory():
 
 
 # ---- 12. Command line --------------------------------------------------------------------------
-
-def obstacle_in_the_way(data, episode, step):
-    """Whether an obstacle of `episode` stands between the flock and the goal at `step`: the
-    segment from the agents' centre to the goal passes through it, so a prediction from there
-    must go round it."""
-    kind, now = node_kinds(data)[episode], data["states"][episode, step, :, :2].astype(np.float64)   # (N,), (N, 2)
-    if not (kind == sims.GOAL).any():
-        return False
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
-    start, goal = now[kind == sims.AGENT].mean(axis=0), now[kind == sims.GOAL][0]
-    for centre in now[kind == sims.OBSTACLE]:
-        along = np.clip(np.dot(centre - start, goal - start) / max(np.dot(goal - start, goal - start), 1e-12), 0, 1)
-        if np.linalg.norm(start + along * (goal - start) - centre) < radius:   # the segment's nearest point
-            return True
-    return False
-
-
-def route(data, episode, agents, predicted):
-    """How a rollout's agents end and pass the obstacles, each beside the truth's as (predicted,
-    true): "goal", the mean distance to the goal at the last step; "clearance", the closest
-    approach to an obstacle's surface (negative: inside); "inside", the share of agent-steps
-    inside an obstacle. predicted (P, A, 4), the episode's last P steps."""
-    states, kind = data["states"][episode].astype(np.float64), node_kinds(data)[episode]   # (T, N, 4), (N,)
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
-    truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
-    goal, obstacles = states[0, kind == sims.GOAL, :2], states[0, kind == sims.OBSTACLE, :2]
-    gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
-            for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
-    ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]
-    return {"goal": tuple(map(float, ends)), "clearance": tuple(float(g.min()) for g in gaps),
-            "inside": tuple(float((g < 0).mean()) for g in gaps)}
-
 
 def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
     """Make a small Boids data set, train CONFIGS["demo"], print the table, draw a rollout.
