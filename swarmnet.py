@@ -1480,6 +1480,61 @@ def _validation_score(model, parts, val_indices, horizon):
     return float(np.dot(scores, weights) / max(sum(weights), 1e-300))
 
 
+def _epoch_batches(parts, config, horizon, batch, state, shapes):
+    """This epoch's shuffled batches; an epoch a stop cut part-way gets the same batches again
+    (the generator's state at the epoch's start is kept), so that resuming continues it exactly."""
+    if state.batch == 0:
+        state.epoch_rng = state.rng.bit_generator.state
+        return _batches(parts, config, horizon, batch, state.rng, shapes)
+    now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
+    batches = _batches(parts, config, horizon, batch, state.rng, shapes)
+    state.rng.bit_generator.state = now
+    return batches
+
+
+def training_step(model, state, states, graph, index, horizon, lr, out):
+    """One Adam step on the batch `index` of `states`: the loss's gradients, the L2 penalty's,
+    only the trainable groups when fine-tuning, a stop on a non-finite value, clipping."""
+    config = model.config
+    loss, grads = batch_gradients(Model(state.params, config, model.scales), states, graph, index, horizon, state.rng)
+    _, penalty_grads = l2_forward(state.params, config.weight_decay)
+    for name, g in penalty_grads.items():
+        if name in grads:
+            grads[name] += g                                       # the backward's own array
+        else:
+            grads[name] = g                                        # an edge type the graph lacks
+    if config.trainable:                                           # fine-tuning: the rest stays as it is
+        grads = {name: g for name, g in grads.items() if weight_group(name) in config.trainable}
+    bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
+    if not np.isfinite(loss) or bad:
+        _non_finite(f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'", state, horizon, lr, out)
+    if config.clip_norm > 0:
+        clip_gradients(grads, config.clip_norm)
+    adam_update(state.params, grads, state.adam, lr)
+    state.losses.append(loss)
+    state.windows += len(index)
+    state.done += len(index) * horizon
+    state.batch += 1
+
+
+def _end_epoch(model, state, score, complete, epochs, stages):
+    """Keep the best weights and move the state on to the next epoch (a complete one), or keep
+    the cut epoch's place (a budget stopped it part-way). Returns whether the score improved."""
+    improved = score < state.best
+    if complete:
+        if improved:
+            state.best, state.best_params = score, {k: v.copy() for k, v in state.params.items()}
+        model.params = state.best_params
+        state.batch, state.losses, state.windows = 0, [], 0
+        state.epoch += 1
+        if state.epoch > epochs:
+            state.stage, state.epoch = state.stage + 1, 1
+        state.finished = state.stage > len(stages)
+    else:
+        model.params = {k: v.copy() for k, v in state.params.items()} if improved else state.best_params
+    return improved
+
+
 def _run_curriculum(files, model, state, out, max_minutes, log):
     """The training loop of `train` and `resume`: from `state` to the end of the curriculum."""
     started = time.perf_counter()
@@ -1495,43 +1550,13 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
         for part in parts]
     planned = sum(n * len(window_index(part.split["train"], part.states.shape[1], config.window, h)) * h
                   for h, n, _, _ in stages for part in parts)
-    shapes = [part.shapes for part in parts]
-    done_before = state.done
+    shapes, done_before = [part.shapes for part in parts], state.done
     while state.stage <= len(stages):
         horizon, epochs, batch, lr = stages[state.stage - 1]
-        if state.batch == 0:
-            state.epoch_rng = state.rng.bit_generator.state
-            batches = _batches(parts, config, horizon, batch, state.rng, shapes)
-        else:                                                      # the same batches as when it began
-            now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
-            batches = _batches(parts, config, horizon, batch, state.rng, shapes)
-            state.rng.bit_generator.state = now
+        batches = _epoch_batches(parts, config, horizon, batch, state, shapes)
         epoch_start, out_of_time = time.perf_counter(), False
-        windows = sum(len(index) for _, _, index in batches)
-        mean_batch = windows / max(len(batches), 1)
-        split_by_shapes = len(batches) > 1.1 * -(-windows // batch)  # more batches than the windows need
         for p, graph, index in batches[state.batch:]:
-            loss, grads = batch_gradients(Model(state.params, config, model.scales), parts[p].states, graph, index,
-                                          horizon, state.rng)
-            _, penalty_grads = l2_forward(state.params, config.weight_decay)
-            for name, g in penalty_grads.items():
-                if name in grads:
-                    grads[name] += g                               # the backward's own array
-                else:
-                    grads[name] = g                                # an edge type the graph lacks
-            if config.trainable:                                   # fine-tuning: the rest stays as it is
-                grads = {name: g for name, g in grads.items() if weight_group(name) in config.trainable}
-            bad = [name for name, g in grads.items() if not np.isfinite(g).all()]
-            if not np.isfinite(loss) or bad:
-                what = f"loss {loss}" if not np.isfinite(loss) else f"gradient of '{bad[0]}'"
-                _non_finite(what, state, horizon, lr, out)
-            if config.clip_norm > 0:
-                clip_gradients(grads, config.clip_norm)
-            adam_update(state.params, grads, state.adam, lr)
-            state.losses.append(loss)
-            state.windows += len(index)
-            state.done += len(index) * horizon
-            state.batch += 1
+            training_step(model, state, parts[p].states, graph, index, horizon, lr, out)
             if max_minutes is not None and time.perf_counter() - started > 60 * max_minutes:
                 out_of_time = True
                 break
@@ -1543,20 +1568,8 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
         complete = state.batch == len(batches)
         record = {"stage": state.stage, "horizon": horizon, "epoch": state.epoch,
                   "train": float(np.mean(state.losses)), "val": score, "windows_per_s": rate, "elapsed_s": elapsed}
-        improved = score < state.best
-        if complete:
-            if improved:
-                state.best, state.best_params = score, {k: v.copy() for k, v in state.params.items()}
-            model.params = state.best_params
-            state.batch, state.losses, state.windows = 0, [], 0
-            state.epoch += 1
-            if state.epoch > epochs:
-                state.stage, state.epoch = state.stage + 1, 1
-            state.finished = state.stage > len(stages)
-        else:                                                      # a budget cut this epoch part-way
-            record["partial"] = True
-            model.params = {k: v.copy() for k, v in state.params.items()} if improved else state.best_params
-        info["history"].append(record)
+        improved = _end_epoch(model, state, score, complete, epochs, stages)
+        info["history"].append(record if complete else {**record, "partial": True})
         if out_of_time:
             info["stopped_early"] = True
         if out:
@@ -1564,11 +1577,13 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
             save_checkpoint(out, model, state)
             state.elapsed_s = saved_elapsed
         left = (elapsed - state.elapsed_s) / max(state.done - done_before, 1) * (planned - state.done)
+        windows = sum(len(index) for _, _, index in batches)
+        split_by_shapes = len(batches) > 1.1 * -(-windows // batch)   # more batches than the windows need
         log(f"stage {record['stage']}/{len(stages)}  horizon {horizon:2d}  epoch {record['epoch']}/{epochs}"
             f"{' (part)' if not complete else ''}  train {record['train']:.4f}  val({val_horizon}) {score:.4f}"
             f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left"
-            + (f"  (batches of {mean_batch:.0f} windows on average, not {batch}: {sum(len(s) for s in shapes)} "
-               f"swarm shapes, which cannot share a batch)" if split_by_shapes else ""))
+            + (f"  (batches of {windows / len(batches):.0f} windows on average, not {batch}: "
+               f"{sum(len(s) for s in shapes)} swarm shapes, which cannot share a batch)" if split_by_shapes else ""))
         if out_of_time:
             log(f"stopping: the budget of {max_minutes} minutes is used up; keeping the best model "
                 f"(val {min(score, state.best):.4f})" + (f"; `train --resume` goes on from {out}" if out else ""))
@@ -2406,6 +2421,8 @@ def _check_flags(args):
             raise ValueError(f"{flag} {getattr(args, flag[2:].replace('-', '_'))}: expected {expected}")
 
     finite = lambda v: v is None or np.isfinite(v)
+    if args.demo and args.demo_minutes is not None and not args.demo_minutes > 0:
+        raise ValueError(f"--max-minutes {args.demo_minutes}: expected a number of minutes > 0")
     for flag in ("--seed", "--split-seed"):
         value = getattr(args, flag[2:].replace("-", "_"), None)
         need(value is None or value >= 0, flag, "a whole number >= 0")
@@ -2433,21 +2450,8 @@ def _check_flags(args):
         need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
 
 
-def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
-    """The command line. `configs` replaces CONFIGS as what --config names (baselines.py passes
-    the configurations of its --arch), `kinds` the model kinds checkpoints may hold
-    (load_checkpoint), and `prog` the program's name in its messages."""
-    configs = CONFIGS if configs is None else configs
-    parser = argparse.ArgumentParser(prog=prog,
-        description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
-        epilog="Start with: python swarmnet.py --demo")
-    parser.add_argument("--demo", action="store_true",
-                        help="simulate a small Boids data set, train, print the table, write runs/demo/demo.png")
-    parser.add_argument("--seed", type=int, default=0, help="random seed for --demo (default 0)")
-    parser.add_argument("--max-minutes", type=float, default=None, dest="demo_minutes",
-                        help="--demo: stop training after this many minutes (default: none; the demo is a fixed "
-                             "amount of work, the same table on every run)")
-    sub = parser.add_subparsers(dest="command")
+def _train_flags(sub, configs):
+    """The flags of `train`."""
     p = sub.add_parser("train", help="train on an episode file")
     p.add_argument("--data", required=True, nargs="+",
                    help="episode file(s) (.npz, the format of sims.py); several, e.g. of different swarm sizes, "
@@ -2494,6 +2498,11 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     p.add_argument("--trainable", nargs="+", help="train only these weight groups (conv, edge, node, out), e.g. "
                                                   "node out, the authors' transfer to other swarm sizes "
                                                   "(default: every weight)")
+    return p
+
+
+def _eval_flags(sub):
+    """The flags of `eval` and `predict`."""
     p = sub.add_parser("eval", help="normalised MSE against the baselines, in our and the authors' conventions")
     p.add_argument("--model", required=True, nargs="+",
                    help="checkpoint (.npz); several (e.g. one per training seed) give the mean ± standard deviation, "
@@ -2516,6 +2525,10 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     p.add_argument("--data", required=True, help="episode file (.npz)")
     p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
     p.add_argument("--out", required=True, help="picture to write (.png)")
+
+
+def _sampling_flags(sub):
+    """The flags of `sample`, `calibrate` and `bench`."""
     p = sub.add_parser("sample", help="SwarmNet+: many stochastic futures of one episode's window, drawn; the "
                                       "samples are saved beside the picture as .npz")
     p.add_argument("--model", required=True, help="checkpoint (.npz), trained with --dropout for MC dropout")
@@ -2553,6 +2566,173 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     p = sub.add_parser("bench", help="training speed against this machine's matrix multiply")
     p.add_argument("--batch", type=int, default=256, help="windows per training batch (default 256)")
     p.add_argument("--seconds", type=float, default=2.0, help="seconds to time each case (default 2)")
+
+
+def command_line(configs, prog):
+    """The parser of every command, and the train command's own (from which --resume learns which
+    flags it refuses)."""
+    parser = argparse.ArgumentParser(prog=prog,
+        description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
+        epilog="Start with: python swarmnet.py --demo")
+    parser.add_argument("--demo", action="store_true",
+                        help="simulate a small Boids data set, train, print the table, write runs/demo/demo.png")
+    parser.add_argument("--seed", type=int, default=0, help="random seed for --demo (default 0)")
+    parser.add_argument("--max-minutes", type=float, default=None, dest="demo_minutes",
+                        help="--demo: stop training after this many minutes (default: none; the demo is a fixed "
+                             "amount of work, the same table on every run)")
+    sub = parser.add_subparsers(dest="command")
+    train_parser = _train_flags(sub, configs)
+    _eval_flags(sub)
+    _sampling_flags(sub)
+    return parser, train_parser
+
+
+# The train flags that --resume takes; every other one it refuses, since the checkpoint has its own.
+RESUME_TAKES = ("data", "out", "resume", "max_minutes")
+
+
+def train_command(args, train_parser, configs, kinds, log):
+    for path in args.data:
+        if os.path.exists(path) and os.path.exists(args.out) and os.path.samefile(path, args.out):
+            raise ValueError(f"--out {args.out} is the --data file {path}: the checkpoint would overwrite "
+                             f"the data set; expected another file name")
+    sims.check_output(args.out, (".npz",))
+    if args.resume:
+        defaults = vars(train_parser.parse_args(["--data", "d", "--out", "o"]))
+        given = [flag for flag, value in vars(args).items()
+                 if flag in defaults and flag not in RESUME_TAKES and value != defaults[flag]]
+        if given:
+            raise ValueError(f"--resume goes on with the checkpoint's own settings; drop --{given[0].replace('_', '-')}")
+        if not os.path.exists(args.out):
+            raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
+        model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log, kinds)
+    else:
+        init = None
+        if args.init:
+            if args.config:
+                raise ValueError("--init fine-tunes the checkpoint's own configuration; drop --config")
+            init = load_checkpoint(args.init, kinds)
+            log(f"fine-tuning {args.init}" + (f": only {', '.join(args.trainable)} train" if args.trainable else ""))
+        config = _configure(init.config if init else configs[args.config or "default"], args)
+        data = [sims.load(path) for path in args.data]
+        model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
+                      log, split_seed=args.split_seed or 0, init=init)
+    curve = os.path.splitext(args.out)[0] + "_history.png"
+    plot_history(model.info["history"], curve)
+    log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "
+        f"and its learning curve {curve}")
+
+
+def eval_sizes_command(args, kinds, log):
+    if args.data or args.breakdown:
+        raise ValueError("--sizes: give no --data or --breakdown (it makes its own data)")
+    plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
+    sims.check_output(plot, (".png",))
+    models = [load_checkpoint(path, kinds) for path in args.model]
+    tables = evaluate_sizes(models, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
+                            (lambda t: None) if args.json else log)
+    plot_sizes(tables, args.model, plot, f"{args.size_episodes} fresh episodes per size (seed {args.size_seed})")
+    if args.json:
+        print(json.dumps({"sizes": tables[0], "plot": plot} if len(models) == 1 else
+                         {"models": dict(zip(args.model, tables)), "plot": plot}))
+    else:
+        for path, table in zip(args.model, tables):
+            print((f"{path}\n" if len(models) > 1 else "") + format_sizes(table))
+        log(f"wrote {plot}")
+
+
+def eval_command(args, kinds, log):
+    if args.sizes:
+        return eval_sizes_command(args, kinds, log)
+    if not args.data:
+        raise ValueError("eval: give --data (an episode file) or --sizes")
+    models, data = [load_checkpoint(path, kinds) for path in args.model], sims.load(args.data)
+    quiet = (lambda t: None) if args.json else log
+    chosen = [held_out_episodes(model, data, quiet if i == 0 else (lambda t: None)) for i, model in enumerate(models)]
+    if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
+        raise ValueError("--model: these checkpoints hold different test episodes of this file (other "
+                         "split seeds); a mean over them would mix episodes. Train them with one --split-seed")
+    tables = [evaluate(model, data, chosen[0], tuple(args.steps)) for model in models]
+    table = combine_tables(tables) if len(tables) > 1 else tables[0]
+    if len(tables) > 1:
+        table["per_model"] = dict(zip(args.model, tables))
+    if args.breakdown:
+        table["breakdown"] = error_breakdown(models[0], data, chosen[0], max(args.steps))
+    paper = paper_reference(data)
+    labels = sorted({model.config.LABEL for model in models})
+    print(json.dumps({**table, "paper": paper}) if args.json else
+          format_table(table, paper, model_label=" / ".join(labels)))
+    if not args.json and paper is None:
+        print("(the paper's Table I is in the authors' convention on data of the authors' variant: "
+              "compare with a file made by `sims.py ... --variant authors`)")
+    if args.breakdown and not args.json:
+        print(format_breakdown(table["breakdown"]))
+
+
+def predict_command(args, kinds, log):
+    sims.check_output(args.out, (".png",))
+    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+    E = len(data["states"])
+    if not 0 <= args.episode < E:
+        raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
+    which = trained_on(model, data)
+    if which is not None and args.episode in training_files(model.info)[which]["split"]["train"]:
+        log(f"note: episode {args.episode} is one the model was trained on")
+    predictions, graph = predict_episode(model, data, args.episode)
+    plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)
+    log(f"wrote {args.out}")
+
+
+def sample_command(args, kinds, log):
+    sims.check_output(args.out, (".png",))
+    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+    if model.config.dropout == 0 and args.input_noise == 0:
+        log("note: the model has no dropout and there is no --input-noise: every sample is the same rollout")
+    elif model.config.dropout == 0 and not args.no_dropout:
+        log("note: the model was trained without dropout, so input noise is the only randomness")
+    futures, truth, graph = sample_episode(model, data, args.episode, args.start, args.steps, args.samples,
+                                           np.random.default_rng(args.seed), args.input_noise, not args.no_dropout)
+    A = len(graph.agents)
+    if not all(0 <= a < A for a in args.highlight) or args.highlight[0] == args.highlight[1]:
+        raise ValueError(f"--highlight {' '.join(map(str, args.highlight))}: expected two different "
+                         f"agents, 0 to {A - 1}")
+    arrays = os.path.splitext(args.out)[0] + ".npz"
+    saved = {"samples": futures, "truth": truth, "episode": np.int64(args.episode),
+             "start": np.int64(args.start), "input_noise": np.float64(args.input_noise),
+             "dropout": np.float64(model.config.dropout if not args.no_dropout else 0.0), "seed": np.int64(args.seed)}
+    reference = None
+    if args.continuations:
+        last = args.start + model.config.window - 1
+        reference = sims.continuations(data, args.episode, last, args.steps, args.continuations,
+                                       seed=args.seed + 1)[:, :, graph.agents]
+        saved["continuations"] = reference
+    sims.write_npz(arrays, saved)
+    plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
+                 tuple(args.highlight), reference=reference)
+    log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
+
+
+def calibrate_command(args, kinds, log):
+    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+    if not (data.get("meta") or {}).get("noise"):
+        log("note: the file's simulator has no noise (sims.py --perception-noise / --motor-noise): its "
+            "continuations are all one future")
+    quiet = (lambda t: None) if args.json else log
+    episodes = held_out_episodes(model, data, quiet, args.split)
+    scores = calibration(model, data, episodes, args.windows, args.samples, args.steps, args.input_noise,
+                         args.seed, log=quiet)
+    if args.json:
+        print(json.dumps({name: {k: np.asarray(v).tolist() for k, v in sc.items()} for name, sc in scores.items()}))
+    else:
+        print(format_calibration(scores))
+
+
+def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
+    """The command line. `configs` replaces CONFIGS as what --config names (baselines.py passes
+    the configurations of its --arch), `kinds` the model kinds checkpoints may hold
+    (load_checkpoint), and `prog` the program's name in its messages."""
+    configs = CONFIGS if configs is None else configs
+    parser, train_parser = command_line(configs, prog)
     args = parser.parse_args(argv)
     if not args.demo and args.command is None:
         parser.error("nothing to do: give --demo or one of train, eval, predict, bench")
@@ -2561,143 +2741,16 @@ def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
     try:
         _check_flags(args)
         if args.demo:
-            if args.demo_minutes is not None and not args.demo_minutes > 0:
-                raise ValueError(f"--max-minutes {args.demo_minutes}: expected a number of minutes > 0")
             demo(args.seed, max_minutes=args.demo_minutes, log=log)
         elif args.command == "train":
-            for path in args.data:
-                if os.path.exists(path) and os.path.exists(args.out) and os.path.samefile(path, args.out):
-                    raise ValueError(f"--out {args.out} is the --data file {path}: the checkpoint would overwrite "
-                                     f"the data set; expected another file name")
-            sims.check_output(args.out, (".npz",))
-            if args.resume:
-                given = [flag for flag in ("config", "seed", "split_seed", "epoch_scale", "dropout", "aggregation",
-                                           "readout", "input_noise", "clip_norm", "horizons", "epochs", "batch",
-                                           "lr", "weight_decay", "conv", "edge", "node", "init", "trainable")
-                         if getattr(args, flag) is not None]
-                if given:
-                    raise ValueError(f"--resume goes on with the checkpoint's own settings; drop "
-                                     f"--{given[0].replace('_', '-')}")
-                if not os.path.exists(args.out):
-                    raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
-                model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log, kinds)
-            else:
-                init = None
-                if args.init:
-                    if args.config:
-                        raise ValueError("--init fine-tunes the checkpoint's own configuration; drop --config")
-                    init = load_checkpoint(args.init, kinds)
-                    log(f"fine-tuning {args.init}" + (f": only {', '.join(args.trainable)} train"
-                                                      if args.trainable else ""))
-                config = _configure(init.config if init else configs[args.config or "default"], args)
-                data = [sims.load(path) for path in args.data]
-                model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
-                              log, split_seed=args.split_seed or 0, init=init)
-            curve = os.path.splitext(args.out)[0] + "_history.png"
-            plot_history(model.info["history"], curve)
-            log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "
-                f"and its learning curve {curve}")
-        elif args.command == "eval" and args.sizes:
-            if args.data or args.breakdown:
-                raise ValueError("--sizes: give no --data or --breakdown (it makes its own data)")
-            plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
-            sims.check_output(plot, (".png",))
-            models = [load_checkpoint(path, kinds) for path in args.model]
-            tables = evaluate_sizes(models, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
-                                    (lambda t: None) if args.json else log)
-            plot_sizes(tables, args.model, plot, f"{args.size_episodes} fresh episodes per size "
-                                                 f"(seed {args.size_seed})")
-            if args.json:
-                print(json.dumps({"sizes": tables[0], "plot": plot} if len(models) == 1 else
-                                 {"models": dict(zip(args.model, tables)), "plot": plot}))
-            else:
-                for path, table in zip(args.model, tables):
-                    print((f"{path}\n" if len(models) > 1 else "") + format_sizes(table))
-                log(f"wrote {plot}")
-        elif args.command == "eval":
-            if not args.data:
-                raise ValueError("eval: give --data (an episode file) or --sizes")
-            models, data = [load_checkpoint(path, kinds) for path in args.model], sims.load(args.data)
-            quiet = (lambda t: None) if args.json else log
-            chosen = [held_out_episodes(model, data, quiet if i == 0 else (lambda t: None))
-                      for i, model in enumerate(models)]
-            if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
-                raise ValueError("--model: these checkpoints hold different test episodes of this file (other "
-                                 "split seeds); a mean over them would mix episodes. Train them with one --split-seed")
-            tables = [evaluate(model, data, chosen[0], tuple(args.steps)) for model in models]
-            table = combine_tables(tables) if len(tables) > 1 else tables[0]
-            if len(tables) > 1:
-                table["per_model"] = dict(zip(args.model, tables))
-            if args.breakdown:
-                table["breakdown"] = error_breakdown(models[0], data, chosen[0], max(args.steps))
-            paper = paper_reference(data)
-            labels = sorted({model.config.LABEL for model in models})
-            print(json.dumps({**table, "paper": paper}) if args.json else
-                  format_table(table, paper, model_label=" / ".join(labels)))
-            if not args.json and paper is None:
-                print("(the paper's Table I is in the authors' convention on data of the authors' variant: "
-                      "compare with a file made by `sims.py ... --variant authors`)")
-            if args.breakdown and not args.json:
-                print(format_breakdown(table["breakdown"]))
-        elif args.command == "predict":
-            sims.check_output(args.out, (".png",))
-            model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
-            E = len(data["states"])
-            if not 0 <= args.episode < E:
-                raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
-            which = trained_on(model, data)
-            if which is not None and args.episode in training_files(model.info)[which]["split"]["train"]:
-                log(f"note: episode {args.episode} is one the model was trained on")
-            predictions, graph = predict_episode(model, data, args.episode)
-            plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)
-            log(f"wrote {args.out}")
-        elif args.command == "sample":
-            sims.check_output(args.out, (".png",))
-            model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
-            if model.config.dropout == 0 and args.input_noise == 0:
-                log("note: the model has no dropout and there is no --input-noise: every sample is the same rollout")
-            elif model.config.dropout == 0 and not args.no_dropout:
-                log("note: the model was trained without dropout, so input noise is the only randomness")
-            futures, truth, graph = sample_episode(model, data, args.episode, args.start, args.steps, args.samples,
-                                                   np.random.default_rng(args.seed), args.input_noise,
-                                                   not args.no_dropout)
-            A = len(graph.agents)
-            if not all(0 <= a < A for a in args.highlight) or args.highlight[0] == args.highlight[1]:
-                raise ValueError(f"--highlight {' '.join(map(str, args.highlight))}: expected two different "
-                                 f"agents, 0 to {A - 1}")
-            arrays = os.path.splitext(args.out)[0] + ".npz"
-            saved = {"samples": futures, "truth": truth, "episode": np.int64(args.episode),
-                     "start": np.int64(args.start), "input_noise": np.float64(args.input_noise),
-                     "dropout": np.float64(model.config.dropout if not args.no_dropout else 0.0),
-                     "seed": np.int64(args.seed)}
-            reference = None
-            if args.continuations:
-                last = args.start + model.config.window - 1
-                reference = sims.continuations(data, args.episode, last, args.steps, args.continuations,
-                                               seed=args.seed + 1)[:, :, graph.agents]
-                saved["continuations"] = reference
-            sims.write_npz(arrays, saved)
-            plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
-                         tuple(args.highlight), reference=reference)
-            log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
-        elif args.command == "calibrate":
-            model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
-            if not (data.get("meta") or {}).get("noise"):
-                log("note: the file's simulator has no noise (sims.py --perception-noise / --motor-noise): its "
-                    "continuations are all one future")
-            quiet = (lambda t: None) if args.json else log
-            episodes = held_out_episodes(model, data, quiet, args.split)
-            scores = calibration(model, data, episodes, args.windows, args.samples, args.steps, args.input_noise,
-                                 args.seed, log=quiet)
-            if args.json:
-                print(json.dumps({name: {k: np.asarray(v).tolist() for k, v in sc.items()}
-                                  for name, sc in scores.items()}))
-            else:
-                print(format_calibration(scores))
+            train_command(args, train_parser, configs, kinds, log)
         elif args.command == "bench":
             log("malloc: freed memory is kept for reuse (glibc)" if reused else
                 "malloc: the system's defaults (not glibc, so reuse_freed_memory() does nothing)")
             bench(args.batch, args.seconds, log)
+        else:
+            {"eval": eval_command, "predict": predict_command, "sample": sample_command,
+             "calibrate": calibrate_command}[args.command](args, kinds, log)
     except TrainingError as err:
         print(f"{prog}: training stopped: {err}", file=sys.stderr)
         return 1
