@@ -105,9 +105,23 @@ def validate(data):
               f"values within float32's range (+-{FLOAT32_LIMIT:.3g}), in which training and evaluation "
               f"compute (rescale your units)")
 
+    node_kind, edge_type = _checked_graph(data, states.shape)
+    dt = np.asarray(data["dt"])
+    real = np.issubdtype(dt.dtype, np.floating) or np.issubdtype(dt.dtype, np.integer)
+    if dt.shape != () or not real or not (np.isfinite(dt) and dt > 0):
+        _fail("dt", f"{dt!r}", "one positive finite number (seconds between recorded steps)")
+
+    meta = _parsed_meta(data.get("meta", "{}"))
+    return {**data, "states": states, "node_kind": node_kind, "edge_type": edge_type,
+            "dt": float(dt), "meta": meta}
+
+
+def _checked_graph(data, shape):
+    """validate()'s checks of node_kind and edge_type against states of `shape`: (node_kind, edge_type)."""
+    E, _, N, _ = shape
     node_kind = np.asarray(data["node_kind"])
     if node_kind.shape not in ((N,), (E, N)):
-        _fail("node_kind", f"shape {node_kind.shape}", f"({N},) or ({E}, {N}) to match states {states.shape}")
+        _fail("node_kind", f"shape {node_kind.shape}", f"({N},) or ({E}, {N}) to match states {shape}")
     if not np.issubdtype(node_kind.dtype, np.integer):
         _fail("node_kind", f"dtype {node_kind.dtype}", "an integer dtype")
     if not np.isin(node_kind, (AGENT, GOAL, OBSTACLE)).all():
@@ -119,7 +133,7 @@ def validate(data):
 
     edge_type = np.asarray(data["edge_type"])
     if edge_type.shape not in ((N, N), (E, N, N)):
-        _fail("edge_type", f"shape {edge_type.shape}", f"({N}, {N}) or ({E}, {N}, {N}) to match states {states.shape}")
+        _fail("edge_type", f"shape {edge_type.shape}", f"({N}, {N}) or ({E}, {N}, {N}) to match states {shape}")
     if not np.issubdtype(edge_type.dtype, np.integer):
         _fail("edge_type", f"dtype {edge_type.dtype}", "an integer dtype")
     if not np.isin(edge_type, (NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE)).all():
@@ -137,13 +151,11 @@ def validate(data):
             _fail("edge_type", f"type {edge} on edge {src[i]}->{dst[i]} of episode {e[i]} between a "
                   f"node of kind {kinds[e[i], src[i]]} and a node of kind {kinds[e[i], dst[i]]}",
                   f"type {edge} only from a node of kind {kind} to an agent (kind 0)")
+    return node_kind, edge_type
 
-    dt = np.asarray(data["dt"])
-    real = np.issubdtype(dt.dtype, np.floating) or np.issubdtype(dt.dtype, np.integer)
-    if dt.shape != () or not real or not (np.isfinite(dt) and dt > 0):
-        _fail("dt", f"{dt!r}", "one positive finite number (seconds between recorded steps)")
 
-    meta = data.get("meta", "{}")
+def _parsed_meta(meta):
+    """validate()'s reading of meta: a dict, or a JSON string (or 0-d array of one) of a dict."""
     if isinstance(meta, np.ndarray):
         meta = meta.item() if meta.shape == () else meta
     if isinstance(meta, str):
@@ -153,8 +165,7 @@ def validate(data):
             _fail("meta", f"text that is not JSON ({err})", "a JSON string")
     if not isinstance(meta, dict):
         _fail("meta", f"{type(meta).__name__}", "a JSON object (a dict) or a JSON string of one")
-    return {**data, "states": states, "node_kind": node_kind, "edge_type": edge_type,
-            "dt": float(dt), "meta": meta}
+    return meta
 
 
 def save(path, data):
@@ -1032,17 +1043,23 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
                 store(job[-4], result)
 
     node_kind = np.array([GOAL] * (context > 0) + [OBSTACLE] * K + [AGENT] * agents, dtype=np.int8)
+    meta = _recorded_meta(model, variant, params, episodes, agents, K, steps, dt, seed, noise)
+    if variant == "ours" and model != "chaser":
+        meta["obstacle_contacts"] = contacts                      # solid-surface projections
+    return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
+            "dt": np.float64(dt), "meta": meta, **extra}
+
+
+def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, dt, seed, noise):
+    """What simulate() writes into meta: everything that made the episodes, and the versions."""
     meta = {"simulator": model, "variant": variant, "format_version": FORMAT_VERSION,
             "params": dataclasses.asdict(params),
-            "episodes": episodes, "agents": agents, "obstacles": K, "steps": steps, "dt": dt, "seed": seed,
+            "episodes": episodes, "agents": agents, "obstacles": obstacles, "steps": steps, "dt": dt, "seed": seed,
             "versions": {"python": platform.python_version(), "numpy": np.__version__}}
     if noise.on:
         meta["noise"] = dataclasses.asdict(noise)
-    if variant == "ours" and model != "chaser":
-        meta["obstacle_contacts"] = contacts                      # solid-surface projections
     meta["substeps"] = _substeps(model, params, dt)
-    return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
-            "dt": np.float64(dt), "meta": meta, **extra}
+    return meta
 
 
 # ---- 5b. What a file's meta says --------------------------------------------------------------
