@@ -45,6 +45,7 @@ import time
 import numpy as np
 
 import baselines as bl
+import paper
 import sims
 import swarmnet as sn
 
@@ -82,26 +83,6 @@ SCALES = {
                    about="the paper's 50,000 demonstrations: days of CPU on two cores (README, 'Experiments')"),
 }
 
-# The paper's numbers (authors' convention, authors' data), mean and standard deviation.
-PAPER_TABLE1 = {  # method -> simulator -> horizon -> (mean, std)
-    "nri": {"boids": {5: (0.4288, 0.0182), 40: (17.45, 1.00)}, "social": {5: (0.4374, 0.0179), 40: (19.61, 0.43)},
-            "chaser": {5: (0.1391, 0.0006), 40: (14.23, 0.05)}},
-    "lstm": {"boids": {5: (0.8992, 0.0098), 40: (41.20, 0.24)}, "social": {5: (1.2241, 0.0098), 40: (42.88, 0.75)},
-             "chaser": {5: (0.2013, 0.0020), 40: (126.3, 3.5)}},
-    "swarmnet-no-context": {"boids": {5: (0.2813, 0.0012), 40: (10.47, 0.91)},
-                            "social": {5: (0.1000, 0.0050), 40: (3.855, 0.305)},
-                            "chaser": {5: (0.0152, 0.0002), 40: (3.691, 0.042)}},
-    "swarmnet": {"boids": {5: (0.2338, 0.0024), 40: (2.778, 0.066)}, "social": {5: (0.0317, 0.0019), 40: (0.484, 0.023)},
-                 "chaser": {5: (0.0152, 0.0002), 40: (3.691, 0.042)}},
-}
-PAPER_TABLE2 = {  # method -> horizon -> (mean, std), Boids
-    "nri": {5: (0.4288, 0.0182), 40: (17.45, 1.00)},
-    "decoder": {5: (0.2654, 0.0070), 40: (3.639, 0.075)},
-    "decoder-context": {5: (0.2717, 0.0034), 40: (3.873, 0.090)},
-    "decoder-conv": {5: (0.2584, 0.0040), 40: (3.916, 0.388)},
-    "decoder-conv-context": {5: (0.2491, 0.0018), 40: (3.101, 0.046)},
-    "swarmnet": {5: (0.2338, 0.0024), 40: (2.778, 0.066)},
-}
 NAMES = {"nri": "Kipf's NRI", "lstm": "LSTM", "swarmnet-no-context": "SwarmNet", "swarmnet": "SwarmNet (Context)",
          "decoder": "Decoder", "decoder-context": "Decoder (Context)", "decoder-conv": "Decoder+Conv1D",
          "decoder-conv-context": "Decoder+Conv1D (Context)", "copy_last": "copy last state",
@@ -276,15 +257,15 @@ def run_steps(name, steps, log=print, jobs=1):
     for i, step in enumerate(steps, 1):
         rate = done_work / spent if spent > 0 else None
         left = sum(s.work for s in steps[i - 1:])
-        eta = f", about {sn._clock(left / rate)} left" if rate and left else ""
-        log(f"[{name} {i}/{len(steps)}] {step.label}  ({sn._clock(time.perf_counter() - started)} elapsed{eta})")
+        eta = f", about {sn.clock(left / rate)} left" if rate and left else ""
+        log(f"[{name} {i}/{len(steps)}] {step.label}  ({sn.clock(time.perf_counter() - started)} elapsed{eta})")
         t0 = time.perf_counter()
         results[step.out], ran = run_step(step, log)
         if ran and step.work:
             done_work, spent = done_work + step.work, spent + time.perf_counter() - t0
         elif not ran and step.kind != "data":
             log("  already made: read back")
-    log(f"[{name}] all {len(steps)} steps done in {sn._clock(time.perf_counter() - started)}"
+    log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)}"
         + (f" ({total:,.0f} window-steps of training)" if total else ""))
     return results
 
@@ -369,10 +350,10 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
                         done_work, spent = done_work + step.work, spent + seconds
                     rate = done_work / spent if spent > 0 else None     # window-steps per second per worker
                     left = sum(s.work for j, s in enumerate(steps) if j not in done)
-                    eta = f", about {sn._clock(left / (rate * jobs))} left" if rate and left else ""
-                    what = f"done in {sn._clock(seconds)}" if ran else "already made: read back"
+                    eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
+                    what = f"done in {sn.clock(seconds)}" if ran else "already made: read back"
                     log(f"[{name} {i + 1}/{len(steps)}] {what}: {step.label}  ({len(done)} of {len(steps)} steps "
-                        f"done, {sn._clock(time.perf_counter() - started)} elapsed{eta})")
+                        f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
                 if running and time.perf_counter() - last_report >= report_every:
                     for i in sorted(running.values()):
                         line = _last_line(step_log(steps[i]))
@@ -389,7 +370,7 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
     if failed:
         raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed)
                               + f". The {len(done)} finished steps are kept: rerun the same command to go on.")
-    log(f"[{name}] all {len(steps)} steps done in {sn._clock(time.perf_counter() - started)} with {jobs} workers"
+    log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)} with {jobs} workers"
         + (f" ({total:,.0f} window-steps of training)" if total else ""))
     return results
 
@@ -461,7 +442,7 @@ def table2_steps(work, scale, seeds):
     Boids (the paper's data)."""
     data = data_step(work, "boids", "authors", scale.episodes, 0)
     steps, plan = [data], {}
-    for arch in PAPER_TABLE2:
+    for arch in paper.TABLE2:
         for seed in range(seeds):
             train = train_step(work, arch, data.out, scale.episodes, seed, scale)
             evaluation = eval_step(train.out, data.out, HORIZONS)
@@ -535,33 +516,33 @@ def table1_report(plan, results):
     lines = ["# Table I: normalised MSE at 5 and 40 steps", ""]
     for variant in ("authors", "ours"):
         for convention in ("authors", "ours"):
-            paper = variant == "authors" and convention == "authors"
+            like_for_like = variant == "authors" and convention == "authors"
             lines += [f"## {VARIANT_NAMES[variant]}, {sn.CONVENTION_NAMES[convention]}"
-                      + (" (the paper's numbers in brackets: like for like)" if paper else ""), "",
+                      + (" (the paper's numbers in brackets: like for like)" if like_for_like else ""), "",
                       "| method | " + " | ".join(f"{SIMULATORS[s]}, {h} steps" for h in HORIZONS for s in SIMULATORS)
                       + " |", "|---" * (1 + len(HORIZONS) * len(SIMULATORS)) + "|"]
             for method in ("nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last", "constant_velocity"):
                 cells = [_cell(rows[variant][s][method][convention][h],
-                               PAPER_TABLE1.get(method, {}).get(s, {}).get(h) if paper else None)
+                               paper.TABLE1.get(method, {}).get(s, {}).get(h) if like_for_like else None)
                          for h in HORIZONS for s in SIMULATORS]
                 lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
             lines.append("")
-    return {"rows": rows, "paper": PAPER_TABLE1}, lines
+    return {"rows": rows, "paper": paper.TABLE1}, lines
 
 
 def table2_report(plan, results):
     rows = rows_from_tables({arch: [results[p] for p in paths] for arch, paths in plan.items()}, HORIZONS)
     lines = ["# Table II: from Kipf's decoder to SwarmNet, Boids of the authors' variant", ""]
     for convention in ("authors", "ours"):
-        paper = convention == "authors"
-        lines += [f"## {sn.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)" if paper else ""),
+        like_for_like = convention == "authors"
+        lines += [f"## {sn.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)" if like_for_like else ""),
                   "", "| method | 5 steps | 40 steps |", "|---|---|---|"]
-        for method in list(PAPER_TABLE2) + ["copy_last", "constant_velocity"]:
-            cells = [_cell(rows[method][convention][h], PAPER_TABLE2.get(method, {}).get(h) if paper else None)
+        for method in list(paper.TABLE2) + ["copy_last", "constant_velocity"]:
+            cells = [_cell(rows[method][convention][h], paper.TABLE2.get(method, {}).get(h) if like_for_like else None)
                      for h in HORIZONS]
             lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
         lines.append("")
-    return {"rows": rows, "paper": PAPER_TABLE2}, lines
+    return {"rows": rows, "paper": paper.TABLE2}, lines
 
 
 def samples_report(plan, results, out_png):
@@ -709,9 +690,9 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
                 f"`python experiments.py {name} --scale {scale_name} --seeds {seeds} --out {out}"
                 + (f" --jobs {jobs}" if jobs > 1 else "") + "` ran these steps "
                 f"(training seeds {', '.join(map(str, range(seeds)))}; data seed 0, split seed 0). Its "
-                f"{len(seconds)} trainings took {sn._clock(sum(seconds.values()))} in all, as their checkpoints "
+                f"{len(seconds)} trainings took {sn.clock(sum(seconds.values()))} in all, as their checkpoints "
                 f"measured them (on {record['environment']['cpus']} CPUs, shared with whatever else ran; "
-                f"the JSON has each); this run took {sn._clock(record['wall_seconds_this_run'])}"
+                f"the JSON has each); this run took {sn.clock(record['wall_seconds_this_run'])}"
                 + (f" with {jobs} worker processes" if jobs > 1 else "") + ", reading back "
                 f"what earlier runs had made. Cells are the mean ± sample standard deviation over the seeds.",
                 "", "```", *[s.command for s in steps if s.kind != "eval"], "```", ""]

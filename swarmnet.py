@@ -54,6 +54,7 @@ import typing
 
 import numpy as np
 
+import paper
 import sims
 
 
@@ -1335,7 +1336,8 @@ def _batches(parts, config, horizon, batch, rng, shapes=None):
     return [batches[i] for i in order]
 
 
-def _clock(seconds):
+def clock(seconds):
+    """Seconds as minutes and seconds, e.g. 4m07s (progress lines, logs)."""
     minutes, seconds = divmod(int(seconds), 60)
     return f"{minutes}m{seconds:02d}s"
 
@@ -1581,7 +1583,7 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
         split_by_shapes = len(batches) > 1.1 * -(-windows // batch)   # more batches than the windows need
         log(f"stage {record['stage']}/{len(stages)}  horizon {horizon:2d}  epoch {record['epoch']}/{epochs}"
             f"{' (part)' if not complete else ''}  train {record['train']:.4f}  val({val_horizon}) {score:.4f}"
-            f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {_clock(elapsed)} elapsed, ~{_clock(left)} left"
+            f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {clock(elapsed)} elapsed, ~{clock(left)} left"
             + (f"  (batches of {windows / len(batches):.0f} windows on average, not {batch}: "
                f"{sum(len(s) for s in shapes)} swarm shapes, which cannot share a batch)" if split_by_shapes else ""))
         if out_of_time:
@@ -1732,7 +1734,7 @@ def combine_tables(tables):
 
 
 # The paper's Table I, SwarmNet with context, in the authors' convention on the authors' data.
-PAPER = {"boids": {5: 0.2338, 40: 2.778}, "social": {5: 0.0317, 40: 0.484}, "chaser": {5: 0.0152, 40: 3.691}}
+PAPER = {simulator: paper.swarmnet_table1(simulator) for simulator in paper.TABLE1["swarmnet"]}
 PAPER_BOIDS = PAPER["boids"]
 
 
@@ -1873,7 +1875,7 @@ def evaluate_sizes(models, sizes, horizons=(5, 40), episodes=100, seed=11, log=p
         for table, model in zip(tables, models):
             table[agents] = evaluate(model, data, np.arange(episodes), horizons)
         log(f"  {agents:3d} agents: {episodes} fresh episodes (seed {seed}) evaluated in "
-            f"{_clock(time.perf_counter() - started)}")
+            f"{clock(time.perf_counter() - started)}")
     return tables
 
 
@@ -2133,7 +2135,7 @@ def calibration(model, data, episodes, windows=50, samples=100, steps=40, input_
             score["wasserstein"] += wasserstein(futures[:, at - 1, :, :2], truths[:, at - 1, :, :2]).mean(0) / windows
         if (i + 1) % 10 == 0 or i + 1 == windows:
             elapsed = time.perf_counter() - started
-            log(f"  {i + 1}/{windows} windows, {_clock(elapsed)} elapsed, ~{_clock(elapsed / (i + 1) * (windows - i - 1))} left")
+            log(f"  {i + 1}/{windows} windows, {clock(elapsed)} elapsed, ~{clock(elapsed / (i + 1) * (windows - i - 1))} left")
     return scores
 
 
@@ -2353,7 +2355,7 @@ def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
     with open(os.path.join(folder, "demo.json"), "w") as f:
         json.dump(result, f, indent=1)
     log(f"SwarmNet {'beats' if beaten else 'does NOT beat'} both baselines at 5 and 40 steps in both conventions; "
-        f"{_clock(time.perf_counter() - started)} in all. Files (the table in demo.json) are in {folder}/.")
+        f"{clock(time.perf_counter() - started)} in all. Files (the table in demo.json) are in {folder}/.")
     return result
 
 

@@ -9,6 +9,7 @@ import shutil
 import pytest
 
 import experiments as ex
+import paper
 import swarmnet as sn
 
 quiet = lambda text: None
@@ -47,7 +48,7 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
             page = f.read()
         rows = {"table1": [ex.NAMES[m] for m in ("nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last",
                                                  "constant_velocity")],
-                "table2": [ex.NAMES[m] for m in list(ex.PAPER_TABLE2) + ["copy_last", "constant_velocity"]],
+                "table2": [ex.NAMES[m] for m in list(paper.TABLE2) + ["copy_last", "constant_velocity"]],
                 "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values())}[name]
         tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2}[name]
         for row in rows:
@@ -109,11 +110,11 @@ def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_
     with open(os.path.join(tiny, "table2.json")) as f:
         first = json.load(f)["rows"]
     again = ex.run("table2", "tiny", 1, tiny, log=logs.append)
-    assert sum("already made" in line for line in logs) == 2 * len(ex.PAPER_TABLE2)   # trainings and evaluations
+    assert sum("already made" in line for line in logs) == 2 * len(paper.TABLE2)   # trainings and evaluations
     assert json.loads(json.dumps(again["rows"])) == first
     logs.clear()
     two = ex.run("table2", "tiny", 2, tiny, log=logs.append)
-    assert sum("already made" in line for line in logs) == 2 * len(ex.PAPER_TABLE2)   # seed 0's
+    assert sum("already made" in line for line in logs) == 2 * len(paper.TABLE2)   # seed 0's
     after = {f: os.path.getmtime(os.path.join(tiny, "work", "tiny", f)) for f in before}
     assert after == before
     assert two["seeds"] == [0, 1] and two["rows"]["swarmnet"]["ours"][5]["std"] is not None
