@@ -80,7 +80,7 @@ SCALES = {
     "paper": Scale(episodes=50000, epochs=sn.Config.epochs, horizons=sn.Config.horizons,
                    samples=(1000, 2000, 5000, 10000, 20000, 50000, 100000), test_episodes=5000,
                    size_episodes=1000, tune_episodes=5000, tune_horizons=sn.Config.horizons, tune_epochs=(2, 1, 1, 1),
-                   about="the paper's 50,000 demonstrations: days of CPU on two cores (README, 'Experiments')"),
+                   about="the paper's 50,000 demonstrations: days of CPU on two cores (docs/experiments.md)"),
 }
 
 NAMES = {"nri": "Kipf's NRI", "lstm": "LSTM", "swarmnet-no-context": "SwarmNet", "swarmnet": "SwarmNet (Context)",

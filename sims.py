@@ -1329,7 +1329,7 @@ def main(argv=None):
         gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         gen.add_argument("--variant", choices=sorted(VARIANTS), default="ours",
                          help="ours (default), or authors: the rules of the authors' 2019 code, bugs "
-                              "included, for data like the paper's (README, 'Two variants')")
+                              "included, for data like the paper's (docs/simulators.md, 'Two variants')")
         gen.add_argument("--workers", type=int, default=1,
                          help="parallel processes; the file is the same for any number (default 1)")
         gen.add_argument("--perception-noise", type=float, default=0.0, metavar="SIGMA",

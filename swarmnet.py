@@ -28,7 +28,7 @@ switched it off); the Kipf and LSTM rivals are in baselines.py (this file's own 
 against copy-last-state and constant velocity, which need no training and cannot be mis-tuned).
 Our additions to the paper, each explained where it is made: fixed input and output scales,
 Adam's learning rate lowered on the long-horizon stages (with the authors' constant 1e-3 the
-10-step stage's loss jumps, 4.33 against 1.65 in its first epoch, see the README), the edge
+10-step stage's loss jumps, 4.33 against 1.65 in its first epoch: docs/boids_results.md), the edge
 MLP's first layer applied to nodes before edges, a mean or a learned attention over incoming
 edges beside the paper's sum (Config.aggregation), batches whose windows have different edges
 (BatchGraph), a kinematic read-out (positions move by dt x the predicted velocity) and input
@@ -296,11 +296,11 @@ class Config:
     batch: tuple = (1024, 512, 256, 256)  # batch size of each stage (authors)
     # Adam's learning rate in each stage. The authors kept 1e-3 throughout; here that throws the
     # 10-step stage off (its first epoch's loss is 4.3 instead of 1.6, and the validation score
-    # rises) and leaves 40-step rollouts worse (18.2 against 16.6 normalised MSE; README, "Results"),
-    # so the long stages step more gently.
+    # rises) and leaves 40-step rollouts worse (18.19 against 16.58; docs/boids_results.md), so
+    # the long stages step more gently.
     lr: tuple = (1e-3, 1e-3, 5e-4, 2.5e-4)
-    # Not in the paper, each off in a bare Config (so that older checkpoints load as they were
-    # trained); CONFIGS["default"] turns on the first two (issue 11 measured them):
+    # Not in the paper, each off in a bare Config, which is the paper's model; CONFIGS["default"]
+    # turns on the first two (docs/ablations.md measures them):
     # "change": the read-out is the change of all four components (the paper's); "kinematic": it is
     # the change of velocity, and the position moves by dt x the new velocity plus a learned
     # correction (the simulators' semi-implicit Euler step, x += v dt, built in).
@@ -405,27 +405,27 @@ class Config:
 
 CONFIGS = {
     # Half the authors' weights (263k): the edge MLPs, where the time goes, are narrower. On 5,000
-    # Boids episodes it beat a 66k-weight model given 40% more time (see the README's results).
+    # Boids episodes it beat a 66k-weight model given 40% more time (docs/boids_results.md).
     # The mean over incoming edges, not the paper's sum: trained on 5 Boids agents, the mean's
     # 40-step error on 3 to 40 agents stayed within 0.8-1.3x of its error on 5, where the sum's
-    # grew to 6e22 at 40 agents, for 5% more error on 5 agents (15.9 against 15.1; README, "Any
-    # swarm size"). `--aggregation sum` (or `--config paper`) is the paper's.
-    # The kinematic read-out and input noise of 0.3 typical steps (issue 11): on 2,000 episodes and
-    # the same fixed curriculum they lowered the 40-step error by 31% on the authors' Boids variant
-    # (2.894 -> 1.986, their convention) and by 35% on ours (11.01 -> 7.12, our convention), and
-    # the 5-step one by 18% and 29% (README, "Beating the paper"). `--readout change
-    # --input-noise 0` is the model of the earlier results.
+    # grew to 6e22 at 40 agents, for 5% more error on 5 agents (15.9 against 15.1;
+    # docs/swarm_sizes.md). `--aggregation sum` (or `--config paper`) is the paper's.
+    # The kinematic read-out and input noise of 0.3 typical steps: on 2,000 episodes and the same
+    # fixed curriculum they lowered the 40-step error by 31% on the authors' Boids variant (2.894
+    # -> 1.986, their convention) and by 35% on ours (11.01 -> 7.12, our convention), and the
+    # 5-step one by 18% and 29% (docs/ablations.md). `--readout change --input-noise 0` turns
+    # both off.
     "default": Config(aggregation="mean", readout="kinematic", input_noise=0.3),
     # SwarmNet+: the default with dropout 0.2. On validation windows of a noisy swarm the central
     # 90% of its MC-dropout futures covered 0.32, 0.38, 0.43, 0.45 and 0.37 of the simulator's at
     # rates 0.05, 0.1, 0.2, 0.3 and 0.5; 0.2 is within 2 points of the best for a validation error
-    # 14% lower than 0.3's (README, "SwarmNet+"). Every rate is far too narrow without input noise.
+    # 14% lower than 0.3's (docs/swarmnet_plus.md). Every rate is far too narrow without input noise.
     "plus": Config(aggregation="mean", readout="kinematic", input_noise=0.3, dropout=0.2),
     # The demo's: the default's mechanisms at a tenth of its weights (24k) and one epoch a stage,
     # so that --demo is a fixed amount of work of under a minute on two cores.
     "demo": Config(conv=(16, 32, 32), edge=(48, 48), node=(48,), aggregation="mean", readout="kinematic",
                    input_noise=0.3, epochs=(1, 1, 1, 1)),
-    # The authors' sizes, training numbers and sum (design.md §4-5): about 575k weights.
+    # The authors' sizes, training numbers and sum (design.md §4-5): 559k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
                     lr=(1e-3, 1e-3, 1e-3, 1e-3)),
 }
@@ -2302,7 +2302,7 @@ def reuse_freed_memory():
     A training step allocates the same large temporaries every time (one edge layer's activations
     for 256 windows are 2.6 MB). By default glibc returns blocks that large to the OS when they are
     freed, so the next step faults its memory in again page by page, and those faults were about
-    an eighth of a step here (README, "Speed"). Blocks above 32 MiB (the data set) still come from
+    an eighth of a step here (docs/speed.md). Blocks above 32 MiB (the data set) still come from
     and go back to the OS. The setting is process-wide, so only the command line calls it.
     """
     try:
@@ -2464,7 +2464,7 @@ def _train_flags(sub, configs):
                         "to the same weights as a run that never stopped")
     p.add_argument("--config", choices=sorted(configs), default=None,
                    help="default (small, minutes), plus (the default with dropout 0.2, for SwarmNet+'s "
-                        "sampling) or paper (the authors' sizes, ~575k weights)")
+                        "sampling), demo (24k weights, --demo's) or paper (the authors' sizes, 559k weights)")
     p.add_argument("--seed", type=int, default=None, help="seed of the weights, the shuffling and dropout (default 0)")
     p.add_argument("--split-seed", type=int, default=None,
                    help="seed of the train/validation/test split (default 0: fixed, so that trainings with "
