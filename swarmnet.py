@@ -1111,25 +1111,21 @@ def fingerprint(data):
         value = np.ascontiguousarray(data[key])
         digest.update(f"{key} {value.dtype.str} {value.shape};".encode())
         digest.update(value.tobytes())
-    return "v2:" + digest.hexdigest()[:16]
+    return digest.hexdigest()[:16]
 
 
 def training_files(info):
     """What a checkpoint knows of each file it was trained on: [{"data" (fingerprint), "data_meta",
-    "split"}]. The first file's are kept at the top of `info`, as before training took several."""
+    "split"}]. The first file's are at the top of `info` (info["split"] is its split), the others'
+    in info["more_files"]."""
     first = {key: info[key] for key in ("data", "data_meta", "split") if key in info}
     return [first] + list(info.get("more_files", []))
 
 
 def trained_on(model, data):
-    """The index of `data` among the files the model was trained on, or None. Checkpoints written
-    before the fingerprint covered node kinds, edges and dt hold a hash of the states alone."""
-    legacy = hashlib.sha256(np.ascontiguousarray(data["states"])).hexdigest()[:16]
-    for i, known in enumerate(training_files(model.info)):
-        stored = known.get("data", "")
-        if stored == (fingerprint(data) if stored.startswith("v2:") else legacy):
-            return i
-    return None
+    """The index of `data` among the files the model was trained on, or None."""
+    mine = fingerprint(data)
+    return next((i for i, known in enumerate(training_files(model.info)) if known.get("data") == mine), None)
 
 
 @dataclasses.dataclass
@@ -1159,7 +1155,7 @@ class TrainingState:
     finished: bool = False
 
 
-CHECKPOINT_FORMAT = "swarmnet-checkpoint-1"
+CHECKPOINT_FORMAT = "swarmnet-checkpoint-2"
 
 
 def save_checkpoint(path, model, state=None):
@@ -1192,10 +1188,16 @@ def _read_checkpoint(path, kinds=None):
     model kind's ARCH to its Config class (baselines.py passes its own); default: SwarmNet only."""
     kinds = {Config.ARCH: Config} if kinds is None else kinds
     arrays = sims.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
-    if str(arrays.get("format", "")) != CHECKPOINT_FORMAT:
+    found = str(arrays.get("format", ""))
+    if not found.startswith("swarmnet-checkpoint"):
         raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
                               f"{CHECKPOINT_FORMAT}; keys: {sorted(arrays)[:6]})")
-    arch = str(arrays.get("arch", Config.ARCH))                    # older checkpoints are all SwarmNet
+    if found != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"'{path}': a checkpoint of format '{found}'; expected {CHECKPOINT_FORMAT}: train "
+                              f"the model again with this version")
+    if "arch" not in arrays:
+        raise CheckpointError(f"'{path}': 'arch' is missing; expected the model's kind ({', '.join(kinds)})")
+    arch = str(arrays["arch"])
     if arch not in kinds:
         raise CheckpointError(f"'{path}': a model of kind '{arch}', which this program does not know "
                               f"(it knows {', '.join(kinds)}); baselines.py reads the baselines' checkpoints")
@@ -1212,8 +1214,6 @@ def _read_checkpoint(path, kinds=None):
     except ValueError as err:
         raise CheckpointError(f"'{path}': its 'config' cannot be a model's: {err}") from None
     scales = _read_scales(path, arrays)
-    if config.readout == "kinematic" and not scales.dt > 0:
-        raise CheckpointError(f"'{path}': its read-out is kinematic but 'scales/dt' is {scales.dt}; expected dt > 0")
     expected = {name: shape for name, (shape, _) in config.layout().items()}
     return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
 
@@ -1234,9 +1234,10 @@ def _read_scales(path, arrays):
         if name != "mean" and not (value > 0).all():
             raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected values > 0 (states are divided by them)")
         values[name] = float(value) if name == "skip" else value
-    dt = arrays.get("scales/dt", np.float64(0.0))                  # older checkpoints did not keep it
-    if dt.shape != () or not np.isfinite(dt) or dt < 0:
-        raise CheckpointError(f"'{path}': 'scales/dt' is {dt!r}; expected a number >= 0")
+    dt = arrays.get("scales/dt")
+    if dt is None or dt.shape != () or not np.isfinite(dt) or not dt > 0:
+        found = "missing" if dt is None else repr(dt)
+        raise CheckpointError(f"'{path}': 'scales/dt' is {found}; expected the data's dt, a number > 0")
     return Scales(**values, dt=float(dt))
 
 

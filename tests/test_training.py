@@ -686,14 +686,23 @@ def test_the_kinematic_readout_keeps_its_dt_and_refuses_another(boids, tmp_path)
     with pytest.raises(ValueError, match="expected files of one dt"):
         quiet([boids, slower], config, seed=0)
     arrays = dict(np.load(out))
-    arrays["scales/dt"] = np.float64(0.0)                           # as a checkpoint from before dt was kept
-    np.savez(tmp_path / "old.npz", **arrays)
-    with pytest.raises(sn.CheckpointError, match="its read-out is kinematic but 'scales/dt' is 0.0"):
+    for dt in (np.float64(0.0), None):
+        broken = {k: v for k, v in {**arrays, "scales/dt": dt}.items() if v is not None}
+        np.savez(tmp_path / "broken.npz", **broken)
+        with pytest.raises(sn.CheckpointError, match="'scales/dt' is (array\\(0\\.\\)|missing); expected the data's dt"):
+            sn.load_checkpoint(str(tmp_path / "broken.npz"))
+
+
+def test_a_checkpoint_of_another_format_is_refused_saying_which_is_expected(trained, tmp_path):
+    with np.load(trained[1]) as npz:
+        arrays = dict(npz)
+    np.savez(tmp_path / "old.npz", **{**arrays, "format": np.array("swarmnet-checkpoint-1")})
+    with pytest.raises(sn.CheckpointError, match="format 'swarmnet-checkpoint-1'; expected swarmnet-checkpoint-2: "
+                                                 "train the model again"):
         sn.load_checkpoint(str(tmp_path / "old.npz"))
-    del arrays["scales/dt"]
-    arrays["config"] = np.array(json.dumps({**dataclasses.asdict(QUICK)}))
-    np.savez(tmp_path / "older.npz", **arrays)
-    assert sn.load_checkpoint(str(tmp_path / "older.npz")).scales.dt == 0.0   # the paper's read-out needs none
+    np.savez(tmp_path / "no_arch.npz", **{k: v for k, v in arrays.items() if k != "arch"})
+    with pytest.raises(sn.CheckpointError, match="'arch' is missing"):
+        sn.load_checkpoint(str(tmp_path / "no_arch.npz"))
 
 
 def test_cli_sets_the_training_options_and_refuses_bad_ones(files, capsys):
