@@ -922,6 +922,15 @@ def _check_params(params):
         raise ValueError(f"{positive[0]} = {getattr(params, positive[0])}: expected a number > 0")
 
 
+def _check_run_options(chunk, noise):
+    """simulate()'s chunk size and noise, checked before any work."""
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"chunk = {chunk!r}: expected a whole number >= 1")
+    if not isinstance(noise, Noise):
+        raise ValueError(f"noise: expected a sims.Noise, found {type(noise).__name__}")
+    noise.check()
+
+
 def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant="ours"):
     """Fail at once, with what was wrong and what was expected, before any work is done."""
     if variant not in VARIANTS:
@@ -1001,11 +1010,7 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
     steps = (50 if model == "chaser" else 60) if steps is None else steps
     obstacles = (0 if model == "chaser" else 1) if obstacles is None else obstacles
     _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant)
-    if not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"chunk = {chunk!r}: expected a whole number >= 1")
-    if not isinstance(noise, Noise):
-        raise ValueError(f"noise: expected a sims.Noise, found {type(noise).__name__}")
-    noise.check()
+    _check_run_options(chunk, noise)
     K = obstacles
     context = 0 if model == "chaser" else 1 + K
     states = np.zeros((episodes, steps, context + agents, 4), dtype=np.float32)   # (E, T, N, 4)
