@@ -301,78 +301,116 @@ def _last_line(path):
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def run_parallel(name, steps, jobs, log=print, report_every=60.0):
-    """run_steps over `jobs` worker processes. A step waits for the steps whose files it reads
-    (their `out` in its argv); each worker is a fresh process ("spawn") that uses one BLAS thread,
-    so that `jobs` trainings share the cores instead of fighting over them. A worker's output goes
-    to step_log(step); every `report_every` seconds the last line of each running step's log is
-    printed if it has changed. If a step fails, nothing new starts, the running steps finish
-    (their checkpoints are kept either way), and ExperimentError names the failure; a rerun goes
-    on from there."""
-    import concurrent.futures as cf
-    import multiprocessing
-    needs = [{j for j in range(i) if steps[j].out in step.argv} for i, step in enumerate(steps)]
-    results, running, done, failed, reported, made = {}, {}, set(), [], {}, {}
-    started, done_work, spent = time.perf_counter(), 0.0, 0.0
-    total = sum(s.work for s in steps)
+@contextlib.contextmanager
+def one_blas_thread():
+    """One BLAS thread for the worker processes started inside (each reads these at import), so
+    that the workers share the cores instead of fighting over them; restored afterwards."""
     saved = {v: os.environ.get(v) for v in THREAD_VARIABLES}
-    os.environ.update({v: "1" for v in THREAD_VARIABLES})          # read by each worker's numpy at import
+    os.environ.update({v: "1" for v in THREAD_VARIABLES})
     try:
-        with cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            last_report = time.perf_counter()
-            while len(done) < len(steps) and not (failed and not running):
-                for i, step in enumerate(steps):
-                    if failed or i in done or i in running.values() or not needs[i] <= done:
-                        continue
-                    if i not in made:                              # what a step makes changes only when it runs
-                        made[i] = _made(step)
-                    if made[i]:                                    # read back here: no worker needed
-                        results[step.out] = run_step(step, log)[0]
-                        done.add(i)
-                        if step.kind != "data":
-                            log(f"[{name} {i + 1}/{len(steps)}] already made: read back: {step.label}")
-                    elif len(running) < jobs:
-                        running[pool.submit(_run_in_worker, step)] = i
-                        log(f"[{name} {i + 1}/{len(steps)}] start: {step.label}  (output: {step_log(step)})")
-                finished, _ = cf.wait(running, timeout=report_every, return_when=cf.FIRST_COMPLETED)
-                for future in finished:
-                    i = running.pop(future)
-                    step = steps[i]
-                    try:
-                        results[step.out], ran, seconds = future.result()
-                    except Exception as err:                      # the step's own error, or a dead worker
-                        failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
-                        log(f"[{name} {i + 1}/{len(steps)}] FAILED: {failed[-1]}"
-                            + (f"; waiting for the {len(running)} running step(s) to finish" if running else ""))
-                        continue
-                    done.add(i)
-                    if ran and step.work:
-                        done_work, spent = done_work + step.work, spent + seconds
-                    rate = done_work / spent if spent > 0 else None     # window-steps per second per worker
-                    left = sum(s.work for j, s in enumerate(steps) if j not in done)
-                    eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
-                    what = f"done in {sn.clock(seconds)}" if ran else "already made: read back"
-                    log(f"[{name} {i + 1}/{len(steps)}] {what}: {step.label}  ({len(done)} of {len(steps)} steps "
-                        f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
-                if running and time.perf_counter() - last_report >= report_every:
-                    for i in sorted(running.values()):
-                        line = _last_line(step_log(steps[i]))
-                        if line != reported.get(i):                # only what has moved on
-                            log(f"  running {steps[i].label}: {line}")
-                            reported[i] = line
-                    last_report = time.perf_counter()
+        yield
     finally:
         for variable, value in saved.items():
             if value is None:
                 os.environ.pop(variable, None)
             else:
                 os.environ[variable] = value
-    if failed:
-        raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed)
-                              + f". The {len(done)} finished steps are kept: rerun the same command to go on.")
+
+
+@dataclasses.dataclass
+class Schedule:
+    """Where a parallel run stands: which steps are done, running (future -> step) or failed."""
+    name: str
+    steps: list
+    needs: list                              # the steps whose files each step reads
+    results: dict = dataclasses.field(default_factory=dict)
+    running: dict = dataclasses.field(default_factory=dict)
+    done: set = dataclasses.field(default_factory=set)
+    failed: list = dataclasses.field(default_factory=list)
+    made: dict = dataclasses.field(default_factory=dict)
+    done_work: float = 0.0
+    spent: float = 0.0
+
+    def tag(self, i):
+        return f"[{self.name} {i + 1}/{len(self.steps)}]"
+
+
+def _start_ready(plan, pool, jobs, log):
+    """Read back every ready step whose file is made, and start ready ones while a worker is free."""
+    for i, step in enumerate(plan.steps):
+        if plan.failed or i in plan.done or i in plan.running.values() or not plan.needs[i] <= plan.done:
+            continue
+        if i not in plan.made:                                     # what a step makes changes only when it runs
+            plan.made[i] = _made(step)
+        if plan.made[i]:                                           # read back here: no worker needed
+            plan.results[step.out] = run_step(step, log)[0]
+            plan.done.add(i)
+            if step.kind != "data":
+                log(f"{plan.tag(i)} already made: read back: {step.label}")
+        elif len(plan.running) < jobs:
+            plan.running[pool.submit(_run_in_worker, step)] = i
+            log(f"{plan.tag(i)} start: {step.label}  (output: {step_log(step)})")
+
+
+def _collect(plan, future, jobs, started, log):
+    """The result of one finished worker: kept, or its failure recorded; progress and time left."""
+    i = plan.running.pop(future)
+    step = plan.steps[i]
+    try:
+        plan.results[step.out], ran, seconds = future.result()
+    except Exception as err:                                       # the step's own error, or a dead worker
+        plan.failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
+        log(f"{plan.tag(i)} FAILED: {plan.failed[-1]}"
+            + (f"; waiting for the {len(plan.running)} running step(s) to finish" if plan.running else ""))
+        return
+    plan.done.add(i)
+    if ran and step.work:
+        plan.done_work, plan.spent = plan.done_work + step.work, plan.spent + seconds
+    rate = plan.done_work / plan.spent if plan.spent > 0 else None     # window-steps per second per worker
+    left = sum(s.work for j, s in enumerate(plan.steps) if j not in plan.done)
+    eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
+    what = f"done in {sn.clock(seconds)}" if ran else "already made: read back"
+    log(f"{plan.tag(i)} {what}: {step.label}  ({len(plan.done)} of {len(plan.steps)} steps "
+        f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
+
+
+def _report_running(plan, reported, log):
+    """The last line of each running step's log, if it has moved on since it was last printed."""
+    for i in sorted(plan.running.values()):
+        line = _last_line(step_log(plan.steps[i]))
+        if line != reported.get(i):
+            log(f"  running {plan.steps[i].label}: {line}")
+            reported[i] = line
+
+
+def run_parallel(name, steps, jobs, log=print, report_every=60.0):
+    """run_steps over `jobs` worker processes. A step waits for the steps whose files it reads
+    (their `out` in its argv); each worker is a fresh process ("spawn") with one BLAS thread.
+    A worker's output goes to step_log(step); every `report_every` seconds the last line of each
+    running step's log is printed if it has changed. If a step fails, nothing new starts, the
+    running steps finish (their checkpoints are kept either way), and ExperimentError names the
+    failure; a rerun goes on from there."""
+    import concurrent.futures as cf
+    import multiprocessing
+    plan = Schedule(name, steps, [{j for j in range(i) if steps[j].out in step.argv} for i, step in enumerate(steps)])
+    started, reported = time.perf_counter(), {}
+    with one_blas_thread(), cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        last_report = time.perf_counter()
+        while len(plan.done) < len(steps) and not (plan.failed and not plan.running):
+            _start_ready(plan, pool, jobs, log)
+            finished, _ = cf.wait(plan.running, timeout=report_every, return_when=cf.FIRST_COMPLETED)
+            for future in finished:
+                _collect(plan, future, jobs, started, log)
+            if plan.running and time.perf_counter() - last_report >= report_every:
+                _report_running(plan, reported, log)
+                last_report = time.perf_counter()
+    if plan.failed:
+        raise ExperimentError(f"{len(plan.failed)} step(s) failed: " + "; ".join(plan.failed)
+                              + f". The {len(plan.done)} finished steps are kept: rerun the same command to go on.")
+    total = sum(s.work for s in steps)
     log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)} with {jobs} workers"
         + (f" ({total:,.0f} window-steps of training)" if total else ""))
-    return results
+    return plan.results
 
 
 # ---- 3. Combining seeds -----------------------------------------------------------------------
