@@ -2372,49 +2372,37 @@ def held_out_episodes(model, data, log, split="test"):
     return np.arange(len(data["states"]))
 
 
+# The Config fields that train's flags of the same name set (--weight-decay sets weight_decay).
+CONFIG_FLAGS = ("dropout", "aggregation", "readout", "weight_decay", "input_noise", "clip_norm", "conv", "edge",
+                "node", "trainable")
+
+
 def _configure(config, args):
-    """The named configuration with the command line's changes, checked."""
-    if args.dropout is not None:
-        if not 0 <= args.dropout < 1:
-            raise ValueError(f"--dropout {args.dropout}: expected a probability in [0, 1)")
-        config = dataclasses.replace(config, dropout=args.dropout)
-    if args.aggregation is not None:
-        config = dataclasses.replace(config, aggregation=args.aggregation)
-    if args.readout is not None:
-        config = dataclasses.replace(config, readout=args.readout)
-    for name in ("weight_decay", "input_noise", "clip_norm"):
-        value = getattr(args, name)
-        if value is not None:
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"--{name.replace('_', '-')} {value}: expected a number >= 0")
-            config = dataclasses.replace(config, **{name: value})
-    for name in ("conv", "edge", "node"):
-        widths = getattr(args, name)
-        if widths is not None:
-            if not widths or min(widths) < 1:
-                raise ValueError(f"--{name} {' '.join(map(str, widths))}: expected widths >= 1")
-            config = dataclasses.replace(config, **{name: tuple(widths)})
-    if args.trainable is not None:
-        config = dataclasses.replace(config, trainable=tuple(args.trainable))
+    """The named configuration with the command line's changes, checked by Config.check (whose
+    message then names the flag)."""
+    changes = {name: tuple(value) if isinstance(value, list) else value
+               for name in CONFIG_FLAGS if (value := getattr(args, name)) is not None}
     stages = len(args.horizons or config.horizons)
     if args.epochs and len(args.epochs) != stages:
         raise ValueError(f"--epochs: expected {stages} numbers, one per stage of --horizons")
-    changes = {}
-    for name, values in (("horizons", args.horizons), ("epochs", args.epochs),
-                         ("batch", args.batch), ("lr", args.lr)):
+    for name in ("horizons", "epochs", "batch", "lr"):
+        values = getattr(args, name)
         if values is None:
-            values = getattr(config, name)
-            if len(values) == stages:
+            if len(getattr(config, name)) == stages:
                 continue
-            values = values[-1:]                                   # a longer or shorter curriculum
-        smallest = 0 if name == "lr" else 1
-        if not all(np.isfinite(v) and v >= smallest and v != 0 for v in values):
-            raise ValueError(f"--{name} {' '.join(map(str, values))}: expected numbers "
-                             f"{'> 0' if name == 'lr' else '>= 1'}")
+            values = getattr(config, name)[-1:]                    # a longer or shorter curriculum
         if len(values) not in (1, stages):
             raise ValueError(f"--{name}: expected one number or {stages}, one per stage")
         changes[name] = tuple(values) * (stages if len(values) == 1 else 1)
-    return dataclasses.replace(config, **changes).check()
+    try:
+        return dataclasses.replace(config, **changes).check()
+    except ValueError as err:
+        field, rest = str(err).split(" ", 1)[0], str(err).split(":", 1)[-1]
+        given = getattr(args, field, None)
+        if given is None:
+            raise
+        shown = " ".join(map(str, given)) if isinstance(given, list) else given
+        raise ValueError(f"--{field.replace('_', '-')} {shown}:{rest}") from None
 
 
 def _check_flags(args):

@@ -301,7 +301,8 @@ def test_cli_sets_sizes_and_curriculum(files):
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epoch-scale", "0"], "--epoch-scale 0.0: expected a finite number > 0"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--dropout", "1.5"], "probability"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--epochs", "1", "2"], "one per stage"),
-    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--lr", "1e-3", "0"], "expected numbers > 0"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--lr", "0"], "--lr 0.0: expected numbers > 0"),
+    (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--lr", "1e-3", "0"], "expected one number or 4"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--edge", "0"], "widths >= 1"),
     (["train", "--data", "{d}/boids.npz", "--out", "{d}/m.npz", "--weight-decay", "-1"], ">= 0"),
     (["eval", "--model", "{d}/boids.npz", "--data", "{d}/boids.npz"], "not a SwarmNet checkpoint"),
@@ -924,7 +925,7 @@ def test_cli_fine_tunes_from_a_checkpoint_and_refuses_what_does_not_fit(trained,
     tuned = sn.load_checkpoint(str(out))
     assert tuned.config.trainable == ("node", "out") and tuned.config.edge == QUICK.edge
     for extra, message in ((["--edge", "8"], "its weight 'edge1.0.W' is (16, 16), this configuration's (16, 8)"),
-                           (["--trainable", "decoder"], "trainable 'decoder': expected weight groups"),
+                           (["--trainable", "decoder"], "--trainable decoder: expected weight groups"),
                            (["--config", "paper"], "--init fine-tunes the checkpoint's own configuration")):
         assert sn.main(argv + extra) == 2
         assert message in capsys.readouterr().err, extra
