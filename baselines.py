@@ -678,63 +678,79 @@ def describe(config):
 
 # ---- 5. Command line ----------------------------------------------------------------------------
 
-def main(argv=None):
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["archs"]:
-        for arch in ARCHS:
-            print(f"{arch:22s} {describe(arch_config(arch))}")
-        return 0
-    own = argparse.ArgumentParser(prog="baselines.py train", add_help=False, allow_abbrev=False)
-    own.add_argument("--arch", help=f"the model: {', '.join(ARCHS)} (`python baselines.py archs` says what each is)")
-    own.add_argument("--lstm-hidden", type=int, nargs="+", help="the LSTM's layer widths (default 256)")
-    own.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
-    own.add_argument("--soft", action="store_true", help="NRI: soft Gumbel-softmax samples (default: hard, "
-                                                         "straight-through)")
-    own.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7, the "
-                                                        "decoder's window; at most T - 40 for 40-step evaluation)")
-    own.add_argument("--skip-first", action="store_true", help="NRI: edge type 0 means no edge and carries no "
-                                                               "message (NRI's --skip-first)")
-    own.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types, one probability "
-                                                            "each (default uniform; e.g. 0.75 0.25)")
-    mine, rest = own.parse_known_args(argv[1:])
-    nri = {field: getattr(mine, flag[2:].replace("-", "_")) for flag, field in NRI_FLAGS.items()}
-    nri = {field: value for field, value in nri.items() if value is not None and value is not False}
+def _train_flags(train):
+    """baselines.py's own flags, added to swarmnet.py's train command."""
+    train.add_argument("--arch", help=f"the model: {', '.join(ARCHS)} (`python baselines.py archs` says what each is)")
+    train.add_argument("--lstm-hidden", type=int, nargs="+", help="the LSTM's layer widths (default 256)")
+    train.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
+    train.add_argument("--soft", action="store_true", default=None,
+                       help="NRI: soft Gumbel-softmax samples (default: hard, straight-through)")
+    train.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7, the "
+                                                          "decoder's window; at most T - 40 for 40-step evaluation)")
+    train.add_argument("--skip-first", action="store_true", default=None,
+                       help="NRI: edge type 0 means no edge and carries no message (NRI's --skip-first)")
+    train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types, one probability "
+                                                              "each (default uniform; e.g. 0.75 0.25)")
+
+
+def _nri_fields(args):
+    """The NRIConfig fields that NRI's flags set ({field: value})."""
+    nri = {field: getattr(args, flag[2:].replace("-", "_")) for flag, field in NRI_FLAGS.items()}
+    nri = {field: value for field, value in nri.items() if value is not None}
     if "hard" in nri:
         nri["hard"] = False                                        # --soft
     if "prior" in nri:
         nri["prior"] = tuple(nri["prior"])
-    if argv[:1] == ["train"] and "--resume" not in rest and "--init" not in rest:   # those keep their config
-        if "-h" in rest or "--help" in rest:
-            own.print_help()
-            print("\nand every option of swarmnet.py train, which apply on top of the --arch:\n")
-            return sn.main(argv, kinds=KINDS, prog="baselines.py")
-        if mine.arch is None:
-            raise SystemExit(f"baselines.py train: expected --arch and one of {', '.join(ARCHS)}")
-        try:
-            configs = {name: arch_config(mine.arch, base, mine.lstm_hidden, nri)
-                       for name, base in sn.CONFIGS.items()}
-        except ValueError as err:
-            raise SystemExit(f"baselines.py train: {err}") from None
-        return sn.main(argv[:1] + rest, configs=configs, kinds=KINDS, prog="baselines.py")
-    if argv[:1] == ["edges"]:
-        return _edges_command(argv[1:])
-    if argv[:1] == ["probe"]:
-        return _probe_command(argv[1:])
-    if mine.arch is not None or mine.lstm_hidden is not None or nri:
-        raise SystemExit(f"baselines.py: --arch, --lstm-hidden, {', '.join(NRI_FLAGS)} belong to `train` (a "
-                         f"checkpoint knows its own configuration; `--resume` goes on with it)")
-    return sn.main(argv, kinds=KINDS, prog="baselines.py")
+    return nri
 
 
-def _edges_command(argv):
-    """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
-    episodes (all of them if it is not the model's training file)."""
-    p = argparse.ArgumentParser(prog="baselines.py edges",
-                                description="how often NRI's inferred edge types match the data's true graph")
+def _arch_configs(args):
+    """What --config names for `train --arch`: every named configuration as that architecture."""
+    if args.arch is None:
+        raise SystemExit(f"baselines.py train: expected --arch and one of {', '.join(ARCHS)}")
+    try:
+        return {name: arch_config(args.arch, base, args.lstm_hidden, _nri_fields(args))
+                for name, base in sn.CONFIGS.items()}
+    except ValueError as err:
+        raise SystemExit(f"baselines.py train: {err}") from None
+
+
+def main(argv=None):
+    parser, sub, train = sn.command_line("baselines.py")
+    parser.description = ("The paper's rivals and ablations (the LSTM, Kipf's NRI, the decoder ladder): train with "
+                          "--arch, then every command of swarmnet.py")
+    _train_flags(train)
+    sub.add_parser("archs", help="what each --arch is")
+    _edges_flags(sub)
+    _probe_flags(sub)
+    args = parser.parse_args(argv)
+    if args.command == "archs":
+        for arch in ARCHS:
+            print(f"{arch:22s} {describe(arch_config(arch))}")
+        return 0
+    if args.command in ("edges", "probe"):
+        return {"edges": _edges_command, "probe": _probe_command}[args.command](args)
+    if not args.demo and args.command is None:
+        parser.error("nothing to do: give one of train, eval, predict, archs, edges, probe")
+    configs = sn.CONFIGS
+    if args.command == "train" and not args.resume and not args.init:   # those keep their checkpoint's config
+        configs = _arch_configs(args)
+    elif args.command == "train" and (args.arch or args.lstm_hidden or _nri_fields(args)):
+        raise SystemExit("baselines.py: --arch, --lstm-hidden and NRI's flags make a new model; a checkpoint "
+                         "given by --resume or --init knows its own configuration")
+    return sn.run(args, train, configs, KINDS, "baselines.py")
+
+
+def _edges_flags(sub):
+    p = sub.add_parser("edges", help="how often NRI's inferred edge types match the data's true graph")
     p.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
     p.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    args = p.parse_args(argv)
+
+
+def _edges_command(args):
+    """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
+    episodes (all of them if it is not the model's training file)."""
     try:
         model, data = sn.load_checkpoint(args.model, KINDS), sims.load(args.data)
         episodes = sn.held_out_episodes(model, data, (lambda t: None) if args.json else print)
@@ -751,18 +767,19 @@ def _edges_command(argv):
     return 0
 
 
-def _probe_command(argv):
-    """`baselines.py probe --data chaser.npz`: NRI's encoder trained with the true graph."""
-    p = argparse.ArgumentParser(prog="baselines.py probe",
-                                description="how well NRI's encoder reads the true graph when trained with it "
-                                            "(the ceiling for an NRI trained without it)")
+def _probe_flags(sub):
+    p = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it (the "
+                                     "ceiling for an NRI trained without it)")
     p.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
     p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states the encoder reads "
                                                                                "(default %(default)s)")
     p.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    args = p.parse_args(argv)
+
+
+def _probe_command(args):
+    """`baselines.py probe --data chaser.npz`: NRI's encoder trained with the true graph."""
     try:
         if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
             raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")

@@ -2441,7 +2441,7 @@ def _check_flags(args):
         need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
 
 
-def _train_flags(sub, configs):
+def _train_flags(sub):
     """The flags of `train`."""
     p = sub.add_parser("train", help="train on an episode file")
     p.add_argument("--data", required=True, nargs="+",
@@ -2451,7 +2451,7 @@ def _train_flags(sub, configs):
     p.add_argument("--resume", action="store_true",
                    help="go on with the interrupted training whose checkpoint is --out, with its own settings, "
                         "to the same weights as a run that never stopped")
-    p.add_argument("--config", choices=sorted(configs), default=None,
+    p.add_argument("--config", choices=sorted(CONFIGS), default=None,
                    help="default (small, minutes), plus (the default with dropout 0.2, for SwarmNet+'s "
                         "sampling), demo (24k weights, --demo's) or paper (the authors' sizes, 559k weights)")
     p.add_argument("--seed", type=int, default=None, help="seed of the weights, the shuffling and dropout (default 0)")
@@ -2559,9 +2559,10 @@ def _sampling_flags(sub):
     p.add_argument("--seconds", type=float, default=2.0, help="seconds to time each case (default 2)")
 
 
-def command_line(configs, prog):
-    """The parser of every command, and the train command's own (from which --resume learns which
-    flags it refuses)."""
+def command_line(prog="swarmnet.py"):
+    """The parser of every command: (parser, its subcommands, the train command's parser). Another
+    program (baselines.py) adds its own flags and commands to them; --resume learns from the train
+    parser which flags it refuses."""
     parser = argparse.ArgumentParser(prog=prog,
         description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
         epilog="Start with: python swarmnet.py --demo")
@@ -2572,10 +2573,10 @@ def command_line(configs, prog):
                         help="--demo: stop training after this many minutes (default: none; the demo is a fixed "
                              "amount of work, the same table on every run)")
     sub = parser.add_subparsers(dest="command")
-    train_parser = _train_flags(sub, configs)
+    train_parser = _train_flags(sub)
     _eval_flags(sub)
     _sampling_flags(sub)
-    return parser, train_parser
+    return parser, sub, train_parser
 
 
 # The train flags that --resume takes; every other one it refuses, since the checkpoint has its own.
@@ -2718,15 +2719,19 @@ def calibrate_command(args, kinds, log):
         print(format_calibration(scores))
 
 
-def main(argv=None, configs=None, kinds=None, prog="swarmnet.py"):
-    """The command line. `configs` replaces CONFIGS as what --config names (baselines.py passes
-    the configurations of its --arch), `kinds` the model kinds checkpoints may hold
-    (load_checkpoint), and `prog` the program's name in its messages."""
-    configs = CONFIGS if configs is None else configs
-    parser, train_parser = command_line(configs, prog)
+def main(argv=None):
+    """The command line of swarmnet.py: exit code 0, 1 (training diverged) or 2 (bad input)."""
+    parser, _, train_parser = command_line()
     args = parser.parse_args(argv)
     if not args.demo and args.command is None:
         parser.error("nothing to do: give --demo or one of train, eval, predict, bench")
+    return run(args, train_parser)
+
+
+def run(args, train_parser, configs=CONFIGS, kinds=None, prog="swarmnet.py"):
+    """Carry out parsed command-line `args` (command_line's): the exit code. `configs` are what
+    --config names (baselines.py gives those of its --arch), `kinds` the model kinds checkpoints
+    may hold (load_checkpoint), `prog` the program's name in its messages."""
     log = lambda text: print(text, flush=True)
     reused = reuse_freed_memory()
     try:

@@ -70,7 +70,7 @@ def test_the_command_line_trains_a_rung_evaluates_it_and_refuses_what_it_cannot_
     for argv, message in ((["train", "--data", data, "--out", out], "expected --arch and one of nri, lstm"),
                           (["train", "--arch", "lstm2", "--data", data, "--out", out], "--arch 'lstm2': expected"),
                           (["train", "--arch", "decoder", "--data", data, "--out", out, "--resume"],
-                           "belong to `train`")):
+                           "knows its own configuration")):
         with pytest.raises(SystemExit, match=message):
             bl.main(argv)
     bl.main(["archs"])
@@ -247,7 +247,8 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
              "--edge-types 1: expected a whole number >= 2"),
             (["train", "--arch", "decoder", "--soft", "--data", data, "--out", "m.npz"],
              "--edge-types, --soft, --encoder-window, --skip-first, --prior are NRI.s; --arch decoder has none"),
-            (["eval", "--arch", "lstm", "--model", "m.npz", "--data", data], "belong to `train`")):
+            (["eval", "--arch", "lstm", "--model", "m.npz", "--data", data], "2"),       # argparse: not eval's
+            (["train", "--resume", "--arch", "lstm", "--data", data, "--out", "m.npz"], "make a new model")):
         with pytest.raises(SystemExit, match=message):
             bl.main(argv)
     lstm = str(tmp_path / "lstm.npz")
