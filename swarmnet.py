@@ -276,6 +276,15 @@ AGGREGATIONS = ("sum", "mean", "attention")
 READOUTS = ("change", "kinematic")
 
 
+class ConfigError(ValueError):
+    """A configuration field no model can be built or trained with: which field, what it held and
+    what is expected (the command line names the flag that set it)."""
+
+    def __init__(self, field, found, expected):
+        super().__init__(f"{field} = {found!r}: expected {expected}")
+        self.field, self.expected = field, expected
+
+
 @dataclasses.dataclass(frozen=True)
 class Config:
     """Model sizes and the training curriculum. `CONFIGS` holds the named ones."""
@@ -368,38 +377,36 @@ class Config:
             if (not isinstance(widths, tuple) or not (widths or empty_ok)
                     or not all(whole(w) and w >= 1 for w in widths)):
                 expected = "zero or more" if empty_ok else "one or more"
-                raise ValueError(f"{name} = {widths!r}: expected {expected} layer widths >= 1")
+                raise ConfigError(name, widths, f"{expected} layer widths >= 1")
         if not isinstance(self.context, (bool, np.bool_)):
-            raise ValueError(f"context = {self.context!r}: expected True or False")
+            raise ConfigError("context", self.context, "True or False")
         if self.aggregation not in AGGREGATIONS:
-            raise ValueError(f"aggregation = {self.aggregation!r}: expected one of {', '.join(AGGREGATIONS)}")
+            raise ConfigError("aggregation", self.aggregation, f"one of {', '.join(AGGREGATIONS)}")
         if not (whole(self.kernel) and self.kernel >= 1):
-            raise ValueError(f"kernel = {self.kernel!r}: expected a whole number >= 1")
+            raise ConfigError("kernel", self.kernel, "a whole number >= 1")
         if not (number(self.dropout) and 0 <= self.dropout < 1):
-            raise ValueError(f"dropout = {self.dropout!r}: expected a probability in [0, 1)")
+            raise ConfigError("dropout", self.dropout, "a probability in [0, 1)")
         for name in ("weight_decay", "input_noise", "clip_norm"):
             if not (number(getattr(self, name)) and getattr(self, name) >= 0):
-                raise ValueError(f"{name} = {getattr(self, name)!r}: expected a number >= 0")
+                raise ConfigError(name, getattr(self, name), "a number >= 0")
         if self.readout not in READOUTS:
-            raise ValueError(f"readout = {self.readout!r}: expected one of {', '.join(READOUTS)}")
+            raise ConfigError("readout", self.readout, f"one of {', '.join(READOUTS)}")
         if not (isinstance(self.trainable, tuple) and all(isinstance(g, str) for g in self.trainable)):
-            raise ValueError(f"trainable = {self.trainable!r}: expected a tuple of weight groups' names")
+            raise ConfigError("trainable", self.trainable, "a tuple of weight groups' names")
         if self.trainable:
             groups = sorted({weight_group(name) for name in self.layout()})
             unknown = [g for g in self.trainable if g not in groups]
             if unknown:
-                raise ValueError(f"trainable {unknown[0]!r}: expected weight groups of this model: "
-                                 f"{', '.join(groups)}")
+                raise ConfigError("trainable", unknown[0], f"weight groups of this model: {', '.join(groups)}")
         stages = len(self.horizons) if isinstance(self.horizons, tuple) else -1
         for name in ("horizons", "epochs", "batch", "lr"):
             values = getattr(self, name)
             if not isinstance(values, tuple) or len(values) != stages or stages < 1:
-                raise ValueError(f"{name} = {values!r}: expected one value per curriculum stage, "
-                                 f"as many as horizons")
+                raise ConfigError(name, values, "one value per curriculum stage, as many as horizons")
             good = (lambda v: number(v) and v > 0) if name == "lr" else (lambda v: whole(v) and v >= 1)
             if not all(good(v) for v in values):
                 expected = "numbers > 0" if name == "lr" else "whole numbers >= 1"
-                raise ValueError(f"{name} = {values!r}: expected {expected}")
+                raise ConfigError(name, values, expected)
         return self
 
 
@@ -2396,13 +2403,12 @@ def _configure(config, args):
         changes[name] = tuple(values) * (stages if len(values) == 1 else 1)
     try:
         return dataclasses.replace(config, **changes).check()
-    except ValueError as err:
-        field, rest = str(err).split(" ", 1)[0], str(err).split(":", 1)[-1]
-        given = getattr(args, field, None)
-        if given is None:
+    except ConfigError as err:
+        given = getattr(args, err.field, None)
+        if given is None:                                          # not from a flag: the named config's own
             raise
         shown = " ".join(map(str, given)) if isinstance(given, list) else given
-        raise ValueError(f"--{field.replace('_', '-')} {shown}:{rest}") from None
+        raise ValueError(f"--{err.field.replace('_', '-')} {shown}: expected {err.expected}") from None
 
 
 def _check_flags(args):

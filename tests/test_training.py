@@ -927,7 +927,7 @@ def test_fine_tuning_trains_only_the_chosen_groups_and_keeps_the_scales(trained,
 def test_weight_groups_name_layers_without_their_numbers():
     assert [sn.weight_group(n) for n in ("conv1.W", "edge3.0.W", "edge1.score", "node.1.b", "out.W")] == \
         ["conv", "edge", "edge", "node", "out"]
-    with pytest.raises(ValueError, match="trainable 'nodes': expected weight groups of this model: conv, edge, node, out"):
+    with pytest.raises(ValueError, match="trainable = 'nodes': expected weight groups of this model: conv, edge, node, out"):
         sn.Config(trainable=("nodes",)).check()
 
 
