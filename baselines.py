@@ -40,6 +40,8 @@ import typing
 
 import numpy as np
 
+import cli
+import evaluation
 import sims
 import swarmnet as sn
 
@@ -716,7 +718,7 @@ def _arch_configs(args):
 
 
 def main(argv=None):
-    parser, sub, train = sn.command_line("baselines.py")
+    parser, sub, train = cli.command_line("baselines.py")
     parser.description = ("The paper's rivals and ablations (the LSTM, Kipf's NRI, the decoder ladder): train with "
                           "--arch, then every command of swarmnet.py")
     _train_flags(train)
@@ -738,7 +740,7 @@ def main(argv=None):
     elif args.command == "train" and (args.arch or args.lstm_hidden or _nri_fields(args)):
         raise SystemExit("baselines.py: --arch, --lstm-hidden and NRI's flags make a new model; a checkpoint "
                          "given by --resume or --init knows its own configuration")
-    return sn.run(args, train, configs, KINDS, "baselines.py")
+    return cli.run(args, train, configs, KINDS, "baselines.py")
 
 
 def _edges_flags(sub):
@@ -753,7 +755,7 @@ def _edges_command(args):
     episodes (all of them if it is not the model's training file)."""
     try:
         model, data = sn.load_checkpoint(args.model, KINDS), sims.load(args.data)
-        episodes = sn.held_out_episodes(model, data, (lambda t: None) if args.json else print)
+        episodes = evaluation.held_out_episodes(model, data, (lambda t: None) if args.json else print)
         result = edge_accuracy(model, data, episodes)
     except (ValueError, OSError) as err:
         print(f"baselines.py: error: {err}", file=sys.stderr)

@@ -45,7 +45,9 @@ import time
 import numpy as np
 
 import baselines as bl
+import cli
 import paper
+import plots
 import sims
 import swarmnet as sn
 
@@ -185,7 +187,7 @@ def sizes_eval_step(models, sizes, scale, out):
     return Step("eval", argv, out, label=f"evaluate {len(models)} model(s) on {', '.join(map(str, sizes))} agents")
 
 
-MAINS = {"sims.py": sims.main, "baselines.py": bl.main, "swarmnet.py": sn.main}
+MAINS = {"sims.py": sims.main, "baselines.py": bl.main, "swarmnet.py": cli.main}
 
 
 def _call(argv, capture=False):
@@ -555,7 +557,7 @@ def table1_report(plan, results):
     for variant in ("authors", "ours"):
         for convention in ("authors", "ours"):
             like_for_like = variant == "authors" and convention == "authors"
-            lines += [f"## {VARIANT_NAMES[variant]}, {sn.CONVENTION_NAMES[convention]}"
+            lines += [f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}"
                       + (" (the paper's numbers in brackets: like for like)" if like_for_like else ""), "",
                       "| method | " + " | ".join(f"{SIMULATORS[s]}, {h} steps" for h in HORIZONS for s in SIMULATORS)
                       + " |", "|---" * (1 + len(HORIZONS) * len(SIMULATORS)) + "|"]
@@ -573,7 +575,7 @@ def table2_report(plan, results):
     lines = ["# Table II: from Kipf's decoder to SwarmNet, Boids of the authors' variant", ""]
     for convention in ("authors", "ours"):
         like_for_like = convention == "authors"
-        lines += [f"## {sn.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)" if like_for_like else ""),
+        lines += [f"## {plots.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)" if like_for_like else ""),
                   "", "| method | 5 steps | 40 steps |", "|---|---|---|"]
         for method in list(paper.TABLE2) + ["copy_last", "constant_velocity"]:
             cells = [_cell(rows[method][convention][h], paper.TABLE2.get(method, {}).get(h) if like_for_like else None)
@@ -590,7 +592,7 @@ def samples_report(plan, results, out_png):
     lines = ["# Error against the number of training demonstrations (SwarmNet (Context), the authors' Boids)", "",
              f"![error against training demonstrations]({os.path.basename(out_png)})", ""]
     for convention in ("authors", "ours"):
-        lines += [f"## {sn.CONVENTION_NAMES[convention]}", "",
+        lines += [f"## {plots.CONVENTION_NAMES[convention]}", "",
                   "| demonstrations | " + " | ".join(f"{h} step{'s' * (h > 1)}" for h in SAMPLE_HORIZONS) + " |",
                   "|---" * (1 + len(SAMPLE_HORIZONS)) + "|"]
         for n, row in rows.items():
@@ -614,7 +616,7 @@ def plot_samples(rows, out):
             ax.errorbar(counts, mean, yerr=std, marker="o", capsize=3, label=f"{h} step{'s' * (h > 1)}")
         ax.axvline(5000, color="grey", linestyle=":", label="5,000: the paper's long-horizon error\ngrows only below it")
         ax.set(xscale="log", yscale="log", xlabel="training demonstrations (episodes)",
-               ylabel="normalised MSE", title=sn.CONVENTION_NAMES[convention])
+               ylabel="normalised MSE", title=plots.CONVENTION_NAMES[convention])
         ax.set_xticks(counts, [f"{n:,}" for n in counts])
         ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
@@ -657,13 +659,13 @@ def sizes_report(plan, results, out_png):
                                                         "constant_velocity": rows["constant_velocity"][n][c][h]["mean"]}
                                                     for c in ("ours", "authors")} for h in HORIZONS}} for n in stats}
     order = ("single", "mix", "single_tuned", "mix_tuned")
-    sn.plot_sizes([as_tables(rows[r]) for r in order], [SIZE_ROWS[r] for r in order], out_png,
+    plots.plot_sizes([as_tables(rows[r]) for r in order], [SIZE_ROWS[r] for r in order], out_png,
                   "SwarmNet (Context) on our Boids: error against swarm size, before and after fine-tuning")
     sizes = sorted(rows["single"])
     lines = ["# One model for any swarm size (our Boids variant)", "",
              f"![error against swarm size]({os.path.basename(out_png)})", ""]
     for convention in ("ours", "authors"):
-        lines += [f"## {sn.CONVENTION_NAMES[convention]}: 5 / 40 steps", "",
+        lines += [f"## {plots.CONVENTION_NAMES[convention]}: 5 / 40 steps", "",
                   "| model | " + " | ".join(f"{n} agents" for n in sizes) + " |", "|---" * (1 + len(sizes)) + "|"]
         for row, label in SIZE_ROWS.items():
             cells = [" / ".join(_cell(rows[row][n][convention][h]) for h in HORIZONS) if n in rows[row] else ""

@@ -1,20 +1,10 @@
 """swarmnet.py: SwarmNet (Zhou et al., 2019) in NumPy, every backward pass written by hand.
 
-    python swarmnet.py --demo [--seed S] [--max-minutes M]      # data, training, table, picture (under a minute)
-    python swarmnet.py train --data boids.npz [more.npz ...] --out model.npz [--config default|paper]
-                             [--seed S] [--split-seed S] [--epoch-scale F] [--max-minutes M]
-    python swarmnet.py train --data boids.npz --out model.npz --resume   # go on after a stop
-    python swarmnet.py eval --model model.npz [more.npz ...] --data boids.npz --steps 5 40 [--json] [--breakdown]
-    python swarmnet.py eval --model model.npz --sizes 3 5 10 20 40      # error against swarm size
-    python swarmnet.py predict --model model.npz --data boids.npz --episode 3 --out rollout.png
-    python swarmnet.py train --data big.npz --out tuned.npz --init model.npz --trainable node out   # fine-tune
-    python swarmnet.py sample --model plus.npz --data boids.npz --episode 3 --samples 100 --out futures.png
-    python swarmnet.py bench
-
-Read it top to bottom: layers (each forward beside its backward) -> the graph (one layout, or a
-batch of layouts) -> the graph step -> rollout and backpropagation through time -> loss and Adam
--> windows -> training, checkpoints and resuming -> evaluation and pictures -> SwarmNet+'s sampled
-futures -> speed -> command line.
+Read it top to bottom: layers (each forward beside its backward) -> configuration -> the graph
+(one layout, or a batch of layouts) -> the graph step -> rollout and backpropagation through time
+-> loss and Adam -> windows -> the training loop -> the checkpoint file. Evaluation is in
+evaluation.py, SwarmNet+'s sampling in sampling.py, pictures in plots.py, speed in bench.py and
+the command line (`python swarmnet.py --help`) in cli.py.
 
 The network (paper Fig. 3): a Conv1D encoder over each node's window of W = 7 states, one message
 MLP per edge type (goal -> agent, obstacle -> agent, agent -> agent) on [h_src, h_dst], a sum of
@@ -22,39 +12,22 @@ the messages into each agent, and a decoder from [last state, summed messages] t
 state, added to the last state. Predictions are fed back in to roll out many steps; training
 backpropagates through the whole rollout with a curriculum of growing horizons.
 
-Left out, and why: no autograd (the point is to see every gradient); no GPU and no float16 (NumPy
-on a laptop CPU, float32 for training, float64 for gradient checks); no batch norm (the authors
-switched it off); the Kipf and LSTM rivals are in baselines.py (this file's own table compares
-against copy-last-state and constant velocity, which need no training and cannot be mis-tuned).
-Our additions to the paper, each explained where it is made: fixed input and output scales,
-Adam's learning rate lowered on the long-horizon stages (with the authors' constant 1e-3 the
-10-step stage's loss jumps, 4.33 against 1.65 in its first epoch: docs/boids_results.md), the edge
+What this adds to the paper, each explained where it is made (the measurements are in
+docs/model.md): fixed input and output scales, a learning rate per curriculum stage, the edge
 MLP's first layer applied to nodes before edges, a mean or a learned attention over incoming
-edges beside the paper's sum (Config.aggregation), batches whose windows have different edges
-(BatchGraph), a kinematic read-out (positions move by dt x the predicted velocity) and input
-noise in training, both on in the default configuration, and gradient clipping, off unless asked
-for (Config.readout, input_noise, clip_norm).
-Every table gives the normalised MSE in two conventions, ours and the authors' (whose code made
-the paper's Table I); `evaluate` says how each is computed.
-For the rivals and ablations (baselines.py, which this file never imports): `Config.conv = ()`
-is Kipf's Markovian decoder, `Config.context = False` drops the goal's and obstacles' edges, and
-a model of another kind is a Config subclass with its own `layout`, `step_forward` and
-`step_backward` (and `rollout_begin`, where NRI infers its edges), which rollout, training,
-checkpoints and evaluation call.
+edges beside the paper's sum, batches whose windows have different edges (BatchGraph), a
+kinematic read-out and input noise in training, and optional gradient clipping. A model of
+another kind (baselines.py) is a Config subclass with its own `layout`, `step_forward` and
+`step_backward` (and `rollout_begin`), which rollout, training and checkpoints call.
 """
-import argparse
-import ctypes
 import dataclasses
 import hashlib
 import json
-import os
-import sys
 import time
 import typing
 
 import numpy as np
 
-import paper
 import sims
 
 
@@ -231,41 +204,6 @@ def mlp_backward(dout, cache):
         grads.append((dW, db))
     grads.reverse()
     return dout, grads
-
-
-# ---- Gradient checking (used by tests and notebooks) -------------------------------------------
-
-
-def numerical_gradient(f, x, eps=1e-6):
-    """Central-difference gradient of the scalar f() with respect to the array x (same shape as x).
-
-    f takes no arguments and must read x, which is perturbed in place one element at a time and
-    restored exactly (the saved value is written back, not x + eps - eps). x must be float64:
-    in float32 a step of 1e-6 is lost in rounding and the differences are noise.
-    """
-    if x.dtype != np.float64:
-        raise TypeError(f"numerical_gradient needs a float64 array, got {x.dtype}")
-    grad = np.zeros_like(x)
-    for i in np.ndindex(x.shape):
-        saved = x[i]
-        x[i] = saved + eps
-        f_plus = float(f())
-        x[i] = saved - eps
-        f_minus = float(f())
-        x[i] = saved
-        grad[i] = (f_plus - f_minus) / (2 * eps)
-    return grad
-
-
-def relative_error(analytic, numeric):
-    """One scale-free number per array: ||a - n|| / (||a|| + ||n||), 0 for a match, at most 1.
-
-    Norm-wise rather than element-wise, so tiny gradient entries (pure rounding noise) cannot
-    blow it up; the 1e-300 floor only avoids 0/0 when both are exactly zero.
-    """
-    a = np.asarray(analytic, dtype=np.float64)
-    n = np.asarray(numeric, dtype=np.float64)
-    return float(np.linalg.norm(a - n) / max(np.linalg.norm(a) + np.linalg.norm(n), 1e-300))
 
 
 # ---- 2. Configuration and parameters ----------------------------------------------------------
@@ -1091,7 +1029,7 @@ def measure_scales(data, episodes, dtype=np.float32):
                   float(max((change ** 2).mean(), floor)), float(data[0]["dt"]))
 
 
-# ---- 8. Training and checkpoints ---------------------------------------------------------------
+# ---- 8. Training ---------------------------------------------------------------------------------
 
 class TrainingError(RuntimeError):
     """Training became non-finite; the message says where. The last good checkpoint is kept."""
@@ -1160,139 +1098,6 @@ class TrainingState:
     done: int = 0                      # window-steps trained so far
     elapsed_s: float = 0.0             # training time before this run
     finished: bool = False
-
-
-CHECKPOINT_FORMAT = "swarmnet-checkpoint-2"
-
-
-def save_checkpoint(path, model, state=None):
-    """Write a model to `path` (.npz) atomically: a crash leaves the old file or none, never half.
-
-    With a TrainingState the file also holds what `resume` needs: the current weights, Adam's
-    moments and the generator's state ("resume/..." keys; about four times the model's size).
-    """
-    arrays = {f"param/{name}": value for name, value in model.params.items()}
-    arrays.update({"scales/mean": model.scales.mean, "scales/std": model.scales.std,
-                   "scales/delta": model.scales.delta, "scales/skip": np.float64(model.scales.skip),
-                   "scales/dt": np.float64(model.scales.dt),
-                   "config": np.array(json.dumps(dataclasses.asdict(model.config))),
-                   "arch": np.array(model.config.ARCH),
-                   "info": np.array(json.dumps(model.info)), "format": np.array(CHECKPOINT_FORMAT)})
-    if state is not None:
-        arrays.update({f"resume/param/{name}": value for name, value in state.params.items()})
-        arrays.update({f"resume/adam/{name}": value for name, value in state.adam.items() if name != "t"})
-        if state.best_params is not model.params:                  # only after a budget's partial epoch
-            arrays.update({f"resume/best/{name}": value for name, value in state.best_params.items()})
-        progress = {name: getattr(state, name) for name in ("best", "stage", "epoch", "batch", "epoch_rng",
-                                                            "losses", "windows", "done", "elapsed_s", "finished")}
-        progress.update(adam_t=state.adam.get("t", 0), rng=state.rng.bit_generator.state)
-        arrays["resume"] = np.array(json.dumps(progress))
-    sims.write_npz(path, arrays)
-
-
-def _read_checkpoint(path, kinds=None):
-    """A checkpoint's arrays, its Model, and the expected shape of every weight. `kinds` maps each
-    model kind's ARCH to its Config class (baselines.py passes its own); default: SwarmNet only."""
-    kinds = {Config.ARCH: Config} if kinds is None else kinds
-    arrays = sims.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
-    found = str(arrays.get("format", ""))
-    if not found.startswith("swarmnet-checkpoint"):
-        raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
-                              f"{CHECKPOINT_FORMAT}; keys: {sorted(arrays)[:6]})")
-    if found != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"'{path}': a checkpoint of format '{found}'; expected {CHECKPOINT_FORMAT}: train "
-                              f"the model again with this version")
-    if "arch" not in arrays:
-        raise CheckpointError(f"'{path}': 'arch' is missing; expected the model's kind ({', '.join(kinds)})")
-    arch = str(arrays["arch"])
-    if arch not in kinds:
-        raise CheckpointError(f"'{path}': a model of kind '{arch}', which this program does not know "
-                              f"(it knows {', '.join(kinds)}); baselines.py reads the baselines' checkpoints")
-    try:
-        fields = json.loads(str(arrays["config"]))
-        config = kinds[arch](**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
-        info = json.loads(str(arrays["info"]))
-        if not isinstance(info, dict):
-            raise TypeError(f"'info' is {type(info).__name__}, not a JSON object")
-    except (KeyError, TypeError, json.JSONDecodeError) as err:
-        raise CheckpointError(f"'{path}': damaged configuration ({type(err).__name__}: {err})") from None
-    try:
-        config.check()
-    except ValueError as err:
-        raise CheckpointError(f"'{path}': its 'config' cannot be a model's: {err}") from None
-    scales = _read_scales(path, arrays)
-    expected = {name: shape for name, (shape, _) in config.layout().items()}
-    return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
-
-
-def _read_scales(path, arrays):
-    """The checkpoint's fixed units, each checked: four finite numbers (std and delta > 0, since
-    states are divided by them) and a positive finite natural skip."""
-    values = {}
-    for name in ("mean", "std", "delta", "skip"):
-        key = f"scales/{name}"
-        value = arrays.get(key)
-        shape = () if name == "skip" else (4,)
-        if value is None:
-            raise CheckpointError(f"'{path}': '{key}' is missing")
-        if value.shape != shape or not np.issubdtype(value.dtype, np.floating) or not np.isfinite(value).all():
-            what = "a number" if name == "skip" else "four numbers"
-            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected {what}, finite floating point")
-        if name != "mean" and not (value > 0).all():
-            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected values > 0 (states are divided by them)")
-        values[name] = float(value) if name == "skip" else value
-    dt = arrays.get("scales/dt")
-    if dt is None or dt.shape != () or not np.isfinite(dt) or not dt > 0:
-        found = "missing" if dt is None else repr(dt)
-        raise CheckpointError(f"'{path}': 'scales/dt' is {found}; expected the data's dt, a number > 0")
-    return Scales(**values, dt=float(dt))
-
-
-def _weights(path, arrays, prefix, expected):
-    """The weights stored under `prefix`, each checked for presence, shape, dtype and values."""
-    params = {}
-    for name, shape in expected.items():
-        value = arrays.get(prefix + name)
-        label = f"weight '{name}'" if prefix == "param/" else f"training state '{prefix}{name}'"
-        if value is None:
-            raise CheckpointError(f"'{path}': {label} is missing")
-        if value.shape != shape or not np.issubdtype(value.dtype, np.floating):
-            raise CheckpointError(f"'{path}': {label} has shape {value.shape} and dtype "
-                                  f"{value.dtype}; expected {shape}, floating point, for this configuration")
-        if not np.isfinite(value).all():
-            raise CheckpointError(f"'{path}': {label} holds non-finite values")
-        params[name] = value
-    return params
-
-
-def load_checkpoint(path, kinds=None):
-    """Read a checkpoint and check it fully: keys, the configuration, every weight's shape and values."""
-    return _read_checkpoint(path, kinds)[1]
-
-
-def load_training_state(path, kinds=None):
-    """A checkpoint's Model and the TrainingState to go on from, both checked like the weights."""
-    arrays, model, expected = _read_checkpoint(path, kinds)
-    if "resume" not in arrays:
-        raise CheckpointError(f"'{path}': holds a model but no training state to resume from "
-                              f"(written by a version before `train --resume`)")
-    try:
-        progress = json.loads(str(arrays["resume"]))
-        rng = np.random.default_rng()
-        rng.bit_generator.state = progress.pop("rng")
-        adam_t = progress.pop("adam_t")
-        state = TrainingState(_weights(path, arrays, "resume/param/", expected), {"t": adam_t}, rng, None, **progress)
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as err:
-        raise CheckpointError(f"'{path}': damaged training state ({type(err).__name__}: {err})") from None
-    # Adam keeps moments only for the weights that had gradients (not an edge type's biases when
-    # no graph has that type), so the moments are checked for the names that are there.
-    stored = {name: shape for name, shape in expected.items() if f"resume/adam/m.{name}" in arrays}
-    for moment in ("m", "v"):
-        state.adam.update({f"{moment}.{name}": value for name, value in
-                           _weights(path, arrays, f"resume/adam/{moment}.", stored).items()})
-    has_own_best = any(key.startswith("resume/best/") for key in arrays)
-    state.best_params = _weights(path, arrays, "resume/best/", expected) if has_own_best else model.params
-    return model, state
 
 
 def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=256):
@@ -1625,1142 +1430,142 @@ def evaluate_windows(model, states, index, horizon, groups, batch=512):
     return total / max(count, 1) / model.scales.skip
 
 
-# ---- 9. Evaluation and pictures ----------------------------------------------------------------
+# ---- 9. Checkpoint files -----------------------------------------------------------------------
 
-def baseline_predictions(window, horizon, dt):
-    """The two baselines every table shows, window (B, W, N, 4) -> (B, P, N, 4) each:
-    copy-last-state, and constant velocity (positions move on at the last velocity)."""
-    last = window[:, -1:]                                          # (B, 1, N, 4)
-    copy = np.repeat(last, horizon, axis=1)                        # (B, P, N, 4)
-    ahead = (np.arange(1, horizon + 1) * dt)[None, :, None, None]  # (1, P, 1, 1)
-    constant = copy.copy()
-    constant[..., :2] += ahead * last[..., 2:]
-    return copy, constant
+CHECKPOINT_FORMAT = "swarmnet-checkpoint-2"
 
 
-# Every model is measured on the same windows, those with at least the paper's 7 states before
-# the first predicted step, whatever its own window (a Markovian model reads only the last of
-# them), and the authors' convention divides by the change inside those 7 states. With the
-# model's own window instead, a Markovian model's "input window" has no change in it at all.
-REFERENCE_WINDOW = 7
+def save_checkpoint(path, model, state=None):
+    """Write a model to `path` (.npz) atomically: a crash leaves the old file or none, never half.
 
-
-def _rollouts(model, states, groups, episodes, horizon, batch):
-    """Batch by batch, the `horizon`-step rollouts of every window of `episodes`: yields
-    (graph, history (B, H, N, 4), future (B, P, N, 4), predictions (B, P, A, 4)), the history
-    being the H = max(W, REFERENCE_WINDOW) states before the first predicted step, of which the
-    model reads the last W."""
-    W = model.config.window
-    H = max(W, REFERENCE_WINDOW)
-    for graph, members in groups:
-        index = window_index(np.intersect1d(members, episodes), states.shape[1], H, horizon)
-        for i in range(0, len(index), batch):
-            history, future = gather(states, index[i:i + batch], H, horizon)
-            predictions, _ = rollout_forward(history[:, H - W:], model.params, model.config, graph, model.scales,
-                                             horizon, future[:, :, graph.context], keep=False)
-            yield graph, history, future, predictions
-
-
-METHODS = (("swarmnet", "SwarmNet"), ("copy_last", "copy last state"), ("constant_velocity", "constant velocity"))
-
-
-def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
-    """The paper's table on `episodes`: normalised MSE of SwarmNet and both baselines per horizon,
-    in two conventions (README, "Two metrics"), over every window of every episode:
-
-    ours     the rollout's mean squared error over the agents' four state components, averaged
-             over the P predicted steps, divided by b, the mean squared one-step change of the
-             agents' true states (all four components, every step) in the same episodes.
-    authors  the authors' evaluation code, which made the paper's Table I: the squared error over
-             all N nodes (goal and obstacles included: SwarmNet is given them, so their error is
-             0), divided by b_authors, the mean squared one-step change inside the input windows
-             of the evaluated windows (6 changes each: REFERENCE_WINDOW, the paper's 7 states,
-             whatever the model's own window), over all N nodes. A P-step evaluation uses windows
-             starting at 0 .. T - 7 - P only, so b_authors depends on P.
-
-    Returns {"episodes": n, "horizons": {P: {"windows": k, "ours": {method: figure, "skip": b},
-    "authors": {method: figure, "skip": b_authors}}}} with methods swarmnet, copy_last and
-    constant_velocity.
+    With a TrainingState the file also holds what `resume` needs: the current weights, Adam's
+    moments and the generator's state ("resume/..." keys; about four times the model's size).
     """
-    if model.config.readout == "kinematic" and not np.isclose(float(data["dt"]), model.scales.dt):
-        raise ValueError(f"the model moves positions by dt x velocity with the dt of its training data, "
-                         f"{model.scales.dt}; these episodes have dt {float(data['dt'])}")
-    states = np.asarray(data["states"], dtype=np.float32)
-    T = states.shape[1]
-    episodes = np.asarray(episodes)
-    skip = measure_scales(data, episodes).skip
-    groups = graph_groups(data)
-    table = {"episodes": len(episodes), "horizons": {}}
-    history = max(model.config.window, REFERENCE_WINDOW)
-    for horizon in horizons:
-        if T < history + horizon:
-            raise ValueError(f"a {horizon}-step evaluation needs episodes of at least "
-                             f"{history + horizon} steps; these have {T}")
-        agent_error = {name: 0.0 for name, _ in METHODS}          # squared error summed over agents
-        node_error = {name: 0.0 for name, _ in METHODS}           # ... over every node
-        agent_count = node_count = windows = 0
-        input_change = input_count = 0.0
-        for graph, window, future, predictions in _rollouts(model, states, groups, episodes, horizon, batch):
-            truth = future.astype(np.float64)                          # (B, P, N, 4)
-            given = future.copy()                                      # SwarmNet is given the context
-            given[:, :, graph.agents] = predictions
-            copy, constant = baseline_predictions(window, horizon, float(data["dt"]))
-            for name, guess in (("swarmnet", given), ("copy_last", copy), ("constant_velocity", constant)):
-                error = (guess - truth) ** 2                           # (B, P, N, 4)
-                agent_error[name] += float(error[:, :, graph.agents].sum())
-                node_error[name] += float(error.sum())
-            agent_count += predictions.size
-            node_count += truth.size
-            change = np.diff(window[:, -REFERENCE_WINDOW:].astype(np.float64), axis=1)   # (B, 6, N, 4)
-            input_change += float(np.vdot(change, change))
-            input_count += change.size
-            windows += len(window)
-        skip_authors = max(input_change / max(input_count, 1), 1e-12)
-        table["horizons"][horizon] = {
-            "windows": windows,
-            "ours": {**{name: e / max(agent_count, 1) / skip for name, e in agent_error.items()}, "skip": skip},
-            "authors": {**{name: e / max(node_count, 1) / skip_authors for name, e in node_error.items()},
-                        "skip": skip_authors}}
-    return table
+    arrays = {f"param/{name}": value for name, value in model.params.items()}
+    arrays.update({"scales/mean": model.scales.mean, "scales/std": model.scales.std,
+                   "scales/delta": model.scales.delta, "scales/skip": np.float64(model.scales.skip),
+                   "scales/dt": np.float64(model.scales.dt),
+                   "config": np.array(json.dumps(dataclasses.asdict(model.config))),
+                   "arch": np.array(model.config.ARCH),
+                   "info": np.array(json.dumps(model.info)), "format": np.array(CHECKPOINT_FORMAT)})
+    if state is not None:
+        arrays.update({f"resume/param/{name}": value for name, value in state.params.items()})
+        arrays.update({f"resume/adam/{name}": value for name, value in state.adam.items() if name != "t"})
+        if state.best_params is not model.params:                  # only after a budget's partial epoch
+            arrays.update({f"resume/best/{name}": value for name, value in state.best_params.items()})
+        progress = {name: getattr(state, name) for name in ("best", "stage", "epoch", "batch", "epoch_rng",
+                                                            "losses", "windows", "done", "elapsed_s", "finished")}
+        progress.update(adam_t=state.adam.get("t", 0), rng=state.rng.bit_generator.state)
+        arrays["resume"] = np.array(json.dumps(progress))
+    sims.write_npz(path, arrays)
 
 
-def combine_tables(tables):
-    """Tables of several models on the same episodes (e.g. one per training seed) -> one table
-    whose figures are the means, with the sample standard deviation beside each SwarmNet figure
-    ("swarmnet_std", ddof 1) and "models": how many."""
-    if len({t["episodes"] for t in tables}) != 1 or len({tuple(t["horizons"]) for t in tables}) != 1:
-        raise ValueError("tables to combine must come from the same episodes and horizons")
-    combined = {"episodes": tables[0]["episodes"], "models": len(tables), "horizons": {}}
-    for horizon, first in tables[0]["horizons"].items():
-        row = {"windows": first["windows"]}
-        for convention in ("ours", "authors"):
-            values = {key: [t["horizons"][horizon][convention][key] for t in tables] for key in first[convention]}
-            row[convention] = {key: float(np.mean(v)) for key, v in values.items()}
-            row[convention]["swarmnet_std"] = float(np.std(values["swarmnet"], ddof=1)) if len(tables) > 1 else 0.0
-        combined["horizons"][horizon] = row
-    return combined
-
-
-# The paper's Table I, SwarmNet with context, in the authors' convention on the authors' data.
-PAPER = {simulator: paper.swarmnet_table1(simulator) for simulator in paper.TABLE1["swarmnet"]}
-PAPER_BOIDS = PAPER["boids"]
-
-
-def paper_reference(data):
-    """The paper's figures for data of the same kind: a file of the authors' variant of a model
-    with the paper's agents (5) and obstacles (Boids and social 1, chaser 0); else None."""
-    meta = data.get("meta") or {}
-    model = sims.meta_text(meta, "simulator", None)
-    if sims.meta_text(meta, "variant", None) == "authors" and model in PAPER and meta.get("agents") == 5 \
-            and meta.get("obstacles") == (0 if model == "chaser" else 1):
-        return PAPER[model]
-    return None
-
-
-def format_table(table, paper=None, paper_label="paper (Table I)", model_label="SwarmNet"):
-    """The evaluation table as text: one row per method, a column per horizon in each convention.
-    `paper` ({P: figure}) is printed in the authors' columns only, where it belongs; the trained
-    model's row is called `model_label`."""
-    horizons = list(table["horizons"])
-    rows = [table["horizons"][h] for h in horizons]
-    spread = "models" in table and table["models"] > 1
-    width = 17 if spread else 11
-    block = width * len(horizons)
-    lines = [f"normalised MSE on {table['episodes']} held-out episodes"
-             + (f", mean ± standard deviation over {table['models']} models" if spread else ""),
-             " " * 26 + "ours".center(block) + "   " + "authors'".center(block),
-             f"{'method':26}" + "".join(f"{f'{h} steps':>{width}}" for h in horizons) + "   "
-             + "".join(f"{f'{h} steps':>{width}}" for h in horizons)]
-
-    def cell(row, convention, name):
-        value = row[convention][name]
-        std = row[convention].get(name + "_std")
-        return f"{value:{width - 8}.4f}±{std:<7.4f}" if spread and std is not None else f"{value:{width}.4f}"
-
-    for name, label in METHODS:
-        label = model_label if name == "swarmnet" else label
-        lines.append(f"{label:26}" + "".join(cell(r, "ours", name) for r in rows) + "   "
-                     + "".join(cell(r, "authors", name) for r in rows))
-    if paper:
-        lines.append(f"{paper_label:26}" + " " * block + "   "
-                     + "".join(f"{paper[h]:{width}.4f}" if h in paper else " " * width for h in horizons))
-    lines.append(f"{'b, the natural skip':26}" + "".join(f"{r['ours']['skip']:{width}.4f}" for r in rows) + "   "
-                 + "".join(f"{r['authors']['skip']:{width}.4f}" for r in rows))
-    lines.append("ours: agents only; b = the agents' mean squared one-step change over the whole episodes")
-    lines.append("authors': all nodes; b = the mean squared one-step change inside the evaluated input windows "
-                 "(the paper's convention)")
-    return "\n".join(lines)
-
-
-def error_breakdown(model, data, episodes, horizon, batch=256):
-    """Where the normalised MSE of `horizon`-step rollouts on `episodes` comes from.
-
-    Returns {"horizon", "windows", "swarmnet" (the figure evaluate() gives), "at_step" {s: the error
-    at step s alone}, "by_component" {x, y, vx, vy}, "worst_tenth" (the share of the total error in
-    the worst tenth of windows), "by_obstacle_approach" (a list, empty without obstacles: the
-    windows in quarters by how close an agent comes to an obstacle's centre, truth or input)}.
-    """
-    states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
-    T, W = states.shape[1], max(model.config.window, REFERENCE_WINDOW)
-    if T < W + horizon:
-        raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
-    skip = measure_scales(data, episodes).skip
-    at_step, by_component, per_window, approach = np.zeros(horizon), np.zeros(4), [], []
-    for graph, window, future, predictions in _rollouts(model, states, graph_groups(data), episodes, horizon, batch):
-        error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
-        at_step += error.mean(axis=(2, 3)).sum(axis=0)
-        by_component += error.mean(axis=(1, 2)).sum(axis=0)
-        per_window.append(error.mean(axis=(1, 2, 3)))                                       # (B,)
-        seen = np.concatenate([window, future], axis=1)[..., :2]                            # (B, W+P, N, 2)
-        gaps = seen[:, :, graph.agents, None] - seen[:, :, None, graph.obstacles]           # (B, W+P, A, O, 2)
-        approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
-    per_window, approach = np.concatenate(per_window), np.concatenate(approach)
-    n = len(per_window)
-    worst = np.sort(per_window)[::-1][:max(1, n // 10)]
-    quarters = []
-    if np.isfinite(approach).all():
-        for part in np.array_split(np.argsort(approach, kind="stable"), 4):
-            if len(part):
-                quarters.append({"closest": [float(approach[part].min()), float(approach[part].max())],
-                                 "windows": len(part), "swarmnet": float(per_window[part].mean())})
-    return {"horizon": horizon, "windows": n, "swarmnet": float(per_window.mean()),
-            "at_step": {s: float(at_step[s - 1] / n) for s in (1, 2, 5, 10, 20, 40, horizon) if s <= horizon},
-            "by_component": dict(zip(("x", "y", "vx", "vy"), (by_component / n).tolist())),
-            "worst_tenth": float(worst.sum() / max(per_window.sum(), 1e-300)),
-            "by_obstacle_approach": quarters}
-
-
-def format_breakdown(breakdown):
-    """error_breakdown() as text."""
-    b = breakdown
-    lines = [f"where the {b['horizon']}-step error ({b['swarmnet']:.4f} in our convention, {b['windows']} windows) "
-             f"comes from:",
-             "  at step       " + "".join(f"{s:>9}" for s in b["at_step"]),
-             "                " + "".join(f"{v:9.3f}" for v in b["at_step"].values()),
-             "  by component  " + "   ".join(f"{k} {v:.3f}" for k, v in b["by_component"].items()),
-             f"  the worst tenth of the windows carries {100 * b['worst_tenth']:.1f}% of the error"]
-    for q in b["by_obstacle_approach"]:
-        lines.append(f"  closest approach to an obstacle's centre {q['closest'][0]:6.2f} to {q['closest'][1]:6.2f}: "
-                     f"{q['windows']} windows, {q['swarmnet']:.4f}")
-    return "\n".join(lines)
-
-
-def episodes_like_training(model, agents, episodes, seed):
-    """Fresh episodes like the model's training data but with `agents` agents: the simulator,
-    variant, parameters, obstacles, steps and dt its file's meta recorded (sims.py writes them)."""
-    what = "--sizes: the meta of the model's training data"
-    meta = model.info.get("data_meta") or {}
-    simulator, variant, params, _ = sims.made_by(meta, what)
-    missing = [key for key in ("obstacles", "steps", "dt") if key not in meta]
-    if missing:
-        raise ValueError(f"{what} has no '{missing[0]}'; expected how the data were made (files made by sims.py "
-                         f"say it)")
+def _read_checkpoint(path, kinds=None):
+    """A checkpoint's arrays, its Model, and the expected shape of every weight. `kinds` maps each
+    model kind's ARCH to its Config class (baselines.py passes its own); default: SwarmNet only."""
+    kinds = {Config.ARCH: Config} if kinds is None else kinds
+    arrays = sims.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
+    found = str(arrays.get("format", ""))
+    if not found.startswith("swarmnet-checkpoint"):
+        raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
+                              f"{CHECKPOINT_FORMAT}; keys: {sorted(arrays)[:6]})")
+    if found != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"'{path}': a checkpoint of format '{found}'; expected {CHECKPOINT_FORMAT}: train "
+                              f"the model again with this version")
+    if "arch" not in arrays:
+        raise CheckpointError(f"'{path}': 'arch' is missing; expected the model's kind ({', '.join(kinds)})")
+    arch = str(arrays["arch"])
+    if arch not in kinds:
+        raise CheckpointError(f"'{path}': a model of kind '{arch}', which this program does not know "
+                              f"(it knows {', '.join(kinds)}); baselines.py reads the baselines' checkpoints")
     try:
-        return sims.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
-                                           steps=meta["steps"], dt=meta["dt"], seed=seed, params=params,
-                                           variant=variant))
+        fields = json.loads(str(arrays["config"]))
+        config = kinds[arch](**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+        info = json.loads(str(arrays["info"]))
+        if not isinstance(info, dict):
+            raise TypeError(f"'info' is {type(info).__name__}, not a JSON object")
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"'{path}': damaged configuration ({type(err).__name__}: {err})") from None
+    try:
+        config.check()
     except ValueError as err:
-        raise ValueError(f"{what}: {err}") from None
+        raise CheckpointError(f"'{path}': its 'config' cannot be a model's: {err}") from None
+    scales = _read_scales(path, arrays)
+    expected = {name: shape for name, (shape, _) in config.layout().items()}
+    return arrays, Model(_weights(path, arrays, "param/", expected), config, scales, info), expected
 
 
-HOW_DATA_ARE_MADE = ("simulator", "variant", "params", "obstacles", "steps", "dt")
+def _read_scales(path, arrays):
+    """The checkpoint's fixed units, each checked: four finite numbers (std and delta > 0, since
+    states are divided by them) and a positive finite natural skip."""
+    values = {}
+    for name in ("mean", "std", "delta", "skip"):
+        key = f"scales/{name}"
+        value = arrays.get(key)
+        shape = () if name == "skip" else (4,)
+        if value is None:
+            raise CheckpointError(f"'{path}': '{key}' is missing")
+        if value.shape != shape or not np.issubdtype(value.dtype, np.floating) or not np.isfinite(value).all():
+            what = "a number" if name == "skip" else "four numbers"
+            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected {what}, finite floating point")
+        if name != "mean" and not (value > 0).all():
+            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected values > 0 (states are divided by them)")
+        values[name] = float(value) if name == "skip" else value
+    dt = arrays.get("scales/dt")
+    if dt is None or dt.shape != () or not np.isfinite(dt) or not dt > 0:
+        found = "missing" if dt is None else repr(dt)
+        raise CheckpointError(f"'{path}': 'scales/dt' is {found}; expected the data's dt, a number > 0")
+    return Scales(**values, dt=float(dt))
 
 
-def evaluate_sizes(models, sizes, horizons=(5, 40), episodes=100, seed=11, log=print):
-    """evaluate() on fresh episodes of every swarm size in `sizes`, made once per size like the
-    first model's training data and shared by all: [{agents: table}], one per model."""
-    made = [{key: (model.info.get("data_meta") or {}).get(key) for key in HOW_DATA_ARE_MADE} for model in models]
-    for i, how in enumerate(made[1:], 1):
-        differs = [key for key in HOW_DATA_ARE_MADE if how[key] != made[0][key]]
-        if differs:
-            raise ValueError(f"--sizes: model {i + 1} was trained on data made otherwise than model 1's "
-                             f"('{differs[0]}': {how[differs[0]]!r} against {made[0][differs[0]]!r}); "
-                             f"expected models of one simulator and its settings")
-    tables = [{} for _ in models]
-    for agents in sizes:
-        started = time.perf_counter()
-        data = episodes_like_training(models[0], agents, episodes, seed)
-        for table, model in zip(tables, models):
-            table[agents] = evaluate(model, data, np.arange(episodes), horizons)
-        log(f"  {agents:3d} agents: {episodes} fresh episodes (seed {seed}) evaluated in "
-            f"{clock(time.perf_counter() - started)}")
-    return tables
+def _weights(path, arrays, prefix, expected):
+    """The weights stored under `prefix`, each checked for presence, shape, dtype and values."""
+    params = {}
+    for name, shape in expected.items():
+        value = arrays.get(prefix + name)
+        label = f"weight '{name}'" if prefix == "param/" else f"training state '{prefix}{name}'"
+        if value is None:
+            raise CheckpointError(f"'{path}': {label} is missing")
+        if value.shape != shape or not np.issubdtype(value.dtype, np.floating):
+            raise CheckpointError(f"'{path}': {label} has shape {value.shape} and dtype "
+                                  f"{value.dtype}; expected {shape}, floating point, for this configuration")
+        if not np.isfinite(value).all():
+            raise CheckpointError(f"'{path}': {label} holds non-finite values")
+        params[name] = value
+    return params
 
 
-def format_sizes(tables):
-    """One model's evaluate_sizes() as text: a row per swarm size, SwarmNet and constant velocity,
-    both conventions."""
-    horizons = list(next(iter(tables.values()))["horizons"])
-    columns = [(c, h) for c in ("ours", "authors") for h in horizons]
-    lines = ["normalised MSE against swarm size: SwarmNet / constant velocity",
-             f"{'agents':>6}" + "".join(f"{SHORT_NAMES[c] + ', ' + str(h) + ' steps':>24}" for c, h in columns)]
-    for agents, table in tables.items():
-        cells = [table["horizons"][h][c] for c, h in columns]
-        lines.append(f"{agents:6d}" + "".join(f"{r['swarmnet']:12.4g} /{r['constant_velocity']:10.4g}" for r in cells))
-    return "\n".join(lines)
+def load_checkpoint(path, kinds=None):
+    """Read a checkpoint and check it fully: keys, the configuration, every weight's shape and values."""
+    return _read_checkpoint(path, kinds)[1]
 
 
-CONVENTION_NAMES = {"ours": "our convention", "authors": "the authors' convention"}
-SHORT_NAMES = {"ours": "ours", "authors": "authors'"}
-
-
-def plot_sizes(tables, labels, out, title=""):
-    """Error against swarm size, log scales: a panel per convention (rows) and horizon (columns),
-    a line per model (tables[i] is labels[i]'s {agents: table}, over any of the sizes; e.g. a
-    model fine-tuned on each larger size) and the first model's constant velocity, dashed."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    sizes = sorted({n for table in tables for n in table})
-    first = next(iter(tables[0].values()))
-    horizons = list(first["horizons"])
-    fig, axes = plt.subplots(2, len(horizons), figsize=(5 * len(horizons), 7), sharex=True, squeeze=False,
-                             layout="constrained")
-    for row, convention in enumerate(("ours", "authors")):
-        for ax, horizon in zip(axes[row], horizons):
-            line = lambda table, name: ([n for n in sizes if n in table],
-                                        [table[n]["horizons"][horizon][convention][name] for n in sizes if n in table])
-            for i, (table, label) in enumerate(zip(tables, labels)):
-                ax.loglog(*line(table, "swarmnet"), "o-", color=f"C{i}", label=label)
-            ax.loglog(*line(tables[0], "constant_velocity"), "s--", color="0.4", label="constant velocity")
-            ax.set_title(f"{horizon} steps, {CONVENTION_NAMES[convention]}", fontsize=9)
-            ax.set_xlabel("agents")
-            ax.set_ylabel("normalised MSE")
-            ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())   # only the sizes measured
-            ax.set_xticks(sizes, [str(n) for n in sizes])
-            ax.legend(fontsize=7)
-    fig.suptitle(title or "error against swarm size")
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
-def predict_episode(model, data, episode):
-    """Roll the model out from an episode's first W states to its end: (T - W, A, 4)."""
-    states = np.asarray(data["states"], dtype=np.float32)
-    graph = next(g for g, members in graph_groups(data) if episode in members)
-    W = model.config.window
-    if states.shape[1] < W + 1:
-        raise ValueError(f"episodes of {states.shape[1]} steps: a rollout needs at least {W + 1} "
-                         f"(the model's window of {W} and one step to predict)")
-    window, future = gather(states, np.array([[episode, 0]]), W, len(states[episode]) - W)
-    predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
-                                     future.shape[1], future[:, :, graph.context], keep=False)
-    return predictions[0], graph
-
-
-def plot_prediction(data, episode, predictions, graph, window, out, title=""):
-    """Predicted trajectories (coloured, arrows) over the true ones (grey dashed), as in the paper."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    states = data["states"][episode]                               # (T, N, 4)
-    fig, ax = plt.subplots(figsize=(6.5, 6.5))
-    sims.draw_context(ax, data, episode)
-    colours = plt.get_cmap("tab10")
-    for a, node in enumerate(graph.agents):
-        truth = states[:, node, :2]
-        ax.plot(truth[:, 0], truth[:, 1], "--", color="0.55", lw=1.2)
-        path = np.concatenate([truth[window - 1:window], predictions[:, a, :2]])
-        ax.plot(path[:, 0], path[:, 1], "-", color=colours(a % 10), lw=1.8)
-        ax.plot(truth[:window, 0], truth[:window, 1], "-", color="k", lw=2.5)
-        ax.annotate("", path[-1], path[-2], arrowprops=dict(arrowstyle="->", color=colours(a % 10), lw=1.8))
-    ax.plot([], [], "--", color="0.55", label="truth")
-    ax.plot([], [], "-", color="k", lw=2.5, label=f"given ({window} steps)")
-    ax.plot([], [], "-", color=colours(0), label="SwarmNet rollout")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(title or f"episode {episode}: {len(predictions)}-step rollout")
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
-def obstacle_in_the_way(data, episode, step):
-    """Whether an obstacle of `episode` stands between the flock and the goal at `step`: the
-    segment from the agents' centre to the goal passes through it, so a prediction from there
-    must go round it."""
-    kind, now = node_kinds(data)[episode], data["states"][episode, step, :, :2].astype(np.float64)   # (N,), (N, 2)
-    if not (kind == sims.GOAL).any():
-        return False
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
-    start, goal = now[kind == sims.AGENT].mean(axis=0), now[kind == sims.GOAL][0]
-    for centre in now[kind == sims.OBSTACLE]:
-        along = np.clip(np.dot(centre - start, goal - start) / max(np.dot(goal - start, goal - start), 1e-12), 0, 1)
-        if np.linalg.norm(start + along * (goal - start) - centre) < radius:   # the segment's nearest point
-            return True
-    return False
-
-
-def route(data, episode, agents, predicted):
-    """How a rollout's agents end and pass the obstacles, each beside the truth's as (predicted,
-    true): "goal", the mean distance to the goal at the last step; "clearance", the closest
-    approach to an obstacle's surface (negative: inside); "inside", the share of agent-steps
-    inside an obstacle. predicted (P, A, 4), the episode's last P steps."""
-    states, kind = data["states"][episode].astype(np.float64), node_kinds(data)[episode]   # (T, N, 4), (N,)
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
-    truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
-    goal, obstacles = states[0, kind == sims.GOAL, :2], states[0, kind == sims.OBSTACLE, :2]
-    gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
-            for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
-    ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]
-    return {"goal": tuple(map(float, ends)), "clearance": tuple(float(g.min()) for g in gaps),
-            "inside": tuple(float((g < 0).mean()) for g in gaps)}
-
-
-def plot_history(history, out):
-    """Training loss and validation score per epoch, log scale, one shade per curriculum stage."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    epochs = np.arange(1, len(history) + 1)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.semilogy(epochs, [r["train"] for r in history], "o-", label="training loss (at the stage's horizon)")
-    ax.semilogy(epochs, [r["val"] for r in history], "s-", label="validation score (rollouts at the last horizon)")
-    for stage in sorted({r["stage"] for r in history}):
-        in_stage = [i + 1 for i, r in enumerate(history) if r["stage"] == stage]
-        ax.axvspan(in_stage[0] - 0.5, in_stage[-1] + 0.5, color=f"C{stage % 10}", alpha=0.08)
-        ax.text(np.mean(in_stage), ax.get_ylim()[1], f"P={history[in_stage[0] - 1]['horizon']}",
-                ha="center", va="top", fontsize=8)
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("normalised MSE")
-    ax.legend(fontsize=8)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
-# ---- 10. SwarmNet+: many possible futures ------------------------------------------------------
-#
-# The paper's SwarmNet+ keeps dropout on at prediction time (Monte-Carlo dropout) and may add
-# perceptual noise to its inputs, and rolls out many stochastic futures of one window. The
-# samples are the batch axis of one rollout, so S futures cost one batched rollout, not S.
-
-def sample_futures(model, window, graph, steps, samples, rng, context=None, input_noise=0.0, dropout=True):
-    """`samples` stochastic rollouts of one window (W, N, 4): dropout on (if the model was
-    trained with it and `dropout`), and N(0, input_noise^2) (arena units) added to what the model
-    sees at every step. context (P, N - A, 4) as for rollout_forward. -> (S, P, A, 4); with
-    neither source of randomness every sample is the deterministic rollout."""
-    batch = np.repeat(window[None], samples, axis=0)               # (S, W, N, 4)
-    given = None if context is None else np.repeat(context[None], samples, axis=0)
-    active = bool(dropout) and model.config.dropout > 0
-    predictions, _ = rollout_forward(batch, model.params, model.config, graph, model.scales, steps, given,
-                                     rng=rng, active=active, keep=False, input_noise=input_noise)
-    return predictions
-
-
-def sample_episode(model, data, episode, start, steps, samples, rng, input_noise=0.0, dropout=True):
-    """sample_futures from the window of `episode` that begins at step `start`: (samples (S, P, A,
-    4), truth (P, A, 4), graph). The first predicted step is start + W."""
-    states = np.asarray(data["states"], dtype=np.float32)
-    E, T = states.shape[:2]
-    W = model.config.window
-    if not 0 <= episode < E:
-        raise ValueError(f"--episode {episode}: expected 0 to {E - 1} (the file has {E} episodes)")
-    if not (0 <= start and start + W + steps <= T):
-        raise ValueError(f"--start {start} and --steps {steps}: a window of {W} and {steps} steps must fit in "
-                         f"episodes of {T} steps (start + {W} + steps <= {T})")
-    graph = next(g for g, members in graph_groups(data) if episode in members)
-    window, future = gather(states, np.array([[episode, start]]), W, steps)
-    futures = sample_futures(model, window[0], graph, steps, samples, rng, future[0][:, graph.context],
-                             input_noise, dropout)
-    return futures, future[0][:, graph.agents], graph
-
-
-# How good sampled futures are, against draws of the true distribution of futures (the
-# simulator's continuations of the same state). Samples (S, ...) and truths (M, ...) share the
-# trailing axes; every score is per trailing entry, so it can be read per step and component.
-
-def interval_coverage(samples, truths, level):
-    """The share of the truths (M, ...) inside the central `level` interval of the samples
-    (S, ...), per entry (...): `level` for a calibrated sampler, less if it is too narrow."""
-    low, high = np.quantile(samples, [(1 - level) / 2, (1 + level) / 2], axis=0)
-    return ((truths >= low) & (truths <= high)).mean(axis=0)
-
-
-def crps(samples, truths):
-    """The continuous ranked probability score of the samples' distribution (S, ...) at the truths
-    (M, ...), averaged over them, per entry: E|X - y| - E|X - X'| / 2 (lower is better; for a
-    point forecast it is the mean absolute error). E|X - X'| from the sorted samples,
-    2 / S^2 sum_i (2i - S - 1) x_(i), in O(S log S) rather than S^2."""
-    S = len(samples)
-    to_truth = np.abs(samples[:, None] - truths[None]).mean(axis=(0, 1))          # (...)
-    ranks = (2 * np.arange(1, S + 1) - S - 1).reshape((S,) + (1,) * (samples.ndim - 1))
-    spread = 2.0 / (S * S) * (ranks * np.sort(samples, axis=0)).sum(axis=0)
-    return to_truth - spread / 2
-
-
-def energy_score(samples, truths):
-    """The energy score of sampled positions (S, ..., 2) at true ones (M, ..., 2): E||X - y|| -
-    E||X - X'|| / 2, the CRPS of a point in the plane, per entry (...)."""
-    norm = lambda d: np.sqrt((d * d).sum(axis=-1))
-    to_truth = norm(samples[:, None] - truths[None]).mean(axis=(0, 1))
-    spread = norm(samples[:, None] - samples[None]).mean(axis=(0, 1))
-    return to_truth - spread / 2
-
-
-def wasserstein(samples, truths):
-    """The 1-Wasserstein distance between two equally many samples (S, ...) and (S, ...) of one
-    coordinate, per entry: the mean distance between their sorted values (what
-    scipy.stats.wasserstein_distance gives for equal counts, without a loop over the entries)."""
-    if len(samples) != len(truths):
-        raise ValueError(f"wasserstein: expected as many samples as truths, not {len(samples)} and {len(truths)}")
-    return np.abs(np.sort(samples, axis=0) - np.sort(truths, axis=0)).mean(axis=0)
-
-
-# The four samplers `calibrate` compares: (dropout on, input noise on).
-SAMPLERS = {"dropout": (True, False), "input noise": (False, True), "both": (True, True),
-            "deterministic": (False, False)}
-
-
-def calibration(model, data, episodes, windows=50, samples=100, steps=40, input_noise=1.0, seed=0, at=30,
-                log=print):
-    """SwarmNet+'s futures against the simulator's: for `windows` random windows of `episodes`
-    (seeded), `samples` futures of `steps` steps from each sampler (SAMPLERS; the deterministic
-    model as a point) and as many continuations of the file's own noisy simulator from the same
-    state (sims.continuations, the truth). Returns {sampler: {"coverage50", "coverage90" (P, 4),
-    "crps" (P, 4), "energy" (P,), "wasserstein" (2,) at step `at` (or the last, if sooner)}},
-    each averaged over the windows, agents and truths; steps 1, ..., P."""
-    states = np.asarray(data["states"], dtype=np.float32)
-    T, W = states.shape[1], model.config.window
-    if T < W + steps:
-        raise ValueError(f"--steps {steps}: a window of {W} and {steps} steps must fit in episodes of {T} steps")
-    at = min(at, steps)
-    rng = np.random.default_rng(seed)
-    chosen = np.stack([rng.choice(np.asarray(episodes), windows), rng.integers(0, T - W - steps + 1, windows)], 1)
-    scores = {name: {"coverage50": 0.0, "coverage90": 0.0, "crps": 0.0, "energy": 0.0, "wasserstein": 0.0}
-              for name in SAMPLERS}
-    started = time.perf_counter()
-    for i, (episode, start) in enumerate(chosen):
-        truths = sims.continuations(data, int(episode), int(start + W - 1), steps, samples, seed=seed + 1 + i)
-        graph = next(g for g, members in graph_groups(data) if episode in members)
-        truths = truths[:, :, graph.agents].astype(np.float64)     # (M, P, A, 4)
-        for name, (dropout, noisy) in SAMPLERS.items():
-            futures, _, _ = sample_episode(model, data, int(episode), int(start), steps, samples, rng,
-                                           input_noise if noisy else 0.0, dropout)
-            futures = futures.astype(np.float64)                  # (S, P, A, 4)
-            score = scores[name]
-            score["coverage50"] += interval_coverage(futures, truths, 0.5).mean(axis=1) / windows   # (P, 4)
-            score["coverage90"] += interval_coverage(futures, truths, 0.9).mean(axis=1) / windows
-            score["crps"] += crps(futures, truths).mean(axis=1) / windows
-            score["energy"] += energy_score(futures[..., :2], truths[..., :2]).mean(axis=1) / windows   # (P,)
-            score["wasserstein"] += wasserstein(futures[:, at - 1, :, :2], truths[:, at - 1, :, :2]).mean(0) / windows
-        if (i + 1) % 10 == 0 or i + 1 == windows:
-            elapsed = time.perf_counter() - started
-            log(f"  {i + 1}/{windows} windows, {clock(elapsed)} elapsed, ~{clock(elapsed / (i + 1) * (windows - i - 1))} left")
-    return scores
-
-
-def format_calibration(scores, at=30):
-    """calibration() as text: a row per sampler, averaged over steps, and coverage by step."""
-    P = len(next(iter(scores.values()))["coverage50"])
-    at = min(at, P)
-    lines = ["sampler        cover 50%  cover 90%   CRPS x     y      vx     vy    energy  "
-             f"W1 x, y at step {at}"]
-    for name, s in scores.items():
-        c = s["crps"].mean(axis=0)
-        lines.append(f"{name:14s} {s['coverage50'].mean():9.3f} {s['coverage90'].mean():9.3f}  "
-                     f"{c[0]:7.3f}{c[1]:7.3f}{c[2]:7.3f}{c[3]:7.3f}  {s['energy'].mean():7.3f}  "
-                     f"{s['wasserstein'][0]:6.3f} {s['wasserstein'][1]:6.3f}")
-    marks = [p for p in (1, 5, 10, 20, 40) if p <= P]
-    lines.append("coverage of the 90% interval (positions) at step " + ", ".join(map(str, marks)) + ":")
-    for name, s in scores.items():
-        lines.append(f"  {name:14s}" + "".join(f"{s['coverage90'][p - 1, :2].mean():8.3f}" for p in marks))
-    lines.append("coverage: the share of the simulator's futures inside the sampler's central interval (a "
-                 "calibrated sampler's is the level); CRPS, energy score, W1: lower is better, arena units")
-    return "\n".join(lines)
-
-
-def plot_samples(data, episode, start, window, futures, truth, graph, out, highlight=(0, 1), at=30, title="",
-                 reference=None):
-    """The paper's SwarmNet+ figure: every agent's sampled futures (thin lines: their envelope),
-    two agents highlighted, the truth dashed, and the distributions of x and y `at` steps ahead
-    for the highlighted agents. `reference` (M, P, A, 4), e.g. the simulator's own continuations
-    of the same state, is drawn as an outline over those distributions, to compare with."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    S, P, A, _ = futures.shape
-    at = min(at, P)
-    states = np.asarray(data["states"][episode])                   # (T, N, 4)
-    fig = plt.figure(figsize=(12, 6.5), layout="constrained")
-    grid = fig.add_gridspec(2, 3, width_ratios=[2, 1, 1])
-    ax = fig.add_subplot(grid[:, 0])
-    sims.draw_context(ax, data, episode, start + window - 1)
-    colours = plt.get_cmap("tab10")
-    lines = max(0.02, min(0.3, 8.0 / S))
-    for a, node in enumerate(graph.agents):
-        chosen = a in highlight
-        colour = colours(highlight.index(a)) if chosen else "0.6"
-        given = states[start:start + window, node, :2]
-        for sample in futures[:, :, a, :2]:
-            path = np.concatenate([given[-1:], sample])
-            ax.plot(path[:, 0], path[:, 1], "-", color=colour, lw=0.7, alpha=lines if chosen else lines / 2)
-        path = np.concatenate([given[-1:], truth[:, a, :2]])
-        ax.plot(path[:, 0], path[:, 1], "--", color="k", lw=1.2)
-        ax.plot(given[:, 0], given[:, 1], "-", color="k", lw=2.5)
-        if chosen:
-            ax.plot(*truth[at - 1, a, :2], "x", color="k", ms=9)
-    ax.plot([], [], "--", color="k", label="truth")
-    ax.plot([], [], "-", color=colours(0), label=f"{S} sampled futures")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(title or f"episode {episode}: {S} futures of {P} steps")
-    for row, a in enumerate(highlight[:2]):
-        for col, (k, name) in enumerate(((0, "x"), (1, "y"))):
-            hist = fig.add_subplot(grid[row, 1 + col])
-            values = futures[:, at - 1, a, k]
-            bins = 30
-            if reference is not None:
-                # Shared bins, both normalised: the samples and the simulator are read as densities.
-                bins = np.histogram_bin_edges(np.concatenate([values, reference[:, at - 1, a, k]]), bins=30)
-                hist.hist(reference[:, at - 1, a, k], bins=bins, density=True, histtype="step", color="k",
-                          lw=1.5, label="simulator")
-            hist.hist(values, bins=bins, density=reference is not None, color=colours(row), alpha=0.8,
-                      label="SwarmNet+")
-            hist.axvline(truth[at - 1, a, k], color="k", ls="--", label="truth")
-            hist.set_title(f"agent {a}: {name} at step {at}", fontsize=9)
-            hist.legend(fontsize=7)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-
-
-# ---- 11. Speed ---------------------------------------------------------------------------------
-
-def forward_flops(config, graph):
-    """Multiply-add FLOPs of one step's forward pass for one window (matrix products only; the
-    one-hot sums along edges are bookkeeping, not model work, and are not counted)."""
-    N, A = len(graph.agents) + len(graph.context), len(graph.agents)
-    flops, steps, channels = 0, config.window, 4
-    for filters in config.conv:
-        steps -= config.kernel - 1
-        flops += 2 * N * steps * config.kernel * channels * filters
-        channels = filters
-    for t in edge_types(config):
-        edges = len(graph.src[t])
-        if edges:
-            flops += 2 * (N + A) * channels * config.edge[0]     # the first layer, on the nodes
-            flops += sum(2 * edges * a * b for a, b in zip(config.edge, config.edge[1:]))
-    width = 4 + config.edge[-1]
-    for hidden in config.node + (4,):
-        flops += 2 * A * width * hidden
-        width = hidden
-    return flops
-
-
-def _boids_graph(agents, obstacles=1):
-    kind = np.array([sims.GOAL] + [sims.OBSTACLE] * obstacles + [sims.AGENT] * agents)
-    return Graph.build(kind, sims.edge_types(kind)), len(kind)
-
-
-def _rate(work, seconds):
-    """Calls per second of work(), timed for about `seconds` after one warm-up call."""
-    work()
-    calls, start = 0, time.perf_counter()
-    while calls < 3 or time.perf_counter() - start < seconds:
-        work()
-        calls += 1
-    return calls / (time.perf_counter() - start)
-
-
-def training_step_rate(config, agents=5, batch=256, seconds=2.0, seed=0):
-    """Training windows per second, the whole step (gather, forward, backward, penalty, Adam) at a
-    1-step horizon, on random data of `agents` agents with a goal and an obstacle."""
-    rng = np.random.default_rng(seed)
-    graph, N = _boids_graph(agents)
-    states = rng.standard_normal((batch, config.window + 1, N, 4)).astype(np.float32)   # (E, T, N, 4)
-    index = np.stack([np.arange(batch), np.zeros(batch, dtype=int)], axis=1)           # (B, 2)
-    unit = np.ones(4, np.float32)
-    model = Model(init_params(config, rng), config, Scales(0 * unit, unit, unit, 1.0))
-    adam = {}
-
-    def step():
-        _, grads = batch_gradients(model, states, graph, index, 1, rng)   # rng: the input noise, if any
-        _, penalty_grads = l2_forward(model.params, config.weight_decay)
-        for name, g in penalty_grads.items():
-            grads[name] += g
-        adam_update(model.params, grads, adam, 1e-6)
-
-    return batch * _rate(step, seconds), graph
-
-
-def bench(batch=256, seconds=2.0, log=print):
-    """Training speed of both configurations against this machine's own float32 matmul."""
-    log(f"training step, 1-step horizon, batch {batch}, 5 agents + goal + obstacle "
-        f"(GFLOP/s counts 3x the forward matrix products: forward + backward)")
-    log(f"{'config':8} {'weights':>8} {'windows/s':>10} {'GFLOP/s':>8} {'matmul GFLOP/s':>15} {'ratio':>6}")
-    rng = np.random.default_rng(0)
-    for name in ("default", "paper"):                              # "plus" is the default's speed
-        config = CONFIGS[name]
-        rate, graph = training_step_rate(config, batch=batch, seconds=seconds)
-        achieved = 3 * forward_flops(config, graph) * rate / 1e9
-        # The reference: the model's main product, all edges of a batch through one edge layer.
-        rows, width = batch * sum(len(s) for s in graph.src.values()), config.edge[0]
-        a = rng.standard_normal((rows, width)).astype(np.float32)
-        b = rng.standard_normal((width, config.edge[1])).astype(np.float32)
-        matmul = 2 * rows * width * config.edge[1] * _rate(lambda: a @ b, seconds) / 1e9
-        weights = sum(p.size for p in init_params(config, rng).values())
-        log(f"{name:8} {weights:8,} {rate:10,.0f} {achieved:8.1f} {matmul:15.1f} {100 * achieved / matmul:5.0f}%")
-    log("time per training window as the swarm grows (default config, batch 64):")
-    log(f"{'agents':>6} {'edges':>6} {'ms/window':>10}")
-    for agents in (5, 10, 20, 40):
-        rate, graph = training_step_rate(CONFIGS["default"], agents=agents, batch=64, seconds=seconds / 2)
-        log(f"{agents:6d} {sum(len(s) for s in graph.src.values()):6d} {1e3 / rate:10.3f}")
-
-
-def reuse_freed_memory():
-    """Ask glibc's malloc to keep freed memory for the next allocation instead of handing it back
-    to the operating system; True if it could (Linux with glibc), False elsewhere (nothing changes).
-
-    A training step allocates the same large temporaries every time (one edge layer's activations
-    for 256 windows are 2.6 MB). By default glibc returns blocks that large to the OS when they are
-    freed, so the next step faults its memory in again page by page, and those faults were about
-    an eighth of a step here (docs/speed.md). Blocks above 32 MiB (the data set) still come from
-    and go back to the OS. The setting is process-wide, so only the command line calls it.
-    """
+def load_training_state(path, kinds=None):
+    """A checkpoint's Model and the TrainingState to go on from, both checked like the weights."""
+    arrays, model, expected = _read_checkpoint(path, kinds)
+    if "resume" not in arrays:
+        raise CheckpointError(f"'{path}': holds a model but no training state to resume from "
+                              f"(written by a version before `train --resume`)")
     try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):                              # not glibc (macOS, Windows, musl)
-        return False
-    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3                    # from glibc's <malloc.h>
-    return bool(mallopt(M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(M_TRIM_THRESHOLD, 1 << 30))
-
-
-# ---- 12. Command line --------------------------------------------------------------------------
-
-def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
-    """Make a small Boids data set, train CONFIGS["demo"], print the table, draw a rollout.
-
-    A fixed amount of work (seeded data and training, one epoch at each of the horizons 1, 3, 5
-    and 10), so that one machine prints the same table whatever its load; `max_minutes` is a
-    budget for those who want one (a budget makes the result depend on the machine's speed).
-    """
-    os.makedirs(folder, exist_ok=True)
-    started = time.perf_counter()
-    log(f"1/4 simulating {episodes} Boids episodes (5 agents, a goal, an obstacle), seed {seed}")
-    data = sims.simulate("boids", episodes, agents=5, obstacles=1, seed=seed)
-    sims.save(os.path.join(folder, "boids.npz"), data)
-    data = sims.validate(data)
-    budget = "" if max_minutes is None else f", for at most {max_minutes} minutes"
-    log(f"2/4 training the demo configuration (the default's mechanisms in narrower layers; one epoch a stage{budget})")
-    model = train(data, CONFIGS["demo"], seed=seed, out=os.path.join(folder, "model.npz"), max_minutes=max_minutes,
-                  log=log)
-    test = np.array(model.info["split"]["test"])
-    log("3/4 evaluating on the held-out test episodes")
-    table = evaluate(model, data, test, (5, 40))
-    log(format_table(table, PAPER_BOIDS, "paper (their data)"))
-    log("the paper's figures are the authors' convention on the authors' Boids; these episodes are our "
-        "variant's, so they compare only roughly (README, 'Two metrics')")
-    picture = os.path.join(folder, "demo.png")
-    W = model.config.window
-    episode = next((int(e) for e in test if obstacle_in_the_way(data, e, W - 1)), int(test[0]))
-    predictions, graph = predict_episode(model, data, episode)
-    plot_prediction(data, episode, predictions, graph, W, picture,
-                    f"Boids test episode {episode}: SwarmNet's {len(predictions)}-step rollout")
-    way = route(data, episode, graph.agents, predictions)
-    log(f"4/4 wrote {picture}: test episode {episode}, the first whose obstacle stands between the flock and the "
-        f"goal; at the last step the predicted agents are {way['goal'][0]:.1f} from the goal on average (the true "
-        f"ones {way['goal'][1]:.1f}); {way['inside'][0]:.0%} of the predicted agent-steps are inside the obstacle "
-        f"(the true ones {way['inside'][1]:.0%}), {-way['clearance'][0]:.1f} deep at most")
-    beaten = all(row[c]["swarmnet"] < min(row[c]["copy_last"], row[c]["constant_velocity"])
-                 for row in table["horizons"].values() for c in ("ours", "authors"))
-    result = {**table, "picture": {"episode": episode, **way}, "seed": seed, "episodes_simulated": episodes}
-    with open(os.path.join(folder, "demo.json"), "w") as f:
-        json.dump(result, f, indent=1)
-    log(f"SwarmNet {'beats' if beaten else 'does NOT beat'} both baselines at 5 and 40 steps in both conventions; "
-        f"{clock(time.perf_counter() - started)} in all. Files (the table in demo.json) are in {folder}/.")
-    return result
-
-
-def held_out_episodes(model, data, log, split="test"):
-    """The test split (or the validation split, to choose settings on) when `data` is a file the
-    model was trained on, else every episode."""
-    which = trained_on(model, data)
-    if which is not None:
-        chosen = training_files(model.info)[which]["split"][split]
-        name = "test" if split == "test" else "validation"
-        log(f"this is the model's training file: evaluating its {len(chosen)} held-out {name} episodes")
-        return np.array(chosen)
-    return np.arange(len(data["states"]))
-
-
-# The Config fields that train's flags of the same name set (--weight-decay sets weight_decay).
-CONFIG_FLAGS = ("dropout", "aggregation", "readout", "weight_decay", "input_noise", "clip_norm", "conv", "edge",
-                "node", "trainable")
-
-
-def _configure(config, args):
-    """The named configuration with the command line's changes, checked by Config.check (whose
-    message then names the flag)."""
-    changes = {name: tuple(value) if isinstance(value, list) else value
-               for name in CONFIG_FLAGS if (value := getattr(args, name)) is not None}
-    stages = len(args.horizons or config.horizons)
-    if args.epochs and len(args.epochs) != stages:
-        raise ValueError(f"--epochs: expected {stages} numbers, one per stage of --horizons")
-    for name in ("horizons", "epochs", "batch", "lr"):
-        values = getattr(args, name)
-        if values is None:
-            if len(getattr(config, name)) == stages:
-                continue
-            values = getattr(config, name)[-1:]                    # a longer or shorter curriculum
-        if len(values) not in (1, stages):
-            raise ValueError(f"--{name}: expected one number or {stages}, one per stage")
-        changes[name] = tuple(values) * (stages if len(values) == 1 else 1)
-    try:
-        return dataclasses.replace(config, **changes).check()
-    except ConfigError as err:
-        given = getattr(args, err.field, None)
-        if given is None:                                          # not from a flag: the named config's own
-            raise
-        shown = " ".join(map(str, given)) if isinstance(given, list) else given
-        raise ValueError(f"--{err.field.replace('_', '-')} {shown}: expected {err.expected}") from None
-
-
-def _check_flags(args):
-    """Refuse, before any work, flags whose values no run can use; each message names its flag."""
-    def need(ok, flag, expected):
-        if not ok:
-            raise ValueError(f"{flag} {getattr(args, flag[2:].replace('-', '_'))}: expected {expected}")
-
-    finite = lambda v: v is None or np.isfinite(v)
-    if args.demo and args.demo_minutes is not None and not args.demo_minutes > 0:
-        raise ValueError(f"--max-minutes {args.demo_minutes}: expected a number of minutes > 0")
-    for flag in ("--seed", "--split-seed"):
-        value = getattr(args, flag[2:].replace("-", "_"), None)
-        need(value is None or value >= 0, flag, "a whole number >= 0")
-    if args.command == "train":
-        need(args.epoch_scale is None or (finite(args.epoch_scale) and args.epoch_scale > 0), "--epoch-scale",
-             "a finite number > 0")
-        need(args.max_minutes is None or args.max_minutes > 0, "--max-minutes", "a number of minutes > 0")
-    if args.command == "eval":
-        need(min(args.steps) >= 1, "--steps", "horizons >= 1")
-        need(args.sizes is None or min(args.sizes) >= 2, "--sizes", "numbers of agents >= 2")
-        need(args.size_episodes >= 1, "--size-episodes", "a whole number >= 1")
-        need(args.size_seed >= 0, "--size-seed", "a whole number >= 0")
-    if args.command == "sample":
-        need(args.samples >= 1, "--samples", "a whole number >= 1")
-        need(args.steps >= 1, "--steps", "a whole number >= 1")
-        need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
-        need(args.continuations >= 0, "--continuations", "a whole number >= 0")
-    if args.command == "calibrate":
-        need(args.windows >= 1, "--windows", "a whole number >= 1")
-        need(args.samples >= 2, "--samples", "a whole number >= 2")
-        need(args.steps >= 1, "--steps", "a whole number >= 1")
-        need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
-    if args.command == "bench":
-        need(args.batch >= 1, "--batch", "a whole number >= 1")
-        need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
-
-
-def _train_flags(sub):
-    """The flags of `train`."""
-    p = sub.add_parser("train", help="train on an episode file")
-    p.add_argument("--data", required=True, nargs="+",
-                   help="episode file(s) (.npz, the format of sims.py); several, e.g. of different swarm sizes, "
-                        "are trained on together")
-    p.add_argument("--out", required=True, help="checkpoint to write (.npz); the best model so far is kept there")
-    p.add_argument("--resume", action="store_true",
-                   help="go on with the interrupted training whose checkpoint is --out, with its own settings, "
-                        "to the same weights as a run that never stopped")
-    p.add_argument("--config", choices=sorted(CONFIGS), default=None,
-                   help="default (small, minutes), plus (the default with dropout 0.2, for SwarmNet+'s "
-                        "sampling), demo (24k weights, --demo's) or paper (the authors' sizes, 559k weights)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the weights, the shuffling and dropout (default 0)")
-    p.add_argument("--split-seed", type=int, default=None,
-                   help="seed of the train/validation/test split (default 0: fixed, so that trainings with "
-                        "other --seed are measured on the same test episodes)")
-    p.add_argument("--epoch-scale", type=float, default=None,
-                   help="multiply every curriculum stage's epochs by this (default 1)")
-    p.add_argument("--max-minutes", type=float, default=None,
-                   help="wall-clock budget; training then ends cleanly with its best checkpoint (default none)")
-    p.add_argument("--dropout", type=float, default=None, help="dropout probability (SwarmNet+; default: the config's)")
-    p.add_argument("--aggregation", choices=AGGREGATIONS, default=None,
-                   help="gather each edge type's messages by their sum (the paper's), mean, or attention "
-                        "(a learned softmax over each agent's edges; default: the config's)")
-    p.add_argument("--readout", choices=READOUTS, default=None,
-                   help="change: the decoder gives the change of all four components (the paper's); kinematic: "
-                        "of the velocity, and the position moves by dt x the new velocity plus a learned "
-                        "correction (default: the config's; kinematic in default, change in paper)")
-    p.add_argument("--input-noise", type=float, default=None,
-                   help="training only: Gaussian noise on the input windows, its std in units of each "
-                        "component's typical one-step change (default: the config's; 0.3 in default, 0 in paper)")
-    p.add_argument("--clip-norm", type=float, default=None,
-                   help="training only: clip the gradient's L2 norm to this before each Adam step "
-                        "(default: the config's, 0 = off)")
-    p.add_argument("--horizons", type=int, nargs="+", help="curriculum horizons, e.g. 1 3 5 10 (default: the config's)")
-    p.add_argument("--epochs", type=int, nargs="+", help="epochs of each stage, e.g. 10 5 3 3 (default: the config's)")
-    p.add_argument("--batch", type=int, nargs="+", help="batch size: one for all stages, or one per stage")
-    p.add_argument("--lr", type=float, nargs="+", help="Adam learning rate: one for all stages, or one per stage")
-    p.add_argument("--weight-decay", type=float, help="L2 penalty on the MLPs' hidden weights (default: the config's)")
-    p.add_argument("--conv", type=int, nargs="+", help="Conv1D filters per layer, e.g. 32 64 128 (default: the config's)")
-    p.add_argument("--edge", type=int, nargs="+", help="hidden widths of each edge MLP, e.g. 128 128 128")
-    p.add_argument("--node", type=int, nargs="+", help="hidden widths of the node decoder, e.g. 128 128")
-    p.add_argument("--init", help="fine-tune this checkpoint: start from its weights and scales, with its "
-                                  "configuration (the flags above still apply on top)")
-    p.add_argument("--trainable", nargs="+", help="train only these weight groups (conv, edge, node, out), e.g. "
-                                                  "node out, the authors' transfer to other swarm sizes "
-                                                  "(default: every weight)")
-    return p
-
-
-def _eval_flags(sub):
-    """The flags of `eval` and `predict`."""
-    p = sub.add_parser("eval", help="normalised MSE against the baselines, in our and the authors' conventions")
-    p.add_argument("--model", required=True, nargs="+",
-                   help="checkpoint (.npz); several (e.g. one per training seed) give the mean ± standard deviation, "
-                        "or with --sizes a table and a line each, on the same fresh episodes")
-    p.add_argument("--data", help="episode file; its test split if it is the training file, else all its "
-                                  "episodes (not needed with --sizes)")
-    p.add_argument("--steps", type=int, nargs="+", default=[5, 40], help="horizons (default 5 40)")
-    p.add_argument("--sizes", type=int, nargs="+",
-                   help="instead of --data: fresh episodes of each of these numbers of agents, made like the "
-                        "model's training data; prints the table and draws error against swarm size")
-    p.add_argument("--size-episodes", type=int, default=100, help="episodes per size with --sizes (default 100)")
-    p.add_argument("--size-seed", type=int, default=11, help="simulator seed of those episodes (default 11)")
-    p.add_argument("--plot", help="picture to write with --sizes (default: beside the model, <model>_sizes.png)")
-    p.add_argument("--json", action="store_true", help="print the table as one JSON object")
-    p.add_argument("--breakdown", action="store_true",
-                   help="also show where the longest horizon's error comes from: by step, by state component, "
-                        "worst windows, closeness to obstacles")
-    p = sub.add_parser("predict", help="draw a rollout of one episode against the truth")
-    p.add_argument("--model", required=True, help="checkpoint (.npz)")
-    p.add_argument("--data", required=True, help="episode file (.npz)")
-    p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
-    p.add_argument("--out", required=True, help="picture to write (.png)")
-
-
-def _sampling_flags(sub):
-    """The flags of `sample`, `calibrate` and `bench`."""
-    p = sub.add_parser("sample", help="SwarmNet+: many stochastic futures of one episode's window, drawn; the "
-                                      "samples are saved beside the picture as .npz")
-    p.add_argument("--model", required=True, help="checkpoint (.npz), trained with --dropout for MC dropout")
-    p.add_argument("--data", required=True, help="episode file (.npz)")
-    p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
-    p.add_argument("--start", type=int, default=0, help="first step of the input window (default 0)")
-    p.add_argument("--samples", type=int, default=100, help="futures to sample (default 100)")
-    p.add_argument("--steps", type=int, default=40, help="steps of each future (default 40)")
-    p.add_argument("--input-noise", type=float, default=0.0,
-                   help="N(0, s^2) on what the model sees at every step, arena units (default 0; the paper: 1)")
-    p.add_argument("--no-dropout", action="store_true", help="dropout off: input noise is the only randomness")
-    p.add_argument("--highlight", type=int, nargs=2, default=[0, 1], help="the two agents drawn in colour "
-                                                                          "(default 0 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the dropout masks and the noise (default 0)")
-    p.add_argument("--continuations", type=int, default=0,
-                   help="also run the file's own simulator this many times from the window's last state and draw "
-                        "its distribution at step 30 over the samples' (default 0: none)")
-    p.add_argument("--out", required=True, help="picture to write (.png); FILE.npz gets the samples")
-    p = sub.add_parser("calibrate", help="SwarmNet+: how well its sampled futures match the simulator's own "
-                                         "noisy continuations, for four samplers")
-    p.add_argument("--model", required=True, help="checkpoint (.npz), trained with --dropout")
-    p.add_argument("--data", required=True, help="episode file made by sims.py (its meta says the simulator "
-                                                 "and its noise); its test split if the model was trained on it")
-    p.add_argument("--windows", type=int, default=50, help="random held-out windows (default 50)")
-    p.add_argument("--samples", type=int, default=100, help="futures per sampler and window, and as many "
-                                                            "continuations (default 100)")
-    p.add_argument("--steps", type=int, default=40, help="steps of each future (default 40)")
-    p.add_argument("--input-noise", type=float, default=1.0, help="the noisy samplers' input noise, arena "
-                                                                  "units (default 1, the paper's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the windows, masks and noise (default 0)")
-    p.add_argument("--split", choices=("test", "val"), default="test",
-                   help="on the model's training file: its test episodes, or its validation ones to choose "
-                        "settings such as the dropout rate on (default test)")
-    p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
-    p = sub.add_parser("bench", help="training speed against this machine's matrix multiply")
-    p.add_argument("--batch", type=int, default=256, help="windows per training batch (default 256)")
-    p.add_argument("--seconds", type=float, default=2.0, help="seconds to time each case (default 2)")
-
-
-def command_line(prog="swarmnet.py"):
-    """The parser of every command: (parser, its subcommands, the train command's parser). Another
-    program (baselines.py) adds its own flags and commands to them; --resume learns from the train
-    parser which flags it refuses."""
-    parser = argparse.ArgumentParser(prog=prog,
-        description="SwarmNet from scratch: train, evaluate and run a graph network that predicts swarms.",
-        epilog="Start with: python swarmnet.py --demo")
-    parser.add_argument("--demo", action="store_true",
-                        help="simulate a small Boids data set, train, print the table, write runs/demo/demo.png")
-    parser.add_argument("--seed", type=int, default=0, help="random seed for --demo (default 0)")
-    parser.add_argument("--max-minutes", type=float, default=None, dest="demo_minutes",
-                        help="--demo: stop training after this many minutes (default: none; the demo is a fixed "
-                             "amount of work, the same table on every run)")
-    sub = parser.add_subparsers(dest="command")
-    train_parser = _train_flags(sub)
-    _eval_flags(sub)
-    _sampling_flags(sub)
-    return parser, sub, train_parser
-
-
-# The train flags that --resume takes; every other one it refuses, since the checkpoint has its own.
-RESUME_TAKES = ("data", "out", "resume", "max_minutes")
-
-
-def train_command(args, train_parser, configs, kinds, log):
-    for path in args.data:
-        if os.path.exists(path) and os.path.exists(args.out) and os.path.samefile(path, args.out):
-            raise ValueError(f"--out {args.out} is the --data file {path}: the checkpoint would overwrite "
-                             f"the data set; expected another file name")
-    sims.check_output(args.out, (".npz",))
-    if args.resume:
-        defaults = vars(train_parser.parse_args(["--data", "d", "--out", "o"]))
-        given = [flag for flag, value in vars(args).items()
-                 if flag in defaults and flag not in RESUME_TAKES and value != defaults[flag]]
-        if given:
-            raise ValueError(f"--resume goes on with the checkpoint's own settings; drop --{given[0].replace('_', '-')}")
-        if not os.path.exists(args.out):
-            raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
-        model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log, kinds)
-    else:
-        init = None
-        if args.init:
-            if args.config:
-                raise ValueError("--init fine-tunes the checkpoint's own configuration; drop --config")
-            init = load_checkpoint(args.init, kinds)
-            log(f"fine-tuning {args.init}" + (f": only {', '.join(args.trainable)} train" if args.trainable else ""))
-        config = _configure(init.config if init else configs[args.config or "default"], args)
-        data = [sims.load(path) for path in args.data]
-        model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
-                      log, split_seed=args.split_seed or 0, init=init)
-    curve = os.path.splitext(args.out)[0] + "_history.png"
-    plot_history(model.info["history"], curve)
-    log(f"wrote {args.out} (best validation score {min(r['val'] for r in model.info['history']):.4f}) "
-        f"and its learning curve {curve}")
-
-
-def eval_sizes_command(args, kinds, log):
-    if args.data or args.breakdown:
-        raise ValueError("--sizes: give no --data or --breakdown (it makes its own data)")
-    plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
-    sims.check_output(plot, (".png",))
-    models = [load_checkpoint(path, kinds) for path in args.model]
-    tables = evaluate_sizes(models, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
-                            (lambda t: None) if args.json else log)
-    plot_sizes(tables, args.model, plot, f"{args.size_episodes} fresh episodes per size (seed {args.size_seed})")
-    if args.json:
-        print(json.dumps({"sizes": tables[0], "plot": plot} if len(models) == 1 else
-                         {"models": dict(zip(args.model, tables)), "plot": plot}))
-    else:
-        for path, table in zip(args.model, tables):
-            print((f"{path}\n" if len(models) > 1 else "") + format_sizes(table))
-        log(f"wrote {plot}")
-
-
-def eval_command(args, kinds, log):
-    if args.sizes:
-        return eval_sizes_command(args, kinds, log)
-    if not args.data:
-        raise ValueError("eval: give --data (an episode file) or --sizes")
-    models, data = [load_checkpoint(path, kinds) for path in args.model], sims.load(args.data)
-    quiet = (lambda t: None) if args.json else log
-    chosen = [held_out_episodes(model, data, quiet if i == 0 else (lambda t: None)) for i, model in enumerate(models)]
-    if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
-        raise ValueError("--model: these checkpoints hold different test episodes of this file (other "
-                         "split seeds); a mean over them would mix episodes. Train them with one --split-seed")
-    tables = [evaluate(model, data, chosen[0], tuple(args.steps)) for model in models]
-    table = combine_tables(tables) if len(tables) > 1 else tables[0]
-    if len(tables) > 1:
-        table["per_model"] = dict(zip(args.model, tables))
-    if args.breakdown:
-        table["breakdown"] = error_breakdown(models[0], data, chosen[0], max(args.steps))
-    paper = paper_reference(data)
-    labels = sorted({model.config.LABEL for model in models})
-    print(json.dumps({**table, "paper": paper}) if args.json else
-          format_table(table, paper, model_label=" / ".join(labels)))
-    if not args.json and paper is None:
-        print("(the paper's Table I is in the authors' convention on data of the authors' variant: "
-              "compare with a file made by `sims.py ... --variant authors`)")
-    if args.breakdown and not args.json:
-        print(format_breakdown(table["breakdown"]))
-
-
-def predict_command(args, kinds, log):
-    sims.check_output(args.out, (".png",))
-    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
-    E = len(data["states"])
-    if not 0 <= args.episode < E:
-        raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
-    which = trained_on(model, data)
-    if which is not None and args.episode in training_files(model.info)[which]["split"]["train"]:
-        log(f"note: episode {args.episode} is one the model was trained on")
-    predictions, graph = predict_episode(model, data, args.episode)
-    plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)
-    log(f"wrote {args.out}")
-
-
-def sample_command(args, kinds, log):
-    sims.check_output(args.out, (".png",))
-    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
-    if model.config.dropout == 0 and args.input_noise == 0:
-        log("note: the model has no dropout and there is no --input-noise: every sample is the same rollout")
-    elif model.config.dropout == 0 and not args.no_dropout:
-        log("note: the model was trained without dropout, so input noise is the only randomness")
-    futures, truth, graph = sample_episode(model, data, args.episode, args.start, args.steps, args.samples,
-                                           np.random.default_rng(args.seed), args.input_noise, not args.no_dropout)
-    A = len(graph.agents)
-    if not all(0 <= a < A for a in args.highlight) or args.highlight[0] == args.highlight[1]:
-        raise ValueError(f"--highlight {' '.join(map(str, args.highlight))}: expected two different "
-                         f"agents, 0 to {A - 1}")
-    arrays = os.path.splitext(args.out)[0] + ".npz"
-    saved = {"samples": futures, "truth": truth, "episode": np.int64(args.episode),
-             "start": np.int64(args.start), "input_noise": np.float64(args.input_noise),
-             "dropout": np.float64(model.config.dropout if not args.no_dropout else 0.0), "seed": np.int64(args.seed)}
-    reference = None
-    if args.continuations:
-        last = args.start + model.config.window - 1
-        reference = sims.continuations(data, args.episode, last, args.steps, args.continuations,
-                                       seed=args.seed + 1)[:, :, graph.agents]
-        saved["continuations"] = reference
-    sims.write_npz(arrays, saved)
-    plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
-                 tuple(args.highlight), reference=reference)
-    log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
-
-
-def calibrate_command(args, kinds, log):
-    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
-    if not (data.get("meta") or {}).get("noise"):
-        log("note: the file's simulator has no noise (sims.py --perception-noise / --motor-noise): its "
-            "continuations are all one future")
-    quiet = (lambda t: None) if args.json else log
-    episodes = held_out_episodes(model, data, quiet, args.split)
-    scores = calibration(model, data, episodes, args.windows, args.samples, args.steps, args.input_noise,
-                         args.seed, log=quiet)
-    if args.json:
-        print(json.dumps({name: {k: np.asarray(v).tolist() for k, v in sc.items()} for name, sc in scores.items()}))
-    else:
-        print(format_calibration(scores))
-
-
-def main(argv=None):
-    """The command line of swarmnet.py: exit code 0, 1 (training diverged) or 2 (bad input)."""
-    parser, _, train_parser = command_line()
-    args = parser.parse_args(argv)
-    if not args.demo and args.command is None:
-        parser.error("nothing to do: give --demo or one of train, eval, predict, bench")
-    return run(args, train_parser)
-
-
-def run(args, train_parser, configs=CONFIGS, kinds=None, prog="swarmnet.py"):
-    """Carry out parsed command-line `args` (command_line's): the exit code. `configs` are what
-    --config names (baselines.py gives those of its --arch), `kinds` the model kinds checkpoints
-    may hold (load_checkpoint), `prog` the program's name in its messages."""
-    log = lambda text: print(text, flush=True)
-    reused = reuse_freed_memory()
-    try:
-        _check_flags(args)
-        if args.demo:
-            demo(args.seed, max_minutes=args.demo_minutes, log=log)
-        elif args.command == "train":
-            train_command(args, train_parser, configs, kinds, log)
-        elif args.command == "bench":
-            log("malloc: freed memory is kept for reuse (glibc)" if reused else
-                "malloc: the system's defaults (not glibc, so reuse_freed_memory() does nothing)")
-            bench(args.batch, args.seconds, log)
-        else:
-            {"eval": eval_command, "predict": predict_command, "sample": sample_command,
-             "calibrate": calibrate_command}[args.command](args, kinds, log)
-    except TrainingError as err:
-        print(f"{prog}: training stopped: {err}", file=sys.stderr)
-        return 1
-    except (ValueError, OSError) as err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+        progress = json.loads(str(arrays["resume"]))
+        rng = np.random.default_rng()
+        rng.bit_generator.state = progress.pop("rng")
+        adam_t = progress.pop("adam_t")
+        state = TrainingState(_weights(path, arrays, "resume/param/", expected), {"t": adam_t}, rng, None, **progress)
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"'{path}': damaged training state ({type(err).__name__}: {err})") from None
+    # Adam keeps moments only for the weights that had gradients (not an edge type's biases when
+    # no graph has that type), so the moments are checked for the names that are there.
+    stored = {name: shape for name, shape in expected.items() if f"resume/adam/m.{name}" in arrays}
+    for moment in ("m", "v"):
+        state.adam.update({f"{moment}.{name}": value for name, value in
+                           _weights(path, arrays, f"resume/adam/{moment}.", stored).items()})
+    has_own_best = any(key.startswith("resume/best/") for key in arrays)
+    state.best_params = _weights(path, arrays, "resume/best/", expected) if has_own_best else model.params
+    return model, state
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import sys
+    import cli                        # the command line: it imports this module and the others
+    sys.exit(cli.main())

@@ -6,6 +6,9 @@ import numpy as np
 import pytest
 
 import baselines as bl
+import cli
+import evaluation
+import gradcheck
 import sims
 import swarmnet as sn
 
@@ -53,7 +56,7 @@ def test_every_model_trains_and_beats_constant_velocity_at_five_steps(boids, arc
         config = dataclasses.replace(config, encoder=(32, 32))
     model = sn.train(boids, config, seed=0, log=lambda text: None)
     test = np.array(sn.training_files(model.info)[0]["split"]["test"])
-    errors = sn.evaluate(model, boids, test, (5,))["horizons"][5]["ours"]
+    errors = evaluation.evaluate(model, boids, test, (5,))["horizons"][5]["ours"]
     assert errors["swarmnet"] < errors["constant_velocity"], errors
 
 
@@ -96,7 +99,7 @@ def lstm_error(backward, rng):
     _, cache = bl.lstm_forward(arrays["x"], arrays["Wx"], arrays["Wh"], arrays["b"])
     dx, dWx, dWh, db = backward(G, cache)
     analytic = {"x": dx, "Wx": dWx, "Wh": dWh, "b": db}
-    return max(sn.relative_error(analytic[k], sn.numerical_gradient(loss, arrays[k])) for k in arrays)
+    return max(gradcheck.relative_error(analytic[k], gradcheck.numerical_gradient(loss, arrays[k])) for k in arrays)
 
 
 def test_lstm_gradients_through_time():
@@ -148,7 +151,7 @@ def lstm_rollout_error(backward, readout="change"):
     predictions, cache = sn.rollout_forward(window, params, config, graph, scales, 3)
     d_window, grads = backward(sn.mse_forward(predictions, target, scales.skip)[1], cache)
     arrays, analytic = {**params, "window": window}, {**grads, "window": d_window}
-    return max(sn.relative_error(analytic[k], sn.numerical_gradient(loss, arrays[k])) for k in arrays)
+    return max(gradcheck.relative_error(analytic[k], gradcheck.numerical_gradient(loss, arrays[k])) for k in arrays)
 
 
 @pytest.mark.parametrize("readout", ["change", "kinematic"])
@@ -199,11 +202,11 @@ def test_gumbel_softmax_gradients_with_the_noise_held_fixed_and_a_wrong_one_caug
     rng = np.random.default_rng(8)
     logits, noise, G = rng.standard_normal((6, 4)), bl.gumbel_noise(rng, (6, 4)), rng.standard_normal((6, 4))
     loss = lambda: np.sum(bl.gumbel_softmax_forward(logits, noise, 0.5)[0] * G)
-    numeric = sn.numerical_gradient(loss, logits)
+    numeric = gradcheck.numerical_gradient(loss, logits)
     _, cache = bl.gumbel_softmax_forward(logits, noise, 0.5)
-    assert sn.relative_error(bl.gumbel_softmax_backward(G, cache), numeric) < GOOD
+    assert gradcheck.relative_error(bl.gumbel_softmax_backward(G, cache), numeric) < GOOD
     forgets_tau = bl.gumbel_softmax_backward(G, cache) * 0.5          # the backward without the 1/tau
-    assert sn.relative_error(forgets_tau, numeric) > BAD
+    assert gradcheck.relative_error(forgets_tau, numeric) > BAD
 
 
 def test_hard_samples_are_one_hot_and_follow_the_categorical_distribution():
@@ -223,10 +226,10 @@ def test_kl_gradients_against_central_differences_and_known_values():
     prior = np.log(np.array([0.7, 0.1, 0.1, 0.1]))
     for log_prior in (None, prior):
         value, cache = bl.kl_forward(logits, log_prior)
-        numeric = sn.numerical_gradient(lambda: bl.kl_forward(logits, log_prior)[0], logits)
-        assert sn.relative_error(bl.kl_backward(1.0, cache), numeric) < GOOD
+        numeric = gradcheck.numerical_gradient(lambda: bl.kl_forward(logits, log_prior)[0], logits)
+        assert gradcheck.relative_error(bl.kl_backward(1.0, cache), numeric) < GOOD
     q, _, _ = cache
-    assert sn.relative_error(bl.kl_backward(1.0, cache) + q / q.size, numeric) > BAD   # a stray term caught
+    assert gradcheck.relative_error(bl.kl_backward(1.0, cache) + q / q.size, numeric) > BAD   # a stray term caught
     assert bl.kl_forward(np.zeros((2, 4)))[0] == pytest.approx(0.0, abs=1e-15)        # q = prior: no divergence
     sure = np.array([[30.0, 0, 0, 0]])                                                  # q = one-hot
     assert bl.kl_forward(sure)[0] == pytest.approx(np.log(4), rel=1e-9)
@@ -259,7 +262,7 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
     capsys.readouterr()
     assert bl.main(["eval", "--model", lstm, "--data", other, "--steps", "5"]) == 2
     assert "it reads a fixed number of nodes" in capsys.readouterr().err
-    assert sn.main(["eval", "--model", lstm, "--data", data, "--steps", "5"]) == 2
+    assert cli.main(["eval", "--model", lstm, "--data", data, "--steps", "5"]) == 2
     err = capsys.readouterr().err
     assert "swarmnet.py: error: " in err and "a model of kind 'lstm'" in err and "baselines.py reads" in err
     assert bl.main(["eval", "--model", lstm, "--data", data, "--steps", "5"]) == 0
@@ -294,7 +297,7 @@ def nri_error(**fields):
     d_window, grads = sn.rollout_backward(d_predictions, cache, 1.0)
     arrays, analytic = {**params, "window": window}, {**grads, "window": d_window}
     assert set(grads) == set(params)                               # no pseudo-weight left over
-    return max(sn.relative_error(analytic[k], sn.numerical_gradient(lambda: run()[0], arrays[k])) for k in arrays)
+    return max(gradcheck.relative_error(analytic[k], gradcheck.numerical_gradient(lambda: run()[0], arrays[k])) for k in arrays)
 
 
 def test_nri_gradients_through_encoder_gumbel_softmax_decoder_and_kl():
@@ -339,8 +342,8 @@ def test_nri_edge_posteriors_sum_to_one_and_hard_samples_are_one_hot():
     posterior = bl.softmax(logits)
     np.testing.assert_allclose(posterior.sum(axis=-1), 1.0, rtol=1e-12)
     assert set(np.unique(decoder.edges)) == {0.0, 1.0} and (decoder.edges.sum(axis=-1) == 1).all()
-    evaluation, _ = config.rollout_begin(window, params, graph, scales)    # no noise: the most likely type
-    np.testing.assert_array_equal(evaluation.edges.argmax(-1), logits.argmax(-1))
+    inferred, _ = config.rollout_begin(window, params, graph, scales)      # no noise: the most likely type
+    np.testing.assert_array_equal(inferred.edges.argmax(-1), logits.argmax(-1))
 
 
 def test_nri_trains_from_the_command_line_with_its_own_flags_and_its_checkpoint_reads_back(boids, tmp_path):
@@ -430,7 +433,7 @@ def test_a_markovian_model_is_measured_on_the_same_windows_and_against_the_same_
         config = bl.arch_config(arch, SMALL)
         model = sn.Model(sn.init_params(config, np.random.default_rng(0)), config,
                          sn.measure_scales(boids, np.arange(len(boids["states"]))), {})
-        tables.append(sn.evaluate(model, boids, np.arange(4), (5,)))
+        tables.append(evaluation.evaluate(model, boids, np.arange(4), (5,)))
     markovian, swarmnet = (t["horizons"][5] for t in tables)
     assert markovian["windows"] == swarmnet["windows"]
     assert markovian["authors"]["skip"] == swarmnet["authors"]["skip"] > 0.01

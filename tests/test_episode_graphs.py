@@ -10,8 +10,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+import evaluation
 import experiments as ex
+import gradcheck
 import robots
+import sampling
 import sims
 import swarmnet as sn
 
@@ -73,7 +76,7 @@ def mixed_batch_error(chaser, batch, micro_batch):
     loss, grads = sn.batch_gradients(model, states, graph, index, 3, micro_batch=micro_batch)
     expected_loss, expected = one_layout_at_a_time(model, chaser, states, index, 3)
     return max([abs(loss - expected_loss) / expected_loss]
-               + [sn.relative_error(grads[name], expected[name]) for name in expected])
+               + [gradcheck.relative_error(grads[name], expected[name]) for name in expected])
 
 
 @pytest.mark.parametrize("batch, micro_batch", [(7, 16), (37, 16), (48, 16), (37, 1)])
@@ -92,8 +95,8 @@ def test_training_evaluation_predict_and_sample_run_on_own_graphs_with_batches_p
     model = sn.train(chaser, config, seed=0, out=str(tmp_path / "m.npz"), log=quiet)
     assert np.isfinite(model.info["history"][-1]["train"])
     test = np.array(model.info["split"]["test"])
-    table = sn.evaluate(model, chaser, test, (1, 5), batch=3)
-    other = sn.evaluate(model, chaser, test, (1, 5), batch=512)   # the batch size changes only the rounding
+    table = evaluation.evaluate(model, chaser, test, (1, 5), batch=3)
+    other = evaluation.evaluate(model, chaser, test, (1, 5), batch=512)   # the batch size changes only the rounding
     for horizon, row in table["horizons"].items():
         for convention in ("ours", "authors"):
             assert row[convention] == pytest.approx(other["horizons"][horizon][convention], rel=1e-5)
@@ -102,8 +105,8 @@ def test_training_evaluation_predict_and_sample_run_on_own_graphs_with_batches_p
     error = count = 0.0
     for e in test:
         graph = sn.Graph.build(chaser["node_kind"], chaser["edge_type"][e])
-        index = sn.window_index(np.array([e]), states.shape[1], sn.REFERENCE_WINDOW, 5)
-        window, future = sn.gather(states, index, sn.REFERENCE_WINDOW, 5)
+        index = sn.window_index(np.array([e]), states.shape[1], evaluation.REFERENCE_WINDOW, 5)
+        window, future = sn.gather(states, index, evaluation.REFERENCE_WINDOW, 5)
         predictions, _ = sn.rollout_forward(window[:, -config.window:], model.params, config, graph, model.scales,
                                             5, keep=False)
         error += float(((predictions - future[:, :, graph.agents]).astype(np.float64) ** 2).sum())
@@ -111,11 +114,11 @@ def test_training_evaluation_predict_and_sample_run_on_own_graphs_with_batches_p
     assert table["horizons"][5]["ours"]["swarmnet"] == pytest.approx(error / count / table["horizons"][5]["ours"]["skip"],
                                                                     rel=1e-5)
     episode = int(test[0])
-    predictions, graph = sn.predict_episode(model, chaser, episode)
+    predictions, graph = evaluation.predict_episode(model, chaser, episode)
     assert [len(graph.src[t]) for t in sn.EDGE_TYPES] == [0, 0, int((chaser["edge_type"][episode] > 0).sum())]
-    futures, truth, _ = sn.sample_episode(model, chaser, episode, 0, 5, 4, np.random.default_rng(0), dropout=False)
+    futures, truth, _ = sampling.sample_episode(model, chaser, episode, 0, 5, 4, np.random.default_rng(0), dropout=False)
     np.testing.assert_allclose(futures[0], predictions[:5], rtol=1e-4, atol=1e-4)   # same rollout, batch of 4
-    scores = sn.calibration(model, chaser, test, windows=2, samples=8, steps=5, at=3, log=quiet)
+    scores = sampling.calibration(model, chaser, test, windows=2, samples=8, steps=5, at=3, log=quiet)
     assert all(np.isfinite(s["crps"]).all() for s in scores.values())
 
 

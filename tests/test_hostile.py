@@ -21,7 +21,7 @@ One parametrised table per class of input, with readable ids:
     every reader of meta (show, stats, eval, predict, sample, calibrate, eval --sizes, robots) works
     with the defaults or refuses naming meta.
 
-Every command runs in-process (`sims.main`, `swarmnet.main`) under a deadline, so that a check made
+Every command runs in-process (`sims.main`, `cli.main`) under a deadline, so that a check made
 after the work fails the test instead of hanging it. The inputs are tiny (12 episodes of 3 agents,
 a model of a few hundred weights), made once per module.
 """
@@ -47,6 +47,8 @@ import zipfile
 import numpy as np
 import pytest
 
+import cli
+import evaluation
 import sims
 import swarmnet as sn
 
@@ -214,14 +216,14 @@ HOSTILE_FILES = {
 READERS = {
     "sims show": (sims.main, "episodes", ["show", "{bad}", "--out", "{tmp}/picture.png"]),
     "sims stats": (sims.main, "episodes", ["stats", "{bad}"]),
-    "train --data": (sn.main, "episodes", ["train", "--data", "{bad}", "--out", "{tmp}/m.npz", *TINY_FLAGS]),
-    "eval --data": (sn.main, "episodes", ["eval", "--model", "{model}", "--data", "{bad}", "--steps", "1"]),
-    "predict --data": (sn.main, "episodes", ["predict", "--model", "{model}", "--data", "{bad}",
+    "train --data": (cli.main, "episodes", ["train", "--data", "{bad}", "--out", "{tmp}/m.npz", *TINY_FLAGS]),
+    "eval --data": (cli.main, "episodes", ["eval", "--model", "{model}", "--data", "{bad}", "--steps", "1"]),
+    "predict --data": (cli.main, "episodes", ["predict", "--model", "{model}", "--data", "{bad}",
                                              "--out", "{tmp}/rollout.png"]),
-    "eval --model": (sn.main, "checkpoint", ["eval", "--model", "{bad}", "--data", "{data}", "--steps", "1"]),
-    "predict --model": (sn.main, "checkpoint", ["predict", "--model", "{bad}", "--data", "{data}",
+    "eval --model": (cli.main, "checkpoint", ["eval", "--model", "{bad}", "--data", "{data}", "--steps", "1"]),
+    "predict --model": (cli.main, "checkpoint", ["predict", "--model", "{bad}", "--data", "{data}",
                                                 "--out", "{tmp}/rollout.png"]),
-    "train --resume": (sn.main, "checkpoint", ["train", "--data", "{data}", "--out", "{bad}", "--resume"]),
+    "train --resume": (cli.main, "checkpoint", ["train", "--data", "{data}", "--out", "{bad}", "--resume"]),
 }
 
 
@@ -365,8 +367,8 @@ def tempfile_in(folder):
 WRITERS = {
     "sims boids": (sims.main, ["boids", "--episodes", TOO_MANY, "--out", "{out}"], ".npz"),
     "sims show": (sims.main, ["show", "{data}", "--out", "{out}"], ".png"),
-    "swarmnet train": (sn.main, ["train", "--data", "{data}", "--out", "{out}", *TINY_FLAGS], ".npz"),
-    "swarmnet predict": (sn.main, ["predict", "--model", "{model}", "--data", "{data}", "--out", "{out}"], ".png"),
+    "swarmnet train": (cli.main, ["train", "--data", "{data}", "--out", "{out}", *TINY_FLAGS], ".npz"),
+    "swarmnet predict": (cli.main, ["predict", "--model", "{model}", "--data", "{data}", "--out", "{out}"], ".png"),
 }
 BAD_OUTS = ("an existing folder", "a folder that refuses writes")
 
@@ -403,7 +405,7 @@ def test_train_refuses_to_write_its_checkpoint_over_its_data(spelling, inputs, t
     (tmp_path / "sub").mkdir()
     out = data if spelling == "the same path" else tmp_path / "sub" / ".." / "d.npz"
     content = data.read_bytes()
-    code, stdout, err = run(sn.main, ["train", "--data", data, "--out", out, *TINY_FLAGS], capsys)
+    code, stdout, err = run(cli.main, ["train", "--data", data, "--out", out, *TINY_FLAGS], capsys)
     assert code == 2, err
     assert "--data" in err or (str(data) in err and str(out) in err), err
     assert "training" not in stdout
@@ -494,7 +496,7 @@ def test_an_episode_value_that_would_break_training_is_refused_on_reading(mutate
         sims.load(str(path))
     for fragment in fragments:
         assert fragment in str(caught.value)
-    code, out, err = run(sn.main, ["train", "--data", path, "--out", tmp_path / "m.npz", *TINY_FLAGS], capsys)
+    code, out, err = run(cli.main, ["train", "--data", path, "--out", tmp_path / "m.npz", *TINY_FLAGS], capsys)
     assert code == 2 and all(fragment in err for fragment in fragments), err
     assert files_in(tmp_path) == ["bad.npz"]
 
@@ -536,7 +538,7 @@ def test_a_checkpoint_value_that_would_break_predictions_is_refused_naming_the_k
     with pytest.raises(sn.CheckpointError) as caught:
         sn.load_checkpoint(str(path))
     assert names_one_of(words, str(caught.value)) and str(path) in str(caught.value), str(caught.value)
-    code, out, err = run(sn.main, ["eval", "--model", path, "--data", inputs.data_path, "--steps", "1"], capsys)
+    code, out, err = run(cli.main, ["eval", "--model", path, "--data", inputs.data_path, "--steps", "1"], capsys)
     assert code == 2 and names_one_of(words, err), err
 
 
@@ -583,7 +585,7 @@ def test_a_nan_after_a_good_epoch_keeps_the_good_epochs_checkpoint(inputs, tmp_p
 
 def test_cli_divergence_exits_1_without_writing(inputs, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(sn, "evaluate_windows", lambda *args, **kwargs: float("nan"))
-    code, out, err = run(sn.main, ["train", "--data", inputs.data_path, "--out", tmp_path / "m.npz",
+    code, out, err = run(cli.main, ["train", "--data", inputs.data_path, "--out", tmp_path / "m.npz",
                                    *TINY_FLAGS], capsys)
     assert code == 1, err
     assert "non-finite" in err and "wrote" not in out
@@ -595,18 +597,18 @@ def test_cli_divergence_exits_1_without_writing(inputs, tmp_path, monkeypatch, c
 # (program, arguments, words one of which the message must contain). {out} is in the test's folder.
 TRAIN = ["train", "--data", "{data}", "--out", "{out}/m.npz"]
 BAD_FLAGS = {
-    "train --max-minutes nan": (sn.main, TRAIN + TINY_FLAGS + ["--max-minutes", "nan"], ["--max-minutes"]),
-    "train --epoch-scale nan": (sn.main, TRAIN + TINY_FLAGS + ["--epoch-scale", "nan"], ["--epoch-scale"]),
-    "train --epoch-scale inf": (sn.main, TRAIN + TINY_FLAGS + ["--epoch-scale", "inf"], ["--epoch-scale"]),
+    "train --max-minutes nan": (cli.main, TRAIN + TINY_FLAGS + ["--max-minutes", "nan"], ["--max-minutes"]),
+    "train --epoch-scale nan": (cli.main, TRAIN + TINY_FLAGS + ["--epoch-scale", "nan"], ["--epoch-scale"]),
+    "train --epoch-scale inf": (cli.main, TRAIN + TINY_FLAGS + ["--epoch-scale", "inf"], ["--epoch-scale"]),
     "train --horizons 60 on 20-step episodes": (
-        sn.main, ["train", "--data", "{data20}", "--out", "{out}/m.npz", "--conv", "4", "4", "4", "--edge", "8",
+        cli.main, ["train", "--data", "{data20}", "--out", "{out}/m.npz", "--conv", "4", "4", "4", "--edge", "8",
                   "--node", "8", "--horizons", "60", "--epochs", "1"], ["--horizons", "horizons"]),
-    "train --seed -1": (sn.main, TRAIN + TINY_FLAGS + ["--seed", "-1"], ["--seed"]),
-    "train --split-seed -1": (sn.main, TRAIN + TINY_FLAGS + ["--split-seed", "-1"], ["--split-seed"]),
-    "eval --steps 0": (sn.main, ["eval", "--model", "{model}", "--data", "{data}", "--steps", "0"], ["--steps"]),
-    "bench --batch 0": (sn.main, ["bench", "--batch", "0", "--seconds", "0.01"], ["--batch"]),
-    "bench --seconds 0": (sn.main, ["bench", "--seconds", "0"], ["--seconds"]),
-    "bench --seconds nan": (sn.main, ["bench", "--seconds", "nan"], ["--seconds"]),
+    "train --seed -1": (cli.main, TRAIN + TINY_FLAGS + ["--seed", "-1"], ["--seed"]),
+    "train --split-seed -1": (cli.main, TRAIN + TINY_FLAGS + ["--split-seed", "-1"], ["--split-seed"]),
+    "eval --steps 0": (cli.main, ["eval", "--model", "{model}", "--data", "{data}", "--steps", "0"], ["--steps"]),
+    "bench --batch 0": (cli.main, ["bench", "--batch", "0", "--seconds", "0.01"], ["--batch"]),
+    "bench --seconds 0": (cli.main, ["bench", "--seconds", "0"], ["--seconds"]),
+    "bench --seconds nan": (cli.main, ["bench", "--seconds", "nan"], ["--seconds"]),
 }
 
 
@@ -621,7 +623,7 @@ def test_a_flag_out_of_range_exits_2_naming_it_and_leaves_nothing(main, template
 
 
 def test_predict_on_episodes_shorter_than_the_window_plus_one_says_so(inputs, tmp_path, capsys):
-    code, out, err = run(sn.main, ["predict", "--model", inputs.model_path, "--data", inputs.short,
+    code, out, err = run(cli.main, ["predict", "--model", inputs.model_path, "--data", inputs.short,
                                    "--out", tmp_path / "rollout.png"], capsys)
     assert code == 2, err
     assert "steps" in err and "need at least one array" not in err, err
@@ -630,7 +632,7 @@ def test_predict_on_episodes_shorter_than_the_window_plus_one_says_so(inputs, tm
 
 def test_predict_works_on_episodes_of_the_window_plus_one(inputs, tmp_path, capsys):
     # The boundary of the refusal above: one step to predict is enough.
-    code, out, err = run(sn.main, ["predict", "--model", inputs.model_path, "--data", inputs.just_long_enough,
+    code, out, err = run(cli.main, ["predict", "--model", inputs.model_path, "--data", inputs.just_long_enough,
                                    "--out", tmp_path / "rollout.png"], capsys)
     assert code == 0, err
     assert (tmp_path / "rollout.png").read_bytes()[:4] == b"\x89PNG"
@@ -710,14 +712,14 @@ def test_a_file_with_the_same_states_and_another_graph_is_not_the_training_file(
     other = sims.validate(change(inputs.data))              # a legitimate file of its own
     assert np.array_equal(other["states"], inputs.data["states"])
     lines = []
-    chosen = sn.held_out_episodes(inputs.model, other, lines.append)
+    chosen = evaluation.held_out_episodes(inputs.model, other, lines.append)
     assert np.array_equal(chosen, np.arange(len(other["states"])))
     assert not any("training file" in line for line in lines)
 
 
 def test_the_training_file_itself_is_still_recognised(inputs):
     lines = []
-    chosen = sn.held_out_episodes(inputs.model, sims.load(str(inputs.data_path)), lines.append)
+    chosen = evaluation.held_out_episodes(inputs.model, sims.load(str(inputs.data_path)), lines.append)
     assert sorted(chosen.tolist()) == sorted(inputs.model.info["split"]["test"])
     assert len(chosen) < len(inputs.data["states"]) and any("training file" in line for line in lines)
 
@@ -749,24 +751,24 @@ def checkpoint_with(key, value):
 KEEP_WORKING = {
     "stats: no states": (sims.main, ["stats", "{bad}"], episodes_with(states=None), "'states'"),
     "show: dt zero": (sims.main, ["show", "{bad}", "--out", "{tmp}/p.png"], episodes_with(dt=np.float64(0)), "'dt'"),
-    "train: NaN in states": (sn.main, ["train", "--data", "{bad}", "--out", "{tmp}/m.npz", *TINY_FLAGS],
+    "train: NaN in states": (cli.main, ["train", "--data", "{bad}", "--out", "{tmp}/m.npz", *TINY_FLAGS],
                              set_episode_value("states", (1, 2, 3, 0), np.nan), "'states'"),
-    "eval: node_kind 5": (sn.main, ["eval", "--model", "{model}", "--data", "{bad}", "--steps", "1"],
+    "eval: node_kind 5": (cli.main, ["eval", "--model", "{model}", "--data", "{bad}", "--steps", "1"],
                           set_episode_value("node_kind", 3, 5), "'node_kind'"),
-    "predict: self-loop": (sn.main, ["predict", "--model", "{model}", "--data", "{bad}", "--out", "{tmp}/p.png"],
+    "predict: self-loop": (cli.main, ["predict", "--model", "{model}", "--data", "{bad}", "--out", "{tmp}/p.png"],
                            set_episode_value("edge_type", (3, 3), sims.AGENT_EDGE), "'edge_type'"),
-    "eval: an episode file as --model": (sn.main, ["eval", "--model", "{bad}", "--data", "{data}"],
+    "eval: an episode file as --model": (cli.main, ["eval", "--model", "{bad}", "--data", "{data}"],
                                          episodes_with(), "not a SwarmNet checkpoint"),
-    "eval: a weight missing": (sn.main, ["eval", "--model", "{bad}", "--data", "{data}"],
+    "eval: a weight missing": (cli.main, ["eval", "--model", "{bad}", "--data", "{data}"],
                                checkpoint_without("param/out.W"), "is missing"),
-    "predict: a weight with NaN": (sn.main, ["predict", "--model", "{bad}", "--data", "{data}", "--out",
+    "predict: a weight with NaN": (cli.main, ["predict", "--model", "{bad}", "--data", "{data}", "--out",
                                              "{tmp}/p.png"],
                                    lambda inputs: {**inputs.arrays["checkpoint"],
                                                    "param/out.b": np.full(4, np.nan, np.float32)}, "non-finite"),
-    "eval: config not JSON": (sn.main, ["eval", "--model", "{bad}", "--data", "{data}"],
+    "eval: config not JSON": (cli.main, ["eval", "--model", "{bad}", "--data", "{data}"],
                               checkpoint_with("config", np.array("{conv: [4")), "damaged configuration"),
     "resume: a model without training state": (
-        sn.main, ["train", "--data", "{data}", "--out", "{bad}", "--resume"],
+        cli.main, ["train", "--data", "{data}", "--out", "{bad}", "--resume"],
         lambda inputs: {k: v for k, v in inputs.arrays["checkpoint"].items() if not k.startswith("resume")},
         "no training state"),
 }
@@ -816,13 +818,13 @@ ODD_METAS = {
 META_READERS = {
     "sims show": (sims.main, ["show", "{odd}", "--out", "{tmp}/picture.png"]),
     "sims stats": (sims.main, ["stats", "{odd}"]),
-    "eval": (sn.main, ["eval", "--model", "{model}", "--data", "{odd}", "--steps", "1"]),
-    "predict": (sn.main, ["predict", "--model", "{model}", "--data", "{odd}", "--out", "{tmp}/rollout.png"]),
-    "sample --continuations": (sn.main, ["sample", "--model", "{model}", "--data", "{odd}", "--samples", "4",
+    "eval": (cli.main, ["eval", "--model", "{model}", "--data", "{odd}", "--steps", "1"]),
+    "predict": (cli.main, ["predict", "--model", "{model}", "--data", "{odd}", "--out", "{tmp}/rollout.png"]),
+    "sample --continuations": (cli.main, ["sample", "--model", "{model}", "--data", "{odd}", "--samples", "4",
                                          "--steps", "3", "--continuations", "4", "--out", "{tmp}/s.png"]),
-    "calibrate": (sn.main, ["calibrate", "--model", "{model}", "--data", "{odd}", "--windows", "1", "--samples", "4",
+    "calibrate": (cli.main, ["calibrate", "--model", "{model}", "--data", "{odd}", "--windows", "1", "--samples", "4",
                             "--steps", "3"]),
-    "eval --sizes of a model trained on it": (sn.main, ["eval", "--model", "{oddmodel}", "--sizes", "4",
+    "eval --sizes of a model trained on it": (cli.main, ["eval", "--model", "{oddmodel}", "--sizes", "4",
                                                         "--size-episodes", "2", "--steps", "1"]),
     "robots with a model trained on it": ("robots", ["--model", "{oddmodel}", "--episodes", "1", "--steps", "9"]),
 }
@@ -855,7 +857,7 @@ def test_an_odd_meta_is_read_with_the_defaults_or_refused_naming_meta(case, read
 
 def test_a_reader_that_needs_the_simulator_says_what_in_meta_is_wrong(odd_files, inputs, tmp_path, capsys):
     odd, _ = odd_files["params a list"]
-    code, _, err = run(sn.main, ["calibrate", "--model", inputs.model_path, "--data", odd, "--windows", "1",
+    code, _, err = run(cli.main, ["calibrate", "--model", inputs.model_path, "--data", odd, "--windows", "1",
                                  "--samples", "4", "--steps", "3"], capsys)
     assert code == 2 and "its meta: 'params' is [1, 2]; expected a JSON object of boids's parameters" in err, err
     assert sims.made_by({"simulator": "boids", "params": {"obstacle_radius": 5}})[2].obstacle_radius == 5

@@ -7,6 +7,7 @@ which shows the checker can actually tell them apart.
 import numpy as np
 import pytest
 
+import gradcheck
 import swarmnet as sn
 
 SEED = 20240611
@@ -35,8 +36,8 @@ def check_layer(forward, backward, *inputs, rng):
     for x, a in zip(inputs, analytic):
         if np.shape(a) != x.shape:
             return np.inf
-        numeric = sn.numerical_gradient(lambda: np.sum(forward(*inputs)[0] * G), x)
-        worst = max(worst, sn.relative_error(a, numeric))
+        numeric = gradcheck.numerical_gradient(lambda: np.sum(forward(*inputs)[0] * G), x)
+        worst = max(worst, gradcheck.relative_error(a, numeric))
     return worst
 
 
@@ -273,12 +274,12 @@ def test_mlp_checker_rejects_skipped_relu_mask(rng):
 def test_numerical_gradient_known_function_and_restores_input(rng):
     x = rng.standard_normal((3, 4))
     before = x.copy()
-    numeric = sn.numerical_gradient(lambda: np.sum(x ** 3), x)
+    numeric = gradcheck.numerical_gradient(lambda: np.sum(x ** 3), x)
     np.testing.assert_array_equal(x, before)  # bit-for-bit, not just close
-    assert sn.relative_error(3 * x ** 2, numeric) < GOOD
+    assert gradcheck.relative_error(3 * x ** 2, numeric) < GOOD
 
 
 def test_relative_error_is_scale_free():
     a, n = np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 3.1])
-    assert sn.relative_error(a, n) == pytest.approx(sn.relative_error(1e-8 * a, 1e-8 * n))
-    assert sn.relative_error(np.zeros(3), np.zeros(3)) == 0.0
+    assert gradcheck.relative_error(a, n) == pytest.approx(gradcheck.relative_error(1e-8 * a, 1e-8 * n))
+    assert gradcheck.relative_error(np.zeros(3), np.zeros(3)) == 0.0

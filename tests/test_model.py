@@ -9,6 +9,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+import evaluation
+import gradcheck
 import sims
 import swarmnet as sn
 
@@ -38,7 +40,7 @@ def random_scales(rng):
 
 def worst_error(loss, arrays, grads):
     """Largest relative error between analytic `grads` and central differences of loss() over arrays."""
-    return max(sn.relative_error(grads[name], sn.numerical_gradient(loss, arrays[name])) for name in arrays)
+    return max(gradcheck.relative_error(grads[name], gradcheck.numerical_gradient(loss, arrays[name])) for name in arrays)
 
 
 # ---- the graph ----
@@ -164,7 +166,7 @@ def test_a_kinematic_readout_that_predicts_no_change_is_constant_velocity(rng):
     params["out.W"][:], params["out.b"][:] = 0, 0
     window = rng.standard_normal((2, KINEMATIC.window, len(kind), 4))
     out, _ = sn.step_forward(window, params, KINEMATIC, graph, scales)
-    _, constant = sn.baseline_predictions(window, 1, scales.dt)
+    _, constant = evaluation.baseline_predictions(window, 1, scales.dt)
     np.testing.assert_allclose(out, constant[:, 0, graph.agents], rtol=1e-12)
     changed, _ = sn.step_forward(window, params, TINY, graph, scales)   # the paper's read-out copies instead
     np.testing.assert_allclose(changed, window[:, -1, graph.agents], rtol=1e-12)
@@ -312,9 +314,9 @@ def test_mse_gradient_and_value(rng):
     pred, target = rng.standard_normal((2, 3, 4, 4)), rng.standard_normal((2, 3, 4, 4))
     loss, d = sn.mse_forward(pred, target, 2.5)
     assert loss == pytest.approx(np.mean((pred - target) ** 2) / 2.5)
-    assert sn.relative_error(d, sn.numerical_gradient(lambda: sn.mse_forward(pred, target, 2.5)[0], pred)) < GOOD
+    assert gradcheck.relative_error(d, gradcheck.numerical_gradient(lambda: sn.mse_forward(pred, target, 2.5)[0], pred)) < GOOD
     wrong = d * 2.5                                                # forgets to divide by the skip
-    assert sn.relative_error(wrong, sn.numerical_gradient(lambda: sn.mse_forward(pred, target, 2.5)[0], pred)) > BAD
+    assert gradcheck.relative_error(wrong, gradcheck.numerical_gradient(lambda: sn.mse_forward(pred, target, 2.5)[0], pred)) > BAD
 
 
 def test_l2_penalty_gradient_and_what_it_covers(rng):

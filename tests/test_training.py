@@ -8,6 +8,9 @@ import sys
 import numpy as np
 import pytest
 
+import bench
+import cli
+import evaluation
 import sims
 import swarmnet as sn
 
@@ -85,7 +88,7 @@ def test_training_improves_on_the_copy_baseline_and_keeps_the_best(trained, boid
     for name in model.params:
         np.testing.assert_array_equal(saved.params[name], model.params[name])
     test = np.array(model.info["split"]["test"])
-    table = sn.evaluate(model, boids, test, (5,))
+    table = evaluation.evaluate(model, boids, test, (5,))
     row = table["horizons"][5]["ours"]
     assert row["swarmnet"] < row["copy_last"]                      # it learned something
     assert any("windows/s" in line and "left" in line and "val(3)" in line for line in lines)
@@ -147,7 +150,7 @@ def test_training_on_a_hand_written_file_of_agents_only(tmp_path):
     np.savez(path, states=states, node_kind=np.zeros(4, int), edge_type=sims.edge_types(np.zeros(4, int)), dt=0.2)
     data = sims.load(str(path))
     model = quiet(data, QUICK, seed=0)
-    table = sn.evaluate(model, data, np.arange(12), (3,))
+    table = evaluation.evaluate(model, data, np.arange(12), (3,))
     assert np.isfinite(table["horizons"][3]["ours"]["swarmnet"])
 
 
@@ -204,26 +207,26 @@ def test_baselines_on_straight_lines_are_exact():
     data = {"states": states, "node_kind": np.zeros(2, int), "edge_type": sims.edge_types(np.zeros(2, int)), "dt": 0.5}
     model = sn.Model(sn.init_params(QUICK, np.random.default_rng(0)), QUICK,
                      sn.measure_scales(data, np.arange(4)))
-    table = sn.evaluate(model, data, np.arange(4), (1, 5))
+    table = evaluation.evaluate(model, data, np.arange(4), (1, 5))
     assert table["horizons"][1]["ours"]["copy_last"] == pytest.approx(1.0)
     assert table["horizons"][5]["ours"]["copy_last"] == pytest.approx(np.mean(np.arange(1, 6) ** 2))
     assert table["horizons"][5]["ours"]["constant_velocity"] == pytest.approx(0.0, abs=1e-9)
     assert table["horizons"][5]["authors"]["constant_velocity"] == pytest.approx(0.0, abs=1e-9)
     assert table["horizons"][5]["windows"] == 4 * (20 - 7 - 5 + 1)
-    text = sn.format_table(table, sn.PAPER_BOIDS)
+    text = evaluation.format_table(table, evaluation.PAPER_BOIDS)
     assert "copy last state" in text and "constant velocity" in text and "paper" in text
 
 
 def test_evaluation_refuses_a_horizon_longer_than_the_episodes(trained, boids):
     with pytest.raises(ValueError, match="at least 47 steps; these have 20"):
-        sn.evaluate(trained[0], boids, np.arange(3), (40,))
+        evaluation.evaluate(trained[0], boids, np.arange(3), (40,))
 
 
 def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
     model = trained[0]
     test = np.array(model.info["split"]["test"])
-    b = sn.error_breakdown(model, boids, test, 5)
-    assert b["swarmnet"] == pytest.approx(sn.evaluate(model, boids, test, (5,))["horizons"][5]["ours"]["swarmnet"], rel=1e-6)
+    b = evaluation.error_breakdown(model, boids, test, 5)
+    assert b["swarmnet"] == pytest.approx(evaluation.evaluate(model, boids, test, (5,))["horizons"][5]["ours"]["swarmnet"], rel=1e-6)
     assert np.mean(list(b["by_component"].values())) == pytest.approx(b["swarmnet"])
     assert list(b["at_step"]) == [1, 2, 5] and 0.1 <= b["worst_tenth"] <= 1
     quarters = b["by_obstacle_approach"]
@@ -244,7 +247,7 @@ def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
 
 def test_error_breakdown_without_obstacles_has_no_obstacle_split(trained):
     data = sims.validate(sims.simulate("boids", 6, agents=3, obstacles=0, steps=20, seed=4))
-    b = sn.error_breakdown(trained[0], data, np.arange(6), 3)
+    b = evaluation.error_breakdown(trained[0], data, np.arange(6), 3)
     assert b["by_obstacle_approach"] == [] and b["windows"] == 6 * (20 - 7 - 3 + 1)
 
 
@@ -261,31 +264,31 @@ def files(tmp_path_factory, trained, boids):
 
 def test_cli_train_eval_predict(files, capsys):
     model = files / "cli_model.npz"
-    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", str(model),
+    assert cli.main(["train", "--data", str(files / "boids.npz"), "--out", str(model),
                     "--epoch-scale", "0.1", "--max-minutes", "0.05", "--seed", "2"]) == 0
     assert "wrote" in capsys.readouterr().out
     assert (files / "cli_model_history.png").read_bytes()[:4] == b"\x89PNG"      # the learning curve
-    assert sn.main(["eval", "--model", str(model), "--data", str(files / "boids.npz"),
+    assert cli.main(["eval", "--model", str(model), "--data", str(files / "boids.npz"),
                     "--steps", "1", "5", "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert set(table["horizons"]) == {"1", "5"} and table["episodes"] == 4      # the test split only
     assert table["horizons"]["5"]["ours"]["swarmnet"] > 0 and table["horizons"]["5"]["authors"]["swarmnet"] > 0
-    assert sn.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5"]) == 0
+    assert cli.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5"]) == 0
     text = capsys.readouterr().out
     assert "6 held-out episodes" in text and "SwarmNet" in text       # another file: all its episodes
-    assert sn.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5",
+    assert cli.main(["eval", "--model", str(model), "--data", str(files / "other.npz"), "--steps", "5",
                     "--breakdown"]) == 0
     text = capsys.readouterr().out
     assert "where the 5-step error" in text and text.count("closest approach") == 4
     picture = files / "rollout.png"
-    assert sn.main(["predict", "--model", str(model), "--data", str(files / "other.npz"),
+    assert cli.main(["predict", "--model", str(model), "--data", str(files / "other.npz"),
                     "--episode", "2", "--out", str(picture)]) == 0
     assert picture.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_cli_sets_sizes_and_curriculum(files):
     model = files / "sized.npz"
-    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", str(model), "--conv", "4", "4", "4",
+    assert cli.main(["train", "--data", str(files / "boids.npz"), "--out", str(model), "--conv", "4", "4", "4",
                     "--edge", "8", "8", "--node", "8", "--horizons", "1", "2", "--epochs", "1", "1",
                     "--batch", "32", "--lr", "2e-3", "1e-3", "--weight-decay", "0"]) == 0
     config = sn.load_checkpoint(str(model)).config
@@ -310,20 +313,20 @@ def test_cli_sets_sizes_and_curriculum(files):
      "expected 0 to 39"),
 ])
 def test_cli_errors_exit_2_with_a_message(files, trained, capsys, argv, message):
-    assert sn.main([a.format(d=files, model=trained[1]) for a in argv]) == 2
+    assert cli.main([a.format(d=files, model=trained[1]) for a in argv]) == 2
     assert message in capsys.readouterr().err
     assert not (files / "m.npz").exists()
 
 
 def test_cli_without_a_command_explains_itself(capsys):
     with pytest.raises(SystemExit) as stop:
-        sn.main([])
+        cli.main([])
     assert stop.value.code == 2 and "--demo" in capsys.readouterr().err
 
 
 def test_bench_reports_both_configurations_and_the_swarm_sizes():
     lines = []
-    sn.bench(batch=8, seconds=0.01, log=lines.append)
+    bench.bench(batch=8, seconds=0.01, log=lines.append)
     text = "\n".join(lines)
     for word in ("default", "paper", "matmul", "%", "agents"):
         assert word in text
@@ -333,8 +336,8 @@ def test_bench_reports_both_configurations_and_the_swarm_sizes():
 FAULTS_OF_TEMPORARIES = """
 import resource, sys
 import numpy as np
-import swarmnet
-if sys.argv[1] == "reuse" and not swarmnet.reuse_freed_memory():
+import bench
+if sys.argv[1] == "reuse" and not bench.reuse_freed_memory():
     print("unsupported")
     sys.exit()
 def step():                          # eight 3 MiB temporaries alive at once, like a training step's
@@ -365,14 +368,14 @@ def test_flop_count_of_the_paper_configuration():
     kind = np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 5)
     graph = sn.Graph.build(kind, sims.edge_types(kind))
     weights = sum(p.size for p in sn.init_params(sn.CONFIGS["paper"], np.random.default_rng(0)).values())
-    per_node = 3 * sn.forward_flops(sn.CONFIGS["paper"], graph) / len(kind)
+    per_node = 3 * bench.forward_flops(sn.CONFIGS["paper"], graph) / len(kind)
     assert 540_000 < weights < 600_000
     assert 3e6 < per_node < 6e6
 
 
 def test_the_demo_is_a_fixed_amount_of_work_whatever_the_clock_says(tmp_path, monkeypatch):
     lines = []
-    table = sn.demo(seed=1, folder=str(tmp_path / "idle"), episodes=40, log=lines.append)
+    table = cli.demo(seed=1, folder=str(tmp_path / "idle"), episodes=40, log=lines.append)
     assert set(table["horizons"]) == {5, 40}
     assert (tmp_path / "idle" / "demo.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "idle" / "model.npz").exists() and (tmp_path / "idle" / "boids.npz").exists()
@@ -383,9 +386,9 @@ def test_the_demo_is_a_fixed_amount_of_work_whatever_the_clock_says(tmp_path, mo
     # so the same table, bit for bit. Only --max-minutes lets the clock stop the training.
     hours = iter(range(0, 10**9, 3600))
     monkeypatch.setattr(sn.time, "perf_counter", lambda: float(next(hours)))
-    busy = sn.demo(seed=1, folder=str(tmp_path / "busy"), episodes=40, log=lambda text: None)
+    busy = cli.demo(seed=1, folder=str(tmp_path / "busy"), episodes=40, log=lambda text: None)
     assert busy == table
-    cut = sn.demo(seed=1, folder=str(tmp_path / "cut"), episodes=40, max_minutes=1, log=lambda text: None)
+    cut = cli.demo(seed=1, folder=str(tmp_path / "cut"), episodes=40, max_minutes=1, log=lambda text: None)
     assert cut["horizons"][40]["ours"]["swarmnet"] != table["horizons"][40]["ours"]["swarmnet"]
 
 
@@ -397,7 +400,7 @@ DEMO_TOLERANCE = 0.02
 @pytest.mark.slow
 def test_the_demo_gives_its_committed_table_and_beats_both_baselines(tmp_path):
     """The README's promise: python swarmnet.py --demo prints results/demo.json's table."""
-    table = json.loads(json.dumps(sn.demo(seed=0, folder=str(tmp_path), log=lambda text: None)))
+    table = json.loads(json.dumps(cli.demo(seed=0, folder=str(tmp_path), log=lambda text: None)))
     with open(os.path.join(ROOT, "results", "demo.json")) as f:
         committed = json.load(f)
     for horizon, row in table["horizons"].items():
@@ -487,7 +490,7 @@ def test_both_conventions_on_a_case_worked_by_hand():
     params["out.W"][:] = 0                                         # predicts the last state
     unit = np.ones(4, np.float32)
     model = sn.Model(params, config, sn.Scales(0 * unit, unit, unit, 1.0))
-    row = sn.evaluate(model, data, np.arange(1), (P,))["horizons"][P]
+    row = evaluation.evaluate(model, data, np.arange(1), (P,))["horizons"][P]
     assert row["windows"] == 4
     assert row["ours"]["skip"] == pytest.approx(3 / 44)
     assert row["authors"]["skip"] == pytest.approx(1 / 192)
@@ -498,8 +501,8 @@ def test_both_conventions_on_a_case_worked_by_hand():
 
 def test_the_table_shows_both_conventions_and_the_paper_only_beside_the_authors(trained, boids):
     model = trained[0]
-    table = sn.evaluate(model, boids, np.array(model.info["split"]["test"]), (1, 5))
-    text = sn.format_table(table, {5: 0.2338})
+    table = evaluation.evaluate(model, boids, np.array(model.info["split"]["test"]), (1, 5))
+    text = evaluation.format_table(table, {5: 0.2338})
     header, paper_row = text.splitlines()[1], next(l for l in text.splitlines() if l.startswith("paper"))
     assert "ours" in header and "authors'" in header
     assert paper_row.index("0.2338") > header.index("authors'")   # in the authors' columns
@@ -508,24 +511,24 @@ def test_the_table_shows_both_conventions_and_the_paper_only_beside_the_authors(
 
 def test_the_paper_is_quoted_only_for_data_of_the_authors_variant():
     authors = sims.validate(sims.simulate("boids", 3, seed=0, variant="authors"))
-    assert sn.paper_reference(authors) == sn.PAPER["boids"]
-    assert sn.paper_reference(sims.validate(sims.simulate("boids", 3, seed=0))) is None
-    assert sn.paper_reference(sims.validate(sims.simulate("boids", 3, agents=6, seed=0, variant="authors"))) is None
-    assert sn.paper_reference(sims.validate(sims.simulate("chaser", 3, seed=0, variant="authors"))) == sn.PAPER["chaser"]
+    assert evaluation.paper_reference(authors) == evaluation.PAPER["boids"]
+    assert evaluation.paper_reference(sims.validate(sims.simulate("boids", 3, seed=0))) is None
+    assert evaluation.paper_reference(sims.validate(sims.simulate("boids", 3, agents=6, seed=0, variant="authors"))) is None
+    assert evaluation.paper_reference(sims.validate(sims.simulate("chaser", 3, seed=0, variant="authors"))) == evaluation.PAPER["chaser"]
 
 
 def test_combining_tables_gives_means_and_the_sample_deviation():
     def table(value):
         row = {"swarmnet": value, "copy_last": 9.0, "constant_velocity": 2.0, "skip": 1.5}
         return {"episodes": 10, "horizons": {5: {"windows": 3, "ours": dict(row), "authors": dict(row)}}}
-    combined = sn.combine_tables([table(1.0), table(2.0), table(6.0)])
+    combined = evaluation.combine_tables([table(1.0), table(2.0), table(6.0)])
     ours = combined["horizons"][5]["ours"]
     assert combined["models"] == 3 and ours["swarmnet"] == pytest.approx(3.0)
     assert ours["swarmnet_std"] == pytest.approx(np.sqrt(((1 - 3) ** 2 + (2 - 3) ** 2 + (6 - 3) ** 2) / 2))
     assert ours["copy_last"] == 9.0
-    assert "±" in sn.format_table(combined)
+    assert "±" in evaluation.format_table(combined)
     with pytest.raises(ValueError, match="same episodes"):
-        sn.combine_tables([table(1.0), {**table(1.0), "episodes": 11}])
+        evaluation.combine_tables([table(1.0), {**table(1.0), "episodes": 11}])
 
 
 # ---- seeds ----
@@ -620,13 +623,13 @@ TINY = ["--conv", "4", "4", "4", "--edge", "8", "8", "--node", "8", "--epoch-sca
 def test_cli_resume_continues_and_refuses_new_settings(files, capsys):
     model = files / "resumed.npz"
     argv = ["train", "--data", str(files / "boids.npz"), "--out", str(model)]
-    assert sn.main(argv + [*TINY, "--max-minutes", "1e-9"]) == 0
+    assert cli.main(argv + [*TINY, "--max-minutes", "1e-9"]) == 0
     assert "--resume" in capsys.readouterr().out
-    assert sn.main(argv + ["--resume", "--seed", "3"]) == 2
+    assert cli.main(argv + ["--resume", "--seed", "3"]) == 2
     assert "drop --seed" in capsys.readouterr().err
-    assert sn.main(argv + ["--resume"]) == 0
+    assert cli.main(argv + ["--resume"]) == 0
     assert "resuming" in capsys.readouterr().out and final_state(model)[1].finished
-    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", str(files / "none.npz"), "--resume"]) == 2
+    assert cli.main(["train", "--data", str(files / "boids.npz"), "--out", str(files / "none.npz"), "--resume"]) == 2
     assert "nothing to resume" in capsys.readouterr().err
 
 
@@ -634,19 +637,19 @@ def test_cli_eval_of_several_seeds_reports_mean_and_deviation(files, capsys):
     paths = []
     for seed in ("0", "1"):
         paths.append(str(files / f"seed{seed}.npz"))
-        assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", paths[-1], *TINY, "--seed", seed]) == 0
+        assert cli.main(["train", "--data", str(files / "boids.npz"), "--out", paths[-1], *TINY, "--seed", seed]) == 0
     capsys.readouterr()
-    assert sn.main(["eval", "--model", *paths, "--data", str(files / "boids.npz"), "--steps", "5"]) == 0
+    assert cli.main(["eval", "--model", *paths, "--data", str(files / "boids.npz"), "--steps", "5"]) == 0
     text = capsys.readouterr().out
     assert "over 2 models" in text and "±" in text and "--variant authors" in text
-    assert sn.main(["eval", "--model", *paths, "--data", str(files / "boids.npz"), "--steps", "5", "--json"]) == 0
+    assert cli.main(["eval", "--model", *paths, "--data", str(files / "boids.npz"), "--steps", "5", "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert table["models"] == 2 and sorted(table["per_model"]) == sorted(paths) and table["paper"] is None
     mean = np.mean([t["horizons"]["5"]["ours"]["swarmnet"] for t in table["per_model"].values()])
     assert table["horizons"]["5"]["ours"]["swarmnet"] == pytest.approx(mean)
     other_split = str(files / "split1.npz")
-    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", other_split, *TINY, "--split-seed", "1"]) == 0
-    assert sn.main(["eval", "--model", paths[0], other_split, "--data", str(files / "boids.npz")]) == 2
+    assert cli.main(["train", "--data", str(files / "boids.npz"), "--out", other_split, *TINY, "--split-seed", "1"]) == 0
+    assert cli.main(["eval", "--model", paths[0], other_split, "--data", str(files / "boids.npz")]) == 2
     assert "different test episodes" in capsys.readouterr().err
 
 
@@ -698,7 +701,7 @@ def test_the_kinematic_readout_keeps_its_dt_and_refuses_another(boids, tmp_path)
     assert loaded.scales.dt == pytest.approx(float(boids["dt"])) and loaded.config == config
     slower = sims.validate(sims.simulate("boids", 4, agents=3, steps=20, dt=0.6, seed=1))
     with pytest.raises(ValueError, match="these episodes have dt 0.6"):
-        sn.evaluate(model, slower, np.arange(4), (5,))
+        evaluation.evaluate(model, slower, np.arange(4), (5,))
     with pytest.raises(ValueError, match="expected files of one dt"):
         quiet([boids, slower], config, seed=0)
     arrays = dict(np.load(out))
@@ -724,13 +727,13 @@ def test_a_checkpoint_of_another_format_is_refused_saying_which_is_expected(trai
 def test_cli_sets_the_training_options_and_refuses_bad_ones(files, capsys):
     out = str(files / "options.npz")
     argv = ["train", "--data", str(files / "boids.npz"), "--out", out, *TINY]
-    assert sn.main(argv + ["--readout", "kinematic", "--input-noise", "0.5", "--clip-norm", "2"]) == 0
+    assert cli.main(argv + ["--readout", "kinematic", "--input-noise", "0.5", "--clip-norm", "2"]) == 0
     config = sn.load_checkpoint(out).config
     assert (config.readout, config.input_noise, config.clip_norm) == ("kinematic", 0.5, 2.0)
     for flag, value in (("--input-noise", "-1"), ("--clip-norm", "nan")):
-        assert sn.main(argv + [flag, value]) == 2
+        assert cli.main(argv + [flag, value]) == 2
         assert f"{flag} {float(value)}: expected a number >= 0" in capsys.readouterr().err
-    assert sn.main(argv[:5] + ["--resume", "--clip-norm", "1"]) == 2
+    assert cli.main(argv[:5] + ["--resume", "--clip-norm", "1"]) == 2
     assert "drop --clip-norm" in capsys.readouterr().err
 
 
@@ -739,48 +742,48 @@ def test_cli_sets_the_training_options_and_refuses_bad_ones(files, capsys):
 def test_fresh_episodes_of_another_size_are_made_like_the_training_data(trained):
     model = trained[0]
     assert model.info["data_meta"]["simulator"] == "boids" and model.info["data_meta"]["agents"] == 3
-    fresh = sn.episodes_like_training(model, agents=6, episodes=4, seed=11)
+    fresh = evaluation.episodes_like_training(model, agents=6, episodes=4, seed=11)
     direct = sims.simulate("boids", 4, agents=6, obstacles=1, steps=20, seed=11)
     np.testing.assert_array_equal(fresh["states"], direct["states"])
     without = sn.Model(model.params, model.config, model.scales, {**model.info, "data_meta": {}})
     with pytest.raises(ValueError, match="--sizes: the meta of the model's training data: 'simulator' is None"):
-        sn.episodes_like_training(without, agents=6, episodes=4, seed=11)
+        evaluation.episodes_like_training(without, agents=6, episodes=4, seed=11)
 
 
 def test_cli_eval_sizes_prints_a_row_per_size_and_draws_them(trained, tmp_path, capsys):
     plot = tmp_path / "sizes.png"
     argv = ["eval", "--model", str(trained[1]), "--sizes", "2", "6", "--size-episodes", "3", "--steps", "1", "5",
             "--plot", str(plot)]
-    assert sn.main(argv) == 0
+    assert cli.main(argv) == 0
     out = capsys.readouterr().out
     rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit() and " / " in line]
     assert [row[0] for row in rows] == ["2", "6"] and "authors', 5 steps" in out
     assert plot.read_bytes()[:4] == b"\x89PNG"
-    assert sn.main(argv + ["--json"]) == 0
+    assert cli.main(argv + ["--json"]) == 0
     table = json.loads(capsys.readouterr().out)
-    expected = sn.evaluate(trained[0], sn.episodes_like_training(trained[0], 6, 3, 11), np.arange(3), (1, 5))
+    expected = evaluation.evaluate(trained[0], evaluation.episodes_like_training(trained[0], 6, 3, 11), np.arange(3), (1, 5))
     assert table["sizes"]["6"]["horizons"]["5"]["authors"]["swarmnet"] == pytest.approx(
         expected["horizons"][5]["authors"]["swarmnet"])
-    assert sn.main(argv[:3] + ["--sizes", "1"]) == 2
+    assert cli.main(argv[:3] + ["--sizes", "1"]) == 2
     assert "--sizes [1]: expected numbers of agents >= 2" in capsys.readouterr().err
 
 
 def test_cli_eval_sizes_compares_models_on_the_same_fresh_episodes(trained, files, tmp_path, capsys):
     mean = str(tmp_path / "mean.npz")
-    assert sn.main(["train", "--data", str(files / "boids.npz"), "--out", mean, *TINY, "--aggregation", "mean"]) == 0
+    assert cli.main(["train", "--data", str(files / "boids.npz"), "--out", mean, *TINY, "--aggregation", "mean"]) == 0
     capsys.readouterr()
     argv = ["eval", "--model", str(trained[1]), mean, "--sizes", "2", "6", "--size-episodes", "3", "--steps", "5",
             "--plot", str(tmp_path / "both.png"), "--json"]
-    assert sn.main(argv) == 0
+    assert cli.main(argv) == 0
     models = json.loads(capsys.readouterr().out)["models"]
-    fresh = sn.episodes_like_training(trained[0], 6, 3, 11)
+    fresh = evaluation.episodes_like_training(trained[0], 6, 3, 11)
     for path, model in ((str(trained[1]), trained[0]), (mean, sn.load_checkpoint(mean))):
         assert models[path]["6"]["horizons"]["5"]["ours"]["swarmnet"] == pytest.approx(
-            sn.evaluate(model, fresh, np.arange(3), (5,))["horizons"][5]["ours"]["swarmnet"])
+            evaluation.evaluate(model, fresh, np.arange(3), (5,))["horizons"][5]["ours"]["swarmnet"])
     assert (tmp_path / "both.png").read_bytes()[:4] == b"\x89PNG"
     other = str(tmp_path / "other.npz")                             # trained on data made otherwise
-    assert sn.main(["train", "--data", str(files / "other.npz"), "--out", other, *TINY]) == 0
-    assert sn.main(argv[:2] + [str(trained[1]), other] + argv[4:-1]) == 2
+    assert cli.main(["train", "--data", str(files / "other.npz"), "--out", other, *TINY]) == 0
+    assert cli.main(argv[:2] + [str(trained[1]), other] + argv[4:-1]) == 2
     assert "model 2 was trained on data made otherwise than model 1's ('obstacles': 2 against 1)" in \
         capsys.readouterr().err
 
@@ -801,7 +804,7 @@ def test_a_model_trained_on_five_agents_keeps_its_error_on_twelve(five_agents, a
     errors = {}
     for agents in (5, 12):
         fresh = sims.validate(sims.simulate("boids", 20, agents=agents, steps=30, seed=11))
-        errors[agents] = sn.evaluate(model, fresh, np.arange(20), (5,))["horizons"][5]["ours"]
+        errors[agents] = evaluation.evaluate(model, fresh, np.arange(20), (5,))["horizons"][5]["ours"]
     assert errors[5]["swarmnet"] < errors[5]["constant_velocity"] / 2      # it learned something on 5
     within = errors[12]["swarmnet"] < min(1.5 * errors[5]["swarmnet"], errors[12]["constant_velocity"])
     assert within == generalises, errors
@@ -838,7 +841,7 @@ def test_training_on_two_swarm_sizes_splits_each_file_and_shares_the_scales(two_
     assert model.scales.skip == pytest.approx(both.skip) and model.scales.skip != pytest.approx(one.skip)
     for i, data in enumerate(two_sizes):                           # eval picks each file's own test episodes
         assert sn.trained_on(model, data) == i
-        np.testing.assert_array_equal(sn.held_out_episodes(model, data, lambda t: None), files[i]["split"]["test"])
+        np.testing.assert_array_equal(evaluation.held_out_episodes(model, data, lambda t: None), files[i]["split"]["test"])
 
 
 def test_a_run_on_two_sizes_resumes_only_on_the_same_files_in_the_same_order(two_sizes, tmp_path):
@@ -859,9 +862,9 @@ def test_cli_trains_on_two_files(two_sizes, tmp_path, capsys):
     paths = [str(tmp_path / f"boids{i}.npz") for i in range(2)]
     for path, data in zip(paths, two_sizes):
         sims.save(path, data)
-    assert sn.main(["train", "--data", *paths, "--out", str(tmp_path / "m.npz"), *TINY]) == 0
+    assert cli.main(["train", "--data", *paths, "--out", str(tmp_path / "m.npz"), *TINY]) == 0
     assert "in 2 files" in capsys.readouterr().out
-    assert sn.main(["eval", "--model", str(tmp_path / "m.npz"), "--data", paths[1], "--steps", "5"]) == 0
+    assert cli.main(["eval", "--model", str(tmp_path / "m.npz"), "--data", paths[1], "--steps", "5"]) == 0
     assert "evaluating its 2 held-out test episodes" in capsys.readouterr().out   # 10% of 24
 
 
@@ -920,7 +923,7 @@ def test_fine_tuning_trains_only_the_chosen_groups_and_keeps_the_scales(trained,
     assert tuned.info["data_meta"]["agents"] == 7                     # what eval --sizes makes data like
     # and it learned something: on the 7-agent validation windows it beats the model it started from
     test = sn.split_episodes(30, 0)["val"]
-    before, after = (sn.evaluate(m, seven, test, (3,))["horizons"][3]["ours"]["swarmnet"] for m in (model, tuned))
+    before, after = (evaluation.evaluate(m, seven, test, (3,))["horizons"][3]["ours"]["swarmnet"] for m in (model, tuned))
     assert after < before
 
 
@@ -935,14 +938,14 @@ def test_cli_fine_tunes_from_a_checkpoint_and_refuses_what_does_not_fit(trained,
     _, path, _ = trained
     out = files / "tuned.npz"
     argv = ["train", "--data", str(files / "other.npz"), "--out", str(out), "--init", str(path)]
-    assert sn.main(argv + ["--trainable", "node", "out", "--horizons", "1", "--epochs", "1"]) == 0
+    assert cli.main(argv + ["--trainable", "node", "out", "--horizons", "1", "--epochs", "1"]) == 0
     assert "fine-tuning" in capsys.readouterr().out
     tuned = sn.load_checkpoint(str(out))
     assert tuned.config.trainable == ("node", "out") and tuned.config.edge == QUICK.edge
     for extra, message in ((["--edge", "8"], "its weight 'edge1.0.W' is (16, 16), this configuration's (16, 8)"),
                            (["--trainable", "decoder"], "--trainable decoder: expected weight groups"),
                            (["--config", "paper"], "--init fine-tunes the checkpoint's own configuration")):
-        assert sn.main(argv + extra) == 2
+        assert cli.main(argv + extra) == 2
         assert message in capsys.readouterr().err, extra
-    assert sn.main(["train", "--data", str(files / "other.npz"), "--out", str(out), "--resume", "--init", str(path)]) == 2
+    assert cli.main(["train", "--data", str(files / "other.npz"), "--out", str(out), "--resume", "--init", str(path)]) == 2
     assert "drop --init" in capsys.readouterr().err

@@ -1,0 +1,347 @@
+"""evaluation.py: how good a trained model's predictions are, in numbers.
+
+The paper's table (`evaluate`: SwarmNet against copy-last-state and constant velocity, in our and
+the authors' metric conventions), the mean over several trainings, where the error comes from,
+the error against swarm size, and one episode's rollout with how it passes the obstacles.
+"""
+import time
+
+import numpy as np
+
+import paper
+import sims
+import swarmnet as sn
+
+
+def baseline_predictions(window, horizon, dt):
+    """The two baselines every table shows, window (B, W, N, 4) -> (B, P, N, 4) each:
+    copy-last-state, and constant velocity (positions move on at the last velocity)."""
+    last = window[:, -1:]                                          # (B, 1, N, 4)
+    copy = np.repeat(last, horizon, axis=1)                        # (B, P, N, 4)
+    ahead = (np.arange(1, horizon + 1) * dt)[None, :, None, None]  # (1, P, 1, 1)
+    constant = copy.copy()
+    constant[..., :2] += ahead * last[..., 2:]
+    return copy, constant
+
+
+# Every model is measured on the same windows, those with at least the paper's 7 states before
+# the first predicted step, whatever its own window (a Markovian model reads only the last of
+# them), and the authors' convention divides by the change inside those 7 states. With the
+# model's own window instead, a Markovian model's "input window" has no change in it at all.
+REFERENCE_WINDOW = 7
+
+
+def _rollouts(model, states, groups, episodes, horizon, batch):
+    """Batch by batch, the `horizon`-step rollouts of every window of `episodes`: yields
+    (graph, history (B, H, N, 4), future (B, P, N, 4), predictions (B, P, A, 4)), the history
+    being the H = max(W, REFERENCE_WINDOW) states before the first predicted step, of which the
+    model reads the last W."""
+    W = model.config.window
+    H = max(W, REFERENCE_WINDOW)
+    for graph, members in groups:
+        index = sn.window_index(np.intersect1d(members, episodes), states.shape[1], H, horizon)
+        for i in range(0, len(index), batch):
+            history, future = sn.gather(states, index[i:i + batch], H, horizon)
+            predictions, _ = sn.rollout_forward(history[:, H - W:], model.params, model.config, graph, model.scales,
+                                             horizon, future[:, :, graph.context], keep=False)
+            yield graph, history, future, predictions
+
+
+METHODS = (("swarmnet", "SwarmNet"), ("copy_last", "copy last state"), ("constant_velocity", "constant velocity"))
+
+
+def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
+    """The paper's table on `episodes`: normalised MSE of SwarmNet and both baselines per horizon,
+    in two conventions (README, "Two metrics"), over every window of every episode:
+
+    ours     the rollout's mean squared error over the agents' four state components, averaged
+             over the P predicted steps, divided by b, the mean squared one-step change of the
+             agents' true states (all four components, every step) in the same episodes.
+    authors  the authors' evaluation code, which made the paper's Table I: the squared error over
+             all N nodes (goal and obstacles included: SwarmNet is given them, so their error is
+             0), divided by b_authors, the mean squared one-step change inside the input windows
+             of the evaluated windows (6 changes each: REFERENCE_WINDOW, the paper's 7 states,
+             whatever the model's own window), over all N nodes. A P-step evaluation uses windows
+             starting at 0 .. T - 7 - P only, so b_authors depends on P.
+
+    Returns {"episodes": n, "horizons": {P: {"windows": k, "ours": {method: figure, "skip": b},
+    "authors": {method: figure, "skip": b_authors}}}} with methods swarmnet, copy_last and
+    constant_velocity.
+    """
+    if model.config.readout == "kinematic" and not np.isclose(float(data["dt"]), model.scales.dt):
+        raise ValueError(f"the model moves positions by dt x velocity with the dt of its training data, "
+                         f"{model.scales.dt}; these episodes have dt {float(data['dt'])}")
+    states = np.asarray(data["states"], dtype=np.float32)
+    T = states.shape[1]
+    episodes = np.asarray(episodes)
+    skip = sn.measure_scales(data, episodes).skip
+    groups = sn.graph_groups(data)
+    table = {"episodes": len(episodes), "horizons": {}}
+    history = max(model.config.window, REFERENCE_WINDOW)
+    for horizon in horizons:
+        if T < history + horizon:
+            raise ValueError(f"a {horizon}-step evaluation needs episodes of at least "
+                             f"{history + horizon} steps; these have {T}")
+        agent_error = {name: 0.0 for name, _ in METHODS}          # squared error summed over agents
+        node_error = {name: 0.0 for name, _ in METHODS}           # ... over every node
+        agent_count = node_count = windows = 0
+        input_change = input_count = 0.0
+        for graph, window, future, predictions in _rollouts(model, states, groups, episodes, horizon, batch):
+            truth = future.astype(np.float64)                          # (B, P, N, 4)
+            given = future.copy()                                      # SwarmNet is given the context
+            given[:, :, graph.agents] = predictions
+            copy, constant = baseline_predictions(window, horizon, float(data["dt"]))
+            for name, guess in (("swarmnet", given), ("copy_last", copy), ("constant_velocity", constant)):
+                error = (guess - truth) ** 2                           # (B, P, N, 4)
+                agent_error[name] += float(error[:, :, graph.agents].sum())
+                node_error[name] += float(error.sum())
+            agent_count += predictions.size
+            node_count += truth.size
+            change = np.diff(window[:, -REFERENCE_WINDOW:].astype(np.float64), axis=1)   # (B, 6, N, 4)
+            input_change += float(np.vdot(change, change))
+            input_count += change.size
+            windows += len(window)
+        skip_authors = max(input_change / max(input_count, 1), 1e-12)
+        table["horizons"][horizon] = {
+            "windows": windows,
+            "ours": {**{name: e / max(agent_count, 1) / skip for name, e in agent_error.items()}, "skip": skip},
+            "authors": {**{name: e / max(node_count, 1) / skip_authors for name, e in node_error.items()},
+                        "skip": skip_authors}}
+    return table
+
+
+def combine_tables(tables):
+    """Tables of several models on the same episodes (e.g. one per training seed) -> one table
+    whose figures are the means, with the sample standard deviation beside each SwarmNet figure
+    ("swarmnet_std", ddof 1) and "models": how many."""
+    if len({t["episodes"] for t in tables}) != 1 or len({tuple(t["horizons"]) for t in tables}) != 1:
+        raise ValueError("tables to combine must come from the same episodes and horizons")
+    combined = {"episodes": tables[0]["episodes"], "models": len(tables), "horizons": {}}
+    for horizon, first in tables[0]["horizons"].items():
+        row = {"windows": first["windows"]}
+        for convention in ("ours", "authors"):
+            values = {key: [t["horizons"][horizon][convention][key] for t in tables] for key in first[convention]}
+            row[convention] = {key: float(np.mean(v)) for key, v in values.items()}
+            row[convention]["swarmnet_std"] = float(np.std(values["swarmnet"], ddof=1)) if len(tables) > 1 else 0.0
+        combined["horizons"][horizon] = row
+    return combined
+
+
+# The paper's Table I, SwarmNet with context, in the authors' convention on the authors' data.
+PAPER = {simulator: paper.swarmnet_table1(simulator) for simulator in paper.TABLE1["swarmnet"]}
+PAPER_BOIDS = PAPER["boids"]
+
+
+def paper_reference(data):
+    """The paper's figures for data of the same kind: a file of the authors' variant of a model
+    with the paper's agents (5) and obstacles (Boids and social 1, chaser 0); else None."""
+    meta = data.get("meta") or {}
+    model = sims.meta_text(meta, "simulator", None)
+    if sims.meta_text(meta, "variant", None) == "authors" and model in PAPER and meta.get("agents") == 5 \
+            and meta.get("obstacles") == (0 if model == "chaser" else 1):
+        return PAPER[model]
+    return None
+
+
+def format_table(table, paper=None, paper_label="paper (Table I)", model_label="SwarmNet"):
+    """The evaluation table as text: one row per method, a column per horizon in each convention.
+    `paper` ({P: figure}) is printed in the authors' columns only, where it belongs; the trained
+    model's row is called `model_label`."""
+    horizons = list(table["horizons"])
+    rows = [table["horizons"][h] for h in horizons]
+    spread = "models" in table and table["models"] > 1
+    width = 17 if spread else 11
+    block = width * len(horizons)
+    lines = [f"normalised MSE on {table['episodes']} held-out episodes"
+             + (f", mean ± standard deviation over {table['models']} models" if spread else ""),
+             " " * 26 + "ours".center(block) + "   " + "authors'".center(block),
+             f"{'method':26}" + "".join(f"{f'{h} steps':>{width}}" for h in horizons) + "   "
+             + "".join(f"{f'{h} steps':>{width}}" for h in horizons)]
+
+    def cell(row, convention, name):
+        value = row[convention][name]
+        std = row[convention].get(name + "_std")
+        return f"{value:{width - 8}.4f}±{std:<7.4f}" if spread and std is not None else f"{value:{width}.4f}"
+
+    for name, label in METHODS:
+        label = model_label if name == "swarmnet" else label
+        lines.append(f"{label:26}" + "".join(cell(r, "ours", name) for r in rows) + "   "
+                     + "".join(cell(r, "authors", name) for r in rows))
+    if paper:
+        lines.append(f"{paper_label:26}" + " " * block + "   "
+                     + "".join(f"{paper[h]:{width}.4f}" if h in paper else " " * width for h in horizons))
+    lines.append(f"{'b, the natural skip':26}" + "".join(f"{r['ours']['skip']:{width}.4f}" for r in rows) + "   "
+                 + "".join(f"{r['authors']['skip']:{width}.4f}" for r in rows))
+    lines.append("ours: agents only; b = the agents' mean squared one-step change over the whole episodes")
+    lines.append("authors': all nodes; b = the mean squared one-step change inside the evaluated input windows "
+                 "(the paper's convention)")
+    return "\n".join(lines)
+
+
+def error_breakdown(model, data, episodes, horizon, batch=256):
+    """Where the normalised MSE of `horizon`-step rollouts on `episodes` comes from.
+
+    Returns {"horizon", "windows", "swarmnet" (the figure evaluate() gives), "at_step" {s: the error
+    at step s alone}, "by_component" {x, y, vx, vy}, "worst_tenth" (the share of the total error in
+    the worst tenth of windows), "by_obstacle_approach" (a list, empty without obstacles: the
+    windows in quarters by how close an agent comes to an obstacle's centre, truth or input)}.
+    """
+    states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
+    T, W = states.shape[1], max(model.config.window, REFERENCE_WINDOW)
+    if T < W + horizon:
+        raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
+    skip = sn.measure_scales(data, episodes).skip
+    at_step, by_component, per_window, approach = np.zeros(horizon), np.zeros(4), [], []
+    for graph, window, future, predictions in _rollouts(model, states, sn.graph_groups(data), episodes, horizon, batch):
+        error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
+        at_step += error.mean(axis=(2, 3)).sum(axis=0)
+        by_component += error.mean(axis=(1, 2)).sum(axis=0)
+        per_window.append(error.mean(axis=(1, 2, 3)))                                       # (B,)
+        seen = np.concatenate([window, future], axis=1)[..., :2]                            # (B, W+P, N, 2)
+        gaps = seen[:, :, graph.agents, None] - seen[:, :, None, graph.obstacles]           # (B, W+P, A, O, 2)
+        approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
+    per_window, approach = np.concatenate(per_window), np.concatenate(approach)
+    n = len(per_window)
+    worst = np.sort(per_window)[::-1][:max(1, n // 10)]
+    quarters = []
+    if np.isfinite(approach).all():
+        for part in np.array_split(np.argsort(approach, kind="stable"), 4):
+            if len(part):
+                quarters.append({"closest": [float(approach[part].min()), float(approach[part].max())],
+                                 "windows": len(part), "swarmnet": float(per_window[part].mean())})
+    return {"horizon": horizon, "windows": n, "swarmnet": float(per_window.mean()),
+            "at_step": {s: float(at_step[s - 1] / n) for s in (1, 2, 5, 10, 20, 40, horizon) if s <= horizon},
+            "by_component": dict(zip(("x", "y", "vx", "vy"), (by_component / n).tolist())),
+            "worst_tenth": float(worst.sum() / max(per_window.sum(), 1e-300)),
+            "by_obstacle_approach": quarters}
+
+
+def format_breakdown(breakdown):
+    """error_breakdown() as text."""
+    b = breakdown
+    lines = [f"where the {b['horizon']}-step error ({b['swarmnet']:.4f} in our convention, {b['windows']} windows) "
+             f"comes from:",
+             "  at step       " + "".join(f"{s:>9}" for s in b["at_step"]),
+             "                " + "".join(f"{v:9.3f}" for v in b["at_step"].values()),
+             "  by component  " + "   ".join(f"{k} {v:.3f}" for k, v in b["by_component"].items()),
+             f"  the worst tenth of the windows carries {100 * b['worst_tenth']:.1f}% of the error"]
+    for q in b["by_obstacle_approach"]:
+        lines.append(f"  closest approach to an obstacle's centre {q['closest'][0]:6.2f} to {q['closest'][1]:6.2f}: "
+                     f"{q['windows']} windows, {q['swarmnet']:.4f}")
+    return "\n".join(lines)
+
+
+def episodes_like_training(model, agents, episodes, seed):
+    """Fresh episodes like the model's training data but with `agents` agents: the simulator,
+    variant, parameters, obstacles, steps and dt its file's meta recorded (sims.py writes them)."""
+    what = "--sizes: the meta of the model's training data"
+    meta = model.info.get("data_meta") or {}
+    simulator, variant, params, _ = sims.made_by(meta, what)
+    missing = [key for key in ("obstacles", "steps", "dt") if key not in meta]
+    if missing:
+        raise ValueError(f"{what} has no '{missing[0]}'; expected how the data were made (files made by sims.py "
+                         f"say it)")
+    try:
+        return sims.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
+                                           steps=meta["steps"], dt=meta["dt"], seed=seed, params=params,
+                                           variant=variant))
+    except ValueError as err:
+        raise ValueError(f"{what}: {err}") from None
+
+
+HOW_DATA_ARE_MADE = ("simulator", "variant", "params", "obstacles", "steps", "dt")
+
+
+def evaluate_sizes(models, sizes, horizons=(5, 40), episodes=100, seed=11, log=print):
+    """evaluate() on fresh episodes of every swarm size in `sizes`, made once per size like the
+    first model's training data and shared by all: [{agents: table}], one per model."""
+    made = [{key: (model.info.get("data_meta") or {}).get(key) for key in HOW_DATA_ARE_MADE} for model in models]
+    for i, how in enumerate(made[1:], 1):
+        differs = [key for key in HOW_DATA_ARE_MADE if how[key] != made[0][key]]
+        if differs:
+            raise ValueError(f"--sizes: model {i + 1} was trained on data made otherwise than model 1's "
+                             f"('{differs[0]}': {how[differs[0]]!r} against {made[0][differs[0]]!r}); "
+                             f"expected models of one simulator and its settings")
+    tables = [{} for _ in models]
+    for agents in sizes:
+        started = time.perf_counter()
+        data = episodes_like_training(models[0], agents, episodes, seed)
+        for table, model in zip(tables, models):
+            table[agents] = evaluate(model, data, np.arange(episodes), horizons)
+        log(f"  {agents:3d} agents: {episodes} fresh episodes (seed {seed}) evaluated in "
+            f"{sn.clock(time.perf_counter() - started)}")
+    return tables
+
+
+def format_sizes(tables):
+    """One model's evaluate_sizes() as text: a row per swarm size, SwarmNet and constant velocity,
+    both conventions."""
+    horizons = list(next(iter(tables.values()))["horizons"])
+    columns = [(c, h) for c in ("ours", "authors") for h in horizons]
+    lines = ["normalised MSE against swarm size: SwarmNet / constant velocity",
+             f"{'agents':>6}" + "".join(f"{SHORT_NAMES[c] + ', ' + str(h) + ' steps':>24}" for c, h in columns)]
+    for agents, table in tables.items():
+        cells = [table["horizons"][h][c] for c, h in columns]
+        lines.append(f"{agents:6d}" + "".join(f"{r['swarmnet']:12.4g} /{r['constant_velocity']:10.4g}" for r in cells))
+    return "\n".join(lines)
+
+
+SHORT_NAMES = {"ours": "ours", "authors": "authors'"}
+
+
+def predict_episode(model, data, episode):
+    """Roll the model out from an episode's first W states to its end: (T - W, A, 4)."""
+    states = np.asarray(data["states"], dtype=np.float32)
+    graph = next(g for g, members in sn.graph_groups(data) if episode in members)
+    W = model.config.window
+    if states.shape[1] < W + 1:
+        raise ValueError(f"episodes of {states.shape[1]} steps: a rollout needs at least {W + 1} "
+                         f"(the model's window of {W} and one step to predict)")
+    window, future = sn.gather(states, np.array([[episode, 0]]), W, len(states[episode]) - W)
+    predictions, _ = sn.rollout_forward(window, model.params, model.config, graph, model.scales,
+                                     future.shape[1], future[:, :, graph.context], keep=False)
+    return predictions[0], graph
+
+
+def obstacle_in_the_way(data, episode, step):
+    """Whether an obstacle of `episode` stands between the flock and the goal at `step`: the
+    segment from the agents' centre to the goal passes through it, so a prediction from there
+    must go round it."""
+    kind, now = sn.node_kinds(data)[episode], data["states"][episode, step, :, :2].astype(np.float64)   # (N,), (N, 2)
+    if not (kind == sims.GOAL).any():
+        return False
+    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    start, goal = now[kind == sims.AGENT].mean(axis=0), now[kind == sims.GOAL][0]
+    for centre in now[kind == sims.OBSTACLE]:
+        along = np.clip(np.dot(centre - start, goal - start) / max(np.dot(goal - start, goal - start), 1e-12), 0, 1)
+        if np.linalg.norm(start + along * (goal - start) - centre) < radius:   # the segment's nearest point
+            return True
+    return False
+
+
+def route(data, episode, agents, predicted):
+    """How a rollout's agents end and pass the obstacles, each beside the truth's as (predicted,
+    true): "goal", the mean distance to the goal at the last step; "clearance", the closest
+    approach to an obstacle's surface (negative: inside); "inside", the share of agent-steps
+    inside an obstacle. predicted (P, A, 4), the episode's last P steps."""
+    states, kind = data["states"][episode].astype(np.float64), sn.node_kinds(data)[episode]   # (T, N, 4), (N,)
+    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
+    goal, obstacles = states[0, kind == sims.GOAL, :2], states[0, kind == sims.OBSTACLE, :2]
+    gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
+            for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
+    ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]
+    return {"goal": tuple(map(float, ends)), "clearance": tuple(float(g.min()) for g in gaps),
+            "inside": tuple(float((g < 0).mean()) for g in gaps)}
+
+
+def held_out_episodes(model, data, log, split="test"):
+    """The test split (or the validation split, to choose settings on) when `data` is a file the
+    model was trained on, else every episode."""
+    which = sn.trained_on(model, data)
+    if which is not None:
+        chosen = sn.training_files(model.info)[which]["split"][split]
+        name = "test" if split == "test" else "validation"
+        log(f"this is the model's training file: evaluating its {len(chosen)} held-out {name} episodes")
+        return np.array(chosen)
+    return np.arange(len(data["states"]))
