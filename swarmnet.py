@@ -241,16 +241,12 @@ class Config:
     horizons: tuple = (1, 3, 5, 10)   # curriculum: prediction steps of each stage (authors)
     epochs: tuple = (10, 5, 3, 3)     # epochs of each stage (authors)
     batch: tuple = (1024, 512, 256, 256)  # batch size of each stage (authors)
-    # Adam's learning rate in each stage. The authors kept 1e-3 throughout; here that throws the
-    # 10-step stage off (its first epoch's loss is 4.3 instead of 1.6, and the validation score
-    # rises) and leaves 40-step rollouts worse (18.19 against 16.58; docs/boids_results.md), so
-    # the long stages step more gently.
+    # Adam's learning rate in each stage: the authors' 1e-3 throughout throws the 10-step stage off
+    # (docs/boids_results.md), so the long stages step more gently.
     lr: tuple = (1e-3, 1e-3, 5e-4, 2.5e-4)
-    # Not in the paper, each off in a bare Config, which is the paper's model; CONFIGS["default"]
-    # turns on the first two (docs/ablations.md measures them):
-    # "change": the read-out is the change of all four components (the paper's); "kinematic": it is
-    # the change of velocity, and the position moves by dt x the new velocity plus a learned
-    # correction (the simulators' semi-implicit Euler step, x += v dt, built in).
+    # Not in the paper, each off in a bare Config (docs/ablations.md measures them). "change": the
+    # read-out is the change of all four components (the paper's); "kinematic": of the velocity,
+    # and the position moves by dt x the new velocity plus a learned correction.
     readout: str = "change"
     input_noise: float = 0.0          # training: N(0, s^2) on the input windows, s in units of delta
     clip_norm: float = 0.0            # training: the gradient's L2 norm clipped to this before Adam (0: off)
@@ -349,25 +345,15 @@ class Config:
 
 
 CONFIGS = {
-    # Half the authors' weights (263k): the edge MLPs, where the time goes, are narrower. On 5,000
-    # Boids episodes it beat a 66k-weight model given 40% more time (docs/boids_results.md).
-    # The mean over incoming edges, not the paper's sum: trained on 5 Boids agents, the mean's
-    # 40-step error on 3 to 40 agents stayed within 0.8-1.3x of its error on 5, where the sum's
-    # grew to 6e22 at 40 agents, for 5% more error on 5 agents (15.9 against 15.1;
-    # docs/swarm_sizes.md). `--aggregation sum` (or `--config paper`) is the paper's.
-    # The kinematic read-out and input noise of 0.3 typical steps: on 2,000 episodes and the same
-    # fixed curriculum they lowered the 40-step error by 31% on the authors' Boids variant (2.894
-    # -> 1.986, their convention) and by 35% on ours (11.01 -> 7.12, our convention), and the
-    # 5-step one by 18% and 29% (docs/ablations.md). `--readout change --input-noise 0` turns
-    # both off.
+    # Half the authors' weights (263k), narrower where the time goes (the edge MLPs;
+    # docs/boids_results.md); the mean over incoming edges, which serves any swarm size where the
+    # sum does not (docs/swarm_sizes.md); the kinematic read-out and input noise, which lower the
+    # error at every horizon (docs/ablations.md).
     "default": Config(aggregation="mean", readout="kinematic", input_noise=0.3),
-    # SwarmNet+: the default with dropout 0.2. On validation windows of a noisy swarm the central
-    # 90% of its MC-dropout futures covered 0.32, 0.38, 0.43, 0.45 and 0.37 of the simulator's at
-    # rates 0.05, 0.1, 0.2, 0.3 and 0.5; 0.2 is within 2 points of the best for a validation error
-    # 14% lower than 0.3's (docs/swarmnet_plus.md). Every rate is far too narrow without input noise.
+    # SwarmNet+: the default with the dropout rate chosen on validation windows (docs/swarmnet_plus.md).
     "plus": Config(aggregation="mean", readout="kinematic", input_noise=0.3, dropout=0.2),
-    # The demo's: the default's mechanisms at a tenth of its weights (24k) and one epoch a stage,
-    # so that --demo is a fixed amount of work of under a minute on two cores.
+    # The default's mechanisms at a tenth of its weights (24k) and one epoch a stage: --demo is a
+    # fixed amount of work of under a minute.
     "demo": Config(conv=(16, 32, 32), edge=(48, 48), node=(48,), aggregation="mean", readout="kinematic",
                    input_noise=0.3, epochs=(1, 1, 1, 1)),
     # The authors' sizes, training numbers and sum (design.md §4-5): 559k weights.
@@ -543,11 +529,10 @@ class LayoutTable:
 
 @dataclasses.dataclass(frozen=True)
 class BatchGraph:
-    """The edges of a batch whose windows have different edges (a chaser's chase graphs, a
-    recording where who sees whom changes): every edge of the batch in one flat list, with sparse
-    matrices that sum along them. Edge e of type t runs from node flat_src[t][e] of the batch's
-    B*N nodes to agent flat_dst[t][e] of its B*A agents, so one type's edge vectors are one
-    (E, H) array for the whole batch. It answers the graph step's questions as Graph does.
+    """The edges of a batch whose windows have different edges (a chaser's chase graphs): every
+    edge in one flat list, from node flat_src[t][e] of the batch's B*N nodes to agent
+    flat_dst[t][e] of its B*A agents, with sparse matrices that sum along them. It answers the
+    graph step's questions as Graph does.
     """
     agents: np.ndarray
     context: np.ndarray
@@ -683,8 +668,7 @@ def messages_backward(d_messages, cache):
 
 
 def edge_softmax(scores, graph, t):
-    """Softmax of the edges' scores among each agent's incoming edges of type t: weights that sum
-    to one over every agent's edges. scores (B, E_t), or (E,) on a BatchGraph; so are the weights."""
+    """Softmax of the scores (B, E_t) (or (E,) on a BatchGraph) over each agent's incoming edges."""
     top = graph.from_destinations(graph.max_into(scores, t)[..., None], t)[..., 0]   # each edge's agent's max
     exp = np.exp(scores - top)
     total = graph.into_destinations(exp[..., None], t, "sum")      # (B, A, 1)
@@ -694,11 +678,9 @@ def edge_softmax(scores, graph, t):
 def gather_forward(messages, graph, t, aggregation, score=None):
     """Each agent's incoming messages of type t gathered into one vector: (B, E_t, H) -> (B, A, H).
 
-    "sum" and "mean" are fixed weights on the edges (1, and 1 / in-degree). "attention" weighs
-    edge e by softmax_e(messages_e . score) over the agent's incoming edges: still an average, so it
-    does not grow with the swarm, but one that can single out the few neighbours that matter (the
-    one about to collide) where the mean dilutes them by the number of agents. With the score at
-    zero, where it starts, it is the mean.
+    "sum" and "mean" weigh the edges by 1 and 1 / in-degree. "attention" weighs edge e by
+    softmax_e(messages_e . score) over the agent's incoming edges: an average that does not grow
+    with the swarm but can single out the neighbour about to collide; at score 0 it is the mean.
     """
     if aggregation != "attention":
         return graph.into_destinations(messages, t, aggregation), (graph, t, aggregation)
@@ -830,11 +812,9 @@ def rollout_forward(window, params, config, graph, scales, steps, context=None, 
     """Predict `steps` steps by feeding every prediction back in place of the oldest state.
 
     window (B, W, N, 4); context (B, P, N - A, 4), the goal's and obstacles' states at the predicted
-    steps when the data knows them, else they stay where they were -> predictions (B, P, A, 4).
-    keep=False drops every step's cache at once (prediction only: memory stays one step's worth).
-    input_noise > 0 (SwarmNet+'s sampling, prediction only): at every step the model sees the
-    window plus N(0, input_noise^2) in arena units, drawn from `rng`, as the authors' code did;
-    the window it feeds forward keeps what was predicted.
+    steps, else they stay where they were -> predictions (B, P, A, 4). keep=False keeps no cache
+    (prediction only). input_noise > 0 (SwarmNet+'s sampling): every step sees the window plus
+    N(0, input_noise^2), arena units, as the authors' code did; what is fed forward is not noisy.
     """
     stepper, c_begin = config.rollout_begin(window, params, graph, scales, rng, active)
     predictions, caches = [], []
@@ -934,9 +914,8 @@ def adam_update(params, grads, state, lr, beta1=0.9, beta2=0.999, eps=1e-8):
         np.divide(m, step, out=step)
         step *= step_size
         p -= step
-        # The penalty shrinks the weights of dead units for ever; below the smallest normal float
-        # they turn denormal, and every product that reads a denormal runs several times slower
-        # (a trained model's step got markedly slower than an untrained one's). Flush them to zero.
+        # The penalty shrinks dead units' weights towards denormals, and every product that reads
+        # a denormal runs several times slower (docs/speed.md): flush them to zero.
         p[np.abs(p) < np.finfo(p.dtype).tiny] = 0
 
 
@@ -970,11 +949,7 @@ def gather(states, index, window, horizon):
 
 
 def graph_groups(data):
-    """Episodes grouped by node layout: [(Graph, episode indices)], one entry for most data sets.
-
-    A batch needs one graph; a file whose episodes differ in node kinds or edges is trained in
-    batches drawn from one group at a time.
-    """
+    """Episodes grouped by node layout (node kinds and edges): [(Graph, episode indices)]."""
     E, _, N, _ = data["states"].shape
     kinds = node_kinds(data)
     edges = np.broadcast_to(data["edge_type"], (E, N, N)).reshape(E, N * N)
@@ -1012,8 +987,7 @@ def _agent_mask(data):
 
 
 def measure_scales(data, episodes, dtype=np.float32):
-    """Scales from the given (training) episodes only: no statistic sees a test episode. `data`
-    and `episodes` may also be lists, one entry per file (files of different swarm sizes)."""
+    """Scales from the (training) episodes given, or lists of them, one per file."""
     if not isinstance(data, (list, tuple)):
         data, episodes = [data], [episodes]
     flats, changes = [], []
@@ -1035,10 +1009,6 @@ class TrainingError(RuntimeError):
     """Training became non-finite; the message says where. The last good checkpoint is kept."""
 
 
-class CheckpointError(ValueError):
-    """A checkpoint file is missing, damaged or not a SwarmNet checkpoint; the message says which."""
-
-
 @dataclasses.dataclass
 class Model:
     """What a checkpoint holds: the weights, the sizes they belong to, and the fixed units."""
@@ -1048,41 +1018,11 @@ class Model:
     info: dict = dataclasses.field(default_factory=dict)   # seed, split, data fingerprint, history
 
 
-def fingerprint(data):
-    """A short hash of everything the model reads from a data set (states, node kinds, edges, dt):
-    tells whether eval, predict or resume is looking at the training file."""
-    digest = hashlib.sha256()
-    for key in ("states", "node_kind", "edge_type", "dt"):
-        value = np.ascontiguousarray(data[key])
-        digest.update(f"{key} {value.dtype.str} {value.shape};".encode())
-        digest.update(value.tobytes())
-    return digest.hexdigest()[:16]
-
-
-def training_files(info):
-    """What a checkpoint knows of each file it was trained on: [{"data" (fingerprint), "data_meta",
-    "split"}]. The first file's are at the top of `info` (info["split"] is its split), the others'
-    in info["more_files"]."""
-    first = {key: info[key] for key in ("data", "data_meta", "split") if key in info}
-    return [first] + list(info.get("more_files", []))
-
-
-def trained_on(model, data):
-    """The index of `data` among the files the model was trained on, or None."""
-    mine = fingerprint(data)
-    return next((i for i, known in enumerate(training_files(model.info)) if known.get("data") == mine), None)
-
-
 @dataclasses.dataclass
 class TrainingState:
     """Where a training run is, so that it can go on after a stop to the same result as a run that
-    never stopped. A checkpoint keeps it beside the best model (`train --resume`).
-
-    Epochs draw their batches from `rng` when they begin; `epoch_rng` is its state at that moment,
-    so that an epoch a time budget cut part-way can draw the same batches again and go on after
-    the `batch` done ones. `best` and `best_params` are the best of the completed epochs: a
-    budget's last, partial epoch may give the checkpoint a better model, but a resumed run picks
-    its best as a run without the stop would have.
+    never stopped (`train --resume`). `epoch_rng` is `rng`'s state when the epoch drew its batches,
+    so that an epoch cut part-way draws them again; `best` is over completed epochs only.
     """
     params: dict                       # the current weights
     adam: dict                         # Adam's step count "t" and its moments "m.<name>", "v.<name>"
@@ -1103,10 +1043,9 @@ class TrainingState:
 def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=256):
     """Loss and gradients of the batch of windows `index` (B, 2), rolled out `horizon` steps.
 
-    The batch is worked through `micro_batch` windows at a time and the gradients are summed, each
-    part weighted by its share: the same numbers as in one go, but every array of a part fits in
-    the processor's cache, which is faster than one large batch on a laptop-sized cache. `rng`
-    (a numpy Generator) draws the input noise and the dropout masks; it may be None without them.
+    Worked through `micro_batch` windows at a time, each part weighted by its share: the same
+    numbers as in one go, but a part's arrays fit in the processor's cache (docs/speed.md). `rng`
+    draws the input noise and the dropout masks; it may be None without them.
     """
     if rng is None and (model.config.input_noise > 0 or model.config.dropout > 0):
         raise ValueError(f"input noise {model.config.input_noise} and dropout {model.config.dropout} draw random "
@@ -1129,14 +1068,12 @@ def batch_gradients(model, states, graph, index, horizon, rng=None, micro_batch=
     return loss, grads
 
 
-def _batches(parts, config, horizon, batch, rng, shapes=None):
-    """Shuffled batches of training windows: [(file, graph, index (B, 2))], each batch within one
-    file and one swarm shape. A batch whose windows have different edges gets a BatchGraph, so
-    that any mix of edge layouts keeps the configured batch size. `shapes`: each part's
-    shape_groups, when the caller has them already."""
+def _batches(parts, config, horizon, batch, rng):
+    """Shuffled batches of training windows: [(file, graph, index (B, 2))], each within one file
+    and one swarm shape; a batch whose windows have different edges gets a BatchGraph."""
     batches = []
     for p, part in enumerate(parts):
-        for table, members, layout in (part.shapes if shapes is None else shapes[p]):
+        for table, members, layout in part.shapes:
             index = window_index(np.intersect1d(members, part.split["train"]), part.states.shape[1],
                                  config.window, horizon)
             index = index[rng.permutation(len(index))]
@@ -1167,10 +1104,7 @@ class Part:
     states: np.ndarray                 # (E, T, N, 4)
     groups: list                       # graph_groups(data)
     split: dict                        # "train", "val", "test" -> episode indices
-
-    @property
-    def shapes(self):
-        return shape_groups(self.groups, len(self.states))
+    shapes: list                       # shape_groups(groups, E)
 
 
 def _as_files(data):
@@ -1180,23 +1114,16 @@ def _as_files(data):
 
 def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, max_minutes=None,
           log=print, val_windows=2048, split_seed=0, init=None):
-    """Train SwarmNet on an episode dict, or a list of them, with the curriculum of `config`;
-    returns the best Model.
+    """Train on an episode dict, or a list of them (e.g. swarms of different sizes, which share
+    the scales), with the curriculum of `config`; returns the best Model.
 
-    Each file's episodes are split into train / validation / test by `split_seed`, fixed by
-    default so that trainings with other `seed`s (the weights, the shuffling, dropout) are measured
-    on the same test episodes. Several files (e.g. swarms of different sizes) share the scales,
-    measured on all their training episodes; a batch holds windows of one file and one node layout.
-    The validation score, the normalised MSE at the curriculum's last horizon on (up to
-    `val_windows` per file) validation windows, picks the best weights. After every epoch the
-    checkpoint `out` is written with the best weights and the state that `resume` goes on from.
-    `epoch_scale` multiplies every stage's epochs; after `max_minutes` of wall-clock time training
-    stops cleanly with the best model so far. Raises TrainingError (keeping the checkpoint of the
-    last good epoch) when the loss, a gradient or the validation score becomes non-finite.
-
-    `init`, a trained Model, fine-tunes it: training starts from its weights and keeps its scales
-    (the input normalisation its weights were learned with); `config` must have its architecture
-    and usually trains only some weight groups (`config.trainable`).
+    `split_seed` splits each file into train / validation / test, fixed by default so that
+    trainings with other `seed`s are measured on the same test episodes. The normalised MSE on
+    validation windows at the last horizon picks the best weights; after every epoch they are
+    written to `out` with the state that `resume` goes on from. `epoch_scale` multiplies every
+    stage's epochs; after `max_minutes` training stops cleanly with the best model so far. `init`,
+    a trained Model, is fine-tuned: its weights and scales are the start, and `config` (its
+    architecture) usually trains only some weight groups (`config.trainable`).
     """
     files = _as_files(data)
     config = config.for_data(files).check()
@@ -1295,14 +1222,14 @@ def _validation_score(model, parts, val_indices, horizon):
     return float(np.dot(scores, weights) / max(sum(weights), 1e-300))
 
 
-def _epoch_batches(parts, config, horizon, batch, state, shapes):
+def _epoch_batches(parts, config, horizon, batch, state):
     """This epoch's shuffled batches; an epoch a stop cut part-way gets the same batches again
     (the generator's state at the epoch's start is kept), so that resuming continues it exactly."""
     if state.batch == 0:
         state.epoch_rng = state.rng.bit_generator.state
-        return _batches(parts, config, horizon, batch, state.rng, shapes)
+        return _batches(parts, config, horizon, batch, state.rng)
     now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
-    batches = _batches(parts, config, horizon, batch, state.rng, shapes)
+    batches = _batches(parts, config, horizon, batch, state.rng)
     state.rng.bit_generator.state = now
     return batches
 
@@ -1354,9 +1281,12 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
     """The training loop of `train` and `resume`: from `state` to the end of the curriculum."""
     started = time.perf_counter()
     config, info = model.config, model.info
-    parts = [Part(np.asarray(one["states"], dtype=np.float32), graph_groups(one),
-                  {k: np.array(v, dtype=int) for k, v in known["split"].items()})
-             for one, known in zip(files, training_files(info))]
+    parts = []
+    for one, known in zip(files, training_files(info)):
+        groups = graph_groups(one)
+        parts.append(Part(np.asarray(one["states"], dtype=np.float32), groups,
+                          {k: np.array(v, dtype=int) for k, v in known["split"].items()},
+                          shape_groups(groups, len(one["states"]))))
     T = min(part.states.shape[1] for part in parts)
     stages = _stages(config, info["epoch_scale"], T)
     val_horizon = min(max(config.horizons), T - config.window)
@@ -1365,10 +1295,10 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
         for part in parts]
     planned = sum(n * len(window_index(part.split["train"], part.states.shape[1], config.window, h)) * h
                   for h, n, _, _ in stages for part in parts)
-    shapes, done_before = [part.shapes for part in parts], state.done
+    done_before = state.done
     while state.stage <= len(stages):
         horizon, epochs, batch, lr = stages[state.stage - 1]
-        batches = _epoch_batches(parts, config, horizon, batch, state, shapes)
+        batches = _epoch_batches(parts, config, horizon, batch, state)
         epoch_start, out_of_time = time.perf_counter(), False
         for p, graph, index in batches[state.batch:]:
             training_step(model, state, parts[p].states, graph, index, horizon, lr, out)
@@ -1398,7 +1328,8 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
             f"{' (part)' if not complete else ''}  train {record['train']:.4f}  val({val_horizon}) {score:.4f}"
             f"{' *' if improved else '  '}  {rate:,.0f} windows/s  {clock(elapsed)} elapsed, ~{clock(left)} left"
             + (f"  (batches of {windows / len(batches):.0f} windows on average, not {batch}: "
-               f"{sum(len(s) for s in shapes)} swarm shapes, which cannot share a batch)" if split_by_shapes else ""))
+               f"{sum(len(part.shapes) for part in parts)} swarm shapes, which cannot share a batch)"
+               if split_by_shapes else ""))
         if out_of_time:
             log(f"stopping: the budget of {max_minutes} minutes is used up; keeping the best model "
                 f"(val {min(score, state.best):.4f})" + (f"; `train --resume` goes on from {out}" if out else ""))
@@ -1431,6 +1362,35 @@ def evaluate_windows(model, states, index, horizon, groups, batch=512):
 
 
 # ---- 9. Checkpoint files -----------------------------------------------------------------------
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, damaged or not a SwarmNet checkpoint; the message says which."""
+
+
+def fingerprint(data):
+    """A short hash of everything the model reads from a data set (states, node kinds, edges, dt):
+    tells whether eval, predict or resume is looking at the training file."""
+    digest = hashlib.sha256()
+    for key in ("states", "node_kind", "edge_type", "dt"):
+        value = np.ascontiguousarray(data[key])
+        digest.update(f"{key} {value.dtype.str} {value.shape};".encode())
+        digest.update(value.tobytes())
+    return digest.hexdigest()[:16]
+
+
+def training_files(info):
+    """What a checkpoint knows of each file it was trained on: [{"data" (fingerprint), "data_meta",
+    "split"}]. The first file's are at the top of `info` (info["split"] is its split), the others'
+    in info["more_files"]."""
+    first = {key: info[key] for key in ("data", "data_meta", "split") if key in info}
+    return [first] + list(info.get("more_files", []))
+
+
+def trained_on(model, data):
+    """The index of `data` among the files the model was trained on, or None."""
+    mine = fingerprint(data)
+    return next((i for i, known in enumerate(training_files(model.info)) if known.get("data") == mine), None)
+
 
 CHECKPOINT_FORMAT = "swarmnet-checkpoint-2"
 

@@ -881,7 +881,8 @@ def test_windows_with_different_edges_share_full_batches():
     data = chaser_with_its_own_graphs()
     assert len(sn.graph_groups(data)) > 5                          # many layouts, one swarm shape
     split = {k: v for k, v in sn.split_episodes(40, 0).items()}
-    part = sn.Part(data["states"].astype(np.float32), sn.graph_groups(data), split)
+    groups = sn.graph_groups(data)
+    part = sn.Part(data["states"].astype(np.float32), groups, split, sn.shape_groups(groups, 40))
     batches = sn._batches([part], QUICK, 3, 64, np.random.default_rng(0))
     sizes = sorted(len(index) for _, _, index in batches)
     assert sizes[1:] == [64] * (len(sizes) - 1)                    # every batch full but one
