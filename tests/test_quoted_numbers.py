@@ -1,11 +1,21 @@
-"""The README's results at a glance quote the committed results/*.json: every number in a row's
-"measured here" cell is the file's figure to the digits shown (the demo's block is checked in
-test_training.py)."""
+"""Every measured figure that README.md and RESULTS.md quote is the figure of a committed
+results/*.json, to the digits shown (the README's demo block is checked in test_training.py):
+
+* the README's results at a glance: every number in a row's "measured here" cell;
+* RESULTS.md: every number of every paragraph and table row, in order, is accounted for below
+  (RESULTS_MD): a figure read from its file, one derived from the files (a ratio, a fall in per
+  cent, a sum of training times), a figure of the paper (paper.py), or a parameter of the run
+  written as a plain number.
+"""
+import functools
 import json
 import os
 import re
 
 import pytest
+
+import experiments as ex
+import paper
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -23,7 +33,9 @@ QUOTED = {
     "one model for any swarm size": ("sizes.json", [
         "rows.single.5.authors.40.mean", "rows.single.40.authors.40.mean", "rows.single_tuned.40.authors.40.mean"]),
 }
-NUMBER = re.compile(r"\d[\d,]*(?:\.\d+)?")
+# a number (1,000 or 0.513, not the 1 of Conv1D) or a time (4h08m counts minutes, 88m31s seconds)
+NUMBER = re.compile(r"(?<![\w.])(?:\d+h\d\dm|\d+m\d\ds|\d{1,3}(?:,\d{3})+(?:\.\d+)?|\d+(?:\.\d+)?)")
+TIME = re.compile(r"(\d+)([hm])(\d\d)[ms]")
 
 
 def measured_cell(readme, begins):
@@ -60,3 +72,473 @@ def test_the_readme_quotes_its_results_file(begins):
 def test_a_figure_off_by_one_in_its_last_digit_is_caught():
     assert agrees("2.645", 2.644864770243086) and agrees("17.9", 17.893794934315498)
     assert not agrees("2.646", 2.644864770243086) and not agrees("17.8", 17.893794934315498)
+
+
+# ---- RESULTS.md, number by number ----------------------------------------------------------------
+
+RESULT_FILES = ("table1", "table2", "samples", "sizes")
+
+
+@functools.lru_cache(maxsize=None)
+def results_files():
+    files = {}
+    for name in RESULT_FILES:
+        with open(os.path.join(ROOT, "results", f"{name}.json")) as f:
+            files[name] = json.load(f)
+    return files
+
+
+class Figure:
+    """A measured figure: what it is (named in a failure) and how it is read or derived from the files."""
+
+    def __init__(self, what, compute):
+        self.what, self.compute = what, compute
+
+    def __call__(self, files):
+        return self.compute(files)
+
+
+def at(name, path):
+    return Figure(f"results/{name}.json {path}", lambda files: lookup(files[name], path))
+
+
+def t1(simulator, model, steps, stat="mean", variant="authors", convention="authors"):
+    """Table I's cell: the authors' data variant and convention unless told."""
+    return at("table1", f"rows.{variant}.{simulator}.{model}.{convention}.{steps}.{stat}")
+
+
+def t2(model, steps, stat="mean", convention="authors"):
+    return at("table2", f"rows.{model}.{convention}.{steps}.{stat}")
+
+
+def samples(demonstrations, steps):
+    return at("samples", f"rows.{demonstrations}.authors.{steps}.mean")
+
+
+def sizes(row, agents, steps, convention="authors"):
+    return at("sizes", f"rows.{row}.{agents}.{convention}.{steps}.mean")
+
+
+def paper1(model, simulator, steps, stat=0):
+    return Figure(f"paper.TABLE1 {model} {simulator} {steps}",
+                  lambda files: paper.TABLE1[model][simulator][steps][stat])
+
+
+def paper2(model, steps, stat=0):
+    return Figure(f"paper.TABLE2 {model} {steps}", lambda files: paper.TABLE2[model][steps][stat])
+
+
+def ratio(a, b):
+    return Figure(f"({a.what}) / ({b.what})", lambda files: a(files) / b(files))
+
+
+def fall(before, after):
+    """By how many per cent `after` is below `before`."""
+    return Figure(f"per cent by which ({after.what}) is below ({before.what})",
+                  lambda files: 100 * (1 - after(files) / before(files)))
+
+
+def rise(before, after):
+    return Figure(f"per cent by which ({after.what}) is above ({before.what})",
+                  lambda files: 100 * (after(files) / before(files) - 1))
+
+
+def least(what, figures):
+    return Figure(f"the least of {what}", lambda files: min(f(files) for f in figures))
+
+
+def most(what, figures):
+    return Figure(f"the most of {what}", lambda files: max(f(files) for f in figures))
+
+
+def scaled(figure, factor, what):
+    return Figure(f"({figure.what}) {what}", lambda files: figure(files) * factor)
+
+
+def in_minutes(figure):
+    return scaled(figure, 1 / 60, "in minutes")
+
+
+def _trainings(files, name, seeds, match):
+    """The training seconds of `name`'s checkpoints of training seeds `seeds` (all if None) whose file
+    name contains `match`."""
+    return [seconds for file, seconds in files[name]["training_seconds"].items()
+            if match in file and (seeds is None or int(re.search(r"__seed(\d+)", file).group(1)) in seeds)]
+
+
+def trained(name, seeds=None, match=""):
+    """The seconds of training of those checkpoints, in all."""
+    return Figure(f"results/{name}.json training_seconds of seeds {seeds or 'all'} {match}".rstrip(),
+                  lambda files: sum(_trainings(files, name, seeds, match)))
+
+
+def trainings(name, seeds=None, match=""):
+    """How many trainings those are."""
+    return Figure(f"the number of results/{name}.json trainings of seeds {seeds or 'all'} {match}".rstrip(),
+                  lambda files: len(_trainings(files, name, seeds, match)))
+
+
+def wall(name):
+    return at(name, "wall_seconds_this_run")
+
+
+# Table I's seed 1 and Table II's seeds 1 and 2 ran with --jobs 2 on an idle machine; seed 0 of both
+# one training at a time beside other work.
+TABLE2_CORE_USE = Figure("per cent of results/table2.json's wall time x jobs that seeds 1 and 2 trained",
+                         lambda files: 100 * trained("table2", {1, 2})(files)
+                         / (files["table2"]["jobs"] * files["table2"]["wall_seconds_this_run"]))
+TABLE1_SEED1_TIME = trained("table1", {1})
+
+
+def in_two_workers(seconds):
+    """The minutes `seconds` of training take in two workers that keep the cores as busy as Table II's did."""
+    return Figure(f"({seconds.what}) in minutes / 2 workers / Table II's use of the cores",
+                  lambda files: seconds(files) / 60 / 2 / (TABLE2_CORE_USE(files) / 100))
+
+
+TABLE1_SHARED = Figure("results/table1.json's seed-1 trainings that results/table2.json made",
+                       lambda files: len([file for file in files["table1"]["training_seconds"]
+                                          if "__seed1" in file and file in files["table2"]["training_seconds"]]))
+TABLE1_SEED1_RAN = Figure("results/table1.json's seed-1 trainings that results/table2.json did not make",
+                          lambda files: trainings("table1", {1})(files) - TABLE1_SHARED(files))
+
+
+def paper_scale_hours(name):
+    """`experiments.py list`'s expected training at --scale paper, one seed, from the rates of
+    results/*.json."""
+    def compute(files):
+        steps, _ = ex.EXPERIMENTS[name][0](os.path.join(ROOT, "results", "work", "paper"), ex.SCALES["paper"], 1)
+        return ex.expected_seconds(steps, ex.measured_rates(os.path.join(ROOT, "results"))) / 3600
+    return Figure(f"experiments.py list: {name}'s hours of training at --scale paper", compute)
+
+
+# The small scale's curriculum as the text says it: 2, 1, 1, 2 epochs at horizons 1, 3, 5, 10.
+CURRICULUM = [2, 1, 1, 2, 1, 3, 5, 10]
+SIMULATORS = ("boids", "social", "chaser")
+SIZES = (3, 5, 7, 10, 20, 40)
+LARGER = (7, 10, 20, 40)                     # the sizes the fine-tuning is on
+RUNGS = ("nri", "decoder", "decoder-context", "decoder-conv", "decoder-conv-context", "swarmnet")
+CONTEXT = "swarmnet"
+NO_CONTEXT = "swarmnet-no-context"
+WITH_CONTEXT = ("decoder-context", "decoder-conv-context", CONTEXT)       # Table II's rungs with context
+
+
+def table1_row(model, variant, with_paper):
+    """A row of Table I: each column's mean ± std (the paper's mean in brackets, like for like)."""
+    return [figure for steps in (5, 40) for simulator in SIMULATORS for figure in
+            [t1(simulator, model, steps, "mean", variant), t1(simulator, model, steps, "std", variant)]
+            + ([paper1(model, simulator, steps)] if with_paper else [])]
+
+
+def table1_baseline(method):
+    return [t1(simulator, method, steps) for steps in (5, 40) for simulator in SIMULATORS]
+
+
+def table2_row(model):
+    return [figure for steps in (5, 40) for figure in
+            (t2(model, steps), t2(model, steps, "std"), paper2(model, steps), paper2(model, steps, 1))]
+
+
+def samples_row(demonstrations):
+    return [demonstrations] + [samples(demonstrations, steps) for steps in (1, 5, 10, 20, 40)]
+
+
+def sizes_row(row, agents):
+    return [sizes(row, n, steps) for n in agents for steps in (5, 40)]
+
+
+def to_five(agents, steps):
+    """The 5-agent model's error on `agents` agents against its error on 5."""
+    return ratio(sizes("single", agents, steps), sizes("single", 5, steps))
+
+
+def mix_to_single(agents, steps):
+    return ratio(sizes("mix", agents, steps), sizes("single", agents, steps))
+
+
+def tuning_gain(row, agents, steps):
+    return fall(sizes(row, agents, steps), sizes(f"{row}_tuned", agents, steps))
+
+
+def _size_ratio_spread(files):
+    """How much more or less than in the authors' convention the ratios RESULTS.md quotes (a model on
+    n agents against on 5; one model against another on the same size) are in ours, in per cent."""
+    rows = files["sizes"]["rows"]
+    def error(row, n, steps, convention):
+        return rows[row][str(n)][convention][str(steps)]["mean"]
+    def spread(a, b):
+        return abs((error(*a, "ours") / error(*b, "ours")) / (error(*a, "authors") / error(*b, "authors")) - 1)
+    spreads = [spread(("single", n, h), ("single", 5, h)) for n in SIZES for h in (5, 40)]
+    spreads += [spread((row, n, h), (other, n, h)) for row in rows for other in rows for n in map(int, rows[row])
+                if str(n) in rows[other] for h in (5, 40)]
+    return 100 * max(spreads)
+
+
+SIZE_RATIO_SPREAD = Figure("the most per cent by which a ratio of results/sizes.json differs between the conventions",
+                           _size_ratio_spread)
+CONSTANT_VELOCITY_RATIOS = [ratio(sizes("constant_velocity", n, 40), sizes(row, n, 40))
+                            for row, agents in (("single", SIZES), ("mix", SIZES), ("single_tuned", LARGER),
+                                                ("mix_tuned", LARGER)) for n in agents]
+TUNED_AGAINST_MIX_AT_5 = [Figure(f"per cent between the fine-tuned 5-agent model and {row} on {n} agents at 5 steps",
+                                 lambda files, row=row, n=n: 100 * abs(sizes("single_tuned", n, 5)(files)
+                                                                       / sizes(row, n, 5)(files) - 1))
+                          for row in ("mix", "mix_tuned") for n in LARGER]
+TUNING_SECONDS = [Figure(f"results/sizes.json training_seconds of {file}", lambda files, file=file:
+                         files["sizes"]["training_seconds"][file])
+                  for file in results_files()["sizes"]["training_seconds"] if "__tuned" in file]
+
+# RESULTS.md: section (how its heading begins) -> every paragraph and table row in it that has a
+# number, in order: (how it begins, its numbers in order). A plain number is a parameter of the run
+# (episodes, seeds, epochs, horizons, sizes); a Figure is checked against the files; a tuple is one
+# figure the text gives for each of several.
+RESULTS_MD = {
+    "# Results": [
+        ("Each section is one command", [50000]),
+    ],
+    "## Do the paper's findings hold here?": [
+        ("Every experiment has run at", [1000, 6, 21, 50000]),
+        ("| SwarmNet (Context) is the best model everywhere", [2, 12, 3, 5, 40, 2, 12]),
+        ("| context matters most at 40 steps", [
+            40, paper1(NO_CONTEXT, "boids", 40), paper1(CONTEXT, "boids", 40), 40,
+            paper1(NO_CONTEXT, "boids", 5), paper1(CONTEXT, "boids", 5), 5,
+            2, t1("boids", NO_CONTEXT, 40), t1("boids", CONTEXT, 40), 40, t1("boids", NO_CONTEXT, 5),
+            t1("boids", CONTEXT, 5), 5, t1("social", NO_CONTEXT, 40), t1("social", CONTEXT, 40),
+            t1("social", NO_CONTEXT, 5), t1("social", CONTEXT, 5)]),
+        ("| the ladder at 40 steps is not monotone", [
+            40, *[paper2(m, 40) for m in RUNGS[1:]], 3, *[t2(m, 40) for m in RUNGS[1:]], 40]),
+        ("| the long-horizon error degrades only below", [
+            5000, 40, *[samples(n, 40) for n in (1000, 2000, 4000, 8000)], 1000, 2000, 4000, 8000, 8000, 6, 21]),
+        ("| SwarmNet on Boids:", [
+            paper1(CONTEXT, "boids", 5), paper1(CONTEXT, "boids", 40), 5, 40, 50000,
+            t1("boids", CONTEXT, 5), t1("boids", CONTEXT, 5, "std"), t1("boids", CONTEXT, 40),
+            t1("boids", CONTEXT, 40, "std"), 800, samples(8000, 5), samples(8000, 40), 8000, 40, 800, 8000, 5]),
+        ("| one model for other swarm sizes", [
+            5, 40, 3, 40, least("the 5-agent model's 40-step error on n agents / on 5", [
+                to_five(n, 40) for n in SIZES if n != 5]),
+            most("the same", [to_five(n, 40) for n in SIZES if n != 5]), 5,
+            least("the fine-tuning's gains at 40 steps", [tuning_gain("single", n, 40) for n in LARGER]),
+            most("the same", [tuning_gain("single", n, 40) for n in LARGER])]),
+    ],
+    "## Table I:": [
+        ("1,000 episodes of each swarm", [1000, 800, 100, 0, 0, 1, *CURRICULUM, 3, 10, 2]),
+        ("**Time.**", [
+            trainings("table1", {0}), 0, trained("table1", {0}), 1, TABLE1_SEED1_TIME, TABLE1_SEED1_RAN,
+            wall("table1"), TABLE1_SHARED, in_two_workers(TABLE1_SEED1_TIME), in_minutes(TABLE1_SEED1_TIME), 2,
+            TABLE2_CORE_USE, 0, trained("table1", {0}), ratio(trained("table1", {0}), TABLE1_SEED1_TIME)]),
+        ("| method | Boids, 5 |", [5, 5, 5, 40, 40, 40]),
+        ("| Kipf's NRI |", table1_row("nri", "authors", True)),
+        ("| LSTM |", table1_row("lstm", "authors", True)),
+        ("| SwarmNet |", table1_row(NO_CONTEXT, "authors", True)),
+        ("| **SwarmNet (Context)** |", table1_row(CONTEXT, "authors", True)),
+        ("| copy last state |", table1_baseline("copy_last")),
+        ("| constant velocity |", table1_baseline("constant_velocity")),
+        ("| method | Boids, 5 |", [5, 5, 5, 40, 40, 40]),
+        ("| Kipf's NRI |", table1_row("nri", "ours", False)),
+        ("| LSTM |", table1_row("lstm", "ours", False)),
+        ("| SwarmNet |", table1_row(NO_CONTEXT, "ours", False)),
+        ("| **SwarmNet (Context)** |", table1_row(CONTEXT, "ours", False)),
+        ("**Where it agrees.**", [
+            40, t1("boids", NO_CONTEXT, 40), t1("boids", CONTEXT, 40), 40, t1("boids", NO_CONTEXT, 5),
+            t1("boids", CONTEXT, 5), 5, paper1(NO_CONTEXT, "boids", 40), paper1(CONTEXT, "boids", 40),
+            paper1(NO_CONTEXT, "boids", 5), paper1(CONTEXT, "boids", 5), t1("social", NO_CONTEXT, 40),
+            t1("social", CONTEXT, 40), 40, paper1(NO_CONTEXT, "social", 40), paper1(CONTEXT, "social", 40), 40,
+            t1("boids", CONTEXT, 40), t1("boids", CONTEXT, 40, "std"), paper1(CONTEXT, "boids", 40),
+            paper1(CONTEXT, "boids", 40, 1)]),
+        ("**Where it differs, and why we think so.**", [
+            5, t1("social", CONTEXT, 5), paper1(CONTEXT, "social", 5),
+            ratio(t1("social", CONTEXT, 5), paper1(CONTEXT, "social", 5)), t1("social", CONTEXT, 40),
+            paper1(CONTEXT, "social", 40), 40, t1("chaser", CONTEXT, 5), paper1(CONTEXT, "chaser", 5),
+            ratio(t1("chaser", CONTEXT, 5), paper1(CONTEXT, "chaser", 5)), t1("chaser", CONTEXT, 40),
+            paper1(CONTEXT, "chaser", 40), 50000, 800]),
+        ("The rivals differ in the other direction", [
+            40, t1("boids", "lstm", 40), paper1("lstm", "boids", 40), t1("chaser", "lstm", 40),
+            paper1("lstm", "chaser", 40), t1("boids", "nri", 40), paper1("nri", "boids", 40), t1("social", "nri", 40),
+            paper1("nri", "social", 40), 5, (t1("chaser", "nri", 5), t1("chaser", "lstm", 5)),
+            paper1("nri", "chaser", 5), paper1("lstm", "chaser", 5)]),
+    ],
+    "## Table II:": [
+        ("1,000 episodes of the authors' Boids", [
+            1000, 800, 100, 0, 0, 1, 2, *CURRICULUM, 3, 10, 0.3, 0, trainings("table2", {0}), trained("table2", {0}),
+            1, 2, trainings("table2", {1, 2}), trained("table2", {1, 2}), wall("table2"), TABLE2_CORE_USE]),
+        ("| method | 5 steps |", [5, 40]),
+        *[(f"| {label} |", table2_row(model)) for label, model in (
+            ("Kipf's NRI", "nri"), ("Decoder", "decoder"), ("Decoder (Context)", "decoder-context"),
+            ("Decoder+Conv1D", "decoder-conv"), ("Decoder+Conv1D (Context)", "decoder-conv-context"),
+            ("**SwarmNet (Context)**", "swarmnet"))],
+        ("| copy last state |", [t2("copy_last", 5), t2("copy_last", 40)]),
+        ("| constant velocity |", [t2("constant_velocity", 5), t2("constant_velocity", 40)]),
+        ("**Where it agrees.**", [
+            40, t2("decoder-conv-context", 40), t2(CONTEXT, 40), 5, t2("decoder-conv-context", 5), t2(CONTEXT, 5),
+            paper2("decoder-conv-context", 40), paper2(CONTEXT, 40), paper2("decoder-conv-context", 5),
+            paper2(CONTEXT, 5), 40, t2(CONTEXT, 40), t2(CONTEXT, 40, "std"), paper2(CONTEXT, 40),
+            paper2(CONTEXT, 40, 1), t2("decoder-context", 40), t2("decoder-context", 40, "std"),
+            t2("decoder-conv-context", 40), t2("decoder-conv-context", 40, "std")]),
+        ("**Where it differs, and why we think so.**", [
+            40, least("the rungs without context at 40 steps", [t2("decoder", 40), t2("decoder-conv", 40)]),
+            most("the same", [t2("decoder", 40), t2("decoder-conv", 40)]),
+            paper2("decoder", 40), paper2("decoder-conv", 40),
+            least("the rungs with context at 40 steps", [t2(m, 40) for m in WITH_CONTEXT]),
+            most("the same", [t2(m, 40) for m in WITH_CONTEXT]),
+            40, paper2("decoder", 40), paper2("decoder-context", 40),
+            ratio(t2("decoder", 40), t2("decoder-context", 40)),
+            800, 50000, *[paper2(m, 40) for m in RUNGS[1:]], t2("decoder", 40), t2("decoder-conv", 40),
+            t2("decoder-context", 40), t2("decoder-conv-context", 40), t2(CONTEXT, 40)]),
+        ("At 5 steps every model is", [
+            5, least("each rung's 5-step error / the paper's", [ratio(t2(m, 5), paper2(m, 5)) for m in RUNGS]),
+            most("the same", [ratio(t2(m, 5), paper2(m, 5)) for m in RUNGS]), 5000, 40, t2("nri", 40),
+            t2("nri", 40, "std"), paper2("nri", 40), 5, t2("nri", 40, "std"), t2("nri", 40), 40]),
+    ],
+    "## Error against the number of training demonstrations": [
+        ("SwarmNet (Context) on the authors' Boids", [
+            0, *CURRICULUM, 80, 0.8, 0, 1000, 1250, 500, 1, trainings("samples"), trained("samples")]),
+        ("| training demonstrations |", [1, 5, 10, 20, 40]),
+        *[(f"| {n:,} |", samples_row(n)) for n in (1000, 2000, 4000, 8000)],
+        ("**Where it agrees.**", [
+            1000, 8000, 1, fall(samples(1000, 1), samples(8000, 1)), 5, fall(samples(1000, 5), samples(8000, 5)),
+            20, fall(samples(1000, 20), samples(8000, 20)), 40, fall(samples(1000, 40), samples(8000, 40)),
+            1000, samples(1000, 40), 40, t1("boids", "constant_velocity", 40)]),
+        ("**Where it differs.**", [
+            5000, 8000, 40, fall(samples(1000, 40), samples(2000, 40)), 1000, 2000,
+            fall(samples(2000, 40), samples(4000, 40)), 2000, 4000, fall(samples(4000, 40), samples(8000, 40)),
+            4000, 8000, 6, 21, 1000, 100000, paper_scale_hours("samples"), 8000, 40, samples(8000, 40),
+            paper1(CONTEXT, "boids", 40), 50000, 4000, 40, 4000]),
+    ],
+    "## One model for any swarm size": [
+        ("Our Boids variant", [
+            0, *CURRICULUM, 1000, 5, 800, 200, 3, 5, 7, 10, 20, 800, 100, *SIZES, 100, 5, 80, 1, 3, 2, 1,
+            trainings("sizes"), trained("sizes"),
+            trained("sizes", match="mix3-5-7-10-20__swarmnet__e2-1-1-2__seed0.npz"),
+            wall("sizes"), 40, 5, 40, SIZE_RATIO_SPREAD]),
+        ("| model | 3 agents |", list(SIZES)),
+        ("| trained on 5 agents |", [5, *sizes_row("single", SIZES)]),
+        ("| trained on the mix of 3-20 |", [3, 20, *sizes_row("mix", SIZES)]),
+        ("| 5 agents, fine-tuned on that size |", [5, *sizes_row("single_tuned", LARGER)]),
+        ("| the mix, fine-tuned on that size |", sizes_row("mix_tuned", LARGER)),
+        ("| constant velocity |", sizes_row("constant_velocity", SIZES)),
+        ("**What it shows.**", [
+            5, 40, 7, 40, least("the 5-agent model's 40-step error on 7 to 40 agents / on 5",
+                                [to_five(n, 40) for n in LARGER]),
+            most("the same", [to_five(n, 40) for n in LARGER]), 5, to_five(3, 40), 3, 5,
+            to_five(10, 5), 5, 10, to_five(20, 5), 20, to_five(40, 5), 40,
+            least("constant velocity's 40-step error / each model's", CONSTANT_VELOCITY_RATIOS),
+            most("the same", CONSTANT_VELOCITY_RATIOS), 40, 40, (mix_to_single(10, 40), mix_to_single(20, 40)),
+            5, 10, 20, mix_to_single(40, 40), 40, 3, mix_to_single(3, 40), 160, 3, 5, 800, 5]),
+        ("**Fine-tuning**", [
+            least("the fine-tunings' seconds", TUNING_SECONDS), in_minutes(most("the same", TUNING_SECONDS)), 80, 5,
+            40, tuning_gain("single", 7, 40), 7, tuning_gain("single", 10, 40), 10, tuning_gain("single", 20, 40), 20,
+            tuning_gain("single", 40, 40), 40, 5,
+            least("the fine-tuning's gains at 5 steps", [tuning_gain("single", n, 5) for n in LARGER]),
+            most("the same", [tuning_gain("single", n, 5) for n in LARGER]), 5, 40, 5, 5,
+            most("per cent between the fine-tuned 5-agent model and the mix, at 5 steps", TUNED_AGAINST_MIX_AT_5),
+            tuning_gain("mix", 40, 40), 40, 40, 7, rise(sizes("mix", 7, 40), sizes("mix_tuned", 7, 40)), 40, 7]),
+        ("**What we do not know.**", [2000, 5, 5, 3, 40]),
+    ],
+}
+
+def blocks(page):
+    """The page's headings, paragraphs and table rows, in order: (the text as written, the text
+    whose numbers count: without code blocks, inline code and link targets)."""
+    page = re.sub(r"^```.*?^```", "", page, flags=re.S | re.M)
+    found, paragraph = [], []
+    for line in page.splitlines() + [""]:
+        if not line.strip() or line.startswith(("|", "#")):
+            if paragraph:
+                found.append(" ".join(paragraph))
+                paragraph = []
+            if line.strip():
+                found.append(line)
+        else:
+            paragraph.append(line.strip())
+    return [(text, re.sub(r"\]\([^)]*\)", "]", re.sub(r"`[^`]*`", "", text))) for text in found]
+
+
+def sections(page):
+    """{heading: [(text, counted text) of each block with a number]}, in order."""
+    found, heading = {}, None
+    for text, counted in blocks(page):
+        if text.startswith("#"):
+            heading = text
+            found[heading] = []
+        elif NUMBER.search(counted):
+            found[heading].append((text, counted))
+    return found
+
+
+def figure_agrees(shown, value):
+    """`agrees`, for a time too: 4h08m is counted in minutes and 88m31s in seconds; `value` in seconds."""
+    time = TIME.fullmatch(shown)
+    if time is None:
+        return agrees(shown, value)
+    big, unit, small = time.groups()
+    return agrees(str(int(big) * 60 + int(small)), value / (60 if unit == "h" else 1))
+
+
+def check_block(where, counted, figures, files):
+    """Every number of the block `counted` against `figures`: a list of failures, empty if it agrees."""
+    shown = NUMBER.findall(counted)
+    if len(shown) != len(figures):
+        return [f"{where}: {len(shown)} numbers {shown}, {len(figures)} expected"]
+    failures = []
+    for text, figure in zip(shown, figures):
+        for each in figure if isinstance(figure, tuple) else (figure,):
+            value = each(files) if isinstance(each, Figure) else each
+            if not figure_agrees(text, value):
+                what = each.what if isinstance(each, Figure) else "a parameter of the run"
+                failures.append(f"{where}: says {text}, {what} is {value:.6g}")
+    return failures
+
+
+def read(page):
+    with open(os.path.join(ROOT, page), encoding="utf-8") as f:
+        return f.read()
+
+
+def results_md_failures(page, heading):
+    """What is wrong with the section of RESULTS.md's text `page` whose heading begins `heading`:
+    a block with numbers RESULTS_MD does not list (or lists in another order), or a number that
+    is not its figure."""
+    headings = [h for h in sections(page) if h.startswith(heading)]
+    if len(headings) != 1:
+        return [f"expected one heading beginning '{heading}', found {headings}"]
+    found, expected = sections(page)[headings[0]], RESULTS_MD[heading]
+    if len(found) != len(expected) or any(not text.startswith(begins)
+                                          for (text, _), (begins, _) in zip(found, expected)):
+        return [f"{heading}: its blocks with numbers begin {[text[:40] for text, _ in found]}; "
+                f"RESULTS_MD lists {[begins for begins, _ in expected]}"]
+    return [failure for (text, counted), (begins, figures) in zip(found, expected)
+            for failure in check_block(f"RESULTS.md, {heading} '{begins}'", counted, figures, results_files())]
+
+
+@pytest.mark.parametrize("heading", RESULTS_MD)
+def test_every_number_of_a_results_md_section_is_its_files_figure_or_a_parameter(heading):
+    failures = results_md_failures(read("RESULTS.md"), heading)
+    assert not failures, "\n".join(failures)
+
+
+def test_every_section_of_results_md_is_checked():
+    headings = list(sections(read("RESULTS.md")))
+    assert all(sum(h.startswith(begins) for begins in RESULTS_MD) == 1 for h in headings), headings
+
+
+# Negative controls: figures the files contradict (each the kind of slip a figure copied by hand
+# makes: rounded twice, the wrong sum, a truncated second), and a figure added without its source.
+WRONG = [
+    ("Seed 0's 6 trainings took 53m43s", "Seed 0's 6 trainings took 97m35s"),
+    ("cell is 26 to 38 times below", "cell is 28 to 39 times below"),
+    ("(at 5 steps they are\nwithin 2%)", "(at 5 steps they are\nwithin 1%)"),
+    ("| 0.302 / 8.61 |", "| 0.303 / 8.61 |"),
+    ("| 0.329 / 5.14 |", "| 0.330 / 5.14 |"),
+    ("| 0.366 / 4.86 |", "| 0.366 / 4.87 |"),
+    ("7 to 40 agents is 0.79 to 0.88 times", "7 to 40 agents is 0.80 to 0.88 times"),
+    ("39m13s of wall time", "39m12s of wall time"),
+    ("2.40 at 40 steps, where", "2.40 at 40 steps (212 on its own test episodes), where"),
+    ("\n\n![error against swarm size", "\n\nAn unlisted 0.25.\n\n![error against swarm size"),
+]
+
+
+@pytest.mark.parametrize("right, wrong", WRONG, ids=[w[:40] for _, w in WRONG])
+def test_a_wrong_figure_in_results_md_is_caught(right, wrong):
+    text = read("RESULTS.md")
+    assert text.count(right) == 1, right
+    text = text.replace(right, wrong)
+    assert [f for heading in RESULTS_MD for f in results_md_failures(text, heading)], wrong
