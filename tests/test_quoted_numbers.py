@@ -5,7 +5,8 @@ results/*.json, to the digits shown (the README's demo block is checked in test_
 * RESULTS.md: every number of every paragraph and table row, in order, is accounted for below
   (RESULTS_MD): a figure read from its file, one derived from the files (a ratio, a fall in per
   cent, a sum of training times), a figure of the paper (paper.py), or a parameter of the run
-  written as a plain number.
+  written as a plain number;
+* the running times and ratios the README and docs/experiments.md quote beside them (QUOTED_ELSEWHERE).
 """
 import functools
 import json
@@ -187,6 +188,7 @@ def wall(name):
 TABLE2_CORE_USE = Figure("per cent of results/table2.json's wall time x jobs that seeds 1 and 2 trained",
                          lambda files: 100 * trained("table2", {1, 2})(files)
                          / (files["table2"]["jobs"] * files["table2"]["wall_seconds_this_run"]))
+TABLE2_SEED = scaled(trained("table2", {1, 2}), 1 / 2, "per seed")
 TABLE1_SEED1_TIME = trained("table1", {1})
 
 
@@ -435,6 +437,25 @@ RESULTS_MD = {
     ],
 }
 
+# The README and docs/experiments.md quote running times and a ratio of conventions beside
+# RESULTS.md's: (page, how the paragraph begins, its numbers in order).
+QUOTED_ELSEWHERE = [
+    ("README.md", "`--scale tiny|small|paper` (small)", [
+        1, 1, 2, in_two_workers(TABLE1_SEED1_TIME), 50000, paper_scale_hours("table1")]),
+    ("README.md", "W is the paper's 7 for every model", [
+        7, 5, ratio(t1("boids", CONTEXT, 40), t1("boids", CONTEXT, 40, convention="ours")), 40, 5]),
+    ("docs/experiments.md", "`--scale small` is what this machine runs", [
+        trainings("table1", {0}), in_two_workers(TABLE1_SEED1_TIME), trainings("table2", {0}),
+        in_two_workers(TABLE2_SEED), *[paper_scale_hours(name) for name in RESULT_FILES]]),
+    ("docs/experiments.md", "Measured: seeds 1 and 2 of Table II", [
+        1, 2, trainings("table2", {1, 2}), trained("table2", {1, 2}), wall("table2"), TABLE2_CORE_USE,
+        1, trainings("table1", {1}), TABLE1_SEED1_TIME, wall("table1"), TABLE1_SEED1_RAN,
+        0, ratio(trained("table1", {0}), TABLE1_SEED1_TIME), ratio(trained("table2", {0}), TABLE2_SEED),
+        trainings("table1", {0}), trained("table1", {0}), trainings("samples"), trained("samples"),
+        trainings("sizes"), in_minutes(trained("sizes")), in_minutes(wall("sizes")), 40]),
+]
+
+
 def blocks(page):
     """The page's headings, paragraphs and table rows, in order: (the text as written, the text
     whose numbers count: without code blocks, inline code and link targets)."""
@@ -509,6 +530,13 @@ def results_md_failures(page, heading):
             for failure in check_block(f"RESULTS.md, {heading} '{begins}'", counted, figures, results_files())]
 
 
+def quoted_elsewhere_failures(text, page, begins, figures):
+    found = [counted for block, counted in blocks(text) if block.startswith(begins)]
+    if len(found) != 1:
+        return [f"{page}: expected one paragraph beginning '{begins}', found {len(found)}"]
+    return check_block(f"{page} '{begins}'", found[0], figures, results_files())
+
+
 @pytest.mark.parametrize("heading", RESULTS_MD)
 def test_every_number_of_a_results_md_section_is_its_files_figure_or_a_parameter(heading):
     failures = results_md_failures(read("RESULTS.md"), heading)
@@ -520,25 +548,40 @@ def test_every_section_of_results_md_is_checked():
     assert all(sum(h.startswith(begins) for begins in RESULTS_MD) == 1 for h in headings), headings
 
 
+@pytest.mark.parametrize("page, begins, figures", QUOTED_ELSEWHERE,
+                         ids=[f"{p} {b[:30]}" for p, b, _ in QUOTED_ELSEWHERE])
+def test_the_running_times_the_readme_and_docs_quote_are_the_files(page, begins, figures):
+    failures = quoted_elsewhere_failures(read(page), page, begins, figures)
+    assert not failures, "\n".join(failures)
+
+
 # Negative controls: figures the files contradict (each the kind of slip a figure copied by hand
 # makes: rounded twice, the wrong sum, a truncated second), and a figure added without its source.
 WRONG = [
-    ("Seed 0's 6 trainings took 53m43s", "Seed 0's 6 trainings took 97m35s"),
-    ("cell is 26 to 38 times below", "cell is 28 to 39 times below"),
-    ("(at 5 steps they are\nwithin 2%)", "(at 5 steps they are\nwithin 1%)"),
-    ("| 0.302 / 8.61 |", "| 0.303 / 8.61 |"),
-    ("| 0.329 / 5.14 |", "| 0.330 / 5.14 |"),
-    ("| 0.366 / 4.86 |", "| 0.366 / 4.87 |"),
-    ("7 to 40 agents is 0.79 to 0.88 times", "7 to 40 agents is 0.80 to 0.88 times"),
-    ("39m13s of wall time", "39m12s of wall time"),
-    ("2.40 at 40 steps, where", "2.40 at 40 steps (212 on its own test episodes), where"),
-    ("\n\n![error against swarm size", "\n\nAn unlisted 0.25.\n\n![error against swarm size"),
+    ("RESULTS.md", "Seed 0's 6 trainings took 53m43s", "Seed 0's 6 trainings took 97m35s"),
+    ("RESULTS.md", "cell is 26 to 38 times below", "cell is 28 to 39 times below"),
+    ("RESULTS.md", "(at 5 steps they are\nwithin 2%)", "(at 5 steps they are\nwithin 1%)"),
+    ("RESULTS.md", "| 0.302 / 8.61 |", "| 0.303 / 8.61 |"),
+    ("RESULTS.md", "| 0.329 / 5.14 |", "| 0.330 / 5.14 |"),
+    ("RESULTS.md", "| 0.366 / 4.86 |", "| 0.366 / 4.87 |"),
+    ("RESULTS.md", "7 to 40 agents is 0.79 to 0.88 times", "7 to 40 agents is 0.80 to 0.88 times"),
+    ("RESULTS.md", "39m13s of wall time", "39m12s of wall time"),
+    ("RESULTS.md", "2.40 at 40 steps, where", "2.40 at 40 steps (212 on its own test episodes), where"),
+    ("RESULTS.md", "\n\n![error against swarm size", "\n\nAn unlisted 0.25.\n\n![error against swarm size"),
+    ("docs/experiments.md", "Table II's 6 about 11", "Table II's 6 about 12"),
+    ("docs/experiments.md", "took 2.8 and 2.4\ntimes longer", "took 2.8 and 2.2\ntimes longer"),
+    ("README.md", "Table\nI in about 46 minutes", "Table\nI in about 45 minutes"),
 ]
 
 
-@pytest.mark.parametrize("right, wrong", WRONG, ids=[w[:40] for _, w in WRONG])
-def test_a_wrong_figure_in_results_md_is_caught(right, wrong):
-    text = read("RESULTS.md")
+@pytest.mark.parametrize("page, right, wrong", WRONG, ids=[w[:40] for _, _, w in WRONG])
+def test_a_wrong_figure_is_caught(page, right, wrong):
+    text = read(page)
     assert text.count(right) == 1, right
     text = text.replace(right, wrong)
-    assert [f for heading in RESULTS_MD for f in results_md_failures(text, heading)], wrong
+    if page == "RESULTS.md":
+        failures = [f for heading in RESULTS_MD for f in results_md_failures(text, heading)]
+    else:
+        failures = [f for p, begins, figures in QUOTED_ELSEWHERE if p == page
+                    for f in quoted_elsewhere_failures(text, p, begins, figures)]
+    assert failures, wrong
