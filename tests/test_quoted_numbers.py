@@ -6,7 +6,9 @@ results/*.json, to the digits shown (the README's demo block is checked in test_
   (RESULTS_MD): a figure read from its file, one derived from the files (a ratio, a fall in per
   cent, a sum of training times), a figure of the paper (paper.py), or a parameter of the run
   written as a plain number;
-* the running times and ratios the README and docs/experiments.md quote beside them (QUOTED_ELSEWHERE).
+* the running times and ratios the README and docs/experiments.md quote beside them (QUOTED_ELSEWHERE);
+* and what RESULTS.md says in words (which model is best, what never hurts, what falls) holds in
+  the files, seed by seed.
 """
 import functools
 import json
@@ -585,3 +587,66 @@ def test_a_wrong_figure_is_caught(page, right, wrong):
         failures = [f for p, begins, figures in QUOTED_ELSEWHERE if p == page
                     for f in quoted_elsewhere_failures(text, p, begins, figures)]
     assert failures, wrong
+
+
+# ---- what RESULTS.md says in words: the orderings hold in the files, seed by seed -----------------
+
+def test_table1_swarmnet_context_is_the_best_of_the_four_in_every_column_for_each_seed():
+    rows = results_files()["table1"]["rows"]
+    for variant in rows:
+        for simulator, models in rows[variant].items():
+            for convention in ("ours", "authors"):
+                for steps in ("5", "40"):
+                    by_model = {m: models[m][convention][steps]["values"] for m in ("nri", "lstm", NO_CONTEXT, CONTEXT)}
+                    for seed, value in enumerate(by_model[CONTEXT]):
+                        assert value <= min(v[seed] for v in by_model.values()), \
+                            (variant, simulator, convention, steps, seed)
+    for simulator in ("boids", "social"):                          # context matters most at 40 steps
+        gain = {steps: ratio(t1(simulator, NO_CONTEXT, steps), t1(simulator, CONTEXT, steps))(results_files())
+                for steps in (5, 40)}
+        assert gain[40] > gain[5] > 1, simulator
+
+
+def test_table2_context_never_hurts_conv1d_moves_less_than_a_std_and_swarmnet_is_the_best_rung():
+    rows = results_files()["table2"]["rows"]
+    for convention in ("ours", "authors"):
+        for steps in ("5", "40"):
+            cells = {m: rows[m][convention][steps] for m in RUNGS}
+            for seed in range(len(results_files()["table2"]["seeds"])):
+                values = {m: cell["values"][seed] for m, cell in cells.items()}
+                assert min(values, key=values.get) == CONTEXT, (convention, steps, seed)
+                assert values["decoder-context"] < values["decoder"]
+                assert values["decoder-conv-context"] < values["decoder-conv"]
+                assert values["nri"] > max(values["decoder-context"], values["decoder-conv-context"])
+    at40 = {m: rows[m]["authors"]["40"] for m in RUNGS}
+    for without, with_conv in (("decoder", "decoder-conv"), ("decoder-context", "decoder-conv-context")):
+        assert abs(at40[without]["mean"] - at40[with_conv]["mean"]) < min(at40[without]["std"], at40[with_conv]["std"])
+    assert at40["decoder-conv-context"]["mean"] < at40["decoder-context"]["mean"]
+    assert max(at40, key=lambda m: at40[m]["std"]) == "nri"         # NRI varies most between seeds
+
+
+def test_samples_more_demonstrations_lower_every_horizon_and_each_doubling_more_at_40():
+    rows = results_files()["samples"]["rows"]
+    counts = sorted(rows, key=int)
+    for steps in ("1", "5", "10", "20", "40"):
+        errors = [rows[n]["authors"][steps]["mean"] for n in counts]
+        assert errors == sorted(errors, reverse=True), steps
+    errors = [rows[n]["authors"]["40"]["mean"] for n in counts]
+    falls = [1 - b / a for a, b in zip(errors, errors[1:])]
+    assert falls == sorted(falls), falls
+
+
+def test_sizes_the_five_step_error_grows_with_size_and_the_fine_tuned_five_agent_model_leads():
+    files = results_files()
+    five_steps = [sizes("single", n, 5)(files) for n in SIZES]
+    assert five_steps == sorted(five_steps)
+    for n in LARGER:
+        tuned = sizes("single_tuned", n, 40)(files)
+        assert tuned < sizes("single", n, 40)(files)
+        assert sizes("single_tuned", n, 5)(files) < sizes("single", n, 5)(files)
+        assert tuned < min(sizes("mix", n, 40)(files), sizes("mix_tuned", n, 40)(files)), n
+
+
+def test_the_readmes_two_conventions_are_about_the_same_at_5_steps_on_boids():
+    files = results_files()
+    assert abs(t1("boids", CONTEXT, 5)(files) / t1("boids", CONTEXT, 5, convention="ours")(files) - 1) < 0.05
