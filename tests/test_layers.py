@@ -164,6 +164,24 @@ def test_conv_time_checker_rejects_all_slices_at_shift_zero(rng):
     assert check_layer(forward, wrong_backward, *conv_inputs(rng), rng=rng) > BAD
 
 
+def test_conv_time_checker_rejects_a_shift_off_by_one(rng):
+    def forward(x, W, b):
+        out, cache = sn.conv_time_forward(x, W, b)
+        return out, (cache, x.shape, W)
+
+    def wrong_backward(dout, wrapped):
+        cache, (M, T, C_in), W = wrapped
+        _, dW, db = sn.conv_time_backward(dout, cache)
+        K = W.shape[0]
+        dcols = dout @ W.reshape(K * C_in, -1).T                  # (M, T-K+1, K*C_in)
+        dx = np.zeros((M, (T + 1) * C_in))                         # room for one step past the end
+        for t in range(dout.shape[1]):
+            dx[:, (t + 1) * C_in:(t + 1 + K) * C_in] += dcols[:, t]   # bug: steps t+1..t+K, not t..t+K-1
+        return dx[:, :T * C_in].reshape(M, T, C_in), dW, db
+
+    assert check_layer(forward, wrong_backward, *conv_inputs(rng), rng=rng) > BAD
+
+
 def conv_reference(x, W, b):
     """Obviously correct, slow: the defining sum written as loops."""
     M, T, C_in = x.shape
