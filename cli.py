@@ -74,19 +74,8 @@ def _configure(config, args):
     message then names the flag)."""
     changes = {name: tuple(value) if isinstance(value, list) else value
                for name in CONFIG_FLAGS if (value := getattr(args, name)) is not None}
-    stages = len(args.horizons or config.horizons)
-    if args.epochs and len(args.epochs) != stages:
-        raise ValueError(f"--epochs: expected {stages} numbers, one per stage of --horizons")
-    for name in ("horizons", "epochs", "batch", "lr"):
-        values = getattr(args, name)
-        if values is None:
-            if len(getattr(config, name)) == stages:
-                continue
-            values = getattr(config, name)[-1:]                    # a longer or shorter curriculum
-        if len(values) not in (1, stages):
-            raise ValueError(f"--{name}: expected one number or {stages}, one per stage")
-        changes[name] = tuple(values) * (stages if len(values) == 1 else 1)
     try:
+        config = config.with_curriculum(args.horizons, args.epochs, args.batch, args.lr)
         return dataclasses.replace(config, **changes).check()
     except sn.ConfigError as err:
         given = getattr(args, err.field, None)

@@ -7,19 +7,17 @@
     python experiments.py table1 --jobs 2  # two trainings at a time, one core each
     python experiments.py list             # what each experiment runs at each scale
 
-An experiment is a list of steps, each a command of sims.py or baselines.py run in this process
-exactly as it is printed and recorded: make the data (seeded), train each model (one checkpoint
-per model and training seed), evaluate it (`eval --json`). Everything a step makes lives in
+An experiment is a list of steps, each a file made by calling the modules' functions: the data
+(seeded), one checkpoint per model and training seed, its evaluation (JSON). Every file lives in
 OUT/work/, named after what made it, so an interrupted run goes on where it stopped: data and
-evaluations already made are read back, an unfinished training is resumed (`train --resume`, to
-the same weights as a run that never stopped), a finished one is not redone, and experiments
-that need the same training (table1's and table2's SwarmNet on Boids) share it. `--seeds 3` after
-`--seeds 1` adds the two missing seeds. `--jobs 2` runs two steps at a time in worker processes of
-one BLAS thread each (a step starts once the steps that make its files are done), so that the two
-cores of a laptop train two models side by side; each worker's output goes to a .log beside the
-file it makes. At the end OUT/NAME.json holds every number with the
-commands, seeds, package versions, machine and wall time, and OUT/NAME.md the table or figure
-beside the paper's numbers.
+evaluations already made are read back, an unfinished training is resumed (to the same weights
+as a run that never stopped), a finished one is not redone, and experiments that need the same
+training (table1's and table2's SwarmNet on Boids) share it. `--seeds 3` after `--seeds 1` adds
+the two missing seeds. `--jobs 2` runs two steps at a time in worker processes of one BLAS
+thread each, each step once the steps that make its files are done; each worker's output goes
+to a .log beside the file it makes. At the end OUT/NAME.json holds every number with the calls
+that made them, seeds, package versions, machine and wall time, and OUT/NAME.md the table or
+figure beside the paper's numbers.
 
 Scales (`list` prints them): `tiny` is for the tests (seconds: a few episodes, one epoch, narrow
 layers); `small` is what this machine runs (1,000 episodes per file, a shortened curriculum; each
@@ -28,24 +26,24 @@ demonstrations and the authors' full curriculum, documented and runnable, but da
 
 Every model is trained with its own way of training (baselines.py: the curriculum for SwarmNet
 and the LSTM, NRI's 10-step segments for NRI and the decoder rungs, with the same training work),
-on top of the default configuration of the day, which the JSON names.
+on top of the default configuration, which the JSON records.
 """
 import argparse
+import concurrent.futures as cf
 import contextlib
 import dataclasses
-import io
 import json
 import math
+import multiprocessing
 import os
 import platform
-import shlex
 import sys
 import time
 
 import numpy as np
 
 import baselines as bl
-import cli
+import evaluation
 import paper
 import plots
 import sims
@@ -62,8 +60,8 @@ class Scale:
     horizons: tuple             # the curriculum's horizons (NRI-trained models: equal work at 10)
     samples: tuple              # `samples`: training demonstrations of each model
     test_episodes: int          # `samples`: the one fresh test file every model is measured on
-    flags: tuple = ()           # extra training flags (tiny: narrow layers)
-    lstm_flags: tuple = ()      # extra flags of the LSTM
+    changes: tuple = ()         # Config fields of every training, (name, value) pairs (tiny: narrow layers)
+    lstm_changes: tuple = ()    # ... and of the LSTM's
     sizes: tuple = (3, 5, 7, 10, 20, 40)     # `sizes`: the swarm sizes evaluated (the authors')
     size_episodes: int = 100    # `sizes`: fresh episodes per size
     tune_episodes: int = 100    # `sizes`: episodes of each larger size to fine-tune on
@@ -74,7 +72,7 @@ class Scale:
 
 SCALES = {
     "tiny": Scale(episodes=20, epochs=(1,), horizons=(1,), samples=(16, 24), test_episodes=6,
-                  flags=("--edge", "8", "--node", "8"), lstm_flags=("--lstm-hidden", "8"), sizes=(3, 5, 7),
+                  changes=(("edge", (8,)), ("node", (8,))), lstm_changes=(("hidden", (8,)),), sizes=(3, 5, 7),
                   size_episodes=4, tune_episodes=10, tune_horizons=(1,), tune_epochs=(1,),
                   about="seconds; for the tests only (its numbers mean nothing)"),
     "small": Scale(episodes=1000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(1000, 2000, 4000, 8000),
@@ -96,7 +94,7 @@ SAMPLE_HORIZONS = (1, 5, 10, 20, 40)
 NRI_TRAINED = {"nri", "decoder", "decoder-context", "decoder-conv", "decoder-conv-context"}
 
 
-# ---- 2. Steps: the commands an experiment runs ------------------------------------------------
+# ---- 2. Steps: the files an experiment makes --------------------------------------------------
 
 
 class ExperimentError(RuntimeError):
@@ -105,17 +103,67 @@ class ExperimentError(RuntimeError):
 
 @dataclasses.dataclass
 class Step:
-    """One command: `argv` (as printed), the file it makes, and `work`, its expected share of the
-    run's time (window-steps trained), from which the time left is estimated."""
-    kind: str                   # "data", "train" or "eval"
-    argv: list
+    """One file an experiment makes: `out`, made by MAKERS[kind](out, **args), from the files of
+    the steps in `needs`; `work` is its expected share of the run's time (window-steps trained),
+    from which the time left is estimated."""
+    kind: str                   # "data", "train" (a checkpoint), "eval" or "sizes" (JSON)
     out: str
+    args: dict
+    needs: tuple = ()
     work: float = 0.0
     label: str = ""
 
     @property
     def command(self):
-        return "python " + " ".join(shlex.quote(str(a)) for a in self.argv)
+        """The call that makes it, as NAME.json and NAME.md record it."""
+        given = "".join(f", {key}={value!r}" for key, value in self.args.items())
+        return f"experiments.{MAKERS[self.kind].__name__}({self.out!r}{given})"
+
+
+def make_data(out, simulator, variant, episodes, seed, agents=5, log=print):
+    """The episode file of `simulator` with its default obstacles and steps (sims.simulate)."""
+    started = time.perf_counter()
+    sims.save(out, sims.simulate(simulator, episodes, agents=agents, seed=seed, variant=variant))
+    log(f"  wrote {out} in {sn.clock(time.perf_counter() - started)}")
+
+
+def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes=(), init=None, max_minutes=None,
+                log=print):
+    """A checkpoint trained on the files `data`: baselines' `arch` on the default configuration,
+    or, with `init`, that checkpoint fine-tuned; `changes` are Config fields ((name, value) pairs)
+    and the curriculum is `horizons` (default: the configuration's) with `epochs`. An unfinished
+    checkpoint at `out` is resumed to the same weights as a run that never stopped; `max_minutes`
+    is a budget after which training stops cleanly, resumable."""
+    files = [sims.load(path) for path in data]
+    if os.path.exists(out) and _finished(out) is False:
+        log(f"  resuming {out}")
+        return sn.resume(out, files, max_minutes, log, bl.KINDS)
+    start = None if init is None else sn.load_checkpoint(init, bl.KINDS)
+    config = bl.arch_config(arch) if start is None else start.config
+    config = dataclasses.replace(config, **dict(changes)).with_curriculum(horizons, epochs).check()
+    return sn.train(files, config, seed, out, max_minutes=max_minutes, log=log, init=start)
+
+
+def evaluate_model(out, model, data, horizons, log=print):
+    """The evaluation table of checkpoint `model` on `data` (its test split if it is the training
+    file), beside the paper's figures for data of that kind."""
+    checkpoint, episodes = sn.load_checkpoint(model, bl.KINDS), sims.load(data)
+    held_out = evaluation.held_out_episodes(checkpoint, episodes, log)
+    table = evaluation.evaluate(checkpoint, episodes, held_out, tuple(horizons))
+    _write_json(out, {**table, "paper": evaluation.paper_reference(episodes)})
+
+
+def evaluate_on_sizes(out, models, sizes, horizons, episodes, seed=11, log=print):
+    """Every checkpoint of `models` on the same fresh episodes of each swarm size, and the picture."""
+    checkpoints = [sn.load_checkpoint(path, bl.KINDS) for path in models]
+    tables = evaluation.evaluate_sizes(checkpoints, sizes, tuple(horizons), episodes, seed, log)
+    picture = os.path.splitext(out)[0] + ".png"
+    plots.plot_sizes(tables, models, picture, f"{episodes} fresh episodes per size (seed {seed})")
+    _write_json(out, {"sizes": tables[0], "plot": picture} if len(models) == 1 else
+                {"models": dict(zip(models, tables)), "plot": picture})
+
+
+MAKERS = {"data": make_data, "train": train_model, "eval": evaluate_model, "sizes": evaluate_on_sizes}
 
 
 def data_step(work, simulator, variant, episodes, seed, agents=5):
@@ -123,40 +171,39 @@ def data_step(work, simulator, variant, episodes, seed, agents=5):
     unless told)."""
     size = "" if agents == 5 else f"-a{agents}"
     out = os.path.join(work, f"{simulator}-{variant}{size}-{episodes}-seed{seed}.npz")
-    argv = ["sims.py", simulator, "--variant", variant, "--episodes", str(episodes), "--seed", str(seed),
-            *(["--agents", str(agents)] if agents != 5 else []), "--out", out]
-    return Step("data", argv, out, label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant}, "
-                                         f"{agents} agents)")
+    return Step("data", out, dict(simulator=simulator, variant=variant, episodes=episodes, seed=seed, agents=agents),
+                label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant}, {agents} agents)")
 
 
-def training_flags(arch, scale):
-    """--horizons/--epochs for `arch` at `scale`: the curriculum, or for the NRI-trained models
-    one stage at NRI's 10-step segments with the same training work (baselines.nri_training)."""
+def curriculum(arch, scale):
+    """(horizons, epochs) of `arch` at `scale`: the curriculum, or for the NRI-trained models one
+    stage at NRI's 10-step segments with the same training work (baselines.nri_training)."""
     if arch in NRI_TRAINED:
         base = dataclasses.replace(sn.CONFIGS["default"], horizons=scale.horizons, epochs=scale.epochs)
-        flags = ["--epochs", str(bl.nri_training(base)["epochs"][0])]
-    else:
-        flags = ["--horizons", *map(str, scale.horizons), "--epochs", *map(str, scale.epochs)]
-    return flags + list(scale.flags) + (list(scale.lstm_flags) if arch == "lstm" else [])
+        return None, bl.nri_training(base)["epochs"]
+    return scale.horizons, scale.epochs
 
 
 def window_steps(arch, scale):
     """Window-steps trained per training window (the horizons times their epochs)."""
-    if arch in NRI_TRAINED:
-        return bl.NRI_SEGMENT * int(training_flags(arch, scale)[1])
-    return sum(h * e for h, e in zip(scale.horizons, scale.epochs))
+    horizons, epochs = curriculum(arch, scale)
+    return sum(h * e for h, e in zip(horizons or (bl.NRI_SEGMENT,), epochs))
 
 
-def train_step(work, arch, data, episodes, seed, scale, extra=(), stem=None):
+def train_step(work, arch, data, episodes, seed, scale, changes=(), stem=None):
     """Train `arch` on the file `data` (or a list of files; `episodes` in all) with training seed
-    `seed`; `stem` names the checkpoint (default: after the data file)."""
+    `seed`; `changes` are its own Config fields; `stem` names the checkpoint (default: after the
+    data file)."""
     tag = "-".join(map(str, scale.epochs))
     files = [data] if isinstance(data, str) else list(data)
     stem = stem or os.path.splitext(os.path.basename(files[0]))[0]
-    out = os.path.join(work, f"{stem}__{arch}{''.join(extra).replace('-', '')}__e{tag}__seed{seed}.npz")
-    argv = ["baselines.py", "train", "--arch", arch, *extra, "--data", *files, "--out", out, "--seed", str(seed),
-            *training_flags(arch, scale)]
-    return Step("train", argv, out, work=0.8 * episodes * window_steps(arch, scale),
+    flags = {field: flag for flag, field in bl.NRI_FLAGS.items()}               # named as the flags, as
+    suffix = "".join(f"{flags[name][2:].replace('-', '')}{value}" for name, value in changes)   # results/ does
+    out = os.path.join(work, f"{stem}__{arch}{suffix}__e{tag}__seed{seed}.npz")
+    horizons, epochs = curriculum(arch, scale)
+    changes = tuple(changes) + scale.changes + (scale.lstm_changes if arch == "lstm" else ())
+    return Step("train", out, dict(data=files, seed=seed, epochs=epochs, horizons=horizons, arch=arch,
+                                   changes=changes), tuple(files), work=0.8 * episodes * window_steps(arch, scale),
                 label=f"{NAMES[arch]} on {stem}, seed {seed}")
 
 
@@ -164,43 +211,26 @@ def eval_step(model, data, horizons):
     """Evaluate checkpoint `model` on `data` (its test split if it is the training file)."""
     out = os.path.splitext(model)[0] + "__on__" + os.path.splitext(os.path.basename(data))[0] \
         + "__steps" + "-".join(map(str, horizons)) + ".json"
-    argv = ["baselines.py", "eval", "--model", model, "--data", data, "--steps", *map(str, horizons), "--json"]
-    return Step("eval", argv, out, label=f"evaluate {os.path.basename(model)}")
+    return Step("eval", out, dict(model=model, data=data, horizons=tuple(horizons)), (model, data),
+                label=f"evaluate {os.path.basename(model)}")
 
 
 def tune_step(work, model, data, agents, scale):
     """Fine-tune checkpoint `model` on `data` (episodes of `agents` agents): only the node decoder
     and the read-out train (the authors' transfer experiment), with a short curriculum."""
     out = os.path.splitext(model)[0] + f"__tuned{agents}.npz"
-    argv = ["swarmnet.py", "train", "--init", model, "--trainable", "node", "out", "--data", data, "--out", out,
-            "--seed", "0", "--horizons", *map(str, scale.tune_horizons), "--epochs", *map(str, scale.tune_epochs)]
     work_done = 0.8 * scale.tune_episodes * sum(h * e for h, e in zip(scale.tune_horizons, scale.tune_epochs))
-    return Step("train", argv, out, work=work_done * agents * (agents - 1) / 20,   # edges, against 5 agents'
+    return Step("train", out, dict(data=[data], seed=0, epochs=scale.tune_epochs, horizons=scale.tune_horizons,
+                                   init=model, changes=(("trainable", ("node", "out")),)), (model, data),
+                work=work_done * agents * (agents - 1) / 20,   # edges, against 5 agents'
                 label=f"fine-tune {os.path.basename(model)} on {agents} agents")
 
 
 def sizes_eval_step(models, sizes, scale, out):
-    """`eval --sizes`: every model on the same fresh episodes of each size."""
-    argv = ["swarmnet.py", "eval", "--model", *models, "--sizes", *map(str, sizes), "--steps",
-            *map(str, HORIZONS), "--size-episodes", str(scale.size_episodes), "--json",
-            "--plot", os.path.splitext(out)[0] + ".png"]
-    return Step("eval", argv, out, label=f"evaluate {len(models)} model(s) on {', '.join(map(str, sizes))} agents")
-
-
-MAINS = {"sims.py": sims.main, "baselines.py": bl.main, "swarmnet.py": cli.main}
-
-
-def _call(argv, capture=False):
-    """Run one command of sims.py or baselines.py in this process; its printed output, if asked."""
-    buffer = io.StringIO()
-    with contextlib.redirect_stdout(buffer) if capture else contextlib.nullcontext():
-        try:
-            code = MAINS[argv[0]](list(argv[1:]))
-        except SystemExit as stop:
-            code = stop.code
-    if code not in (0, None):
-        raise ExperimentError(f"this step failed (exit code {code}): python {' '.join(map(shlex.quote, argv))}")
-    return buffer.getvalue()
+    """Every model on the same fresh episodes of each size."""
+    return Step("sizes", out, dict(models=list(models), sizes=tuple(sizes), horizons=HORIZONS,
+                                   episodes=scale.size_episodes), tuple(models),
+                label=f"evaluate {len(models)} model(s) on {', '.join(map(str, sizes))} agents")
 
 
 def _write_json(path, value):
@@ -218,40 +248,28 @@ def _finished(checkpoint):
         return None                                                # unreadable: train it afresh
 
 
+def _made(step):
+    """Whether what `step` makes is there (a training: finished)."""
+    return _finished(step.out) is True if step.kind == "train" else os.path.exists(step.out)
+
+
 def run_step(step, log=print):
     """Make what `step` makes, unless it is there: returns (what it made, whether it ran)."""
-    if step.kind == "data":
-        if os.path.exists(step.out):
-            return step.out, False
-        _call(step.argv)
-        return step.out, True
-    if step.kind == "train":
-        finished = _finished(step.out) if os.path.exists(step.out) else None
-        if finished:
-            return step.out, False
-        if finished is None and os.path.exists(step.out):
+    ran = not _made(step)
+    if ran:
+        if step.kind == "train" and os.path.exists(step.out) and _finished(step.out) is None:
             log(f"  {step.out} cannot be read as a checkpoint: training it afresh")
-        if finished is False:
-            start = step.argv.index("--data") + 1
-            data = step.argv[start:step.argv.index("--out")]           # every file, in order
-            log(f"  resuming {step.out}")
-            _call(["baselines.py", "train", "--data", *data, "--out", step.out, "--resume"])
-        else:
-            _call(step.argv)
-        return step.out, True
-    if os.path.exists(step.out):
+        MAKERS[step.kind](step.out, **step.args, log=log)
+    if step.kind in ("eval", "sizes"):
         with open(step.out) as f:
-            return json.load(f), False
-    table = json.loads(_call(step.argv, capture=True))
-    _write_json(step.out, table)
-    return table, True
+            return json.load(f), ran
+    return step.out, ran
 
 
 def run_steps(name, steps, log=print, jobs=1):
     """Run every step with progress and the time left (from the rate of this run's trainings, in
     window-steps per second); returns {step.out: result}. With `jobs` > 1 the steps run in that
-    many worker processes of one BLAS thread each, every step as soon as the steps that make its
-    inputs are done (run_parallel)."""
+    many worker processes (run_parallel)."""
     if jobs > 1:
         return run_parallel(name, steps, jobs, log)
     results, started, done_work, spent = {}, time.perf_counter(), 0.0, 0.0
@@ -277,16 +295,15 @@ def step_log(step):
     return os.path.splitext(step.out)[0] + ".log"
 
 
-def _made(step):
-    """Whether what `step` makes is there (a training: finished)."""
-    return _finished(step.out) is True if step.kind == "train" else os.path.exists(step.out)
-
-
 def _run_in_worker(step):
     """run_step in a worker process, its output appended to step_log(step); (result, ran, seconds)."""
     t0 = time.perf_counter()
     with open(step_log(step), "a", buffering=1) as f, contextlib.redirect_stdout(f), contextlib.redirect_stderr(f):
-        result, ran = run_step(step, log=print)
+        try:
+            result, ran = run_step(step, log=print)
+        except Exception as err:
+            print(f"error: {err}")                                 # the reason, beside the step's progress
+            raise
     return result, ran, time.perf_counter() - t0
 
 
@@ -319,100 +336,72 @@ def one_blas_thread():
                 os.environ[variable] = value
 
 
-@dataclasses.dataclass
-class Schedule:
-    """Where a parallel run stands: which steps are done, running (future -> step) or failed."""
-    name: str
-    steps: list
-    needs: list                              # the steps whose files each step reads
-    results: dict = dataclasses.field(default_factory=dict)
-    running: dict = dataclasses.field(default_factory=dict)
-    done: set = dataclasses.field(default_factory=set)
-    failed: list = dataclasses.field(default_factory=list)
-    made: dict = dataclasses.field(default_factory=dict)
-    done_work: float = 0.0
-    spent: float = 0.0
-
-    def tag(self, i):
-        return f"[{self.name} {i + 1}/{len(self.steps)}]"
+def waves(steps):
+    """The steps in waves: each step in the first wave after every step whose file it reads."""
+    made_by = {step.out: i for i, step in enumerate(steps)}
+    level = []
+    for step in steps:
+        level.append(1 + max((level[made_by[f]] for f in step.needs if f in made_by), default=-1))
+    return [[s for s, n in zip(steps, level) if n == wave] for wave in range(max(level, default=-1) + 1)]
 
 
-def _start_ready(plan, pool, jobs, log):
-    """Read back every ready step whose file is made, and start ready ones while a worker is free."""
-    for i, step in enumerate(plan.steps):
-        if plan.failed or i in plan.done or i in plan.running.values() or not plan.needs[i] <= plan.done:
-            continue
-        if i not in plan.made:                                     # what a step makes changes only when it runs
-            plan.made[i] = _made(step)
-        if plan.made[i]:                                           # read back here: no worker needed
-            plan.results[step.out] = run_step(step, log)[0]
-            plan.done.add(i)
-            if step.kind != "data":
-                log(f"{plan.tag(i)} already made: read back: {step.label}")
-        elif len(plan.running) < jobs:
-            plan.running[pool.submit(_run_in_worker, step)] = i
-            log(f"{plan.tag(i)} start: {step.label}  (output: {step_log(step)})")
-
-
-def _collect(plan, future, jobs, started, log):
-    """The result of one finished worker: kept, or its failure recorded; progress and time left."""
-    i = plan.running.pop(future)
-    step = plan.steps[i]
-    try:
-        plan.results[step.out], ran, seconds = future.result()
-    except Exception as err:                                       # the step's own error, or a dead worker
-        plan.failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
-        log(f"{plan.tag(i)} FAILED: {plan.failed[-1]}"
-            + (f"; waiting for the {len(plan.running)} running step(s) to finish" if plan.running else ""))
-        return
-    plan.done.add(i)
-    if ran and step.work:
-        plan.done_work, plan.spent = plan.done_work + step.work, plan.spent + seconds
-    rate = plan.done_work / plan.spent if plan.spent > 0 else None     # window-steps per second per worker
-    left = sum(s.work for j, s in enumerate(plan.steps) if j not in plan.done)
-    eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
-    what = f"done in {sn.clock(seconds)}" if ran else "already made: read back"
-    log(f"{plan.tag(i)} {what}: {step.label}  ({len(plan.done)} of {len(plan.steps)} steps "
-        f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
-
-
-def _report_running(plan, reported, log):
-    """The last line of each running step's log, if it has moved on since it was last printed."""
-    for i in sorted(plan.running.values()):
-        line = _last_line(step_log(plan.steps[i]))
-        if line != reported.get(i):
-            log(f"  running {plan.steps[i].label}: {line}")
-            reported[i] = line
+def _wait(futures, log, report_every):
+    """The workers' results as they finish; while they run, every `report_every` seconds, the last
+    line of each running step's log if it has moved on."""
+    reported = {}
+    pending = set(futures)
+    while pending:
+        finished, pending = cf.wait(pending, timeout=report_every, return_when=cf.FIRST_COMPLETED)
+        yield from finished
+        for future in pending if not finished else ():
+            step = futures[future]
+            line = _last_line(step_log(step))
+            if future.running() and line and line != reported.get(step.out):
+                log(f"  running {step.label}: {line}")
+                reported[step.out] = line
 
 
 def run_parallel(name, steps, jobs, log=print, report_every=60.0):
-    """run_steps over `jobs` worker processes. A step waits for the steps whose files it reads
-    (their `out` in its argv); each worker is a fresh process ("spawn") with one BLAS thread.
-    A worker's output goes to step_log(step); every `report_every` seconds the last line of each
-    running step's log is printed if it has changed. If a step fails, nothing new starts, the
-    running steps finish (their checkpoints are kept either way), and ExperimentError names the
-    failure; a rerun goes on from there."""
-    import concurrent.futures as cf
-    import multiprocessing
-    plan = Schedule(name, steps, [{j for j in range(i) if steps[j].out in step.argv} for i, step in enumerate(steps)])
-    started, reported = time.perf_counter(), {}
+    """run_steps over `jobs` worker processes (fresh ones, "spawn", of one BLAS thread each), a
+    wave at a time: a step starts once the steps whose files it reads are done. A worker's output
+    goes to step_log(step). If a step fails, nothing new starts, the running steps finish (their
+    files are kept either way) and ExperimentError names the failure; a rerun goes on from there."""
+    results, failed, started, done_work, spent = {}, [], time.perf_counter(), 0.0, 0.0
+    done = 0
     with one_blas_thread(), cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        last_report = time.perf_counter()
-        while len(plan.done) < len(steps) and not (plan.failed and not plan.running):
-            _start_ready(plan, pool, jobs, log)
-            finished, _ = cf.wait(plan.running, timeout=report_every, return_when=cf.FIRST_COMPLETED)
-            for future in finished:
-                _collect(plan, future, jobs, started, log)
-            if plan.running and time.perf_counter() - last_report >= report_every:
-                _report_running(plan, reported, log)
-                last_report = time.perf_counter()
-    if plan.failed:
-        raise ExperimentError(f"{len(plan.failed)} step(s) failed: " + "; ".join(plan.failed)
-                              + f". The {len(plan.done)} finished steps are kept: rerun the same command to go on.")
+        for wave in waves(steps):
+            for step in [s for s in wave if _made(s)]:                 # read back here: no worker needed
+                results[step.out], done = run_step(step, log)[0], done + 1
+                if step.kind != "data":
+                    log(f"[{name}] already made: read back: {step.label}")
+            futures = {pool.submit(_run_in_worker, s): s for s in wave if s.out not in results}
+            for step in futures.values():
+                log(f"[{name}] start: {step.label}  (output: {step_log(step)})")
+            for future in _wait(futures, log, report_every):
+                step = futures[future]
+                try:
+                    results[step.out], ran, seconds = future.result()
+                except Exception as err:                               # the step's own error, or a dead worker
+                    failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
+                    log(f"[{name}] FAILED: {failed[-1]}")
+                    for other in futures:
+                        other.cancel()                                 # those not started yet
+                    continue
+                done += 1
+                if ran and step.work:
+                    done_work, spent = done_work + step.work, spent + seconds
+                rate = done_work / spent if spent > 0 else None        # window-steps per second per worker
+                left = sum(s.work for s in steps if s.out not in results)
+                eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
+                log(f"[{name}] done in {sn.clock(seconds)}: {step.label}  ({done} of {len(steps)} steps done, "
+                    f"{sn.clock(time.perf_counter() - started)} elapsed{eta})")
+            if failed:
+                raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed)
+                                      + f". The {done} finished steps are kept: rerun the same command to go on.")
     total = sum(s.work for s in steps)
     log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)} with {jobs} workers"
         + (f" ({total:,.0f} window-steps of training)" if total else ""))
-    return plan.results
+    return results
 
 
 # ---- 3. Combining seeds -----------------------------------------------------------------------
@@ -468,7 +457,7 @@ def table1_steps(work, scale, seeds):
             steps.append(data)
             archs = ["nri", "lstm", "swarmnet"] + ([] if simulator == "chaser" else ["swarmnet-no-context"])
             for arch in archs:
-                extra = ("--edge-types", "2") if arch == "nri" and simulator == "chaser" else ()
+                extra = (("types", 2),) if arch == "nri" and simulator == "chaser" else ()
                 for seed in range(seeds):
                     train = train_step(work, arch, data.out, scale.episodes, seed, scale, extra)
                     evaluation = eval_step(train.out, data.out, HORIZONS)
@@ -716,7 +705,7 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
             model = sn.load_checkpoint(step.out, bl.KINDS)
             seconds[os.path.basename(step.out)] = round(model.info["history"][-1]["elapsed_s"], 1)
             config = model.config
-            arch = step.argv[step.argv.index("--arch") + 1] if "--arch" in step.argv else \
+            arch = step.args["arch"] if step.args.get("init") is None else \
                 f"{config.ARCH}, fine-tuned (only {', '.join(config.trainable)} train)"
             trained.setdefault(arch, bl.describe(config))
     record = {"experiment": name, "what": what, "scale": scale_name, "scale_settings": dataclasses.asdict(scale),
@@ -734,8 +723,8 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
                 f"measured them (on {record['environment']['cpus']} CPUs, shared with whatever else ran; "
                 f"the JSON has each); this run took {sn.clock(record['wall_seconds_this_run'])}"
                 + (f" with {jobs} worker processes" if jobs > 1 else "") + ", reading back "
-                f"what earlier runs had made. Cells are the mean ± sample standard deviation over the seeds.",
-                "", "```", *[s.command for s in steps if s.kind != "eval"], "```", ""]
+                "what earlier runs had made. Cells are the mean ± sample standard deviation over the seeds.",
+                "", "```", *[s.command for s in steps if s.kind in ("data", "train")], "```", ""]
     with open(os.path.join(out, f"{name}.md"), "w") as f:
         f.write("\n".join(lines + commands))
     log(f"wrote {os.path.join(out, name + '.json')} and {os.path.join(out, name + '.md')}")
@@ -746,7 +735,7 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
 
 def _arch(step):
     """The kind of model a training step trains (a fine-tuning: SwarmNet's, whose rate it shares)."""
-    return step.argv[step.argv.index("--arch") + 1] if "--arch" in step.argv else "swarmnet"
+    return step.args.get("arch", "swarmnet")
 
 
 def measured_rates(out):

@@ -301,6 +301,24 @@ class Config:
         """A loss term besides the prediction error, from rollout_begin's cache (NRI's KL): none."""
         return 0.0
 
+    def with_curriculum(self, horizons=None, epochs=None, batch=None, lr=None):
+        """This configuration with another curriculum: `horizons` (default: its own), one number
+        of `epochs` per stage, and `batch` and `lr` for each stage or one for all; a value not
+        given keeps its own, or its last stage's when the number of stages changes."""
+        stages = len(horizons or self.horizons)
+        if epochs and len(epochs) != stages:
+            raise ConfigError("epochs", tuple(epochs), f"{stages} numbers, one per stage of the horizons")
+        changes = {}
+        for name, values in (("horizons", horizons), ("epochs", epochs), ("batch", batch), ("lr", lr)):
+            if values is None:
+                if len(getattr(self, name)) == stages:
+                    continue
+                values = getattr(self, name)[-1:]
+            if len(values) not in (1, stages):
+                raise ConfigError(name, tuple(values), f"one number or {stages}, one per stage")
+            changes[name] = tuple(values) * (stages if len(values) == 1 else 1)
+        return dataclasses.replace(self, **changes)
+
     def check(self):
         """Raise ValueError naming the first field that no model can be built or trained with."""
         whole = lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool)

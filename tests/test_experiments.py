@@ -42,7 +42,8 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
         assert record["experiment"] == name and record["scale"] == "tiny" and record["seeds"] == [0]
         values = numbers(record["rows"])
         assert values and all(math.isfinite(v) for v in values), name
-        assert all(c.split()[1] in ("sims.py", "baselines.py", "swarmnet.py") for c in record["commands"])
+        assert all(c.split("(")[0] in ("experiments.make_data", "experiments.train_model", "experiments.evaluate_model",
+                                       "experiments.evaluate_on_sizes") for c in record["commands"])
         assert record["environment"]["numpy"] and record["environment"]["cpus"] >= 1
         with open(os.path.join(tiny, f"{name}.md")) as f:
             page = f.read()
@@ -78,8 +79,10 @@ def test_samples_measures_every_size_on_one_test_file_and_draws_the_figure(tiny)
     assert set(record["rows"]) == {str(n) for n in ex.SCALES["tiny"].samples}
     for row in record["rows"].values():
         assert set(row["ours"]) == {str(h) for h in ex.SAMPLE_HORIZONS}
-    evaluations = [c for c in record["commands"] if " eval " in c]
-    assert len({c.split("--data ")[1].split()[0] for c in evaluations}) == 1   # the same test file for all
+    steps, _ = ex.samples_steps(os.path.join(tiny, "work", "tiny"), ex.SCALES["tiny"], 1)
+    evaluations = [s for s in steps if s.kind == "eval"]
+    assert [s.command for s in steps] == record["commands"]
+    assert len(evaluations) == len(ex.SCALES["tiny"].samples) and len({s.args["data"] for s in evaluations}) == 1
     with open(os.path.join(tiny, "samples.png"), "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
 
@@ -137,7 +140,7 @@ def test_two_workers_give_the_same_numbers_and_run_each_step_after_the_steps_it_
                                        line.split(": ", 1)[1].startswith(step.label + "  "))
     for i, step in enumerate(steps):
         assert os.path.exists(ex.step_log(step))
-        for needed in (s for s in steps[:i] if s.out in step.argv):
+        for needed in (s for s in steps[:i] if s.out in step.needs):
             assert position("done in", needed) < position("start", step), (needed.label, step.label)
     assert "with 2 worker processes" in open(os.path.join(str(tmp_path), "table2.md")).read()
 
@@ -145,7 +148,7 @@ def test_two_workers_give_the_same_numbers_and_run_each_step_after_the_steps_it_
 def test_a_failed_step_in_a_worker_stops_new_steps_keeps_the_finished_ones_and_says_which(tmp_path):
     good = ex.data_step(str(tmp_path), "boids", "authors", 4, 0)
     bad = ex.data_step(str(tmp_path), "boids", "authors", 4, 1)
-    bad.argv[bad.argv.index("--episodes") + 1] = "0"
+    bad.args["episodes"] = 0
     after = ex.train_step(str(tmp_path), "swarmnet", bad.out, 4, 0, ex.SCALES["tiny"])
     logs = []
     with pytest.raises(ex.ExperimentError, match="1 step.s. failed: 4 episodes of Boids .* rerun the same command"):
@@ -173,7 +176,7 @@ def test_an_interrupted_training_is_resumed_to_its_end(tmp_path):
     ex.run_step(data)
     longer = ex.dataclasses.replace(scale, horizons=(1, 3), epochs=(1, 1))
     train = ex.train_step(str(tmp_path), "swarmnet", data.out, scale.episodes, 0, longer)
-    ex._call(train.argv + ["--max-minutes", "1e-9"])             # stopped by its budget after one batch
+    ex.train_model(train.out, **train.args, max_minutes=1e-9, log=quiet)   # stopped by its budget after one batch
     assert ex._finished(train.out) is False
     logs = []
     ex.run_step(train, logs.append)
