@@ -40,7 +40,7 @@ import typing
 
 import numpy as np
 
-import sims
+import episodes as ep
 import swarmnet as sn
 
 # Shape legend as in swarmnet.py: B batch, T time steps, C input channels, H hidden units.
@@ -124,7 +124,7 @@ class LSTMConfig(sn.Config):
     LABEL: typing.ClassVar[str] = "LSTM"
     hidden: tuple = (256,)            # widths of the stacked LSTM layers (--lstm-hidden)
     steps: int = 7                    # the window it reads: SwarmNet's 7
-    nodes: tuple = ()                 # node kinds (sims.AGENT, GOAL, OBSTACLE) of its swarm, in order
+    nodes: tuple = ()                 # node kinds (ep.AGENT, GOAL, OBSTACLE) of its swarm, in order
 
     @property
     def window(self):
@@ -140,7 +140,7 @@ class LSTMConfig(sn.Config):
 
     @property
     def agents(self):
-        return sum(kind == sims.AGENT for kind in self.nodes)
+        return sum(kind == ep.AGENT for kind in self.nodes)
 
     def layout(self):
         if not self.nodes:
@@ -159,7 +159,7 @@ class LSTMConfig(sn.Config):
         layouts = {tuple(int(k) for k in kinds) for one in files
                    for kinds in np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])}
         if len(layouts) > 1:
-            counts = sorted({sum(k == sims.AGENT for k in kinds) for kinds in layouts})
+            counts = sorted({sum(k == ep.AGENT for k in kinds) for kinds in layouts})
             raise ValueError(f"the LSTM reads a fixed swarm, one vector of all its nodes' states; these episodes "
                              f"have {len(layouts)} node layouts ({', '.join(map(str, counts))} agents): "
                              f"expected one (SwarmNet takes any)")
@@ -258,9 +258,9 @@ def kl_backward(d_value, cache):
 def full_graph(graph, N):
     """NRI's graph: an edge into every agent from every other node, whatever edges the data hold
     (their types are what NRI infers). One edge type (3) carries them all in a swarmnet.Graph."""
-    kinds = np.full(N, sims.GOAL)
-    kinds[graph.obstacles], kinds[graph.agents] = sims.OBSTACLE, sims.AGENT
-    into_agent = (kinds == sims.AGENT)[None, :] & ~np.eye(N, dtype=bool)   # [src, dst]
+    kinds = np.full(N, ep.GOAL)
+    kinds[graph.obstacles], kinds[graph.agents] = ep.OBSTACLE, ep.AGENT
+    into_agent = (kinds == ep.AGENT)[None, :] & ~np.eye(N, dtype=bool)   # [src, dst]
     return sn.Graph.build(kinds, np.where(into_agent, 3, 0), dtype=np.float64)
 
 
@@ -503,7 +503,7 @@ class EdgeTruth:
         kinds = np.unique(np.asarray(data["node_kind"]).reshape(-1, N), axis=0)
         if len(kinds) > 1:
             raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
-        self.graph = sn.Graph.build(kinds[0], sims.edge_types(kinds[0]))
+        self.graph = sn.Graph.build(kinds[0], ep.edge_types(kinds[0]))
         self.full = full_graph(self.graph, N)
         self.receivers = self.full.agents[self.full.dst[3]]
         if "chase_graph" in data:                                  # (E, A, A) [target, chaser]
@@ -752,7 +752,7 @@ def _edges_command(args):
     """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
     episodes (all of them if it is not the model's training file)."""
     try:
-        model, data = sn.load_checkpoint(args.model, KINDS), sims.load(args.data)
+        model, data = sn.load_checkpoint(args.model, KINDS), ep.load(args.data)
         episodes = sn.held_out_episodes(model, data, (lambda t: None) if args.json else print)
         result = edge_accuracy(model, data, episodes)
     except (ValueError, OSError) as err:
@@ -784,7 +784,7 @@ def _probe_command(args):
         if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
             raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
         config = NRIConfig(steps=args.encoder_window)
-        result = edge_probe(sims.load(args.data), config, args.iterations, seed=args.seed,
+        result = edge_probe(ep.load(args.data), config, args.iterations, seed=args.seed,
                             log=(lambda t: None) if args.json else print)
     except (ValueError, OSError) as err:
         print(f"baselines.py: error: {err}", file=sys.stderr)

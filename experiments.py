@@ -45,6 +45,7 @@ import time
 import numpy as np
 
 import baselines as bl
+import episodes as ep
 import paper
 import sims
 import swarmnet as sn
@@ -449,7 +450,7 @@ def environment():
     import scipy
     return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
             "matplotlib": matplotlib.__version__, "machine": platform.platform(), "processor": platform.processor(),
-            "cpus": os.cpu_count(), "memory_gib": round(sims.machine_memory() / 2 ** 30, 1),
+            "cpus": os.cpu_count(), "memory_gib": round(ep.machine_memory() / 2 ** 30, 1),
             "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
 
 

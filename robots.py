@@ -48,6 +48,7 @@ import time
 
 import numpy as np
 
+import episodes as ep
 import sims
 import swarmnet as sn
 
@@ -179,13 +180,13 @@ def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", o
                          params=params, variant=variant)
     first = data["states"][:, 0].astype(np.float64)                # (E, N, 4)
     kind = data["node_kind"]
-    starts = first[:, kind == sims.AGENT]
+    starts = first[:, kind == ep.AGENT]
     params = sims.VARIANTS[variant][behaviour]() if params is None else params   # as simulate() took them
     if behaviour == "chaser":
         world = World(behaviour, variant, params, dt, kind, chase=data["chase_graph"].astype(np.float64))
     else:
-        world = World(behaviour, variant, params, dt, kind, goal=first[:, kind == sims.GOAL, :2][:, 0],
-                      obstacles=first[:, kind == sims.OBSTACLE, :2])
+        world = World(behaviour, variant, params, dt, kind, goal=first[:, kind == ep.GOAL, :2][:, 0],
+                      obstacles=first[:, kind == ep.OBSTACLE, :2])
     return world, starts
 
 
@@ -209,7 +210,7 @@ class Rules:
     window = 1
 
     def __call__(self, window, world):
-        return rules_velocity(window[:, -1, world.node_kind == sims.AGENT], world)
+        return rules_velocity(window[:, -1, world.node_kind == ep.AGENT], world)
 
 
 class Clone:
@@ -229,7 +230,7 @@ class Clone:
     def graph(self, window, world):
         kind = tuple(world.node_kind)
         if kind not in self._graphs:
-            self._graphs[kind] = sn.Graph.build(world.node_kind, sims.edge_types(world.node_kind))
+            self._graphs[kind] = sn.Graph.build(world.node_kind, ep.edge_types(world.node_kind))
         if self.radius is None:
             return self._graphs[kind]
         return sn.BatchGraph.from_edge_types(world.node_kind, visible_edges(window[:, -1], world, self.radius))
@@ -255,9 +256,9 @@ def visible_edges(states, world, radius):
     kind = world.node_kind
     pos = states[..., :2]
     distance = np.sqrt(((pos[:, :, None] - pos[:, None, :]) ** 2).sum(-1))          # (E, src, dst)
-    distance = np.where((kind == sims.OBSTACLE)[None, :, None], distance - world.obstacle_radius, distance)
-    seen = (distance <= radius) | (kind == sims.GOAL)[None, :, None]
-    return np.where(seen, sims.edge_types(kind)[None], sims.NO_EDGE)
+    distance = np.where((kind == ep.OBSTACLE)[None, :, None], distance - world.obstacle_radius, distance)
+    seen = (distance <= radius) | (kind == ep.GOAL)[None, :, None]
+    return np.where(seen, ep.edge_types(kind)[None], ep.NO_EDGE)
 
 
 @dataclasses.dataclass
@@ -284,7 +285,7 @@ def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10, first=No
     first = Rules() if first is None else first
     E, A, _ = starts.shape
     context = world.context                                         # (E, N - A, 4)
-    robots = world.node_kind == sims.AGENT
+    robots = world.node_kind == ep.AGENT
     pose = start_poses(starts, robot)
     along, _ = _heading(pose)
     # A robot starts moving along its heading at its start speed, within the wheels' top speed.
@@ -474,7 +475,7 @@ def world_like_training(model, behaviour, episodes, agents, seed):
     the robots live in the world the model learned."""
     what = "the meta of the model's training data"
     meta = model.info.get("data_meta") or {}
-    trained = sims.meta_text(meta, "simulator", None)
+    trained = ep.meta_text(meta, "simulator", None)
     if behaviour is None:
         behaviour = trained or "boids"
     if behaviour not in ("boids", "chaser"):
@@ -545,7 +546,7 @@ def main(argv=None):
     args.command_line = "python robots.py " + " ".join(argv)
     try:
         return run(args)
-    except (ValueError, sn.CheckpointError, sims.DatasetError, OSError) as err:
+    except (ValueError, sn.CheckpointError, ep.DatasetError, OSError) as err:
         print(f"robots.py: error: {err}", file=sys.stderr)
         return 2
 

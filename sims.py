@@ -29,294 +29,20 @@ trajectory passes through an obstacle; our social force is Helbing's, measured t
 """
 import argparse
 import dataclasses
-import json
 import math
 import os
 import platform
 import sys
 import secrets
 import time
-import zipfile
-import zlib
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+import episodes as ep
+
 # Shape legend: E episodes, T recorded steps, N nodes (context first, then agents), A agents,
 # K obstacles, D state (4: x, y, vx, vy).
-
-# ---- 1. The episode format ----------------------------------------------------------------------
-
-AGENT, GOAL, OBSTACLE = 0, 1, 2                        # node_kind values
-NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE = 0, 1, 2, 3  # edge_type values: who influences an agent
-FORMAT_VERSION = 1
-FLOAT32_LIMIT = float(np.finfo(np.float32).max)   # states beyond it become inf when training casts them
-
-
-class DatasetError(ValueError):
-    """An episode file (or the arrays for one) is not in the format; the message says what and where."""
-
-
-def edge_types(node_kind):
-    """The directed graph of who influences whom: edge_type[src, dst] for one node layout.
-
-    node_kind (N,) -> (N, N). Context nodes (goal, obstacles) send to every agent, every agent sends
-    to every other agent, nothing is sent to a context node (it is not predicted) or to itself.
-    """
-    node_kind = np.asarray(node_kind)
-    is_agent = node_kind == AGENT
-    types = np.zeros((len(node_kind), len(node_kind)), dtype=np.int8)   # (N, N)
-    for kind, edge in ((GOAL, GOAL_EDGE), (OBSTACLE, OBSTACLE_EDGE), (AGENT, AGENT_EDGE)):
-        types[np.ix_(node_kind == kind, is_agent)] = edge
-    np.fill_diagonal(types, NO_EDGE)
-    return types
-
-
-def _fail(key, found, expected):
-    raise DatasetError(f"'{key}': found {found}; expected {expected}")
-
-
-def validate(data):
-    """Check an episode dict against the format and return it with `meta` parsed to a dict.
-
-    Checks every key, shape, dtype and value, and raises DatasetError naming the key, what was found
-    and what was expected. Nothing is reshaped or converted behind the user's back.
-    """
-    for key in ("states", "node_kind", "edge_type", "dt"):
-        if key not in data:
-            _fail(key, f"no such key (keys: {sorted(data)})", "the keys states, node_kind, edge_type, dt "
-                  "(and optionally meta)")
-    states = np.asarray(data["states"])
-    if states.ndim != 4 or states.shape[-1] != 4:
-        _fail("states", f"shape {states.shape}", "shape (E, T, N, 4): episodes, steps, nodes, [x, y, vx, vy]")
-    if not np.issubdtype(states.dtype, np.floating):
-        _fail("states", f"dtype {states.dtype}", "a floating-point dtype (float32 or float64)")
-    E, T, N, _ = states.shape
-    if E < 1 or T < 2 or N < 1:
-        _fail("states", f"shape {states.shape}", "at least 1 episode, 2 steps and 1 node")
-    if not np.isfinite(states).all():
-        bad = np.argwhere(~np.isfinite(states))[0]
-        _fail("states", f"a non-finite value at [episode, step, node, component] = {bad.tolist()}",
-              "finite numbers only")
-    largest = float(np.abs(states).max())
-    if largest > FLOAT32_LIMIT:
-        bad = np.unravel_index(int(np.argmax(np.abs(states))), states.shape)
-        _fail("states", f"{largest:.3g} at [episode, step, node, component] = {list(map(int, bad))}",
-              f"values within float32's range (+-{FLOAT32_LIMIT:.3g}), in which training and evaluation "
-              f"compute (rescale your units)")
-
-    node_kind, edge_type = _checked_graph(data, states.shape)
-    dt = np.asarray(data["dt"])
-    real = np.issubdtype(dt.dtype, np.floating) or np.issubdtype(dt.dtype, np.integer)
-    if dt.shape != () or not real or not (np.isfinite(dt) and dt > 0):
-        _fail("dt", f"{dt!r}", "one positive finite number (seconds between recorded steps)")
-
-    meta = _parsed_meta(data.get("meta", "{}"))
-    return {**data, "states": states, "node_kind": node_kind, "edge_type": edge_type,
-            "dt": float(dt), "meta": meta}
-
-
-def _checked_graph(data, shape):
-    """validate()'s checks of node_kind and edge_type against states of `shape`: (node_kind, edge_type)."""
-    E, _, N, _ = shape
-    node_kind = np.asarray(data["node_kind"])
-    if node_kind.shape not in ((N,), (E, N)):
-        _fail("node_kind", f"shape {node_kind.shape}", f"({N},) or ({E}, {N}) to match states {shape}")
-    if not np.issubdtype(node_kind.dtype, np.integer):
-        _fail("node_kind", f"dtype {node_kind.dtype}", "an integer dtype")
-    if not np.isin(node_kind, (AGENT, GOAL, OBSTACLE)).all():
-        _fail("node_kind", f"values {np.unique(node_kind).tolist()}", "0 (agent), 1 (goal) or 2 (obstacle)")
-    kinds = np.broadcast_to(node_kind, (E, N))          # (E, N), a view
-    if not (kinds == AGENT).any(axis=1).all():
-        _fail("node_kind", f"episode {int(np.argmin((kinds == AGENT).any(axis=1)))} without agents",
-              "at least one agent (0) in every episode")
-
-    edge_type = np.asarray(data["edge_type"])
-    if edge_type.shape not in ((N, N), (E, N, N)):
-        _fail("edge_type", f"shape {edge_type.shape}", f"({N}, {N}) or ({E}, {N}, {N}) to match states {shape}")
-    if not np.issubdtype(edge_type.dtype, np.integer):
-        _fail("edge_type", f"dtype {edge_type.dtype}", "an integer dtype")
-    if not np.isin(edge_type, (NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE)).all():
-        _fail("edge_type", f"values {np.unique(edge_type).tolist()}",
-              "0 (none), 1 (goal->agent), 2 (obstacle->agent), 3 (agent->agent)")
-    edges = np.broadcast_to(edge_type, (E, N, N))       # (E, N, N)
-    if np.diagonal(edges, axis1=1, axis2=2).any():
-        _fail("edge_type", "an edge from a node to itself", "0 on the diagonal (no self-loops)")
-    src_kind = {GOAL_EDGE: GOAL, OBSTACLE_EDGE: OBSTACLE, AGENT_EDGE: AGENT}
-    for edge, kind in src_kind.items():
-        e, src, dst = np.nonzero(edges == edge)
-        wrong = (kinds[e, src] != kind) | (kinds[e, dst] != AGENT)
-        if wrong.any():
-            i = int(np.argmax(wrong))
-            _fail("edge_type", f"type {edge} on edge {src[i]}->{dst[i]} of episode {e[i]} between a "
-                  f"node of kind {kinds[e[i], src[i]]} and a node of kind {kinds[e[i], dst[i]]}",
-                  f"type {edge} only from a node of kind {kind} to an agent (kind 0)")
-    return node_kind, edge_type
-
-
-def _parsed_meta(meta):
-    """validate()'s reading of meta: a dict, or a JSON string (or 0-d array of one) of a dict."""
-    if isinstance(meta, np.ndarray):
-        meta = meta.item() if meta.shape == () else meta
-    if isinstance(meta, str):
-        try:
-            meta = json.loads(meta)
-        except json.JSONDecodeError as err:
-            _fail("meta", f"text that is not JSON ({err})", "a JSON string")
-    if not isinstance(meta, dict):
-        _fail("meta", f"{type(meta).__name__}", "a JSON object (a dict) or a JSON string of one")
-    return meta
-
-
-def save(path, data):
-    """Write an episode dict to `path` (.npz, readable with numpy.load alone), atomically.
-
-    The file is written next to its final place and renamed into it, so an interrupted save leaves
-    either the old file or none, never half a file.
-    """
-    data = validate(data)
-    if not str(path).endswith(".npz"):
-        raise DatasetError(f"output '{path}': expected a file name ending in .npz")
-    arrays = {key: np.asarray(value) for key, value in data.items() if key != "meta"}
-    arrays["meta"] = np.array(json.dumps(data["meta"], sort_keys=True))
-    write_npz(path, arrays)
-
-
-PARTIAL = ".partial-"    # a file being written: .partial-<writer's process id>-<random>.npz beside its target
-
-
-def write_npz(path, arrays):
-    """np.savez to a temporary file beside `path`, then rename it into place (atomic on POSIX).
-
-    The temporary file is named .partial-<pid>-<random>.npz. A process killed while writing leaves
-    one behind, so every write first removes the partial files of writers that no longer run (two
-    processes may write into one folder side by side). The file is created with the usual mode of
-    a new file (0o666 less the umask), which the rename keeps. Errors name `path`, not the temporary.
-    """
-    folder = os.path.dirname(os.path.abspath(path))
-    remove_stale_partials(folder)
-    tmp = os.path.join(folder, f"{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}.npz")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    except OSError as err:
-        raise OSError(f"'{path}': cannot be written ({err.strerror or err})") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException as err:
-        os.unlink(tmp)
-        if isinstance(err, OSError):
-            raise OSError(f"'{path}': writing failed ({err.strerror or err}); nothing was written") from None
-        raise
-
-
-def remove_stale_partials(folder):
-    """Delete the .partial-<pid>-*.npz files in `folder` whose writer process no longer runs."""
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return
-    for name in names:
-        pid = name[len(PARTIAL):].split("-", 1)[0]
-        if name.startswith(PARTIAL) and name.endswith(".npz") and pid.isdigit() and not _running(int(pid)):
-            try:
-                os.unlink(os.path.join(folder, name))
-            except OSError:
-                pass                                   # another process cleaned it up first
-
-
-def _running(pid):
-    """Whether a process with this id exists (signal 0 checks without sending anything)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError, ValueError):
-        return pid > 0 and not isinstance(pid, bool)  # another user's process, or an id the OS rejects
-    return True
-
-
-def read_npz(path, error=DatasetError, what="an episode file"):
-    """Every array of an .npz file as a dict, or `error` saying why the file cannot be read.
-
-    Each array's header is read first: an array of Python objects (a pickle) is refused, never
-    unpickled, and so is one whose header declares more bytes than the archive holds for it (a
-    damaged or hostile header) or than this machine's memory, before anything is allocated.
-    """
-    def unreadable(reason):
-        return error(f"'{path}': not a readable .npz file ({reason}); expected {what} (.npz, numpy.savez)")
-
-    if os.path.isdir(path):
-        raise unreadable("it is a folder")
-    try:
-        size = os.path.getsize(path)
-        if size == 0:
-            raise unreadable("the file is empty")
-        with zipfile.ZipFile(path) as archive:
-            arrays = {}
-            for member in archive.infolist():
-                if not member.filename.endswith(".npy"):
-                    raise unreadable(f"it holds '{member.filename}', which is not a .npy array")
-                with archive.open(member) as f:
-                    arrays[member.filename[:-4]] = _read_member(f, member, unreadable)
-            return arrays
-    except FileNotFoundError:
-        raise error(f"'{path}': no such file") from None
-    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, UnicodeDecodeError) as err:
-        if isinstance(err, (DatasetError, error)):
-            raise
-        if isinstance(err, PermissionError):
-            raise unreadable(f"it cannot be opened: {err.strerror}") from None
-        with open(path, "rb") as f:
-            start = f.read(6)
-        reason = ("it is a single .npy array (numpy.save); an episode file is an .npz archive of named arrays"
-                  if start == b"\x93NUMPY" else
-                  "it is not a zip archive, or one cut short" if isinstance(err, zipfile.BadZipFile) else
-                  f"the archive is damaged or cut short: {type(err).__name__}: {err}")
-        raise unreadable(reason) from None
-
-
-def _read_member(f, member, unreadable):
-    """One .npy member of an archive, its header checked before its data is read."""
-    version = np.lib.format.read_magic(f)
-    readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
-    if version not in readers:
-        raise unreadable(f"'{member.filename}' has .npy version {version}; expected 1.0 or 2.0")
-    shape, fortran, dtype = readers[version](f)
-    if dtype.hasobject:
-        raise unreadable(f"'{member.filename}' holds Python objects (a pickle), which are never loaded")
-    claimed = math.prod(shape) * dtype.itemsize
-    if claimed > member.file_size:
-        raise unreadable(f"'{member.filename}' declares shape {shape} of {dtype} ({claimed:,} bytes), "
-                         f"but the archive holds {member.file_size:,} bytes for it")
-    if claimed > machine_memory():
-        raise unreadable(f"'{member.filename}' would need {claimed / 2**30:.1f} GiB, more than this "
-                         f"machine's memory ({machine_memory() / 2**30:.1f} GiB)")
-    # Read straight into the array's own memory: one copy of the data, not two.
-    array = np.empty(shape[::-1] if fortran else shape, dtype=dtype)
-    got = f.readinto(memoryview(array.reshape(-1)).cast("B")) if claimed else 0
-    if got != claimed:
-        raise unreadable(f"'{member.filename}' is cut short: {got:,} of {claimed:,} bytes")
-    return array.T if fortran else array
-
-
-def machine_memory():
-    """The machine's physical memory in bytes (a large number where the OS does not say)."""
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return 1 << 50
-
-
-def load(path):
-    """Read and validate an episode file; returns a dict with `meta` as a dict."""
-    data = read_npz(path)
-    try:
-        return validate(data)
-    except DatasetError as err:
-        raise DatasetError(f"'{path}': {err}") from None
-
 
 # ---- 2. Model parameters ------------------------------------------------------------------------
 # Arena units: the arena is [-100, 100]^2, time in seconds, recorded every dt = 0.3 (authors).
@@ -964,10 +690,10 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
                              f"{MAX_START_DENSITY:.0%}, so that they can start apart (fewer agents, or a "
                              f"larger start_spread)")
     need, states = _memory_needed(model, episodes, agents, obstacles, steps, workers)
-    if need > MEMORY_SHARE * machine_memory():
+    if need > MEMORY_SHARE * ep.machine_memory():
         raise ValueError(f"{episodes:,} episodes x {steps:,} steps x {agents} agents would need about "
                          f"{need / 2**30:,.1f} GiB of memory ({states / 2**30:,.1f} GiB for the states "
-                         f"alone); this machine has {machine_memory() / 2**30:,.1f} GiB: ask for fewer "
+                         f"alone); this machine has {ep.machine_memory() / 2**30:,.1f} GiB: ask for fewer "
                          f"episodes or steps, or make the file in parts")
 
 
@@ -1047,17 +773,17 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
             for job, result in zip(jobs, pool.map(_simulate_chunk, *zip(*jobs))):
                 store(job[-4], result)
 
-    node_kind = np.array([GOAL] * (context > 0) + [OBSTACLE] * K + [AGENT] * agents, dtype=np.int8)
+    node_kind = np.array([ep.GOAL] * (context > 0) + [ep.OBSTACLE] * K + [ep.AGENT] * agents, dtype=np.int8)
     meta = _recorded_meta(model, variant, params, episodes, agents, K, steps, dt, seed, noise)
     if variant == "ours" and model != "chaser":
         meta["obstacle_contacts"] = contacts                      # solid-surface projections
-    return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
+    return {"states": states, "node_kind": node_kind, "edge_type": ep.edge_types(node_kind),
             "dt": np.float64(dt), "meta": meta, **extra}
 
 
 def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, dt, seed, noise):
     """What simulate() writes into meta: everything that made the episodes, and the versions."""
-    meta = {"simulator": model, "variant": variant, "format_version": FORMAT_VERSION,
+    meta = {"simulator": model, "variant": variant, "format_version": ep.FORMAT_VERSION,
             "params": dataclasses.asdict(params),
             "episodes": episodes, "agents": agents, "obstacles": obstacles, "steps": steps, "dt": dt, "seed": seed,
             "versions": {"python": platform.python_version(), "numpy": np.__version__}}
@@ -1065,26 +791,6 @@ def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, d
         meta["noise"] = dataclasses.asdict(noise)
     meta["substeps"] = _substeps(model, params, dt)
     return meta
-
-
-# ---- 5b. What a file's meta says --------------------------------------------------------------
-# `meta` is free-form and optional: whatever JSON object the file's writer chose. Readers take from
-# it only through these three, which check the form of what they take: a label or a picture's
-# radius falls back to a default, and what a computation needs is refused naming meta.
-
-def meta_text(meta, key, default):
-    """meta[key] if meta holds it as text, else `default` (a title, a label)."""
-    value = meta.get(key) if isinstance(meta, dict) else None
-    return value if isinstance(value, str) else default
-
-
-def meta_param(meta, name, default=None):
-    """The simulator parameter `name` as meta records it (meta["params"][name]), if it is a
-    finite number > 0; else `default`."""
-    params = meta.get("params") if isinstance(meta, dict) else None
-    value = params.get(name) if isinstance(params, dict) else None
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-    return value if ok else default
 
 
 def made_by(meta, what="meta"):
@@ -1135,15 +841,15 @@ def continuations(data, episode, start, steps, samples, seed=0, noise=None):
             raise ValueError(f"{name} = {value!r}: expected a whole number from {low}"
                              + (f" to {high}" if high is not None else " up"))
     kinds = np.broadcast_to(np.asarray(data["node_kind"]), (E, N))[episode]
-    agents = np.flatnonzero(kinds == AGENT)
+    agents = np.flatnonzero(kinds == ep.AGENT)
     now = states[episode, start].astype(np.float64)                # (N, 4)
     repeat = lambda x: np.repeat(x[None], samples, axis=0)
     init = {}
     if model == "chaser":
         init["chase"] = repeat(np.asarray(data["chase_graph"])[episode])
     else:
-        init["goal"] = repeat(now[kinds == GOAL, :2][0])
-        init["obstacles"] = repeat(now[kinds == OBSTACLE, :2])
+        init["goal"] = repeat(now[kinds == ep.GOAL, :2][0])
+        init["obstacles"] = repeat(now[kinds == ep.OBSTACLE, :2])
     rng = np.random.default_rng(seed)
     # The state after `start` is the first step of a run that records steps + 1 states.
     record, _ = _run(model, params, repeat(now[agents, :2]), repeat(now[agents, 2:]), init, steps + 1,
@@ -1157,7 +863,7 @@ def continuations(data, episode, start, steps, samples, seed=0, noise=None):
 
 def _context_radii(data):
     """Radius to draw each obstacle with: from meta when the simulator wrote it, else 1."""
-    return meta_param(data["meta"], "obstacle_radius", 1.0)
+    return ep.meta_param(data["meta"], "obstacle_radius", 1.0)
 
 
 def draw_episode(ax, data, episode, upto=None):
@@ -1168,7 +874,7 @@ def draw_episode(ax, data, episode, upto=None):
     kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
     T = len(states) if upto is None else upto
     colours = plt.get_cmap("tab10")
-    agents = np.flatnonzero(kinds == AGENT)
+    agents = np.flatnonzero(kinds == ep.AGENT)
     for i, node in enumerate(agents):
         path = states[:T, node, :2]
         c = colours(i % 10)
@@ -1185,9 +891,9 @@ def draw_context(ax, data, episode, step=0):
     states = data["states"][episode]                              # (T, N, 4)
     kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
     radius = _context_radii(data)
-    for node in np.flatnonzero(kinds == OBSTACLE):
+    for node in np.flatnonzero(kinds == ep.OBSTACLE):
         ax.add_patch(plt.Circle(states[step, node, :2], radius, color="0.3", alpha=0.6))
-    for node in np.flatnonzero(kinds == GOAL):
+    for node in np.flatnonzero(kinds == ep.GOAL):
         ax.plot(*states[step, node, :2], "*", color="gold", mec="k", ms=14)
     ax.set_aspect("equal")
     ax.set_xlabel("x")
@@ -1208,7 +914,7 @@ def show(data, episode, out, fps=10):
     states = data["states"][episode]
     low, high = states[..., :2].min(axis=(0, 1)), states[..., :2].max(axis=(0, 1))
     pad = 0.08 * (high - low).max() + _context_radii(data)
-    title = f"{meta_text(data['meta'], 'simulator', 'episodes')}: episode {episode}"
+    title = f"{ep.meta_text(data['meta'], 'simulator', 'episodes')}: episode {episode}"
     fig, ax = plt.subplots(figsize=(6, 6))
 
     def frame(t):
@@ -1237,25 +943,25 @@ def describe(data, max_acceleration=5.0):
     """
     E, T, N, _ = data["states"].shape
     kinds = np.broadcast_to(data["node_kind"], (E, N))[0]
-    agents = data["states"][:, :, kinds == AGENT].astype(np.float64)          # (E, T, A, 4)
-    max_speed, radius = meta_param(data["meta"], "max_speed"), meta_param(data["meta"], "obstacle_radius")
+    agents = data["states"][:, :, kinds == ep.AGENT].astype(np.float64)          # (E, T, A, 4)
+    max_speed, radius = ep.meta_param(data["meta"], "max_speed"), ep.meta_param(data["meta"], "obstacle_radius")
     speed = np.sqrt((agents[..., 2:] ** 2).sum(-1))                          # (E, T, A)
     change = np.sqrt((np.diff(agents[..., 2:], axis=1) ** 2).sum(-1)) / data["dt"]
-    stats = {"episodes": E, "steps": T, "agents": int((kinds == AGENT).sum()),
+    stats = {"episodes": E, "steps": T, "agents": int((kinds == ep.AGENT).sum()),
              f"share of agent-steps with |dv|/dt above {max_acceleration:g}":
                  float((change > max_acceleration * (1 + 1e-4)).mean()),
              "99th percentile of |dv|/dt": float(np.percentile(change, 99)),
              "mean speed": float(speed.mean())}
     if max_speed is not None:
         stats[f"share of agent-steps at the speed cap ({max_speed:g})"] = float((speed > max_speed * (1 - 1e-5)).mean())
-    obstacles = data["states"][:, 0, kinds == OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
+    obstacles = data["states"][:, 0, kinds == ep.OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
     if obstacles.shape[1] and radius is not None:
         gap = np.sqrt(((agents[:, :, :, None, :2] - obstacles[:, None, None]) ** 2).sum(-1)).min(-1)  # (E, T, A)
         inside = gap < radius - 1e-3
         stats["share of agent-steps inside an obstacle"] = float(inside.mean())
         stats["share of episodes with an agent inside an obstacle"] = float(inside.any(axis=(1, 2)).mean())
         stats["closest approach to an obstacle's centre"] = float(gap.min())
-    goal = data["states"][:, 0, kinds == GOAL, :2].astype(np.float64)         # (E, 1, 2)
+    goal = data["states"][:, 0, kinds == ep.GOAL, :2].astype(np.float64)         # (E, 1, 2)
     if goal.shape[1]:
         distance = np.sqrt(((agents[..., :2] - goal[:, None]) ** 2).sum(-1)).mean(axis=(0, 2))   # (T,)
         stats["mean distance to the goal, first recorded step"] = float(distance[0])
@@ -1308,7 +1014,7 @@ def check_output(path, suffixes):
         raise ValueError(f"--out {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
         raise ValueError(f"--out {path}: the folder {folder} cannot be written")
-    probe = os.path.join(folder, f"{PARTIAL}{os.getpid()}-probe-{secrets.token_hex(4)}.npz")
+    probe = os.path.join(folder, f"{ep.PARTIAL}{os.getpid()}-probe-{secrets.token_hex(4)}.npz")
     try:
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
         os.unlink(probe)
@@ -1361,18 +1067,18 @@ def main(argv=None):
         if args.command == "bench":
             bench(args.episodes)
         elif args.command == "stats":
-            data = load(args.file)
-            print(f"{args.file}: {meta_text(data['meta'], 'simulator', 'episodes')}, "
-                  f"{meta_text(data['meta'], 'variant', 'unknown')} variant")
+            data = ep.load(args.file)
+            print(f"{args.file}: {ep.meta_text(data['meta'], 'simulator', 'episodes')}, "
+                  f"{ep.meta_text(data['meta'], 'variant', 'unknown')} variant")
             for name, value in describe(data, args.max_acceleration).items():
                 print(f"  {name:55} {value:.4g}" if isinstance(value, float) else f"  {name:55} {value}")
         elif args.command == "show":
             check_output(args.out, (".png", ".gif"))
-            show(load(args.file), args.episode, args.out)
+            show(ep.load(args.file), args.episode, args.out)
             print(f"wrote {args.out}")
         else:
             run(args)
-    except (ValueError, OSError) as err:           # DatasetError is a ValueError
+    except (ValueError, OSError) as err:           # ep.DatasetError is a ValueError
         print(f"sims.py {args.command}: error: {err}", file=sys.stderr)
         return 2
     return 0
@@ -1401,7 +1107,7 @@ def run(args):
     data = simulate(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
                     args.seed, params, workers=args.workers, progress=progress, variant=args.variant,
                     noise=noise)
-    save(args.out, data)
+    ep.save(args.out, data)
     size = os.path.getsize(args.out)
     print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x "
           f"{args.agents} agents "

@@ -54,6 +54,7 @@ import typing
 
 import numpy as np
 
+import episodes as ep
 import paper
 import sims
 
@@ -270,7 +271,7 @@ def relative_error(analytic, numeric):
 
 # ---- 2. Configuration and parameters ----------------------------------------------------------
 
-EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sims.edge_types)
+EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (ep.edge_types)
 CONTEXT_EDGE_TYPES = (1, 2)   # the edges from context nodes, which Config.context=False drops
 AGGREGATIONS = ("sum", "mean", "attention")
 READOUTS = ("change", "kinematic")
@@ -520,7 +521,7 @@ class Graph:
     @classmethod
     def build(cls, node_kind, edge_type, dtype=np.float32):
         node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
-        agents = np.flatnonzero(node_kind == sims.AGENT)
+        agents = np.flatnonzero(node_kind == ep.AGENT)
         position = np.full(len(node_kind), -1)
         position[agents] = np.arange(len(agents))
         src, dst, into_agents, from_nodes, mean_into = {}, {}, {}, {}, {}
@@ -533,7 +534,7 @@ class Graph:
             from_nodes[t][s, np.arange(len(s))] = 1
             degree = np.maximum(into_agents[t].sum(axis=1, keepdims=True), 1)     # (A, 1)
             mean_into[t] = (into_agents[t] / degree).astype(dtype)
-        return cls(agents, np.flatnonzero(node_kind != sims.AGENT), np.flatnonzero(node_kind == sims.OBSTACLE),
+        return cls(agents, np.flatnonzero(node_kind != ep.AGENT), np.flatnonzero(node_kind == ep.OBSTACLE),
                    src, dst, into_agents, from_nodes, mean_into)
 
     def collect(self, aggregation):
@@ -640,15 +641,15 @@ class BatchGraph:
         edge_type (B, N, N) (e.g. who sees whom at that moment; robots.py's decentralised swarm)."""
         node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
         B, N = len(edge_type), len(node_kind)
-        agents = np.flatnonzero(node_kind == sims.AGENT)
+        agents = np.flatnonzero(node_kind == ep.AGENT)
         position = np.full(N, -1)
         position[agents] = np.arange(len(agents))
         flat_src, flat_dst = {}, {}
         for t in EDGE_TYPES:
             window, src, dst = np.nonzero(edge_type == t)                                  # (E,) each
             flat_src[t], flat_dst[t] = window * N + src, window * len(agents) + position[dst]
-        return cls._assemble(agents, np.flatnonzero(node_kind != sims.AGENT),
-                             np.flatnonzero(node_kind == sims.OBSTACLE), B, flat_src, flat_dst, dtype)
+        return cls._assemble(agents, np.flatnonzero(node_kind != ep.AGENT),
+                             np.flatnonzero(node_kind == ep.OBSTACLE), B, flat_src, flat_dst, dtype)
 
     @classmethod
     def _assemble(cls, agents, context, obstacles, B, flat_src, flat_dst, dtype):
@@ -1070,7 +1071,7 @@ def node_kinds(data):
 
 
 def _agent_mask(data):
-    return node_kinds(data) == sims.AGENT
+    return node_kinds(data) == ep.AGENT
 
 
 def measure_scales(data, episodes, dtype=np.float32):
@@ -1187,14 +1188,14 @@ def save_checkpoint(path, model, state=None):
                                                             "losses", "windows", "done", "elapsed_s", "finished")}
         progress.update(adam_t=state.adam.get("t", 0), rng=state.rng.bit_generator.state)
         arrays["resume"] = np.array(json.dumps(progress))
-    sims.write_npz(path, arrays)
+    ep.write_npz(path, arrays)
 
 
 def _read_checkpoint(path, kinds=None):
     """A checkpoint's arrays, its Model, and the expected shape of every weight. `kinds` maps each
     model kind's ARCH to its Config class (baselines.py passes its own); default: SwarmNet only."""
     kinds = {Config.ARCH: Config} if kinds is None else kinds
-    arrays = sims.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
+    arrays = ep.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
     found = str(arrays.get("format", ""))
     if not found.startswith("swarmnet-checkpoint"):
         raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "
@@ -1455,7 +1456,7 @@ def _fine_tuning_start(init, config, dts):
 def _agent_counts(files):
     """The number of agents in each file's first episode."""
     first_kinds = [np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])[0] for one in files]
-    return [int((kinds == sims.AGENT).sum()) for kinds in first_kinds]
+    return [int((kinds == ep.AGENT).sum()) for kinds in first_kinds]
 
 
 def resume(path, data, max_minutes=None, log=print, kinds=None):
@@ -1750,8 +1751,8 @@ def paper_reference(data):
     """The paper's figures for data of the same kind: a file of the authors' variant of a model
     with the paper's agents (5) and obstacles (Boids and social 1, chaser 0); else None."""
     meta = data.get("meta") or {}
-    model = sims.meta_text(meta, "simulator", None)
-    if sims.meta_text(meta, "variant", None) == "authors" and model in PAPER and meta.get("agents") == 5 \
+    model = ep.meta_text(meta, "simulator", None)
+    if ep.meta_text(meta, "variant", None) == "authors" and model in PAPER and meta.get("agents") == 5 \
             and meta.get("obstacles") == (0 if model == "chaser" else 1):
         return PAPER[model]
     return None
@@ -1856,7 +1857,7 @@ def episodes_like_training(model, agents, episodes, seed):
         raise ValueError(f"{what} has no '{missing[0]}'; expected how the data were made (files made by sims.py "
                          f"say it)")
     try:
-        return sims.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
+        return ep.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
                                            steps=meta["steps"], dt=meta["dt"], seed=seed, params=params,
                                            variant=variant))
     except ValueError as err:
@@ -1978,11 +1979,11 @@ def obstacle_in_the_way(data, episode, step):
     segment from the agents' centre to the goal passes through it, so a prediction from there
     must go round it."""
     kind, now = node_kinds(data)[episode], data["states"][episode, step, :, :2].astype(np.float64)   # (N,), (N, 2)
-    if not (kind == sims.GOAL).any():
+    if not (kind == ep.GOAL).any():
         return False
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
-    start, goal = now[kind == sims.AGENT].mean(axis=0), now[kind == sims.GOAL][0]
-    for centre in now[kind == sims.OBSTACLE]:
+    radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)
+    start, goal = now[kind == ep.AGENT].mean(axis=0), now[kind == ep.GOAL][0]
+    for centre in now[kind == ep.OBSTACLE]:
         along = np.clip(np.dot(centre - start, goal - start) / max(np.dot(goal - start, goal - start), 1e-12), 0, 1)
         if np.linalg.norm(start + along * (goal - start) - centre) < radius:   # the segment's nearest point
             return True
@@ -1995,9 +1996,9 @@ def route(data, episode, agents, predicted):
     approach to an obstacle's surface (negative: inside); "inside", the share of agent-steps
     inside an obstacle. predicted (P, A, 4), the episode's last P steps."""
     states, kind = data["states"][episode].astype(np.float64), node_kinds(data)[episode]   # (T, N, 4), (N,)
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)
     truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
-    goal, obstacles = states[0, kind == sims.GOAL, :2], states[0, kind == sims.OBSTACLE, :2]
+    goal, obstacles = states[0, kind == ep.GOAL, :2], states[0, kind == ep.OBSTACLE, :2]
     gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
             for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
     ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]
@@ -2244,8 +2245,8 @@ def forward_flops(config, graph):
 
 
 def _boids_graph(agents, obstacles=1):
-    kind = np.array([sims.GOAL] + [sims.OBSTACLE] * obstacles + [sims.AGENT] * agents)
-    return Graph.build(kind, sims.edge_types(kind)), len(kind)
+    kind = np.array([ep.GOAL] + [ep.OBSTACLE] * obstacles + [ep.AGENT] * agents)
+    return Graph.build(kind, ep.edge_types(kind)), len(kind)
 
 
 def _rate(work, seconds):
@@ -2334,8 +2335,8 @@ def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
     started = time.perf_counter()
     log(f"1/4 simulating {episodes} Boids episodes (5 agents, a goal, an obstacle), seed {seed}")
     data = sims.simulate("boids", episodes, agents=5, obstacles=1, seed=seed)
-    sims.save(os.path.join(folder, "boids.npz"), data)
-    data = sims.validate(data)
+    ep.save(os.path.join(folder, "boids.npz"), data)
+    data = ep.validate(data)
     budget = "" if max_minutes is None else f", for at most {max_minutes} minutes"
     log(f"2/4 training the demo configuration (the default's mechanisms in narrower layers; one epoch a stage{budget})")
     model = train(data, CONFIGS["demo"], seed=seed, out=os.path.join(folder, "model.npz"), max_minutes=max_minutes,
@@ -2603,7 +2604,7 @@ def train_command(args, train_parser, configs, kinds, log):
             raise ValueError(f"--resume goes on with the checkpoint's own settings; drop --{given[0].replace('_', '-')}")
         if not os.path.exists(args.out):
             raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
-        model = resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log, kinds)
+        model = resume(args.out, [ep.load(path) for path in args.data], args.max_minutes, log, kinds)
     else:
         init = None
         if args.init:
@@ -2612,7 +2613,7 @@ def train_command(args, train_parser, configs, kinds, log):
             init = load_checkpoint(args.init, kinds)
             log(f"fine-tuning {args.init}" + (f": only {', '.join(args.trainable)} train" if args.trainable else ""))
         config = _configure(init.config if init else configs[args.config or "default"], args)
-        data = [sims.load(path) for path in args.data]
+        data = [ep.load(path) for path in args.data]
         model = train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
                       log, split_seed=args.split_seed or 0, init=init)
     curve = os.path.splitext(args.out)[0] + "_history.png"
@@ -2644,7 +2645,7 @@ def eval_command(args, kinds, log):
         return eval_sizes_command(args, kinds, log)
     if not args.data:
         raise ValueError("eval: give --data (an episode file) or --sizes")
-    models, data = [load_checkpoint(path, kinds) for path in args.model], sims.load(args.data)
+    models, data = [load_checkpoint(path, kinds) for path in args.model], ep.load(args.data)
     quiet = (lambda t: None) if args.json else log
     chosen = [held_out_episodes(model, data, quiet if i == 0 else (lambda t: None)) for i, model in enumerate(models)]
     if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
@@ -2669,7 +2670,7 @@ def eval_command(args, kinds, log):
 
 def predict_command(args, kinds, log):
     sims.check_output(args.out, (".png",))
-    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+    model, data = load_checkpoint(args.model, kinds), ep.load(args.data)
     E = len(data["states"])
     if not 0 <= args.episode < E:
         raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
@@ -2683,7 +2684,7 @@ def predict_command(args, kinds, log):
 
 def sample_command(args, kinds, log):
     sims.check_output(args.out, (".png",))
-    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+    model, data = load_checkpoint(args.model, kinds), ep.load(args.data)
     if model.config.dropout == 0 and args.input_noise == 0:
         log("note: the model has no dropout and there is no --input-noise: every sample is the same rollout")
     elif model.config.dropout == 0 and not args.no_dropout:
@@ -2704,14 +2705,14 @@ def sample_command(args, kinds, log):
         reference = sims.continuations(data, args.episode, last, args.steps, args.continuations,
                                        seed=args.seed + 1)[:, :, graph.agents]
         saved["continuations"] = reference
-    sims.write_npz(arrays, saved)
+    ep.write_npz(arrays, saved)
     plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
                  tuple(args.highlight), reference=reference)
     log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
 
 
 def calibrate_command(args, kinds, log):
-    model, data = load_checkpoint(args.model, kinds), sims.load(args.data)
+    model, data = load_checkpoint(args.model, kinds), ep.load(args.data)
     if not (data.get("meta") or {}).get("noise"):
         log("note: the file's simulator has no noise (sims.py --perception-noise / --motor-noise): its "
             "continuations are all one future")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import baselines as bl
+import episodes as ep
 import sims
 import swarmnet as sn
 
@@ -16,7 +17,7 @@ SMALL = sn.Config(conv=(8, 8, 8), edge=(32, 32), node=(32,), horizons=(1, 3, 5),
 
 @pytest.fixture(scope="module")
 def boids():
-    return sims.validate(sims.simulate("boids", 200, agents=4, steps=30, seed=21))
+    return ep.validate(sims.simulate("boids", 200, agents=4, steps=30, seed=21))
 
 
 def test_each_rung_changes_only_what_its_name_says():
@@ -59,7 +60,7 @@ def test_every_model_trains_and_beats_constant_velocity_at_five_steps(boids, arc
 
 def test_the_command_line_trains_a_rung_evaluates_it_and_refuses_what_it_cannot_do(boids, tmp_path, capsys):
     data, out = str(tmp_path / "boids.npz"), str(tmp_path / "decoder.npz")
-    sims.save(data, boids)
+    ep.save(data, boids)
     assert bl.main(["train", "--arch", "decoder", "--data", data, "--out", out, "--edge", "16", "16",
                     "--node", "16", "--epochs", "1"]) == 0
     config = sn.load_checkpoint(out).config
@@ -127,9 +128,9 @@ def test_an_lstm_step_is_the_textbook_cell():
 # ---- the LSTM model ----
 
 def lstm_model_case(rng, readout="change"):
-    kinds = (sims.GOAL, sims.OBSTACLE, sims.AGENT, sims.AGENT, sims.AGENT)
+    kinds = (ep.GOAL, ep.OBSTACLE, ep.AGENT, ep.AGENT, ep.AGENT)
     config = bl.LSTMConfig(hidden=(5, 4), steps=4, nodes=kinds, readout=readout).check()
-    graph = sn.Graph.build(np.array(kinds), sims.edge_types(np.array(kinds)), dtype=np.float64)
+    graph = sn.Graph.build(np.array(kinds), ep.edge_types(np.array(kinds)), dtype=np.float64)
     params = {k: rng.standard_normal(v.shape) * 0.5 for k, v in sn.init_params(config, rng, np.float64).items()}
     scales = sn.Scales(rng.standard_normal(4) * 0.1, rng.uniform(0.5, 2.0, 4), rng.uniform(0.5, 1.5, 4), 1.3, dt=0.3)
     return config, graph, params, scales
@@ -172,7 +173,7 @@ def test_the_lstm_refuses_another_swarm_size_and_mixed_sizes(boids):
     config = bl.arch_config("lstm", SMALL, (8,)).for_data([boids])
     assert config.nodes == tuple(int(k) for k in boids["node_kind"]) and config.agents == 4
     params, scales = sn.init_params(config, np.random.default_rng(0)), sn.measure_scales(boids, np.arange(10))
-    other = sims.validate(sims.simulate("boids", 2, agents=6, steps=30, seed=1))
+    other = ep.validate(sims.simulate("boids", 2, agents=6, steps=30, seed=1))
     graph = sn.graph_groups(other)[0][0]
     window = other["states"][:, :config.window].astype(np.float32)
     with pytest.raises(ValueError, match="trained on a swarm of 4 agents .* these windows have 6 agents"):
@@ -236,8 +237,8 @@ def test_kl_gradients_against_central_differences_and_known_values():
 
 def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_path, capsys):
     data, other = str(tmp_path / "boids.npz"), str(tmp_path / "six.npz")
-    sims.save(data, boids)
-    sims.save(other, sims.validate(sims.simulate("boids", 12, agents=6, steps=30, seed=2)))
+    ep.save(data, boids)
+    ep.save(other, ep.validate(sims.simulate("boids", 12, agents=6, steps=30, seed=2)))
     for argv, message in (
             (["train", "--arch", "lstm", "--lstm-hidden", "0", "--data", data, "--out", "m.npz"],
              "--lstm-hidden 0: expected widths >= 1"),
@@ -269,9 +270,9 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
 # ---- Kipf's NRI ----
 
 def nri_case(rng, **fields):
-    kinds = np.array([sims.GOAL, sims.OBSTACLE, sims.AGENT, sims.AGENT, sims.AGENT])
+    kinds = np.array([ep.GOAL, ep.OBSTACLE, ep.AGENT, ep.AGENT, ep.AGENT])
     config = bl.NRIConfig(types=3, encoder=(5, 4), edge=(4, 3), node=(4,), steps=3, **fields).check()
-    graph = sn.Graph.build(kinds, sims.edge_types(kinds), dtype=np.float64)
+    graph = sn.Graph.build(kinds, ep.edge_types(kinds), dtype=np.float64)
     params = {k: rng.standard_normal(v.shape) * 0.5 for k, v in sn.init_params(config, rng, np.float64).items()}
     scales = sn.Scales(rng.standard_normal(4) * 0.1, rng.uniform(0.5, 2.0, 4), rng.uniform(0.5, 1.5, 4), 1.3, dt=0.3)
     return config, graph, params, scales
@@ -345,7 +346,7 @@ def test_nri_edge_posteriors_sum_to_one_and_hard_samples_are_one_hot():
 
 def test_nri_trains_from_the_command_line_with_its_own_flags_and_its_checkpoint_reads_back(boids, tmp_path):
     data, out = str(tmp_path / "boids.npz"), str(tmp_path / "nri.npz")
-    sims.save(data, boids)
+    ep.save(data, boids)
     assert bl.main(["train", "--arch", "nri", "--edge-types", "2", "--soft", "--data", data, "--out", out,
                     "--edge", "8", "8", "--node", "8", "--epochs", "1"]) == 0
     model = sn.load_checkpoint(out, bl.KINDS)
@@ -366,7 +367,7 @@ def test_nri_trains_from_the_command_line_with_its_own_flags_and_its_checkpoint_
 def test_edge_accuracy_against_a_known_graph_under_either_labelling(monkeypatch, tmp_path, capsys):
     """An encoder that outputs the true graph scores 1 whichever type it calls "chase"; one that
     calls every edge the same type scores the larger class's share; the counts add up."""
-    data = sims.validate(sims.simulate("chaser", 6, agents=4, steps=12, seed=0))
+    data = ep.validate(sims.simulate("chaser", 6, agents=4, steps=12, seed=0))
     ring = np.zeros((4, 4), dtype=np.int8)
     ring[[1, 2, 3, 0], [0, 1, 2, 3]] = 1                           # [target, chaser]: i chases i+1 (mod 4)
     assert (data["edge_type"][~np.eye(4, dtype=bool)] != 0).all()  # a chaser file lets everyone see everyone
@@ -374,7 +375,7 @@ def test_edge_accuracy_against_a_known_graph_under_either_labelling(monkeypatch,
     config = bl.NRIConfig(types=2, encoder=(4,), edge=(4,), node=(4,), steps=3, horizons=(1,), epochs=(1,),
                           batch=(8,), lr=(1e-3,))
     model = sn.Model(sn.init_params(config, np.random.default_rng(0)), config, sn.measure_scales(data, np.arange(6)))
-    full = bl.full_graph(sn.Graph.build(data["node_kind"], sims.edge_types(data["node_kind"])), 4)
+    full = bl.full_graph(sn.Graph.build(data["node_kind"], ep.edge_types(data["node_kind"])), 4)
     true = (ring[full.src[3], full.agents[full.dst[3]]] != 0).astype(float)   # (E,) one chase edge into each agent
     assert true.sum() == 4 and len(true) == 12
     for logits_of_type_1, expected in ((true, 1.0), (1 - true, 1.0), (np.zeros(12), 8 / 12)):
@@ -390,7 +391,7 @@ def test_edge_accuracy_against_a_known_graph_under_either_labelling(monkeypatch,
         bl.edge_accuracy(sn.Model(sn.init_params(SMALL, np.random.default_rng(0)), SMALL, model.scales), data, [0])
     path, file = str(tmp_path / "nri.npz"), str(tmp_path / "chaser.npz")
     sn.save_checkpoint(path, model)
-    sims.save(file, data)
+    ep.save(file, data)
     assert bl.main(["edges", "--model", path, "--data", file]) == 0
     assert "edge accuracy" in capsys.readouterr().out
     without = {k: v for k, v in data.items() if k != "chase_graph"}   # then edge_type is the truth: all edges
@@ -412,7 +413,7 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
 def test_the_edge_probe_reads_the_chase_graph_when_told_it_and_not_a_shuffled_one():
     """NRI's encoder trained with the answer finds who chases whom; trained with the graphs of
     other episodes (labels unrelated to what it sees) it can do no better than the base rate."""
-    chaser = sims.validate(sims.simulate("chaser", 60, agents=5, seed=3))
+    chaser = ep.validate(sims.simulate("chaser", 60, agents=5, seed=3))
     config = bl.NRIConfig(steps=10, encoder=(32, 32))
     told = bl.edge_probe(chaser, config, iterations=300, log=lambda t: None)
     assert told["majority"] == pytest.approx(0.75, abs=0.02)

@@ -10,6 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+import episodes as ep
 import experiments as ex
 import robots
 import sims
@@ -27,7 +28,7 @@ def with_own_graphs(data, seed=0):
     extra = np.random.default_rng(seed).random(chase.shape) < 0.5
     extra[0::2] = False
     edges = (chase | extra) & ~np.eye(chase.shape[1], dtype=bool)
-    return sims.validate({**data, "edge_type": (edges * sims.AGENT_EDGE).astype(np.int8)})
+    return ep.validate({**data, "edge_type": (edges * ep.AGENT_EDGE).astype(np.int8)})
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +122,7 @@ def test_training_evaluation_predict_and_sample_run_on_own_graphs_with_batches_p
 
 def test_the_experiments_train_and_evaluate_a_file_with_own_graphs(chaser, tmp_path):
     data = str(tmp_path / "chaser.npz")
-    sims.save(data, chaser)
+    ep.save(data, chaser)
     scale = dataclasses.replace(ex.SCALES["tiny"], horizons=(1, 3), epochs=(1, 1))
     step = ex.train_step(str(tmp_path), "swarmnet", data, 30, 0, scale, extra=("--batch", "300"))   # > 256
     trained, ran = ex.run_step(step, log=quiet)

@@ -47,6 +47,7 @@ import zipfile
 import numpy as np
 import pytest
 
+import episodes as ep
 import sims
 import swarmnet as sn
 
@@ -126,7 +127,7 @@ def as_members(arrays):
 def agent_start_positions(data):
     """(E, A, 2) positions of the agents at the first recorded step, float64."""
     kinds = np.broadcast_to(data["node_kind"], (data["states"].shape[0], data["states"].shape[2]))[0]
-    return data["states"][:, 0, kinds == sims.AGENT, :2].astype(np.float64)
+    return data["states"][:, 0, kinds == ep.AGENT, :2].astype(np.float64)
 
 
 def closest_pair(positions):
@@ -141,12 +142,12 @@ def closest_pair(positions):
 def inputs(tmp_path_factory):
     """Good files every test reads (and must leave alone): episode files and a tiny trained model."""
     folder = tmp_path_factory.mktemp("inputs")
-    data = sims.validate(sims.simulate("boids", 12, agents=3, steps=12, seed=0))
-    sims.save(folder / "data.npz", data)
-    sims.save(folder / "data20.npz", sims.simulate("boids", 12, agents=3, steps=20, seed=1))
+    data = ep.validate(sims.simulate("boids", 12, agents=3, steps=12, seed=0))
+    ep.save(folder / "data.npz", data)
+    ep.save(folder / "data20.npz", sims.simulate("boids", 12, agents=3, steps=20, seed=1))
     # Episodes of exactly the model's window (too short to predict a step) and one step longer.
-    sims.save(folder / "short.npz", sims.simulate("boids", 4, agents=3, steps=TINY.window, seed=2))
-    sims.save(folder / "just_long_enough.npz", sims.simulate("boids", 4, agents=3, steps=TINY.window + 1, seed=2))
+    ep.save(folder / "short.npz", sims.simulate("boids", 4, agents=3, steps=TINY.window, seed=2))
+    ep.save(folder / "just_long_enough.npz", sims.simulate("boids", 4, agents=3, steps=TINY.window + 1, seed=2))
     model = sn.train(data, TINY, out=str(folder / "model.npz"), log=lambda text: None)
     with np.load(folder / "data.npz") as npz:
         episode_arrays = {key: npz[key] for key in npz.files}
@@ -256,7 +257,7 @@ def test_the_tripwire_fires_when_a_reader_unpickles(inputs, tmp_path):
     assert (tmp_path / TRIPWIRE).is_dir()
 
 
-LOADERS = {"sims.load": (sims.load, sims.DatasetError, "episodes"),
+LOADERS = {"ep.load": (ep.load, ep.DatasetError, "episodes"),
            "swarmnet.load_checkpoint": (sn.load_checkpoint, sn.CheckpointError, "checkpoint")}
 
 
@@ -416,6 +417,7 @@ def test_train_refuses_to_write_its_checkpoint_over_its_data(spelling, inputs, t
 KILLED_WRITER = """
 import os, sys
 sys.path.insert(0, {root!r})
+import episodes as ep
 import sims
 data = sims.simulate("boids", 3, steps=10)
 
@@ -423,7 +425,7 @@ def killed(*args, **kwargs):
     os._exit(9)               # killed after writing the temporary file, before renaming it into place
 
 os.replace = os.rename = killed
-sims.save({target!r}, data)
+ep.save({target!r}, data)
 """
 
 
@@ -434,12 +436,12 @@ def test_a_killed_writer_leaves_a_partial_file_named_after_its_pid_which_the_nex
     left = files_in(tmp_path)
     assert len(left) == 1 and re.fullmatch(rf"\.partial-{writer.pid}-[^/]+\.npz", left[0]), left
     # That process has gone: the next write into the folder removes its left-over.
-    sims.save(tmp_path / "e.npz", sims.simulate("boids", 3, steps=10))
+    ep.save(tmp_path / "e.npz", sims.simulate("boids", 3, steps=10))
     assert files_in(tmp_path) == ["e.npz"]
 
 
 WRITE_INTO = {
-    "sims.save": lambda path, inputs: sims.save(path, inputs.data),
+    "ep.save": lambda path, inputs: ep.save(path, inputs.data),
     "swarmnet.save_checkpoint": lambda path, inputs: sn.save_checkpoint(str(path), inputs.model),
 }
 
@@ -490,8 +492,8 @@ def test_an_episode_value_that_would_break_training_is_refused_on_reading(mutate
                                                                          capsys):
     path = tmp_path / "bad.npz"
     np.savez(path, **mutate(inputs.arrays["episodes"]))
-    with pytest.raises(sims.DatasetError) as caught:
-        sims.load(str(path))
+    with pytest.raises(ep.DatasetError) as caught:
+        ep.load(str(path))
     for fragment in fragments:
         assert fragment in str(caught.value)
     code, out, err = run(sn.main, ["train", "--data", path, "--out", tmp_path / "m.npz", *TINY_FLAGS], capsys)
@@ -664,7 +666,7 @@ def test_dt_10_is_still_accepted(tmp_path, capsys):
     code, out, err = run(sims.main, ["boids", "--episodes", 2, "--steps", 3, "--dt", 10, "--out", tmp_path / "d.npz"],
                          capsys)
     assert code == 0, err
-    assert sims.load(str(tmp_path / "d.npz"))["dt"] == 10
+    assert ep.load(str(tmp_path / "d.npz"))["dt"] == 10
 
 
 def test_a_crowded_social_start_has_no_overlapping_bodies_or_is_refused(tmp_path, capsys):
@@ -677,12 +679,12 @@ def test_a_crowded_social_start_has_no_overlapping_bodies_or_is_refused(tmp_path
         assert "agents" in err and files_in(tmp_path) == [], err
         return
     assert code == 0, err
-    data = sims.load(str(out))
+    data = ep.load(str(out))
     params = data["meta"]["params"]
     agents = agent_start_positions(data)                                    # (E, A, 2)
     assert closest_pair(agents) >= 2 * params["radius"] - 1e-4
     kinds = data["node_kind"]
-    obstacles = data["states"][:, 0, kinds == sims.OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
+    obstacles = data["states"][:, 0, kinds == ep.OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
     to_obstacles = np.linalg.norm(agents[:, :, None] - obstacles[:, None], axis=-1)
     assert to_obstacles.min() >= params["radius"] + params["obstacle_radius"] - 1e-4
 
@@ -692,14 +694,14 @@ def test_a_crowded_social_start_has_no_overlapping_bodies_or_is_refused(tmp_path
 def without_agent_edges(data):
     """The same states, with the agent -> agent edges removed from the graph."""
     edge_type = np.array(data["edge_type"])
-    edge_type[edge_type == sims.AGENT_EDGE] = sims.NO_EDGE
+    edge_type[edge_type == ep.AGENT_EDGE] = ep.NO_EDGE
     return {**data, "edge_type": edge_type}
 
 
 def obstacle_as_goal(data):
     """The same states, with the obstacle relabelled a second goal (and its edges with it)."""
-    node_kind = np.where(np.asarray(data["node_kind"]) == sims.OBSTACLE, sims.GOAL, data["node_kind"])
-    return {**data, "node_kind": node_kind.astype(np.int8), "edge_type": sims.edge_types(node_kind)}
+    node_kind = np.where(np.asarray(data["node_kind"]) == ep.OBSTACLE, ep.GOAL, data["node_kind"])
+    return {**data, "node_kind": node_kind.astype(np.int8), "edge_type": ep.edge_types(node_kind)}
 
 
 OTHER_GRAPHS = {"edge_type without agent edges": without_agent_edges, "node_kind changed": obstacle_as_goal}
@@ -707,7 +709,7 @@ OTHER_GRAPHS = {"edge_type without agent edges": without_agent_edges, "node_kind
 
 @pytest.mark.parametrize("change", OTHER_GRAPHS.values(), ids=OTHER_GRAPHS.keys())
 def test_a_file_with_the_same_states_and_another_graph_is_not_the_training_file(change, inputs):
-    other = sims.validate(change(inputs.data))              # a legitimate file of its own
+    other = ep.validate(change(inputs.data))              # a legitimate file of its own
     assert np.array_equal(other["states"], inputs.data["states"])
     lines = []
     chosen = sn.held_out_episodes(inputs.model, other, lines.append)
@@ -717,7 +719,7 @@ def test_a_file_with_the_same_states_and_another_graph_is_not_the_training_file(
 
 def test_the_training_file_itself_is_still_recognised(inputs):
     lines = []
-    chosen = sn.held_out_episodes(inputs.model, sims.load(str(inputs.data_path)), lines.append)
+    chosen = sn.held_out_episodes(inputs.model, ep.load(str(inputs.data_path)), lines.append)
     assert sorted(chosen.tolist()) == sorted(inputs.model.info["split"]["test"])
     assert len(chosen) < len(inputs.data["states"]) and any("training file" in line for line in lines)
 
@@ -754,7 +756,7 @@ KEEP_WORKING = {
     "eval: node_kind 5": (sn.main, ["eval", "--model", "{model}", "--data", "{bad}", "--steps", "1"],
                           set_episode_value("node_kind", 3, 5), "'node_kind'"),
     "predict: self-loop": (sn.main, ["predict", "--model", "{model}", "--data", "{bad}", "--out", "{tmp}/p.png"],
-                           set_episode_value("edge_type", (3, 3), sims.AGENT_EDGE), "'edge_type'"),
+                           set_episode_value("edge_type", (3, 3), ep.AGENT_EDGE), "'edge_type'"),
     "eval: an episode file as --model": (sn.main, ["eval", "--model", "{bad}", "--data", "{data}"],
                                          episodes_with(), "not a SwarmNet checkpoint"),
     "eval: a weight missing": (sn.main, ["eval", "--model", "{bad}", "--data", "{data}"],
@@ -793,9 +795,9 @@ def test_a_file_that_cannot_be_opened_gets_the_same_clear_answer(inputs, tmp_pat
         if os.fspath(file) == str(path):
             raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
         return real_zip(file, *args, **kwargs)
-    monkeypatch.setattr(sims.zipfile, "ZipFile", locked)
-    with pytest.raises(sims.DatasetError, match="not a readable .npz file .*cannot be opened"):
-        sims.load(str(path))
+    monkeypatch.setattr(ep.zipfile, "ZipFile", locked)
+    with pytest.raises(ep.DatasetError, match="not a readable .npz file .*cannot be opened"):
+        ep.load(str(path))
 
 
 # ==== 11. meta is free-form, optional, untrusted JSON ============================================
@@ -835,7 +837,7 @@ def odd_files(inputs, tmp_path_factory):
     for i, (case, meta) in enumerate(ODD_METAS.items()):
         path, model = folder / f"odd{i}.npz", folder / f"odd{i}_model.npz"
         np.savez(path, **{**inputs.arrays["episodes"], "meta": np.array(json.dumps(meta))})
-        sn.train(sims.load(str(path)), TINY, out=str(model), log=lambda text: None)
+        sn.train(ep.load(str(path)), TINY, out=str(model), log=lambda text: None)
         files[case] = (path, model)
     return files
 

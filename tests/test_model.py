@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-import sims
+import episodes as ep
 import swarmnet as sn
 
 GOOD, BAD = 1e-6, 1e-3
@@ -22,8 +22,8 @@ def rng():
 
 
 def boids_layout(agents=3, obstacles=1):
-    kind = np.array([sims.GOAL] + [sims.OBSTACLE] * obstacles + [sims.AGENT] * agents)
-    return kind, sn.Graph.build(kind, sims.edge_types(kind), dtype=np.float64)
+    kind = np.array([ep.GOAL] + [ep.OBSTACLE] * obstacles + [ep.AGENT] * agents)
+    return kind, sn.Graph.build(kind, ep.edge_types(kind), dtype=np.float64)
 
 
 def random_params(config, rng):
@@ -52,7 +52,7 @@ def test_graph_sums_messages_into_their_destination_agents(rng):
         for e in range(len(graph.src[t])):                         # the slow, obvious way
             expected[:, graph.dst[t][e]] += messages[:, e]
         np.testing.assert_allclose(summed, expected)
-        assert (kind[graph.src[t]] == {1: sims.GOAL, 2: sims.OBSTACLE, 3: sims.AGENT}[t]).all()
+        assert (kind[graph.src[t]] == {1: ep.GOAL, 2: ep.OBSTACLE, 3: ep.AGENT}[t]).all()
     assert len(graph.src[3]) == 3 * 2 and len(graph.src[1]) == 3 and len(graph.src[2]) == 3
 
 
@@ -231,12 +231,12 @@ def test_only_averages_are_the_same_for_a_swarm_of_identical_agents_of_any_size(
 
 def chase_layouts(rng, count, agents=4, hears=1):
     """`count` graphs of agents only, each agent hearing `hears` others at random (one: a chaser's)."""
-    kind = np.full(agents, sims.AGENT)
+    kind = np.full(agents, ep.AGENT)
     graphs = []
     for _ in range(count):
         edges = np.zeros((agents, agents), dtype=int)
         for i in range(agents):
-            edges[rng.choice([j for j in range(agents) if j != i], hears, replace=False), i] = sims.AGENT_EDGE
+            edges[rng.choice([j for j in range(agents) if j != i], hears, replace=False), i] = ep.AGENT_EDGE
         graphs.append(sn.Graph.build(kind, edges, dtype=np.float64))
     return graphs
 
@@ -263,9 +263,9 @@ def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggreg
 @pytest.mark.parametrize("aggregation", ["sum", "mean", "attention"])
 def test_a_batch_graph_from_each_windows_edge_types_is_the_one_from_their_layouts(rng, aggregation):
     # Goal, obstacle and 4 agents; each window drops edges at random (robots.py's decentralised swarm).
-    kind = np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 4)
-    full = sims.edge_types(kind)
-    edge_type = np.where(rng.random((5,) + full.shape) < 0.6, full, sims.NO_EDGE)   # (5, N, N)
+    kind = np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * 4)
+    full = ep.edge_types(kind)
+    edge_type = np.where(rng.random((5,) + full.shape) < 0.6, full, ep.NO_EDGE)   # (5, N, N)
     graphs = [sn.Graph.build(kind, e, dtype=np.float64) for e in edge_type]
     from_layouts = sn.BatchGraph.build(sn.LayoutTable.build(graphs), np.arange(5), dtype=np.float64)
     from_edges = sn.BatchGraph.from_edge_types(kind, edge_type, dtype=np.float64)
@@ -398,7 +398,7 @@ def test_swapping_two_agents_swaps_their_predictions(rng):
 def test_the_same_weights_run_on_any_swarm(rng, agents, obstacles):
     params = sn.init_params(sn.CONFIGS["default"], rng)
     kind, graph = boids_layout(agents, obstacles)
-    graph = sn.Graph.build(kind, sims.edge_types(kind))
+    graph = sn.Graph.build(kind, ep.edge_types(kind))
     window = rng.standard_normal((2, 7, len(kind), 4)).astype(np.float32)
     scales = sn.Scales(*(np.ones(4, np.float32),) * 3, 1.0)
     out, _ = sn.rollout_forward(window, params, sn.CONFIGS["default"], graph, scales, 2)
@@ -407,7 +407,7 @@ def test_the_same_weights_run_on_any_swarm(rng, agents, obstacles):
 
 def test_a_graph_of_agents_only_uses_only_agent_edges(rng):
     kind = np.zeros(5, dtype=int)
-    graph = sn.Graph.build(kind, sims.edge_types(kind))
+    graph = sn.Graph.build(kind, ep.edge_types(kind))
     assert len(graph.src[1]) == len(graph.src[2]) == 0 and len(graph.src[3]) == 20
     params = sn.init_params(sn.CONFIGS["default"], rng)
     scales = sn.Scales(*(np.ones(4, np.float32),) * 3, 1.0)

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+import episodes as ep
 import robots
 import sims
 import swarmnet as sn
@@ -97,7 +98,7 @@ def test_the_original_boids_rules_on_robots_reach_the_goal(boids_world):
 
 
 def test_contacts_are_counted_where_bodies_overlap():
-    world = robots.World("boids", "ours", sims.BoidsParams(), 0.3, np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 3),
+    world = robots.World("boids", "ours", sims.BoidsParams(), 0.3, np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * 3),
                          goal=np.array([[-100.0, 0.0]]), obstacles=np.array([[[50.0, 0.0]]]))
     poses = np.zeros((1, 2, 3, 3))
     poses[0, :, :, 0] = [[0.0, 2.0, 20.0], [0.0, 4.0, 50.0 - 8.0 - 1.0]]   # two touching, then apart; one in the obstacle
@@ -116,8 +117,8 @@ def trained(tmp_path_factory):
     folder = tmp_path_factory.mktemp("robots")
     data = sims.simulate("boids", 40, steps=30, seed=0)
     data_path, model_path = str(folder / "boids.npz"), str(folder / "model.npz")
-    sims.save(data_path, data)
-    model = sn.train(sims.load(data_path), TINY, seed=0, out=model_path, log=lambda text: None)
+    ep.save(data_path, data)
+    model = sn.train(ep.load(data_path), TINY, seed=0, out=model_path, log=lambda text: None)
     return model, model_path, folder
 
 
@@ -221,7 +222,7 @@ def test_the_two_commands_are_the_predicted_velocity_and_the_predicted_change_of
     window = robots.run_swarm(robots.Rules(), world, starts, model.config.window).states
     nodes = np.concatenate([np.broadcast_to(world.context[:, None], window.shape[:2] + world.context.shape[1:]),
                             window], axis=2)
-    graph = sn.Graph.build(world.node_kind, sims.edge_types(world.node_kind))
+    graph = sn.Graph.build(world.node_kind, ep.edge_types(world.node_kind))
     prediction, _ = sn.rollout_forward(nodes.astype(np.float32), model.params, model.config, graph, model.scales, 1)
     np.testing.assert_allclose(robots.Clone(model, "velocity")(nodes, world), prediction[:, 0, :, 2:], rtol=1e-6)
     np.testing.assert_allclose(robots.Clone(model)(nodes, world),

@@ -16,6 +16,7 @@ import time
 import numpy as np
 import pytest
 
+import episodes as ep
 import sims
 
 SEED = 0
@@ -33,7 +34,7 @@ def agent_states(data):
     """(E, T, A, 4) float64 states of the agents only (node order: context first, then agents)."""
     kinds = np.broadcast_to(data["node_kind"], (data["states"].shape[0], data["states"].shape[2]))
     assert (kinds == kinds[0]).all(), "simulators write one node layout for every episode"
-    return data["states"][:, :, kinds[0] == sims.AGENT].astype(np.float64)
+    return data["states"][:, :, kinds[0] == ep.AGENT].astype(np.float64)
 
 
 def context_positions(data, kind):
@@ -55,7 +56,7 @@ def accelerations(data):
 def obstacle_centre_distances(data):
     """(E, T, A, K) distance from every agent to every obstacle centre at every step."""
     pos = agent_states(data)[..., :2]                                       # (E, T, A, 2)
-    obstacles = context_positions(data, sims.OBSTACLE)                      # (E, K, 2)
+    obstacles = context_positions(data, ep.OBSTACLE)                      # (E, K, 2)
     return np.linalg.norm(pos[:, :, :, None, :] - obstacles[:, None, None, :, :], axis=-1)
 
 
@@ -177,7 +178,7 @@ def test_social_agents_never_enter_an_obstacle(social):
 
 def test_boids_approach_the_goal(boids):
     pos = agent_states(boids)[..., :2]
-    goal = context_positions(boids, sims.GOAL)                              # (E, 1, 2)
+    goal = context_positions(boids, ep.GOAL)                              # (E, 1, 2)
     to_goal = np.linalg.norm(pos - goal[:, None], axis=-1)                  # (E, T, A)
     # Measured ~67 at the start and ~4.8 at the end.
     assert to_goal[:, -1].mean() < 0.25 * to_goal[:, 0].mean()
@@ -293,12 +294,12 @@ def test_solid_obstacle_puts_an_agent_back_on_its_surface_without_inward_speed()
 
 
 def test_edge_types_of_one_layout():
-    G, O, A = sims.GOAL, sims.OBSTACLE, sims.AGENT
+    G, O, A = ep.GOAL, ep.OBSTACLE, ep.AGENT
     expected = np.array([[0, 0, 1, 1],     # goal -> every agent
                          [0, 0, 2, 2],     # obstacle -> every agent
                          [0, 0, 0, 3],     # agent -> the other agent, never itself or context
                          [0, 0, 3, 0]])
-    np.testing.assert_array_equal(sims.edge_types([G, O, A, A]), expected)
+    np.testing.assert_array_equal(ep.edge_types([G, O, A, A]), expected)
 
 
 @pytest.mark.parametrize("model", ALL_MODELS)
@@ -306,14 +307,14 @@ def test_edge_types_of_one_layout():
 def test_any_number_of_agents(model, agents):
     data = sims.simulate(model, 3, agents=agents, steps=8, seed=SEED)
     obstacles = 0 if model == "chaser" else 1
-    context = [] if model == "chaser" else [sims.GOAL] + [sims.OBSTACLE] * obstacles
-    expected_kinds = np.array(context + [sims.AGENT] * agents)
+    context = [] if model == "chaser" else [ep.GOAL] + [ep.OBSTACLE] * obstacles
+    expected_kinds = np.array(context + [ep.AGENT] * agents)
     assert data["states"].shape == (3, 8, len(expected_kinds), 4)
     np.testing.assert_array_equal(data["node_kind"], expected_kinds)
-    np.testing.assert_array_equal(data["edge_type"], sims.edge_types(expected_kinds))
+    np.testing.assert_array_equal(data["edge_type"], ep.edge_types(expected_kinds))
     assert np.isfinite(data["states"]).all()
     assert speeds(data).max() <= sims.MODELS[model]().max_speed * (1 + FLOAT32_SLACK)
-    sims.validate(data)                   # and the result is a valid episode dict
+    ep.validate(data)                   # and the result is a valid episode dict
     # The agents move: velocity changes, and (for the chaser) each agent chases one other agent.
     assert np.abs(np.diff(agent_states(data)[..., 2:], axis=1)).max() > 0
     if model == "chaser":
@@ -381,8 +382,8 @@ def test_cli_same_command_gives_byte_identical_files_with_any_workers(tmp_path):
 @pytest.mark.parametrize("model", ALL_MODELS)
 def test_save_then_load_gives_the_same_data(model, tmp_path):
     data = sims.simulate(model, 20, seed=5)
-    sims.save(tmp_path / "d.npz", data)
-    loaded = sims.load(tmp_path / "d.npz")
+    ep.save(tmp_path / "d.npz", data)
+    loaded = ep.load(tmp_path / "d.npz")
     assert_same_data({**loaded, "dt": np.float64(loaded["dt"])}, data)
     assert loaded["meta"]["simulator"] == model and loaded["meta"]["seed"] == 5
     assert loaded["meta"]["params"] == dataclasses.asdict(sims.MODELS[model]())
@@ -391,18 +392,18 @@ def test_save_then_load_gives_the_same_data(model, tmp_path):
 def hand_written(E=2, T=3):
     """What a user with a tracker would write: 3 agents after one goal and one obstacle, float64,
     a per-episode node_kind, no meta."""
-    kinds = np.array([sims.GOAL, sims.OBSTACLE, sims.AGENT, sims.AGENT, sims.AGENT])
+    kinds = np.array([ep.GOAL, ep.OBSTACLE, ep.AGENT, ep.AGENT, ep.AGENT])
     rng = np.random.default_rng(SEED)
     return {"states": rng.normal(size=(E, T, len(kinds), 4)),
             "node_kind": np.tile(kinds, (E, 1)),
-            "edge_type": sims.edge_types(kinds),
+            "edge_type": ep.edge_types(kinds),
             "dt": 0.1}
 
 
 def test_a_hand_written_file_with_context_loads(tmp_path):
     data = hand_written()
     np.savez(tmp_path / "mine.npz", **data)
-    loaded = sims.load(tmp_path / "mine.npz")
+    loaded = ep.load(tmp_path / "mine.npz")
     assert loaded["states"].dtype == np.float64           # not converted behind the user's back
     np.testing.assert_array_equal(loaded["states"], data["states"])
     np.testing.assert_array_equal(loaded["node_kind"], data["node_kind"])
@@ -413,9 +414,9 @@ def test_a_hand_written_file_with_context_loads(tmp_path):
 def test_a_hand_written_file_with_only_agents_loads(tmp_path):
     kinds = np.zeros(7, dtype=int)
     states = np.random.default_rng(SEED).normal(size=(4, 10, 7, 4)).astype(np.float32)
-    np.savez(tmp_path / "agents.npz", states=states, node_kind=kinds, edge_type=sims.edge_types(kinds),
+    np.savez(tmp_path / "agents.npz", states=states, node_kind=kinds, edge_type=ep.edge_types(kinds),
              dt=0.3)
-    loaded = sims.load(tmp_path / "agents.npz")
+    loaded = ep.load(tmp_path / "agents.npz")
     np.testing.assert_array_equal(loaded["states"], states)
     assert (loaded["edge_type"] == 3 - 3 * np.eye(7)).all()    # every agent -> every other one
 
@@ -450,12 +451,12 @@ BAD_FILES = {
     "inf in states": (set_at("states", (0, 0, 0, 1), np.inf), "states"),
     "node_kind wrong shape": (changed("node_kind", lambda d: d["node_kind"][:, :4]), "node_kind"),
     "node_kind value 5": (set_at("node_kind", (0, 2), 5), "node_kind"),
-    "episode without agents": (set_at("node_kind", (1, slice(2, None)), sims.OBSTACLE), "node_kind"),
+    "episode without agents": (set_at("node_kind", (1, slice(2, None)), ep.OBSTACLE), "node_kind"),
     "edge_type wrong shape": (changed("edge_type", lambda d: d["edge_type"][:, :4]), "edge_type"),
     "edge_type value 7": (set_at("edge_type", (2, 3), 7), "edge_type"),
-    "self-loop": (set_at("edge_type", (2, 2), sims.AGENT_EDGE), "edge_type"),
-    "goal edge from an agent": (set_at("edge_type", (2, 3), sims.GOAL_EDGE), "edge_type"),
-    "edge into a context node": (set_at("edge_type", (2, 0), sims.AGENT_EDGE), "edge_type"),
+    "self-loop": (set_at("edge_type", (2, 2), ep.AGENT_EDGE), "edge_type"),
+    "goal edge from an agent": (set_at("edge_type", (2, 3), ep.GOAL_EDGE), "edge_type"),
+    "edge into a context node": (set_at("edge_type", (2, 0), ep.AGENT_EDGE), "edge_type"),
     "dt zero": (changed("dt", lambda d: 0.0), "dt"),
     "dt negative": (changed("dt", lambda d: -0.3), "dt"),
     "dt not a scalar": (changed("dt", lambda d: np.array([0.3, 0.3])), "dt"),
@@ -469,38 +470,38 @@ BAD_FILES = {
 def test_load_rejects_a_bad_file_naming_the_key(mutate, key, tmp_path):
     path = tmp_path / "bad.npz"
     np.savez(path, **mutate(hand_written()))
-    with pytest.raises(sims.DatasetError, match=f"'{key}'"):
-        sims.load(path)
+    with pytest.raises(ep.DatasetError, match=f"'{key}'"):
+        ep.load(path)
 
 
 def test_the_bad_file_base_is_itself_valid(tmp_path):
     # So every rejection above is due to its one change.
     np.savez(tmp_path / "good.npz", **hand_written())
-    sims.load(tmp_path / "good.npz")
+    ep.load(tmp_path / "good.npz")
 
 
 def test_load_rejects_a_garbage_file(tmp_path):
     path = tmp_path / "garbage.npz"
     path.write_bytes(b"this is not a zip file\n" * 10)
-    with pytest.raises(sims.DatasetError, match="garbage.npz"):
-        sims.load(path)
+    with pytest.raises(ep.DatasetError, match="garbage.npz"):
+        ep.load(path)
 
 
 def test_load_rejects_a_bare_npy_array(tmp_path):
     path = tmp_path / "array.npy"
     np.save(path, np.zeros((2, 3, 4, 4)))
-    with pytest.raises(sims.DatasetError, match="array.npy"):
-        sims.load(path)
+    with pytest.raises(ep.DatasetError, match="array.npy"):
+        ep.load(path)
 
 
 def test_load_rejects_a_missing_file(tmp_path):
-    with pytest.raises(sims.DatasetError, match="no such file"):
-        sims.load(tmp_path / "nothing.npz")
+    with pytest.raises(ep.DatasetError, match="no such file"):
+        ep.load(tmp_path / "nothing.npz")
 
 
 def test_save_rejects_a_wrong_suffix_and_writes_nothing(tmp_path):
-    with pytest.raises(sims.DatasetError, match=".npz"):
-        sims.save(tmp_path / "d.txt", hand_written())
+    with pytest.raises(ep.DatasetError, match=".npz"):
+        ep.save(tmp_path / "d.txt", hand_written())
     assert files_in(tmp_path) == []
 
 
@@ -607,17 +608,17 @@ def failing_savez(file, **arrays):
 
 def test_a_failed_save_leaves_the_old_file_and_no_temp_file(tmp_path, monkeypatch):
     path = tmp_path / "d.npz"
-    sims.save(path, sims.simulate("chaser", 3, seed=1))
+    ep.save(path, sims.simulate("chaser", 3, seed=1))
     old = path.read_bytes()
-    monkeypatch.setattr(sims.np, "savez", failing_savez)
+    monkeypatch.setattr(ep.np, "savez", failing_savez)
     with pytest.raises(OSError, match="No space"):
-        sims.save(path, sims.simulate("chaser", 3, seed=2))
+        ep.save(path, sims.simulate("chaser", 3, seed=2))
     assert path.read_bytes() == old
     assert files_in(tmp_path) == ["d.npz"]
 
 
 def test_a_failed_save_from_the_cli_leaves_no_file(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(sims.np, "savez", failing_savez)
+    monkeypatch.setattr(ep.np, "savez", failing_savez)
     code, out, err = run_cli(["chaser", "--episodes", "5", "--out", tmp_path / "d.npz"], capsys)
     assert code == 2 and "No space" in err and out == ""
     assert files_in(tmp_path) == []
@@ -631,7 +632,7 @@ def test_cli_generates_a_loadable_file_with_a_one_line_summary(tmp_path, capsys)
     assert code == 0
     lines = out.strip().splitlines()
     assert len(lines) == 1 and "20 episodes" in lines[0] and "boids.npz" in lines[0]
-    data = sims.load(path)
+    data = ep.load(path)
     assert data["states"].shape == (20, 60, 7, 4)
     assert data["meta"]["simulator"] == "boids" and data["meta"]["seed"] == 0
     # The CLI writes what simulate returns for the same arguments.
@@ -641,7 +642,7 @@ def test_cli_generates_a_loadable_file_with_a_one_line_summary(tmp_path, capsys)
 def test_cli_set_changes_a_parameter(tmp_path, capsys):
     path = tmp_path / "slow.npz"
     assert run_cli(["chaser", "--episodes", "20", "--set", "max_speed=3", "--out", path], capsys)[0] == 0
-    data = sims.load(path)
+    data = ep.load(path)
     assert data["meta"]["params"]["max_speed"] == 3.0
     assert speeds(data).max() <= 3.0 * (1 + FLOAT32_SLACK)
 
@@ -650,7 +651,7 @@ def test_cli_set_changes_a_parameter(tmp_path, capsys):
 def short_file(tmp_path_factory):
     """A small boids file of 6 steps, so that its animation is quick."""
     path = tmp_path_factory.mktemp("show") / "short.npz"
-    sims.save(path, sims.simulate("boids", 3, steps=6, obstacles=2))
+    ep.save(path, sims.simulate("boids", 3, steps=6, obstacles=2))
     return path
 
 
@@ -710,7 +711,7 @@ def test_fifty_thousand_boids_episodes_under_a_minute(tmp_path, capsys):
     elapsed = time.perf_counter() - start
     print(f"50,000 boids episodes generated and saved in {elapsed:.1f} s")
     assert code == 0 and elapsed < 60
-    data = sims.load(path)
+    data = ep.load(path)
     assert data["states"].shape == (50000, 60, 7, 4)
     assert speeds(data).max() <= sims.BoidsParams().max_speed * (1 + FLOAT32_SLACK)
 
@@ -727,7 +728,7 @@ def test_noise_changes_the_episodes_and_is_recorded_but_is_off_by_default(model)
     assert "noise" not in quiet["meta"] and noisy["meta"]["noise"] == {"perception": 1.0, "motor": 2.0}
     np.testing.assert_array_equal(noisy["states"][:, 0], quiet["states"][:, 0])   # the same starts
     assert not np.allclose(noisy["states"], quiet["states"])
-    sims.validate(noisy)
+    ep.validate(noisy)
 
 
 def test_noisy_episodes_are_the_same_whatever_the_chunk_or_the_workers():
@@ -772,7 +773,7 @@ def test_continuations_with_noise_spread_and_the_spread_grows_with_the_horizon()
 def head_on(agents=1):
     """One episode by hand: agents side by side heading straight at an obstacle, the goal behind it."""
     p = sims.BoidsParams()
-    kinds = np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * agents, dtype=np.int8)
+    kinds = np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * agents, dtype=np.int8)
     states = np.zeros((1, 2, 2 + agents, 4), dtype=np.float32)
     states[0, :, 0, :2] = (60.0, 0.0)                              # goal
     states[0, :, 1, :2] = (0.0, 0.0)                               # obstacle
@@ -781,7 +782,7 @@ def head_on(agents=1):
     states[0, :, 2:, 2] = 8.0                                      # heading +x
     meta = {"simulator": "boids", "variant": "ours", "params": dataclasses.asdict(p), "agents": agents,
             "obstacles": 1, "steps": 2, "dt": 0.3}
-    return sims.validate({"states": states, "node_kind": kinds, "edge_type": sims.edge_types(kinds),
+    return ep.validate({"states": states, "node_kind": kinds, "edge_type": ep.edge_types(kinds),
                           "dt": np.float64(0.3), "meta": meta})
 
 

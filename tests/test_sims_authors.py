@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+import episodes as ep
 import sims
 
 SEED = 0
@@ -19,7 +20,7 @@ EPISODES = 1000
 
 def agent_states(data):
     """(E, T, A, 4) float64 states of the agents only."""
-    return data["states"][:, :, data["node_kind"] == sims.AGENT].astype(np.float64)
+    return data["states"][:, :, data["node_kind"] == ep.AGENT].astype(np.float64)
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +35,7 @@ def our_boids():
 
 def obstacle_distances(data):
     """(E, T, A) distance of every agent to the obstacle's centre (one obstacle)."""
-    centre = data["states"][:, 0, data["node_kind"] == sims.OBSTACLE, :2].astype(np.float64)   # (E, 1, 2)
+    centre = data["states"][:, 0, data["node_kind"] == ep.OBSTACLE, :2].astype(np.float64)   # (E, 1, 2)
     return np.linalg.norm(agent_states(data)[..., :2] - centre[:, None], axis=-1)
 
 
@@ -65,7 +66,7 @@ def test_speeds(authors_boids):
 
 def test_agents_reach_the_goal(authors_boids):
     # Reference: mean distance to the goal 65.5 at the first recorded step, 3.05 at the last.
-    goal = authors_boids["states"][:, 0, authors_boids["node_kind"] == sims.GOAL, :2].astype(np.float64)
+    goal = authors_boids["states"][:, 0, authors_boids["node_kind"] == ep.GOAL, :2].astype(np.float64)
     distance = np.linalg.norm(agent_states(authors_boids)[..., :2] - goal[:, None], axis=-1).mean(axis=(0, 2))
     assert 62 < distance[0] < 69                     # 66.0 here
     assert 2.7 < distance[-1] < 3.4                  # 3.06 here
@@ -186,7 +187,7 @@ def test_cli_variant_and_its_parameters(tmp_path, capsys):
     assert sims.main(["social", "--variant", "authors", "--episodes", "20", "--set", "repulsion=3",
                       "--out", str(path)]) == 0
     assert "authors variant" in capsys.readouterr().out
-    data = sims.load(path)
+    data = ep.load(path)
     assert data["meta"]["variant"] == "authors" and data["meta"]["params"]["repulsion"] == 3.0
     assert data["meta"]["substeps"] == 1
     np.testing.assert_array_equal(
@@ -201,7 +202,7 @@ def test_stats_command_describes_both_variants(authors_boids, our_boids, tmp_pat
     assert ours["share of agent-steps inside an obstacle"] == 0
     assert ours["share of agent-steps with |dv|/dt above 5"] < 1e-3 < theirs["share of agent-steps with |dv|/dt above 5"]
     path = tmp_path / "authors.npz"
-    sims.save(path, authors_boids)
+    ep.save(path, authors_boids)
     assert sims.main(["stats", str(path)]) == 0
     out = capsys.readouterr().out
     assert "authors variant" in out and "inside an obstacle" in out

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+import episodes as ep
 import sims
 import swarmnet as sn
 
@@ -18,7 +19,7 @@ QUICK = sn.Config(conv=(8, 8, 8), edge=(16, 16), node=(16,), horizons=(1, 3), ep
 
 @pytest.fixture(scope="module")
 def boids():
-    return sims.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=3))
+    return ep.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=3))
 
 
 @pytest.fixture(scope="module")
@@ -144,8 +145,8 @@ def test_training_on_a_hand_written_file_of_agents_only(tmp_path):
     angle = rng.uniform(0, 2 * np.pi, (12, 1, 4)) + 0.2 * np.arange(16)[None, :, None]   # (E, T, N)
     states = np.stack([10 * np.cos(angle), 10 * np.sin(angle), -2 * np.sin(angle), 2 * np.cos(angle)], -1)
     path = tmp_path / "circles.npz"
-    np.savez(path, states=states, node_kind=np.zeros(4, int), edge_type=sims.edge_types(np.zeros(4, int)), dt=0.2)
-    data = sims.load(str(path))
+    np.savez(path, states=states, node_kind=np.zeros(4, int), edge_type=ep.edge_types(np.zeros(4, int)), dt=0.2)
+    data = ep.load(str(path))
     model = quiet(data, QUICK, seed=0)
     table = sn.evaluate(model, data, np.arange(12), (3,))
     assert np.isfinite(table["horizons"][3]["ours"]["swarmnet"])
@@ -201,7 +202,7 @@ def test_baselines_on_straight_lines_are_exact():
     t = np.arange(20)[None, :, None]
     states = np.stack(np.broadcast_arrays(3.0 * t * 0.5, -1.0 * t * 0.5, 3.0 + 0 * t, -1.0 + 0 * t), -1)
     states = np.broadcast_to(states, (4, 20, 2, 4)).astype(np.float32)
-    data = {"states": states, "node_kind": np.zeros(2, int), "edge_type": sims.edge_types(np.zeros(2, int)), "dt": 0.5}
+    data = {"states": states, "node_kind": np.zeros(2, int), "edge_type": ep.edge_types(np.zeros(2, int)), "dt": 0.5}
     model = sn.Model(sn.init_params(QUICK, np.random.default_rng(0)), QUICK,
                      sn.measure_scales(data, np.arange(4)))
     table = sn.evaluate(model, data, np.arange(4), (1, 5))
@@ -231,8 +232,8 @@ def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
     assert sum(q["windows"] * q["swarmnet"] for q in quarters) / b["windows"] == pytest.approx(b["swarmnet"])
     # The closest approaches again, another way: per step first, then the minimum over each window.
     states = boids["states"][test]                                     # (E', T, N, 4)
-    agents = np.flatnonzero(boids["node_kind"] == sims.AGENT)
-    obstacles = np.flatnonzero(boids["node_kind"] == sims.OBSTACLE)
+    agents = np.flatnonzero(boids["node_kind"] == ep.AGENT)
+    obstacles = np.flatnonzero(boids["node_kind"] == ep.OBSTACLE)
     per_step = np.min([np.linalg.norm(states[:, :, a, :2] - states[:, :, o, :2], axis=-1)
                        for a in agents for o in obstacles], axis=0)    # (E', T)
     span = model.config.window + 5
@@ -243,7 +244,7 @@ def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
 
 
 def test_error_breakdown_without_obstacles_has_no_obstacle_split(trained):
-    data = sims.validate(sims.simulate("boids", 6, agents=3, obstacles=0, steps=20, seed=4))
+    data = ep.validate(sims.simulate("boids", 6, agents=3, obstacles=0, steps=20, seed=4))
     b = sn.error_breakdown(trained[0], data, np.arange(6), 3)
     assert b["by_obstacle_approach"] == [] and b["windows"] == 6 * (20 - 7 - 3 + 1)
 
@@ -253,9 +254,9 @@ def test_error_breakdown_without_obstacles_has_no_obstacle_split(trained):
 @pytest.fixture(scope="module")
 def files(tmp_path_factory, trained, boids):
     folder = tmp_path_factory.mktemp("cli")
-    sims.save(str(folder / "boids.npz"), boids)
+    ep.save(str(folder / "boids.npz"), boids)
     other = sims.simulate("boids", 6, agents=4, obstacles=2, steps=20, seed=9)
-    sims.save(str(folder / "other.npz"), other)
+    ep.save(str(folder / "other.npz"), other)
     return folder
 
 
@@ -362,8 +363,8 @@ def test_reusing_freed_memory_stops_the_page_faults_of_repeated_temporaries():
 
 def test_flop_count_of_the_paper_configuration():
     """design.md: about 575k weights and 4-5 MFLOP per node window per training step."""
-    kind = np.array([sims.GOAL, sims.OBSTACLE] + [sims.AGENT] * 5)
-    graph = sn.Graph.build(kind, sims.edge_types(kind))
+    kind = np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * 5)
+    graph = sn.Graph.build(kind, ep.edge_types(kind))
     weights = sum(p.size for p in sn.init_params(sn.CONFIGS["paper"], np.random.default_rng(0)).values())
     per_node = 3 * sn.forward_flops(sn.CONFIGS["paper"], graph) / len(kind)
     assert 540_000 < weights < 600_000
@@ -480,8 +481,8 @@ def test_both_conventions_on_a_case_worked_by_hand():
     W, P, T = 7, 2, 12
     states = np.zeros((1, T, 2, 4), np.float32)
     states[0, 9:, 1, 0] = [1, 2, 3]
-    kind = np.array([sims.GOAL, sims.AGENT])
-    data = {"states": states, "node_kind": kind, "edge_type": sims.edge_types(kind), "dt": 1.0, "meta": {}}
+    kind = np.array([ep.GOAL, ep.AGENT])
+    data = {"states": states, "node_kind": kind, "edge_type": ep.edge_types(kind), "dt": 1.0, "meta": {}}
     config = sn.Config(conv=(4, 4, 4), edge=(4, 4), node=(4,))
     params = sn.init_params(config, np.random.default_rng(0))
     params["out.W"][:] = 0                                         # predicts the last state
@@ -507,11 +508,11 @@ def test_the_table_shows_both_conventions_and_the_paper_only_beside_the_authors(
 
 
 def test_the_paper_is_quoted_only_for_data_of_the_authors_variant():
-    authors = sims.validate(sims.simulate("boids", 3, seed=0, variant="authors"))
+    authors = ep.validate(sims.simulate("boids", 3, seed=0, variant="authors"))
     assert sn.paper_reference(authors) == sn.PAPER["boids"]
-    assert sn.paper_reference(sims.validate(sims.simulate("boids", 3, seed=0))) is None
-    assert sn.paper_reference(sims.validate(sims.simulate("boids", 3, agents=6, seed=0, variant="authors"))) is None
-    assert sn.paper_reference(sims.validate(sims.simulate("chaser", 3, seed=0, variant="authors"))) == sn.PAPER["chaser"]
+    assert sn.paper_reference(ep.validate(sims.simulate("boids", 3, seed=0))) is None
+    assert sn.paper_reference(ep.validate(sims.simulate("boids", 3, agents=6, seed=0, variant="authors"))) is None
+    assert sn.paper_reference(ep.validate(sims.simulate("chaser", 3, seed=0, variant="authors"))) == sn.PAPER["chaser"]
 
 
 def test_combining_tables_gives_means_and_the_sample_deviation():
@@ -605,7 +606,7 @@ def test_a_run_stopped_by_its_budget_after_every_batch_resumes_to_the_same_weigh
 def test_resume_refuses_what_it_cannot_continue(boids, uninterrupted, tmp_path):
     with pytest.raises(ValueError, match="nothing to resume"):
         sn.resume(str(uninterrupted[1]), boids)                    # finished
-    other = sims.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=4))
+    other = ep.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=4))
     with pytest.raises(ValueError, match="another data set"):
         sn.resume(str(uninterrupted[1]), other)
     old = tmp_path / "old.npz"
@@ -696,7 +697,7 @@ def test_the_kinematic_readout_keeps_its_dt_and_refuses_another(boids, tmp_path)
     model = quiet(boids, config, seed=0, out=str(out))
     loaded = sn.load_checkpoint(str(out))
     assert loaded.scales.dt == pytest.approx(float(boids["dt"])) and loaded.config == config
-    slower = sims.validate(sims.simulate("boids", 4, agents=3, steps=20, dt=0.6, seed=1))
+    slower = ep.validate(sims.simulate("boids", 4, agents=3, steps=20, dt=0.6, seed=1))
     with pytest.raises(ValueError, match="these episodes have dt 0.6"):
         sn.evaluate(model, slower, np.arange(4), (5,))
     with pytest.raises(ValueError, match="expected files of one dt"):
@@ -787,7 +788,7 @@ def test_cli_eval_sizes_compares_models_on_the_same_fresh_episodes(trained, file
 
 @pytest.fixture(scope="module")
 def five_agents():
-    return sims.validate(sims.simulate("boids", 200, agents=5, steps=30, seed=3))
+    return ep.validate(sims.simulate("boids", 200, agents=5, steps=30, seed=3))
 
 
 @pytest.mark.parametrize("aggregation, generalises", [("mean", True), ("sum", False)])
@@ -800,7 +801,7 @@ def test_a_model_trained_on_five_agents_keeps_its_error_on_twelve(five_agents, a
     model = quiet(five_agents, config, seed=0)
     errors = {}
     for agents in (5, 12):
-        fresh = sims.validate(sims.simulate("boids", 20, agents=agents, steps=30, seed=11))
+        fresh = ep.validate(sims.simulate("boids", 20, agents=agents, steps=30, seed=11))
         errors[agents] = sn.evaluate(model, fresh, np.arange(20), (5,))["horizons"][5]["ours"]
     assert errors[5]["swarmnet"] < errors[5]["constant_velocity"] / 2      # it learned something on 5
     within = errors[12]["swarmnet"] < min(1.5 * errors[5]["swarmnet"], errors[12]["constant_velocity"])
@@ -822,7 +823,7 @@ def test_the_default_reads_out_kinematically_with_input_noise_and_the_paper_does
 
 @pytest.fixture(scope="module")
 def two_sizes():
-    return [sims.validate(sims.simulate("boids", 24, agents=agents, steps=20, seed=agents)) for agents in (3, 5)]
+    return [ep.validate(sims.simulate("boids", 24, agents=agents, steps=20, seed=agents)) for agents in (3, 5)]
 
 
 def test_training_on_two_swarm_sizes_splits_each_file_and_shares_the_scales(two_sizes, tmp_path, capsys):
@@ -858,7 +859,7 @@ def test_a_run_on_two_sizes_resumes_only_on_the_same_files_in_the_same_order(two
 def test_cli_trains_on_two_files(two_sizes, tmp_path, capsys):
     paths = [str(tmp_path / f"boids{i}.npz") for i in range(2)]
     for path, data in zip(paths, two_sizes):
-        sims.save(path, data)
+        ep.save(path, data)
     assert sn.main(["train", "--data", *paths, "--out", str(tmp_path / "m.npz"), *TINY]) == 0
     assert "in 2 files" in capsys.readouterr().out
     assert sn.main(["eval", "--model", str(tmp_path / "m.npz"), "--data", paths[1], "--steps", "5"]) == 0
@@ -869,9 +870,9 @@ def test_cli_trains_on_two_files(two_sizes, tmp_path, capsys):
 
 def chaser_with_its_own_graphs(episodes=40):
     """Chaser episodes whose edges are each episode's true chase graph: one layout per episode."""
-    data = sims.validate(sims.simulate("chaser", episodes, agents=4, steps=20, seed=1))
-    edges = np.where(data["chase_graph"] == 1, sims.AGENT_EDGE, sims.NO_EDGE).astype(np.int8)   # [e, target, chaser]
-    return sims.validate({**data, "edge_type": edges})
+    data = ep.validate(sims.simulate("chaser", episodes, agents=4, steps=20, seed=1))
+    edges = np.where(data["chase_graph"] == 1, ep.AGENT_EDGE, ep.NO_EDGE).astype(np.int8)   # [e, target, chaser]
+    return ep.validate({**data, "edge_type": edges})
 
 
 def test_windows_with_different_edges_share_full_batches():
@@ -890,11 +891,11 @@ def test_windows_with_different_edges_share_full_batches():
 
 
 def test_the_progress_line_says_when_swarm_shapes_keep_batches_small():
-    data = sims.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=3))
+    data = ep.validate(sims.simulate("boids", 40, agents=3, steps=20, seed=3))
     kinds = np.broadcast_to(data["node_kind"], (40, 5)).copy()
-    kinds[::2, 1] = sims.AGENT                                     # half the episodes: the obstacle is an agent
-    edges = np.stack([sims.edge_types(k) for k in kinds])
-    mixed = sims.validate({**data, "node_kind": kinds, "edge_type": edges})
+    kinds[::2, 1] = ep.AGENT                                     # half the episodes: the obstacle is an agent
+    edges = np.stack([ep.edge_types(k) for k in kinds])
+    mixed = ep.validate({**data, "node_kind": kinds, "edge_type": edges})
     lines = []
     sn.train(mixed, dataclasses.replace(QUICK, batch=(64, 64)), seed=0, log=lines.append)
     assert any("2 swarm shapes, which cannot share a batch" in line for line in lines)
@@ -907,7 +908,7 @@ def test_the_progress_line_says_when_swarm_shapes_keep_batches_small():
 
 def test_fine_tuning_trains_only_the_chosen_groups_and_keeps_the_scales(trained, tmp_path):
     model, _, _ = trained
-    seven = sims.validate(sims.simulate("boids", 30, agents=7, steps=20, seed=4))
+    seven = ep.validate(sims.simulate("boids", 30, agents=7, steps=20, seed=4))
     config = dataclasses.replace(model.config, trainable=("node", "out"), horizons=(1,), epochs=(2,),
                                  batch=(64,), lr=(3e-3,))
     tuned = quiet(seven, config, seed=1, init=model)

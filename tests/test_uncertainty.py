@@ -4,6 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+import episodes as ep
 import sims
 import swarmnet as sn
 
@@ -16,7 +17,7 @@ FLOAT32_ROLLOUT = dict(rtol=2e-4, atol=1e-4)
 
 @pytest.fixture(scope="module")
 def case():
-    data = sims.validate(sims.simulate("boids", 4, steps=40, seed=2))
+    data = ep.validate(sims.simulate("boids", 4, steps=40, seed=2))
     rng = np.random.default_rng(0)
     params = sn.init_params(SMALL, rng)
     params["out.W"] = params["out.W"] * 100                        # a read-out that moves the swarm
@@ -27,7 +28,7 @@ def case():
 def files_for_cli(tmp_path, data, model, name):
     """The episode file and the checkpoint the command line reads: (data path, model path)."""
     path, model_path = str(tmp_path / f"{name}.npz"), str(tmp_path / "plus.npz")
-    sims.save(path, data)
+    ep.save(path, data)
     sn.save_checkpoint(model_path, sn.Model(model.params, model.config, model.scales, {"history": []}))
     return path, model_path
 
@@ -174,7 +175,7 @@ def test_wasserstein_matches_scipy_and_is_zero_for_the_same_samples():
 
 @pytest.fixture(scope="module")
 def noisy():
-    return sims.validate(sims.simulate("boids", 6, steps=40, seed=3, noise=sims.Noise(perception=1.0, motor=1.0)))
+    return ep.validate(sims.simulate("boids", 6, steps=40, seed=3, noise=sims.Noise(perception=1.0, motor=1.0)))
 
 
 def test_cli_sample_draws_the_simulators_own_continuations_beside_the_samples(case, noisy, tmp_path):
