@@ -1012,8 +1012,6 @@ def check_output(path, suffixes):
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise ValueError(f"--out {path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"--out {path}: the folder {folder} cannot be written")
     probe = os.path.join(folder, f"{ep.PARTIAL}{os.getpid()}-probe-{secrets.token_hex(4)}.npz")
     try:
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
@@ -1088,8 +1086,6 @@ def run(args):
     """Generate a data set from the command line, with progress on stderr and a summary line."""
     check_output(args.out, (".npz",))
     params = _parse_settings(args.command, args.set, args.variant)
-    _check_arguments(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
-                     args.seed, params, args.workers, args.variant)
     for flag, value in (("--perception-noise", args.perception_noise), ("--motor-noise", args.motor_noise)):
         if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"{flag} {value}: expected a standard deviation, a finite number >= 0")

@@ -585,15 +585,6 @@ def test_cli_output_folder_that_cannot_be_written(tmp_path, capsys):
         locked.chmod(0o700)
 
 
-def test_cli_output_folder_reported_unwritable(tmp_path, monkeypatch, capsys):
-    # The same error path whoever runs the tests (root passes the 0o500 test above by skipping it):
-    # the folder check asks os.access, so make it answer "not writable".
-    monkeypatch.setattr(sims.os, "access", lambda path, mode: mode != os.W_OK)
-    code, _, err = run_cli(["boids", "--episodes", TOO_MANY, "--out", tmp_path / "d.npz"], capsys)
-    assert code == 2 and "cannot be written" in err
-    assert files_in(tmp_path) == []
-
-
 def test_cli_wrong_suffix(tmp_path, capsys):
     code, _, err = run_cli(["boids", "--episodes", TOO_MANY, "--out", tmp_path / "d.csv"], capsys)
     assert code == 2 and ".npz" in err
