@@ -28,11 +28,8 @@ class DatasetError(ValueError):
 
 
 def edge_types(node_kind):
-    """The directed graph of who influences whom: edge_type[src, dst] for one node layout.
-
-    node_kind (N,) -> (N, N). Context nodes (goal, obstacles) send to every agent, every agent sends
-    to every other agent, nothing is sent to a context node (it is not predicted) or to itself.
-    """
+    """Who influences whom, edge_type[src, dst], for one node layout (N,) -> (N, N): context nodes
+    and agents send to every other agent; nothing is sent to a context node, which is not predicted."""
     node_kind = np.asarray(node_kind)
     is_agent = node_kind == AGENT
     types = np.zeros((len(node_kind), len(node_kind)), dtype=np.int8)   # (N, N)
@@ -47,11 +44,8 @@ def _fail(key, found, expected):
 
 
 def validate(data):
-    """Check an episode dict against the format and return it with `meta` parsed to a dict.
-
-    Checks every key, shape, dtype and value, and raises DatasetError naming the key, what was found
-    and what was expected. Nothing is reshaped or converted behind the user's back.
-    """
+    """Check every key, shape, dtype and value of an episode dict, raising DatasetError naming the key,
+    what was found and what was expected; returns it with `meta` parsed to a dict, nothing reshaped."""
     for key in ("states", "node_kind", "edge_type", "dt"):
         if key not in data:
             _fail(key, f"no such key (keys: {sorted(data)})", "the keys states, node_kind, edge_type, dt "
@@ -141,11 +135,7 @@ def _parsed_meta(meta):
 # ---- 2. Writing and reading files ---------------------------------------------------------------
 
 def save(path, data):
-    """Write an episode dict to `path` (.npz, readable with numpy.load alone), atomically.
-
-    The file is written next to its final place and renamed into it, so an interrupted save leaves
-    either the old file or none, never half a file.
-    """
+    """Write an episode dict to `path` (.npz, readable with numpy.load alone), atomically (write_npz)."""
     data = validate(data)
     if not str(path).endswith(".npz"):
         raise DatasetError(f"output '{path}': expected a file name ending in .npz")
@@ -158,13 +148,9 @@ PARTIAL = ".partial-"    # a file being written: .partial-<writer's process id>-
 
 
 def write_npz(path, arrays):
-    """np.savez to a temporary file beside `path`, then rename it into place (atomic on POSIX).
-
-    The temporary file is named .partial-<pid>-<random>.npz. A process killed while writing leaves
-    one behind, so every write first removes the partial files of writers that no longer run (two
-    processes may write into one folder side by side). The file is created with the usual mode of
-    a new file (0o666 less the umask), which the rename keeps. Errors name `path`, not the temporary.
-    """
+    """np.savez to a temporary file beside `path`, then rename it into place, so that an interrupted
+    write leaves the old file or none; first remove the partial files of writers that no longer run.
+    Errors name `path`, not the temporary (docs/simulators.md)."""
     folder = os.path.dirname(os.path.abspath(path))
     remove_stale_partials(folder)
     tmp = os.path.join(folder, f"{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}.npz")
@@ -210,12 +196,9 @@ def _running(pid):
 
 
 def read_npz(path, error=DatasetError, what="an episode file"):
-    """Every array of an .npz file as a dict, or `error` saying why the file cannot be read.
-
-    Each array's header is read first: an array of Python objects (a pickle) is refused, never
-    unpickled, and so is one whose header declares more bytes than the archive holds for it (a
-    damaged or hostile header) or than this machine's memory, before anything is allocated.
-    """
+    """Every array of an .npz file as a dict, or `error` saying why the file cannot be read. Each
+    header is read first, so that a pickle, or a header declaring more bytes than the archive holds
+    or than this machine's memory, is refused before anything is allocated."""
     def unreadable(reason):
         return error(f"'{path}': not a readable .npz file ({reason}); expected {what} (.npz, numpy.savez)")
 

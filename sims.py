@@ -1,4 +1,4 @@
-"""sims.py: three swarm simulators that make SwarmNet's training data, and the episode file format.
+"""sims.py: three swarm simulators that make SwarmNet's training data (docs/simulators.md).
 
     python sims.py boids  --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out boids.npz
     python sims.py social --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out social.npz
@@ -6,26 +6,13 @@
     python sims.py boids  --variant authors ...                    (the authors' 2019 rules, bugs included)
     python sims.py boids  --perception-noise 1 --motor-noise 2 ...  (a noisy swarm, for SwarmNet+)
     python sims.py show boids.npz --episode 0 --out boids.png      (or .gif for an animation)
+    python sims.py stats boids.npz
     python sims.py bench
 
-Models (paper, "Swarm Data Sets"; numbers from the authors' code, see shared/design.md §3):
-  boids   Reynolds' flocking towards a goal around spherical obstacles.
-  social  Helbing, Farkas & Vicsek's (2000) social-force model: goal-driven, repulsive only.
-  chaser  agents on a circle, each steering towards the agent(s) before it in a random ring.
-
-Every model is vectorised over episodes *and* agents (arrays like (E, N, N, 2)), updates all agents
-from the same snapshot, and integrates with semi-implicit Euler: clip the acceleration, v += a*dt,
-clip the speed, x += v*dt. Each model's rule is a plain function from the current states to the
-agents' accelerations (`boids_acceleration`, `social_force_acceleration`, `chaser_acceleration`),
-so other code can use the original rules as controllers.
-
-Two variants. Ours (the default) changes the authors' code where it was wrong: the authors never
-applied the acceleration limit and let boids fly through obstacles; we apply the limit, add a
-braking term to the obstacle avoidance, and make obstacles solid (an agent that would end a step
-inside one is put back on its surface with the inward part of its velocity removed), so no
-trajectory passes through an obstacle; our social force is Helbing's, measured to surfaces.
-`variant="authors"` (`--variant authors`) runs the rules of their 2019 code instead, bugs included
-(section 3b), for data like the paper's. In both, all agents are updated from one snapshot.
+Every model is vectorised over episodes and agents, updates all agents from one snapshot and
+integrates with semi-implicit Euler; each rule is a plain function from states to accelerations,
+so that robots.py can use it as a controller. Ours (the default variant) applies the acceleration
+limit and keeps agents out of obstacles; `--variant authors` runs the authors' code (section 3b).
 """
 import argparse
 import dataclasses
@@ -68,13 +55,8 @@ class BoidsParams:
 
 @dataclasses.dataclass(frozen=True)
 class SocialParams:
-    """Helbing, Farkas & Vicsek (2000) in arena units.
-
-    Their per-mass constants (A/m = 25 m/s^2, B = 0.08 m, k/m = 1.5e3 /s^2, kappa/m = 3e3 /(m s)) make
-    agents touch before they repel; at the arena's scale that is invisible and needs sub-steps of
-    a millisecond. These softer constants make agents keep a visible gap of about one body radius
-    from each other, the obstacles and the walls, and are stable with sub-steps of 0.03 s.
-    """
+    """Helbing, Farkas & Vicsek (2000) in arena units, softer than their SI constants so that agents
+    keep a visible gap at the arena's scale (docs/simulators.md)."""
     radius: float = 3.0               # body radius r_i
     desired_speed: float = 8.0        # v0
     relaxation_time: float = 0.5      # tau
@@ -105,13 +87,9 @@ class ChaserParams:
 
 @dataclasses.dataclass(frozen=True)
 class Noise:
-    """A swarm whose future is uncertain (SwarmNet+'s test bed; off by default). Perceptual
-    noise: every agent sees the others' positions and velocities, the goal and the obstacles
-    through its own Gaussian error of standard deviation `perception` (arena units, and arena
-    units per second for velocities), drawn afresh at every step; it knows its own state exactly.
-    Motor noise: N(0, motor^2) on every component of every agent's acceleration (arena units per
-    second squared) before it is clipped. Not the paper's "actuation noise", which is its name for
-    SwarmNet+'s test-time dropout."""
+    """A swarm whose future is uncertain (SwarmNet+'s test bed; off by default): each agent sees the
+    others, the goal and the obstacles with N(0, perception^2) errors drawn afresh every step, and
+    N(0, motor^2) is added to its acceleration before clipping (docs/simulators.md)."""
     perception: float = 0.0
     motor: float = 0.0
 
@@ -129,20 +107,16 @@ class Noise:
 
 @dataclasses.dataclass(frozen=True)
 class AuthorsBoidsParams(BoidsParams):
-    """Boids as the authors' 2019 code ran them (`--variant authors`): their agents were built with
-    an acceleration limit of 5 that the code never applied, so there is none here; the walls at
-    +-wall are obstacles the agents steer away from, not nodes."""
+    """Boids as the authors' 2019 code ran them (`--variant authors`): no acceleration limit (theirs
+    was never applied), and walls at +-wall that agents steer away from but are not nodes."""
     max_acceleration: float = math.inf
     wall: float = 100.0
 
 
 @dataclasses.dataclass(frozen=True)
 class AuthorsSocialParams:
-    """The authors' social model ("Vicsek" in their code, `--variant authors`), their constants.
-
-    Helbing's terms with A 1, B 2, k 2, kappa 1 and the Boids goal term; their tau (1) was read but
-    never used, so it is left out. Their acceleration limit (5) was never applied either.
-    """
+    """The authors' social model ("Vicsek" in their code, `--variant authors`) and their constants;
+    their tau and acceleration limit were never used, so neither is here."""
     radius: float = 3.0               # agent size; an obstacle's interaction radius is radius + obstacle_radius
     repulsion: float = 1.0            # A
     repulsion_range: float = 2.0      # B
@@ -195,9 +169,7 @@ def _pairwise(pos):
 
 def boids_acceleration(pos, vel, goal, obstacles, p=BoidsParams()):
     """Boids' steering: 0.2 cohesion + 2 separation + 0.2 alignment + 2 avoidance + 0.5 goal seeking.
-
-    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> acceleration (E, A, 2).
-    """
+    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> acceleration (E, A, 2)."""
     acc = _flocking(pos, vel, goal, p)
     if obstacles.shape[1]:
         acc += p.obstacle_avoidance * obstacle_avoidance(pos, vel, obstacles, p)
@@ -225,13 +197,9 @@ def _flocking(pos, vel, goal, p):
 def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
     """Steer around obstacles. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2).
 
-    The turn is the authors': for the nearest obstacle in front whose surface the velocity ray passes
-    within `size` of, sideways and away from its centre, stronger the more the ray is obstructed. A
-    lateral turn alone cannot always clear an obstacle within the acceleration limit, and goal
-    seeking pulls agents into an obstacle that stands before the goal, so we add two terms: a brake,
-    the deceleration v_r^2 / 2s that stops the approach (speed v_r towards the centre) before the
-    surface (distance s), and a stand-off push away from every obstacle closer than `size`.
-    """
+    The authors' sideways turn from the nearest obstacle in front, plus what a turn within the
+    acceleration limit lacks: a brake v_r^2 / 2s that stops the approach before the surface, and a
+    stand-off push from every obstacle closer than `size` (docs/simulators.md)."""
     to_centre = obstacles[:, None, :, :] - pos[:, :, None, :]    # (E, A, K, 2)
     centre_dist = _norm(to_centre)                               # (E, A, K)
     surface_dist = centre_dist - p.obstacle_radius
@@ -259,14 +227,9 @@ def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
 
 
 def social_force_acceleration(pos, vel, goal, obstacles, p=SocialParams()):
-    """Helbing's social force per unit mass: driving + agents + obstacles + walls.
-
-    Driving (v0 e - v) / tau towards the goal (v0 falling off inside `arrive_radius`). Against
-    another agent, an obstacle or a wall at distance d (to its surface for obstacles and walls) with
-    overlap g = max(r - d, 0): repulsion A exp((r - d)/B) n + body force k g n + sliding friction
-    kappa g (dv . t) t, where n points away from it and t is the tangent.
-    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2).
-    """
+    """Helbing's social force per unit mass: driving (v0 e - v) / tau towards the goal, and against
+    every other agent, obstacle and wall (distances to their surfaces) _contact's repulsion, body
+    force and sliding friction. pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
     acc = arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time
     # Agents: touching distance r_ij = 2r.
     offset, dist, other = _pairwise(pos)
@@ -299,34 +262,23 @@ def _contact(away, overlap, relative_velocity, p):
 
 def chaser_acceleration(pos, chase):
     """Each agent accelerates towards its targets: a_i = sum over targets j of (x_j - x_i).
-
-    pos (E, A, 2); chase (E, A, A) with chase[e, j, i] = 1 when agent i chases agent j (the same
-    src -> dst orientation as edge_type) -> (E, A, 2).
-    """
+    pos (E, A, 2); chase (E, A, A), chase[e, j, i] = 1 when i chases j (src -> dst) -> (E, A, 2)."""
     offset = pos[:, :, None, :] - pos[:, None, :, :]             # x_j - x_i at [e, j, i]  (E, A, A, 2)
     return (chase[..., None] * offset).sum(1)
 
 
 # ---- 3b. The authors' 2019 rules (`--variant authors`) -------------------------------------------
-# As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), so that anyone can
-# train on data like the paper's. Integration is the same semi-implicit Euler, with no acceleration
-# limit and nothing that keeps an agent out of an obstacle.
+# As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), for data like the paper's.
 
 def _walls(wall):
-    """The four walls at +-wall as the authors built them: each a plane through an anchor point,
-    (+-wall, 0) or (0, +-wall), with its normal pointing into the arena: anchors, normals (4, 2)."""
+    """The authors' four walls: anchor points (+-wall, 0), (0, +-wall) and inward normals, (4, 2) each."""
     normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
     return -wall * normals, normals
 
 
 def authors_obstacle_avoidance(pos, vel, obstacles, p=AuthorsBoidsParams()):
-    """The authors' avoidance, walls included. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2).
-
-    Of the obstacles "in front" (moving towards them, (-n).v > 0), the nearest by distance to its
-    surface (floored at 0.1 for spheres; a wall's is the signed distance to its plane); with
-    o = -n and sin = |heading x o|, normal_distance = (dist + R) sin - R; if it is below `size`,
-    normalise(heading cos - o) * (size - normal_distance)^2 / max(dist, size), else 0.
-    """
+    """The authors' avoidance, walls included (design.md §3): a turn from the nearest obstacle in
+    front. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2)."""
     anchors, normals = _walls(p.wall)
     to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
     centre_dist = _norm(to_agent)                                # (E, A, K)
@@ -357,10 +309,8 @@ def authors_boids_acceleration(pos, vel, goal, obstacles, p=AuthorsBoidsParams()
 
 def authors_social_acceleration(pos, vel, goal, obstacles, p=AuthorsSocialParams()):
     """The authors' social model: the goal term plus Helbing's interaction with every other agent,
-    obstacle and wall, with r the sum of the two radii (a wall's is 0) and d the distance between
-    centres, for a wall the distance to its anchor point (their bug: not to the plane).
-    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2).
-    """
+    obstacle and wall, a wall's distance measured to its anchor point (their bug; design.md §3).
+    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
     acc = p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius)
     offset, dist, other = _pairwise(pos)
     away = -offset / dist[..., None]                             # from j to i  (E, A, A, 2)
@@ -387,9 +337,7 @@ def integrate(pos, vel, acc, dt, max_speed, max_acceleration):
 
 def keep_out_of_obstacles(pos, vel, obstacles, radius):
     """Solid obstacles: put an agent that ended inside one back on its surface, minus its inward speed.
-
-    Returns (pos, vel, how many agent-obstacle contacts there were).
-    """
+    -> (pos, vel, how many agent-obstacle contacts there were)."""
     contacts = 0
     for k in range(obstacles.shape[1]):                          # K is small; agents are vectorised
         out = pos - obstacles[:, None, k, :]                     # (E, A, 2)
@@ -425,30 +373,23 @@ def _block_draws(model, p, agents, obstacles, seed, block, variant="ours"):
         chase = np.zeros((BLOCK, agents, agents), dtype=np.int8)          # [target, chaser]
         episode = np.arange(BLOCK)[:, None]
         if variant == "authors":
-            # Their simulator: each agent draws its targets from the others, without replacement;
-            # two agents may chase the same one, and some agent may be chased by nobody.
+            # Theirs: targets drawn from the others, so some agent may be chased by nobody.
             keys = rng.random((BLOCK, agents, agents))                    # [episode, chaser, candidate]
             keys[:, np.arange(agents), np.arange(agents)] = np.inf        # never itself
             targets = np.argsort(keys, axis=2)[:, :, :p.targets]          # (BLOCK, A, targets)
             chase[episode[:, :, None], targets, np.arange(agents)[None, :, None]] = 1
         else:
-            # A ring in a random order (the authors' unused chasers_edges): the agent at place i of
-            # a random cyclic order chases the agents at places i-1, ..., i-targets, so nobody
-            # chases itself and everybody is chased.
+            # A random ring (the authors' unused chasers_edges): nobody chases itself, everybody is chased.
             ring = np.argsort(rng.random((BLOCK, agents)), axis=1)        # (BLOCK, A): agent at each place
             for back in range(1, p.targets + 1):
                 chase[episode, np.roll(ring, back, axis=1), ring] = 1
         return {"pos": pos, "vel": clip_norm(vel, p.max_speed), "chase": chase}
     pos = rng.uniform(-p.start_spread, p.start_spread, shape)
-    if variant == "authors":
-        # No redraw of overlapping bodies and nobody is moved out of an obstacle; each obstacle is
-        # placed on its own, as their random_obstacle did.
-        vel = clip_norm(rng.uniform(-p.start_speed, p.start_speed, shape), p.max_speed)
-        goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
-        return {"pos": pos, "vel": vel, "goal": goal,
-                "obstacles": _authors_obstacles(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius)}
     vel = clip_norm(rng.uniform(-p.start_speed, p.start_speed, shape), p.max_speed)
     goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
+    if variant == "authors":     # as their random_obstacle: no redraw of bodies that overlap
+        return {"pos": pos, "vel": vel, "goal": goal,
+                "obstacles": _authors_obstacles(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius)}
     # An agent that starts inside an obstacle (or in touch with it) starts on its edge instead.
     margin = p.size if model == "boids" else p.radius
     obstacle_pos = _obstacles_on_the_way(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius, 4 * margin)
@@ -459,12 +400,8 @@ def _block_draws(model, p, agents, obstacles, seed, block, variant="ours"):
 
 
 def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
-    """Obstacle centres (E, K, 2) between the flock's centre and the goal (as the authors placed them).
-
-    Along the segment from the goal: U(2 + r, length - r); sideways: U(-2r, 2r). An obstacle closer
-    than `gap` to an earlier one's surface is redrawn, in a region that widens with every attempt
-    (a short segment has no room for many obstacles), so that an agent fits between any two.
-    """
+    """Obstacle centres (E, K, 2) between the flock's centre and the goal, as the authors placed them;
+    one closer than `gap` to another is redrawn in a region that widens with every attempt."""
     E = len(goal)
     along = flock - goal                                          # (E, 2)
     length = _norm(along)
@@ -490,10 +427,8 @@ def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
 
 def _move_apart(rng, pos, spread, gap, obstacles, clearance):
     """Redraw start positions (E, A, 2), in place, until every pair is at least `gap` apart and
-    every agent at least `clearance` from every obstacle centre (E, K, 2): agent by agent against
-    the ones before it, so memory grows with E * A, not E * A * A. Random sequential placement
-    fills at most about half of a square with discs; _check_arguments refuses swarms denser than
-    MAX_START_DENSITY, well below that, so this ends within its tries."""
+    every agent at least `clearance` from every obstacle centre (E, K, 2), agent by agent so that
+    memory grows with E * A; MAX_START_DENSITY keeps swarms sparse enough for this to end."""
     for i in range(pos.shape[1]):
         todo = np.arange(len(pos))                                 # episodes whose agent i may be too close
         for _ in range(10_000):
@@ -511,9 +446,8 @@ def _move_apart(rng, pos, spread, gap, obstacles, clearance):
 
 
 def _authors_obstacles(rng, flock, goal, count, radius):
-    """The authors' random_obstacle, `count` times: centres (E, K, 2) at U(2 + r, length - r) along
-    the segment from the goal to the flock's centre and U(-2r, 2r) sideways, each on its own (so two
-    obstacles may overlap, and on a short segment the first draw's bounds are reversed, as theirs)."""
+    """The authors' random_obstacle, `count` times, each on its own (two may overlap): centres
+    (E, K, 2) along the segment from the goal to the flock's centre and U(-2r, 2r) sideways."""
     along = flock - goal                                          # (E, 2)
     length = np.sqrt((along ** 2).sum(-1))                        # (E,)
     unit = along / np.maximum(length, EPS)[:, None]
@@ -722,15 +656,11 @@ def _memory_needed(model, episodes, agents, obstacles, steps, workers, chunk=204
 
 def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed=0, params=None,
              workers=1, chunk=2048, progress=None, variant="ours", noise=Noise()):
-    """Generate `episodes` episodes of `model` and return them as an episode dict (the file format).
+    """Generate `episodes` episodes of `model` as an episode dict (the file format, episodes.py).
 
-    obstacles defaults to 1 (boids, social) or 0 (chaser, which has none); steps to the authors' 60
-    (boids, social) or 50 (chaser); params to the model's dataclass of defaults in `variant`: "ours",
-    or "authors" for the rules of the authors' 2019 code (VARIANTS lists the classes). workers > 1
-    simulates chunks in parallel processes; the result is bit-identical for any chunk and any
-    number of workers. progress(done, total) is called after every chunk. `noise` (Noise) makes
-    the agents' perception and motion noisy; it is recorded in meta.
-    """
+    obstacles defaults to 1 (chaser 0), steps to the authors' 60 (chaser 50), params to the
+    defaults of `variant` ("ours" or "authors", VARIANTS). The result is bit-identical for any
+    chunk and any number of workers; progress(done, total) is called after every chunk."""
     if params is None and model in MODELS and variant in VARIANTS:
         params = VARIANTS[variant][model]()
     steps = (50 if model == "chaser" else 60) if steps is None else steps
@@ -794,10 +724,8 @@ def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, d
 
 
 def made_by(meta, what="meta"):
-    """(simulator, variant, params, noise) that made a file, from its meta: the simulator's name,
-    its variant, its parameter dataclass and its Noise, each checked as simulate() checks them.
-    ValueError naming `what` (the meta's name to the user) when meta does not say or says it in
-    a form sims.py cannot run."""
+    """(simulator, variant, params, noise) that made a file, from its meta, each checked as
+    simulate() checks them; ValueError naming `what` (the meta's name to the user) otherwise."""
     def refuse(found, expected):
         raise ValueError(f"{what}: {found}; expected {expected} (files made by sims.py have it)")
     if not isinstance(meta, dict):
@@ -824,11 +752,9 @@ def made_by(meta, what="meta"):
 
 
 def continuations(data, episode, start, steps, samples, seed=0, noise=None):
-    """`samples` runs of the file's own simulator (its meta: model, variant, parameters, noise)
-    from the recorded state of `episode` at step `start`, each with its own noise: the true
-    distribution of that episode's futures. -> (samples, steps, N, 4), the first step being the
-    one after `start`; goal and obstacles stay where they are. `noise` (Noise) overrides the
-    file's. Vectorised over the samples (they are the episode axis of one simulation)."""
+    """`samples` runs of the file's own simulator (made_by) from the recorded state of `episode` at
+    step `start`, each with its own noise: the true distribution of that episode's futures.
+    -> (samples, steps, N, 4) from the step after `start`. `noise` (Noise) overrides the file's."""
     model, variant, params, recorded = made_by(data.get("meta") or {}, "continuations need the file's simulator: "
                                                                         "its meta")
     noise = recorded if noise is None else noise
@@ -861,11 +787,6 @@ def continuations(data, episode, start, steps, samples, seed=0, noise=None):
 
 # ---- 6. Pictures --------------------------------------------------------------------------------
 
-def _context_radii(data):
-    """Radius to draw each obstacle with: from meta when the simulator wrote it, else 1."""
-    return ep.meta_param(data["meta"], "obstacle_radius", 1.0)
-
-
 def draw_episode(ax, data, episode, upto=None):
     """Draw one episode's agent trajectories (lines, a dot at the start, an arrow at the end), the
     goal (star) and the obstacles (circles) on a Matplotlib axes. `upto` cuts the episode at a step."""
@@ -890,7 +811,7 @@ def draw_context(ax, data, episode, step=0):
     import matplotlib.pyplot as plt
     states = data["states"][episode]                              # (T, N, 4)
     kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
-    radius = _context_radii(data)
+    radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)       # 1 where meta does not say
     for node in np.flatnonzero(kinds == ep.OBSTACLE):
         ax.add_patch(plt.Circle(states[step, node, :2], radius, color="0.3", alpha=0.6))
     for node in np.flatnonzero(kinds == ep.GOAL):
@@ -913,7 +834,7 @@ def show(data, episode, out, fps=10):
         raise ValueError(f"output '{out}': expected a file name ending in .png or .gif")
     states = data["states"][episode]
     low, high = states[..., :2].min(axis=(0, 1)), states[..., :2].max(axis=(0, 1))
-    pad = 0.08 * (high - low).max() + _context_radii(data)
+    pad = 0.08 * (high - low).max() + ep.meta_param(data["meta"], "obstacle_radius", 1.0)
     title = f"{ep.meta_text(data['meta'], 'simulator', 'episodes')}: episode {episode}"
     fig, ax = plt.subplots(figsize=(6, 6))
 
@@ -935,12 +856,8 @@ def show(data, episode, out, fps=10):
 # ---- 7. Statistics and speed --------------------------------------------------------------------
 
 def describe(data, max_acceleration=5.0):
-    """What a data set's agents do, as numbers: {name: value}. Used to compare the two variants.
-
-    Shares are over agent-steps (the acceleration one over recorded steps |v[t+1] - v[t]| / dt).
-    'inside obstacle' counts an agent more than 0.001 inside an obstacle's radius (meta's
-    obstacle_radius; float32 storage puts agents on a surface a hair inside it).
-    """
+    """What a data set's agents do, as numbers: {name: value}, shares over agent-steps. 'Inside' an
+    obstacle is 0.001 inside its radius, since float32 storage puts agents on a surface a hair inside."""
     E, T, N, _ = data["states"].shape
     kinds = np.broadcast_to(data["node_kind"], (E, N))[0]
     agents = data["states"][:, :, kinds == ep.AGENT].astype(np.float64)          # (E, T, A, 4)
@@ -1002,9 +919,8 @@ def _parse_settings(model, settings, variant="ours"):
 
 
 def check_output(path, suffixes):
-    """Fail before any work if `path` has the wrong suffix, is a folder, or cannot be written: by
-    actually creating (and removing) a file beside it, since permissions alone do not say whether
-    a filesystem takes writes (read-only mounts, quotas, root)."""
+    """Fail before any work if `path` has the wrong suffix, is a folder, or cannot be written, by
+    creating (and removing) a file beside it: permissions alone miss read-only mounts, quotas, root."""
     if not str(path).endswith(suffixes):
         raise ValueError(f"--out {path}: expected a file name ending in {' or '.join(suffixes)}")
     if os.path.isdir(path):
@@ -1033,17 +949,14 @@ def main(argv=None):
         gen.add_argument("--obstacles", type=int, default=0 if model == "chaser" else 1,
                          help="obstacles per episode (default %(default)s)")
         gen.add_argument("--steps", type=int, default=50 if model == "chaser" else 60,
-                         help="recorded steps per episode, the first being the start (default %(default)s)")
+                         help="recorded steps per episode, the start included (default %(default)s)")
         gen.add_argument("--dt", type=float, default=0.3, help="seconds between recorded steps (default 0.3)")
         gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         gen.add_argument("--variant", choices=sorted(VARIANTS), default="ours",
-                         help="ours (default), or authors: the rules of the authors' 2019 code, bugs "
-                              "included, for data like the paper's (docs/simulators.md, 'Two variants')")
-        gen.add_argument("--workers", type=int, default=1,
-                         help="parallel processes; the file is the same for any number (default 1)")
+                         help="ours (default), or authors: the authors' 2019 rules, bugs included")
+        gen.add_argument("--workers", type=int, default=1, help="parallel processes, the same file (default 1)")
         gen.add_argument("--perception-noise", type=float, default=0.0, metavar="SIGMA",
-                         help="each agent sees the others, the goal and the obstacles with N(0, SIGMA^2) errors "
-                              "(arena units; default 0)")
+                         help="N(0, SIGMA^2) on what each agent sees of the others, goal and obstacles (default 0)")
         gen.add_argument("--motor-noise", type=float, default=0.0, metavar="SIGMA",
                          help="N(0, SIGMA^2) on every agent's acceleration (arena units / s^2; default 0)")
         gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -1055,8 +968,7 @@ def main(argv=None):
     show_cmd.add_argument("--out", required=True, help="output picture: .png, or .gif for an animation")
     stats_cmd = sub.add_parser("stats", help="what a file's agents do: accelerations, speeds, obstacles, goal")
     stats_cmd.add_argument("file", help="an episode file (.npz)")
-    stats_cmd.add_argument("--max-acceleration", type=float, default=5.0,
-                           help="count the agent-steps whose |dv|/dt is above this (default 5)")
+    stats_cmd.add_argument("--max-acceleration", type=float, default=5.0, help="count |dv|/dt above it (default 5)")
     bench_cmd = sub.add_parser("bench", help="print simulator throughput (agent-steps per second)")
     bench_cmd.add_argument("--episodes", type=int, default=2000, help="episodes per run (default 2000)")
     args = parser.parse_args(argv)
