@@ -5,44 +5,16 @@
     python robots.py --model boids_model.npz --agents 3 5 10 20                  # one model, other swarm sizes
     python robots.py --model boids_model.npz --radius 80 40 20 10 --plot radius.png   # decentralised
 
-The paper's second use of SwarmNet ("SwarmNet as a Policy for Controlling Clone Swarms"): a model
-trained on recorded Boids or chaser trajectories becomes the control policy of a new swarm of
-simulated differential-drive robots, which should then behave like the swarm it learned from.
-The same robots, from the same starts, driven by the original rules (sims.boids_acceleration,
-sims.chaser_acceleration), are the reference, and behaviour metrics compare the two.
-
-Units, chosen so that the robot fits the Boids' scale: one arena unit is 2.5 cm and one time
-unit (the simulators' second) is 2 s. The e-puck's body radius of 3.7 cm is then 1.48 units (two
-bodies side by side span the Boids' separation distance of 3), and its top speed, 6.28 rad/s on
-wheels of 2.05 cm, 12.9 cm/s, is 10.3 units per time unit, just above the Boids' limit of 10.
-
-The robot (section 1): unicycle kinematics x' = v cos(th), y' = v sin(th), th' = w, integrated
-exactly along arcs; wheel speeds (v -+ w L/2) / r; when a wheel would exceed its limit, both
-wheels are scaled by the same factor, which keeps the curvature w / v (the path) and slows the
-robot along it. The controller (section 2) tracks a desired planar velocity u with the look-ahead
-point, the point d ahead of the axle's centre: v = u . e, w = u . e_perp / d makes that point move
-at exactly u while no wheel saturates. The look-ahead point is the robot's position as SwarmNet
-and the rules see it; the controller runs ten times per model step of dt = 0.3.
-
-The closed loop (section 4): the first W states come from the original rules; then each model
-step the robots' observed states fill SwarmNet's window, the predicted next state gives every
-robot its desired velocity, and the robots move. The desired velocity is the predicted change of
-position over the step divided by dt (`--command displacement`, the default): it is where the
-robot should be at the next step, measured from where it really is, so tracking errors do not
-add up; `--command velocity` uses the predicted velocity (in the training data, simulated by
-semi-implicit Euler, the two are the same). Goals and obstacles are context nodes as in training.
-
-Left out, and why: no physics at contact. Bodies that touch pass through each other, and through
-obstacles; every contact is counted instead (robot-robot: bodies closer than two radii; obstacle:
-a body overlapping an obstacle). The counts say how often a real swarm would collide, which is
-the question, and the clone and the original share this simplification, so the comparison is
-fair. No wheel slip, sensor noise or delays, for the same reason.
+The paper's second use of SwarmNet: a model trained on Boids or chaser trajectories becomes the
+policy of simulated differential-drive robots, compared with the same robots from the same starts
+under the original rules. One arena unit is 2.5 cm and one time unit 2 s, so that the e-puck fits
+the Boids' scale. Bodies that touch pass through each other and every contact is counted, for the
+clone and the original alike (docs/clone_swarms.md: the robot, the controller, the metrics).
 """
 import argparse
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 
@@ -85,17 +57,15 @@ def wheel_speeds(v, w, robot):
 
 
 def saturate(v, w, robot):
-    """(v, w) with both wheels scaled by the same factor when one exceeds the limit: the
-    curvature w / v is kept, and the faster wheel runs at exactly the limit."""
+    """(v, w) with both wheels scaled by one factor when one exceeds the limit, keeping the curvature w / v."""
     left, right = wheel_speeds(v, w, robot)
     scale = np.maximum(1.0, np.maximum(np.abs(left), np.abs(right)) / robot.max_wheel_speed)
     return v / scale, w / scale
 
 
 def move(pose, v, w, h):
-    """Drive for time h at constant (v, w): pose (E, A, 3) -> pose, exactly along the arc. The
-    arc's chord is 2 (v / w) sin(w h / 2) = v h sinc(w h / 2 pi) (v h when w = 0, no branch), in
-    the direction halfway through the turn."""
+    """Drive for time h at constant (v, w): pose (E, A, 3) -> pose, exactly along the arc, whose chord
+    v h sinc(w h / 2 pi) needs no branch for w = 0."""
     turn = w * h
     chord = v * h * np.sinc(turn / (2 * np.pi))
     middle = pose[..., 2] + turn / 2
@@ -130,10 +100,8 @@ def look_ahead_command(pose, u, robot):
 
 
 def track(pose, u, duration, robot, substeps=10):
-    """Hold the desired velocity u (E, A, 2) for `duration`: `substeps` control steps, each
-    computing (v, w) from the current pose, saturating the wheels and driving along the arc.
-    -> (pose, the look-ahead point's velocity at the end (E, A, 2), whether a wheel saturated
-    during the step (E, A))."""
+    """Hold the desired velocity u (E, A, 2) for `duration` in `substeps` control steps. -> (pose,
+    the look-ahead point's velocity at the end (E, A, 2), whether a wheel saturated (E, A))."""
     h = duration / substeps
     saturated = np.zeros(pose.shape[:-1], dtype=bool)
     for _ in range(substeps):
@@ -162,9 +130,8 @@ class World:
     @property
     def context(self):
         """The context nodes' states (E, N - A, 4): goal and obstacles, standing still."""
-        E = len(self.goal) if self.goal is not None else len(self.chase)
         if self.behaviour == "chaser":
-            return np.zeros((E, 0, 4))
+            return np.zeros((len(self.chase), 0, 4))
         places = np.concatenate([self.goal[:, None], self.obstacles], axis=1)       # (E, 1 + K, 2)
         return np.concatenate([places, np.zeros_like(places)], axis=-1)
 
@@ -191,8 +158,7 @@ def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", o
 
 
 def rules_velocity(states, world):
-    """The original rules' next velocity for every robot, from the robots' states (E, A, 4): the
-    simulator's semi-implicit Euler step, v + a dt with both clipped (sims.integrate)."""
+    """The original rules' next velocity (sims.integrate's v + a dt) for the robots' states (E, A, 4)."""
     pos, vel = states[..., :2], states[..., 2:]
     if world.behaviour == "chaser":
         acc = sims.chaser_acceleration(pos, world.chase)
@@ -214,11 +180,9 @@ class Rules:
 
 
 class Clone:
-    """SwarmNet as the policy. `radius` None: centralised, the model sees the whole swarm; a
-    number: decentralised, each robot's prediction hears only the robots and obstacles within
-    that distance of it (to an obstacle's surface), and the goal always. The graph step is one
-    round of messages into each robot, so dropping the edges from what a robot cannot see is
-    exactly that robot running SwarmNet on its own neighbourhood."""
+    """SwarmNet as the policy: centralised (`radius` None), or decentralised, each robot hearing only
+    what is within `radius` of it (visible_edges); one round of messages makes that exactly each
+    robot running SwarmNet on its own neighbourhood."""
 
     def __init__(self, model, command="displacement", radius=None):
         if command not in COMMANDS:
@@ -250,9 +214,8 @@ COMMANDS = ("displacement", "velocity")
 
 
 def visible_edges(states, world, radius):
-    """Every episode's edges (E, N, N) with those from what the destination robot cannot see
-    removed: robots farther than `radius`, obstacles whose surface is farther; the goal is
-    always seen. states (E, N, 4), the nodes' latest."""
+    """Every episode's edges (E, N, N) without those from robots farther than `radius` from the
+    destination, or obstacles whose surface is farther; the goal is always seen. states (E, N, 4)."""
     kind = world.node_kind
     pos = states[..., :2]
     distance = np.sqrt(((pos[:, :, None] - pos[:, None, :]) ** 2).sum(-1))          # (E, src, dst)
@@ -263,26 +226,23 @@ def visible_edges(states, world, radius):
 
 @dataclasses.dataclass
 class Run:
-    """One swarm's episodes: the observed states (E, T, A, 4), the robots' poses (E, T, A, 3), and
-    where a wheel saturated (E, T, A)."""
+    """One swarm's episodes: observed states (E, T, A, 4), poses (E, T, A, 3), saturated wheels (E, T, A)."""
     states: np.ndarray
     poses: np.ndarray
     saturated: np.ndarray
 
 
 def start_poses(starts, robot):
-    """Robots facing along their start velocities, their look-ahead points at the start
-    positions: starts (E, A, 4) -> poses (E, A, 3)."""
+    """Robots facing along their start velocities, look-ahead points at the starts: (E, A, 4) -> (E, A, 3)."""
     heading = np.arctan2(starts[..., 3], starts[..., 2])
     along = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
     return np.concatenate([starts[..., :2] - robot.look_ahead * along, heading[..., None]], axis=-1)
 
 
-def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10, first=None):
-    """Drive E swarms of robots for `steps` recorded states from `starts` (E, A, 4): the first
-    policy.window states under `first` (default: the original rules), then `policy`. -> Run. The
-    start velocities are the look-ahead points' (robots facing along them)."""
-    first = Rules() if first is None else first
+def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10):
+    """Drive E swarms of robots for `steps` recorded states from `starts` (E, A, 4), the first
+    policy.window states under the original rules, then under `policy`. -> Run."""
+    first = Rules()
     E, A, _ = starts.shape
     context = world.context                                         # (E, N - A, 4)
     robots = world.node_kind == ep.AGENT
@@ -365,8 +325,7 @@ def behaviour(run, world, robot=EPuck(), since=0):
 
 
 def compare(original, clone):
-    """Rows (name, unit, original's mean, clone's mean, 1-Wasserstein distance between the two
-    distributions) for every metric both have."""
+    """Rows (name, unit, original's mean, clone's mean, 1-Wasserstein distance) for every metric both have."""
     from scipy.stats import wasserstein_distance
     rows = []
     for name, _, unit in METRICS:
@@ -379,8 +338,8 @@ def compare(original, clone):
     return rows
 
 
-def format_compare(rows, title, against="original"):
-    lines = [title, f"{'metric':<20}{against:>12}{'clone':>12}{'W1':>10}   unit"]
+def format_compare(rows, title):
+    lines = [title, f"{'metric':<20}{'original':>12}{'clone':>12}{'W1':>10}   unit"]
     for name, unit, a, b, distance in rows:
         lines.append(f"{name:<20}{a:>12.3f}{b:>12.3f}{distance:>10.3f}   {unit}")
     return "\n".join(lines)
@@ -408,9 +367,8 @@ def _draw(ax, run, world, episode, upto, robot, title):
 
 
 def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10):
-    """The robots of one episode under each run {label: Run}, side by side: bodies (their
-    heading a black line), the look-ahead points' traces, goal and obstacle. .png: the whole
-    episode; .gif: an animation."""
+    """The robots of one episode under each run {label: Run}, side by side: bodies, headings, traces,
+    goal and obstacles; .png for the whole episode, .gif for an animation."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -471,8 +429,7 @@ def plot_metrics(tables, xlabel, out, title=""):
 # ---- 7. Command line -----------------------------------------------------------------------------
 
 def world_like_training(model, behaviour, episodes, agents, seed):
-    """make_world with the simulator settings of the model's training data (its meta), so that
-    the robots live in the world the model learned."""
+    """make_world with the simulator settings of the model's training data (its meta)."""
     what = "the meta of the model's training data"
     meta = model.info.get("data_meta") or {}
     trained = ep.meta_text(meta, "simulator", None)
@@ -494,53 +451,39 @@ def world_like_training(model, behaviour, episodes, agents, seed):
         raise ValueError(f"a world like the model's training data ({what}, or --agents): {err}") from None
 
 
-def clone_against_original(model, behaviour, episodes, agents, steps, seed, command="displacement", radii=(None,),
-                           robot=EPuck(), substeps=10, log=print):
+def clone_against_original(model, rules, episodes, agents, steps, seed, command="displacement", radii=(None,),
+                           substeps=10, log=print):
     """Both swarms on the same starts: (world, {label: Run}, {label: rows against the original}).
     Labels: "original", then "clone" (radius None) or "clone, radius R"."""
-    world, starts = world_like_training(model, behaviour, episodes, agents, seed)
+    world, starts = world_like_training(model, rules, episodes, agents, seed)
     clock = time.perf_counter()
-    runs = {"original": run_swarm(Rules(), world, starts, steps, robot, substeps)}
+    runs = {"original": run_swarm(Rules(), world, starts, steps, substeps=substeps)}
     for radius in radii:
         label = "clone" if radius is None else f"clone, radius {radius:g}"
-        runs[label] = run_swarm(Clone(model, command, radius), world, starts, steps, robot, substeps)
+        runs[label] = run_swarm(Clone(model, command, radius), world, starts, steps, substeps=substeps)
         log(f"  {label}: {episodes} episodes of {len(starts[0])} robots x {steps} steps, "
             f"{time.perf_counter() - clock:.1f}s")
-    original = behaviour_of(runs["original"], world, model, robot)
-    tables = {label: compare(original, behaviour_of(run, world, model, robot))
-              for label, run in runs.items() if label != "original"}
-    return world, runs, tables
-
-
-def behaviour_of(run, world, model, robot):
-    return behaviour(run, world, robot, since=model.config.window)
+    metrics = {label: behaviour(run, world, since=model.config.window) for label, run in runs.items()}
+    return world, runs, {label: compare(metrics["original"], metrics[label]) for label in list(runs)[1:]}
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="robots.py",
-        description="A clone swarm: e-puck robots driven by a trained SwarmNet, against the same robots under the "
-                    "original rules.")
+    parser = argparse.ArgumentParser(prog="robots.py", description=__doc__.split("\n")[0])
     parser.add_argument("--model", required=True, help="a SwarmNet checkpoint trained on boids or chaser data (.npz)")
-    parser.add_argument("--behaviour", choices=("boids", "chaser"), default=None,
-                        help="the original rules (default: what the model was trained on)")
+    parser.add_argument("--behaviour", choices=("boids", "chaser"), help="the original rules (default: the model's)")
     parser.add_argument("--episodes", type=int, default=20, help="episodes, each from its own start (default 20)")
-    parser.add_argument("--agents", type=int, nargs="+", default=None,
-                        help="robots per swarm; several: a table for each (default: the training data's count)")
-    parser.add_argument("--steps", type=int, default=100, help="recorded steps of dt each per episode (default 100)")
-    parser.add_argument("--radius", type=float, nargs="+", default=None,
-                        help="decentralised: each robot sees only this far; several: one clone each, beside the "
-                             "centralised one (default: centralised only)")
+    parser.add_argument("--agents", type=int, nargs="+", help="robots per swarm, a table each (default: the data's)")
+    parser.add_argument("--steps", type=int, default=100, help="recorded steps per episode (default 100)")
+    parser.add_argument("--radius", type=float, nargs="+",
+                        help="decentralised clones, each robot seeing this far (default: centralised only)")
     parser.add_argument("--command", choices=COMMANDS, default="displacement",
-                        help="which part of the prediction is the desired velocity (default displacement: the "
-                             "predicted change of position / dt)")
+                        help="the desired velocity: the predicted change of position / dt (default), or velocity")
     parser.add_argument("--substeps", type=int, default=10, help="control steps per model step (default 10)")
-    parser.add_argument("--seed", type=int, default=1,
-                        help="seed of the starts (default 1; training files are usually seed 0)")
-    parser.add_argument("--out", default=None, help="one episode, clone beside original (.png or .gif)")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the starts (default 1; training data's is 0)")
+    parser.add_argument("--out", help="one episode, clone beside original (.png or .gif)")
     parser.add_argument("--episode", type=int, default=0, help="the episode --out draws (default 0)")
-    parser.add_argument("--plot", default=None,
-                        help="the metrics against --agents or --radius (.png), when several are given")
-    parser.add_argument("--json", default=None, help="write every table to this file (.json)")
+    parser.add_argument("--plot", help="the metrics against several --agents or --radius (.png)")
+    parser.add_argument("--json", help="write every table to this file (.json)")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     args.command_line = "python robots.py " + " ".join(argv)
@@ -551,7 +494,8 @@ def main(argv=None):
         return 2
 
 
-def run(args):
+def _check_flags(args):
+    """Refuse, before any work, flags whose values no run can use; each message names its flag."""
     for name, value, low in (("--episodes", args.episodes, 1), ("--steps", args.steps, 2),
                              ("--substeps", args.substeps, 1), ("--seed", args.seed, 0)):
         if value < low:
@@ -568,6 +512,10 @@ def run(args):
         sims.check_output(args.plot, (".png",))
         if len(args.agents or []) < 2 and not args.radius:
             raise ValueError("--plot: expected several --agents, or --radius, to draw the metrics against")
+
+
+def run(args):
+    _check_flags(args)
     model = sn.load_checkpoint(args.model)
     if args.steps <= model.config.window:
         raise ValueError(f"--steps {args.steps}: expected more than the model's window of {model.config.window} "
