@@ -133,9 +133,9 @@ class LSTMConfig(sn.Config):
     def check(self):
         super().check()
         if not self.hidden or not all(isinstance(h, int) and h >= 1 for h in self.hidden):
-            raise ValueError(f"hidden = {self.hidden!r}: expected one or more LSTM widths >= 1")
+            raise sn.ConfigError("hidden", self.hidden, "one or more LSTM widths >= 1")
         if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise ValueError(f"steps = {self.steps!r}: expected a whole number of steps >= 1")
+            raise sn.ConfigError("steps", self.steps, "a whole number of steps >= 1")
         return self
 
     @property
@@ -326,7 +326,7 @@ class NRIConfig(sn.Config):
         if self.aggregation == "attention":
             raise ValueError("aggregation = 'attention': NRI gathers by the sum or the mean")
         if not (isinstance(self.types, int) and self.types >= 2):
-            raise ValueError(f"types = {self.types!r}: expected a whole number of edge types >= 2")
+            raise sn.ConfigError("types", self.types, "a whole number of edge types >= 2")
         if not self.encoder or not all(isinstance(w, int) and w >= 1 for w in self.encoder):
             raise ValueError(f"encoder = {self.encoder!r}: expected one or more widths >= 1")
         number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
@@ -337,11 +337,11 @@ class NRIConfig(sn.Config):
         if self.conv:
             raise ValueError(f"conv = {self.conv!r}: NRI's decoder is Markovian (conv = ())")
         if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise ValueError(f"steps = {self.steps!r}: expected the encoder's window, a whole number >= 1")
+            raise sn.ConfigError("steps", self.steps, "the encoder's window, a whole number >= 1")
         if self.prior and not (len(self.prior) == self.types and all(number(p) and p > 0 for p in self.prior)
                                and abs(sum(self.prior) - 1) < 1e-6):
-            raise ValueError(f"prior = {self.prior!r}: expected {self.types} probabilities > 0 (one per edge "
-                             f"type) that sum to 1")
+            raise sn.ConfigError("prior", self.prior, f"{self.types} probabilities > 0 (one per edge type) "
+                                 "that sum to 1")
         return self
 
     def layout(self):
@@ -632,25 +632,21 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, nri=None):
     if arch not in ARCHS:
         raise ValueError(f"--arch {arch!r}: expected one of {', '.join(ARCHS)}")
     config = ARCHS[arch](base)
-    if nri:
-        if arch != "nri":
-            raise ValueError(f"{', '.join(NRI_FLAGS)} are NRI's; --arch {arch} has none")
-        if nri.get("types", 2) < 2:
-            raise ValueError(f"--edge-types {nri['types']}: expected a whole number >= 2")
-        if nri.get("steps", 1) < 1:
-            raise ValueError(f"--encoder-window {nri['steps']}: expected a whole number of states >= 1")
-        prior, types = nri.get("prior"), nri.get("types", config.types)
-        if prior is not None and not (len(prior) == types and min(prior) > 0 and abs(sum(prior) - 1) < 1e-6):
-            raise ValueError(f"--prior {' '.join(map(str, prior))}: expected {types} probabilities > 0 (one per "
-                             f"edge type, --edge-types {types}) that sum to 1")
-        config = dataclasses.replace(config, **nri)
+    if nri and arch != "nri":
+        raise ValueError(f"{', '.join(NRI_FLAGS)} are NRI's; --arch {arch} has none")
+    if lstm_hidden is not None and arch != "lstm":
+        raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
+    given = dict(nri or {})
     if lstm_hidden is not None:
-        if arch != "lstm":
-            raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
-        if not lstm_hidden or min(lstm_hidden) < 1:
-            raise ValueError(f"--lstm-hidden {' '.join(map(str, lstm_hidden))}: expected widths >= 1")
-        config = dataclasses.replace(config, hidden=tuple(lstm_hidden))
-    return config.check()
+        given["hidden"] = tuple(lstm_hidden)
+    try:
+        return dataclasses.replace(config, **given).check()
+    except sn.ConfigError as err:          # the flag that set the field, as swarmnet.py's train names its own
+        flag = {"hidden": "--lstm-hidden", **{field: flag for flag, field in NRI_FLAGS.items()}}.get(err.field)
+        if err.field not in given or flag is None:
+            raise
+        shown = " ".join(map(str, given[err.field])) if isinstance(given[err.field], tuple) else given[err.field]
+        raise ValueError(f"{flag} {shown}: expected {err.expected}") from None
 
 
 def describe(config):
@@ -751,19 +747,24 @@ def _edges_flags(sub):
 def _edges_command(args):
     """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
     episodes (all of them if it is not the model's training file)."""
-    try:
+    def work(log):
         model, data = sn.load_checkpoint(args.model, KINDS), ep.load(args.data)
-        episodes = sn.held_out_episodes(model, data, (lambda t: None) if args.json else print)
-        result = edge_accuracy(model, data, episodes)
+        return edge_accuracy(model, data, sn.held_out_episodes(model, data, log))
+
+    return _report(args, work, lambda result: (
+        f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
+        f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
+        f"{result['majority']:.4f}); inferred type x true class: {result['counts']}"))
+
+
+def _report(args, work, summary):
+    """A command's result, work(log), printed as one JSON object (--json) or as summary(result)."""
+    try:
+        result = work((lambda text: None) if args.json else print)
     except (ValueError, OSError) as err:
         print(f"baselines.py: error: {err}", file=sys.stderr)
         return 2
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
-              f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
-              f"{result['majority']:.4f}); inferred type x true class: {result['counts']}")
+    print(json.dumps(result) if args.json else summary(result))
     return 0
 
 
@@ -780,19 +781,15 @@ def _probe_flags(sub):
 
 def _probe_command(args):
     """`baselines.py probe --data chaser.npz`: NRI's encoder trained with the true graph."""
-    try:
+    def work(log):
         if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
             raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
-        config = NRIConfig(steps=args.encoder_window)
-        result = edge_probe(ep.load(args.data), config, args.iterations, seed=args.seed,
-                            log=(lambda t: None) if args.json else print)
-    except (ValueError, OSError) as err:
-        print(f"baselines.py: error: {err}", file=sys.stderr)
-        return 2
-    print(json.dumps(result) if args.json else
-          f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing the larger "
-          f"class: {result['majority']:.4f})")
-    return 0
+        return edge_probe(ep.load(args.data), NRIConfig(steps=args.encoder_window), args.iterations, seed=args.seed,
+                          log=log)
+
+    return _report(args, work, lambda result: (
+        f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing the larger "
+        f"class: {result['majority']:.4f})"))
 
 
 if __name__ == "__main__":

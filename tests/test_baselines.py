@@ -241,11 +241,11 @@ def test_bad_baseline_commands_are_refused_with_what_was_expected(boids, tmp_pat
     ep.save(other, ep.validate(sims.simulate("boids", 12, agents=6, steps=30, seed=2)))
     for argv, message in (
             (["train", "--arch", "lstm", "--lstm-hidden", "0", "--data", data, "--out", "m.npz"],
-             "--lstm-hidden 0: expected widths >= 1"),
+             "--lstm-hidden 0: expected one or more LSTM widths >= 1"),
             (["train", "--arch", "decoder", "--lstm-hidden", "8", "--data", data, "--out", "m.npz"],
              "--lstm-hidden is the LSTM's; --arch decoder has none"),
             (["train", "--arch", "nri", "--edge-types", "1", "--data", data, "--out", "m.npz"],
-             "--edge-types 1: expected a whole number >= 2"),
+             "--edge-types 1: expected a whole number of edge types >= 2"),
             (["train", "--arch", "decoder", "--soft", "--data", data, "--out", "m.npz"],
              "--edge-types, --soft, --encoder-window, --skip-first, --prior are NRI.s; --arch decoder has none"),
             (["eval", "--arch", "lstm", "--model", "m.npz", "--data", data], "2"),       # argparse: not eval's
