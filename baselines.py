@@ -7,32 +7,11 @@
     python baselines.py edges --model nri.npz --data chaser.npz                     # NRI's edge accuracy
     python baselines.py probe --data chaser.npz --encoder-window 20                 # ... its ceiling
 
-The ladder of Table II, from Kipf et al.'s decoder to SwarmNet, is a set of configurations of
-swarmnet.py's own model, not copies of it; each rung changes one of the paper's three ideas:
-
-    decoder                Kipf's MLP decoder: the last state only (no Conv1D), agents only (no
-                           context), trained as NRI trains it (below)
-    decoder-context        + the goal and the obstacles as context nodes
-    decoder-conv           + the Conv1D encoder over a window of 7 states, without context
-    decoder-conv-context   + both
-    swarmnet               + the curriculum: SwarmNet (Context), the default configuration
-    swarmnet-no-context    SwarmNet without the goal and obstacles (Table I's "SwarmNet")
-
-"Trained as NRI trains it": NRI's decoder predicts 10 steps from the truth, then is given the
-truth again ("teacher forcing every 10 steps"), with Adam at 5e-4 and no curriculum. A 10-step
-window started at every step of an episode is exactly such a segment, so that is one curriculum
-stage at horizon 10. It gets the training work (windows x steps predicted) of the curriculum it
-replaces, so that each rung of the ladder trains as long: 7 epochs for the default's 10, 5, 3, 3
-epochs at horizons 1, 3, 5, 10. Everything else (widths, gathering, read-out, input noise) is the
-base configuration's (`--config`, and every flag of `swarmnet.py train` still applies and wins),
-so the rungs differ only in what their names say; `--config paper` gives the paper's sum and
-read-out.
-
-Beside them, Table I's rivals: the LSTM over the whole swarm (LSTMConfig) and Kipf's full NRI
-(NRIConfig), each a Config subclass whose methods the shared rollout and training call.
-swarmnet.py never imports this file.
+The ladder of Table II (decoder, decoder-context, decoder-conv, decoder-conv-context, swarmnet,
+swarmnet-no-context) is a set of configurations of swarmnet.py's own model, each rung changing
+one of the paper's three ideas; Table I's LSTM and Kipf's NRI are Config subclasses whose methods
+the shared rollout and training call (docs/baselines.md). swarmnet.py never imports this file.
 """
-import argparse
 import dataclasses
 import json
 import sys
@@ -61,10 +40,7 @@ def sigmoid(x):
 
 def lstm_forward(x, Wx, Wh, b):
     """x (B, T, C), Wx (C, 4H), Wh (H, 4H), b (4H,) -> every step's hidden state (B, T, H), cache.
-
-    The state starts at zero. The input part of the gates, x @ Wx, is one product for all steps;
-    only h_{t-1} @ Wh has to wait for the step before.
-    """
+    The state starts at zero; x @ Wx is one product for all steps, only h_{t-1} @ Wh waits."""
     B, T, _ = x.shape
     H = Wh.shape[0]
     from_inputs = sn.matmul_last(x, Wx) + b                        # (B, T, 4H)
@@ -111,15 +87,9 @@ def lstm_backward(d_hs, cache):
 
 @dataclasses.dataclass(frozen=True)
 class LSTMConfig(sn.Config):
-    """The LSTM of Table I: each time step of the window is the whole swarm's state flattened into
-    one vector (every node's x, y, vx, vy, goal and obstacles included), stacked LSTM layers read
-    the W steps, and a linear read-out of the last hidden state gives every agent's change of
-    state, added to its last state as in SwarmNet (the same read-out options). It sees no graph,
-    so it is tied to the number and order of nodes it was trained on (`nodes`, set from the data).
-    SwarmNet's other fields keep their meaning where they have one (training, scales, read-out);
-    conv, edge, node and aggregation are unused. Its weights are not penalised by weight_decay,
-    which covers the MLPs' hidden weights.
-    """
+    """The LSTM of Table I: stacked LSTM layers over the whole swarm's state flattened per step, and
+    SwarmNet's read-out of the last hidden state. It sees no graph, so it is tied to the nodes it
+    was trained on (`nodes`, from the data); conv, edge, node and aggregation are unused."""
     ARCH: typing.ClassVar[str] = "lstm"
     LABEL: typing.ClassVar[str] = "LSTM"
     hidden: tuple = (256,)            # widths of the stacked LSTM layers (--lstm-hidden)
@@ -216,12 +186,9 @@ def softmax(z):
 
 
 def gumbel_softmax_forward(logits, noise, tau=0.5, hard=False):
-    """logits (..., K) and the caller's Gumbel noise (..., K) -> edge-type weights (..., K), cache.
-
-    y = softmax((logits + noise) / tau): a differentiable stand-in for a sample of the categorical
-    softmax(logits), nearly one-hot for small tau. hard=True gives the one-hot of y's largest entry
-    forward and y's gradient backward (straight-through), as NRI's reported runs do.
-    """
+    """logits (..., K) and the caller's Gumbel noise (..., K) -> edge-type weights (..., K), cache:
+    y = softmax((logits + noise) / tau), a differentiable stand-in for a categorical sample;
+    hard=True gives y's one-hot forward and y's gradient backward (straight-through), as NRI's runs."""
     y = softmax((logits + noise) / tau)
     out = y
     if hard:
@@ -237,9 +204,8 @@ def gumbel_softmax_backward(d_out, cache):
 
 
 def kl_forward(logits, log_prior=None):
-    """The mean over rows of KL(q || prior), q = softmax(logits) (..., K); the prior is uniform
-    unless log_prior (K,) is given. -> (value, cache). NRI divides its sum by (nodes x batch);
-    the caller scales this mean as it needs."""
+    """The mean over rows of KL(q || prior), q = softmax(logits) (..., K), the prior uniform unless
+    log_prior (K,) is given. -> (value, cache)."""
     K = logits.shape[-1]
     log_prior = np.full(K, -np.log(K)) if log_prior is None else np.asarray(log_prior)
     shifted = logits - logits.max(axis=-1, keepdims=True)
@@ -256,8 +222,8 @@ def kl_backward(d_value, cache):
 
 
 def full_graph(graph, N):
-    """NRI's graph: an edge into every agent from every other node, whatever edges the data hold
-    (their types are what NRI infers). One edge type (3) carries them all in a swarmnet.Graph."""
+    """NRI's graph: an edge into every agent from every other node, all of type 3 in a swarmnet.Graph
+    (their types are what NRI infers)."""
     kinds = np.full(N, ep.GOAL)
     kinds[graph.obstacles], kinds[graph.agents] = ep.OBSTACLE, ep.AGENT
     into_agent = (kinds == ep.AGENT)[None, :] & ~np.eye(N, dtype=bool)   # [src, dst]
@@ -275,26 +241,13 @@ def _as(graph, dtype):
 
 @dataclasses.dataclass(frozen=True)
 class NRIConfig(sn.Config):
-    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN").
+    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN", docs/baselines.md).
 
-    An encoder reads the first window (W states of every node) and gives, for every edge into an
-    agent, logits over `types` edge types: node MLP -> edge MLP on [sender, receiver] -> the mean
-    of each agent's incoming edges -> node MLP -> edge MLP on [sender, receiver, the first edge
-    features] (NRI's factor-graph encoder with its skip connection) -> a linear layer. One type per
-    edge is drawn with the Gumbel-softmax (temperature `tau`, one-hot forward if `hard`) and kept
-    for the whole rollout; at evaluation, without noise, it is the most likely type. The decoder is
-    Kipf's Markovian MLP decoder: for every type k an edge MLP on [x_src, x_dst] of the last
-    state, weighted by the edge's sample for k, summed over types, gathered into each agent, and
-    SwarmNet's node decoder and read-out. The loss adds kl_weight x the mean KL divergence from the
-    edges' posteriors to the prior (uniform unless `prior` is given). Goals and obstacles are
-    ordinary senders whose edges it must infer (their states are carried, as for SwarmNet).
-    NRI's own options: `skip_first` makes type 0 "no edge" (it carries no message; NRI's
-    --skip-first), `prior` a sparse prior such as (0.75, 0.25), and `steps` a longer window for
-    the encoder than the decoder's one state (the rollout then starts from `steps` states, of
-    which the decoder reads the last). Left out: NRI's ELU and batch norm (ReLU here, as in
-    SwarmNet's MLPs), edges into goals and obstacles, which predict nothing, and NRI's training
-    encoder, which reads the very steps its decoder reconstructs; ours reads only the past, as
-    at prediction time.
+    The factor-graph encoder reads the first window and gives logits over `types` for every edge
+    into an agent; one type per edge is drawn with the Gumbel-softmax and kept for the rollout (the
+    most likely type at evaluation); Kipf's Markovian decoder weighs each type's messages by the
+    samples; the loss adds kl_weight x the KL divergence to the prior. Unlike NRI's, the encoder
+    reads only the past, as at prediction time.
     """
     ARCH: typing.ClassVar[str] = "nri"
     LABEL: typing.ClassVar[str] = "NRI"
@@ -441,9 +394,8 @@ def encoder_backward(d_logits, cache):
 
 
 class NRIDecoder:
-    """NRI's decoder for one rollout, with that rollout's sampled edges (B, E, K): what
-    rollout_forward runs the steps with. Its backward hands the edges' gradient back as the
-    pseudo-weight "nri.edges", which the rollout sums over the steps like a weight's."""
+    """NRI's decoder for one rollout's sampled edges (B, E, K); its backward hands their gradient
+    back as the pseudo-weight "nri.edges", which the rollout sums over the steps like a weight's."""
 
     def __init__(self, config, full, edges):
         self.config, self.full, self.edges = config, full, edges
@@ -493,9 +445,8 @@ class NRIDecoder:
 
 
 class EdgeTruth:
-    """A file's true graph, edge by edge of NRI's full graph: a chaser file's `chase_graph`
-    (whether the receiver chases the sender; its edge_type lets everyone see everyone), else the
-    file's edge_type."""
+    """A file's true graph, edge by edge of NRI's full graph: a chaser file's `chase_graph` (its
+    edge_type lets everyone see everyone), else the file's edge_type."""
 
     def __init__(self, data):
         states = np.asarray(data["states"])
@@ -519,15 +470,9 @@ class EdgeTruth:
 
 
 def edge_accuracy(model, data, episodes, batch=512):
-    """How often NRI's inferred edge types match the data's true graph (NRI's edge accuracy).
-
-    Every window of `episodes` is encoded (without noise: each edge's most likely type), and each
-    edge into an agent is compared with the data's true graph (EdgeTruth). The type labels are
-    arbitrary, so the accuracy is the best over the assignments of the K types to the two classes
-    (K = 2: the two permutations). Returns {"accuracy", "windows", "edges", "true_share" (the
-    share of true edges), "majority" (the accuracy of always guessing the larger class), "counts"
-    [[type x class]]}.
-    """
+    """How often NRI's most likely edge types, on every window of `episodes`, match the data's true
+    graph (EdgeTruth), under the best assignment of the arbitrary type labels to the two classes.
+    -> {"accuracy", "windows", "edges", "true_share", "majority" (always the larger class), "counts"}."""
     config = model.config
     if not isinstance(config, NRIConfig):
         raise ValueError(f"edge accuracy is NRI's: this checkpoint holds a '{config.ARCH}' model, which is "
@@ -554,12 +499,9 @@ def edge_accuracy(model, data, episodes, batch=512):
 
 
 def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=print):
-    """NRI's encoder trained *with* the answer: cross-entropy between its logits over two types
-    and the file's true graph (EdgeTruth), on random windows of the training split (split seed
-    0), then its edge accuracy on up to 2,000 validation windows. What the encoder can read from
-    windows of config.window states when told what to look for: the ceiling for the edge
-    accuracy of an NRI trained without the answer. Returns {"accuracy", "majority",
-    "iterations", "loss"}."""
+    """NRI's encoder trained *with* the answer (cross-entropy against EdgeTruth on training windows),
+    then its edge accuracy on up to 2,000 validation windows: the ceiling for an NRI trained
+    without it. -> {"accuracy", "majority", "iterations", "loss"}."""
     config = dataclasses.replace(config, types=2).check()
     states = np.asarray(data["states"], dtype=np.float32)
     E, T = states.shape[:2]
@@ -681,12 +623,10 @@ def _train_flags(train):
     train.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
     train.add_argument("--soft", action="store_true", default=None,
                        help="NRI: soft Gumbel-softmax samples (default: hard, straight-through)")
-    train.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7, the "
-                                                          "decoder's window; at most T - 40 for 40-step evaluation)")
+    train.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7)")
     train.add_argument("--skip-first", action="store_true", default=None,
                        help="NRI: edge type 0 means no edge and carries no message (NRI's --skip-first)")
-    train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types, one probability "
-                                                              "each (default uniform; e.g. 0.75 0.25)")
+    train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types (default uniform)")
 
 
 def _nri_fields(args):
@@ -769,11 +709,9 @@ def _report(args, work, summary):
 
 
 def _probe_flags(sub):
-    p = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it (the "
-                                     "ceiling for an NRI trained without it)")
+    p = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
     p.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
-    p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states the encoder reads "
-                                                                               "(default %(default)s)")
+    p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states it reads (default %(default)s)")
     p.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
