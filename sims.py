@@ -458,12 +458,17 @@ def _authors_obstacles(rng, flock, goal, count, radius):
     return goal[:, None] + a[..., None] * unit[:, None] + s[..., None] * side[:, None]
 
 
+def _blocks(start, stop):
+    """(block, lo, hi) for every block that episodes start..stop-1 fall in: theirs are its rows lo:hi."""
+    return [(block, max(start - block * BLOCK, 0), min(stop - block * BLOCK, BLOCK))
+            for block in range(start // BLOCK, (stop - 1) // BLOCK + 1)]
+
+
 def _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant="ours"):
     """Initial conditions of episodes start..stop-1, cut from their blocks."""
     parts = []
-    for block in range(start // BLOCK, (stop - 1) // BLOCK + 1):
+    for block, lo, hi in _blocks(start, stop):
         draws = _block_draws(model, p, agents, obstacles, seed, block, variant)
-        lo, hi = max(start - block * BLOCK, 0), min(stop - block * BLOCK, BLOCK)
         parts.append({key: value[lo:hi] for key, value in draws.items()})
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
@@ -535,29 +540,21 @@ def _run(model, p, pos, vel, init, steps, dt, variant, noise=Noise(), normal=Non
     return record, contacts
 
 
-class _BlockNormals:
-    """Standard normal numbers for episodes start..stop-1, block by block: block b's from
-    Generator([seed, b, 1]), drawn for all its BLOCK episodes at every call and cut, so that an
+def _block_normals(seed, start, stop):
+    """normal(shape): standard normal numbers for episodes start..stop-1, block b's from
+    Generator([seed, b, 1]) drawn for all its BLOCK episodes at every call and cut, so that an
     episode's noise is the same whatever the chunking or the number of workers."""
+    cuts = [(np.random.default_rng([seed, block, 1]), lo, hi) for block, lo, hi in _blocks(start, stop)]
 
-    def __init__(self, seed, start, stop):
-        self.start, self.stop = start, stop
-        self.blocks = list(range(start // BLOCK, (stop - 1) // BLOCK + 1))
-        self.rngs = [np.random.default_rng([seed, block, 1]) for block in self.blocks]
-
-    def __call__(self, shape):
-        parts = []
-        for block, rng in zip(self.blocks, self.rngs):
-            draw = rng.standard_normal((BLOCK,) + tuple(shape[1:]))
-            lo, hi = max(self.start - block * BLOCK, 0), min(self.stop - block * BLOCK, BLOCK)
-            parts.append(draw[lo:hi])
-        return np.concatenate(parts)
+    def normal(shape):
+        return np.concatenate([rng.standard_normal((BLOCK,) + tuple(shape[1:]))[lo:hi] for rng, lo, hi in cuts])
+    return normal
 
 
 def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop, variant="ours", noise=Noise()):
     """Simulate episodes start..stop-1: (agent states (E, T, A, 4), initial conditions, contacts)."""
     init = _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant)
-    normal = _BlockNormals(seed, start, stop) if noise.on else None
+    normal = _block_normals(seed, start, stop) if noise.on else None
     # The authors' Boids and social model recorded their first state after one update.
     skip_first = variant == "authors" and model != "chaser"
     record, contacts = _run(model, p, init["pos"], init["vel"], init, steps, dt, variant, noise, normal, skip_first)
