@@ -221,22 +221,13 @@ def kl_backward(d_value, cache):
     return d_value / per_row.size * q * (ratio - per_row[..., None])
 
 
-def full_graph(graph, N):
+def full_graph(graph, N, dtype=np.float64):
     """NRI's graph: an edge into every agent from every other node, all of type 3 in a swarmnet.Graph
-    (their types are what NRI infers)."""
+    (their types are what NRI infers), its matrices in `dtype` (float32 training stays float32)."""
     kinds = np.full(N, ep.GOAL)
     kinds[graph.obstacles], kinds[graph.agents] = ep.OBSTACLE, ep.AGENT
     into_agent = (kinds == ep.AGENT)[None, :] & ~np.eye(N, dtype=bool)   # [src, dst]
-    return sn.Graph.build(kinds, np.where(into_agent, 3, 0), dtype=np.float64)
-
-
-def _as(graph, dtype):
-    """The graph's one-hot matrices in `dtype` (float32 training must stay float32)."""
-    if graph.into_agents[3].dtype == dtype:
-        return graph
-    cast = lambda d: {t: m.astype(dtype) for t, m in d.items()}
-    return dataclasses.replace(graph, into_agents=cast(graph.into_agents), from_nodes=cast(graph.from_nodes),
-                               mean_into=cast(graph.mean_into))
+    return sn.Graph.build(kinds, np.where(into_agent, 3, 0), dtype=dtype)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -321,7 +312,7 @@ class NRIConfig(sn.Config):
 
     def rollout_begin(self, window, params, graph, scales, rng=None, active=False):
         B, W, N, D = window.shape
-        full = _as(full_graph(graph, N), window.dtype)
+        full = full_graph(graph, N, window.dtype)
         logits, c_encoder = encoder_forward(window, params, self, full, scales)      # (B, E, K)
         noise = gumbel_noise(rng, logits.shape, logits.dtype) if rng is not None else np.zeros_like(logits)
         edges, c_gumbel = gumbel_softmax_forward(logits, noise, self.tau, self.hard)  # (B, E, K)
@@ -504,9 +495,9 @@ def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=pri
     without it. -> {"accuracy", "majority", "iterations", "loss"}."""
     config = dataclasses.replace(config, types=2).check()
     states = np.asarray(data["states"], dtype=np.float32)
-    E, T = states.shape[:2]
+    E, T, N, _ = states.shape
     truth = EdgeTruth(data)
-    full = _as(truth.full, np.float32)
+    full = full_graph(truth.graph, N, np.float32)
     split = sn.split_episodes(E, 0)
     scales = sn.measure_scales(data, split["train"])
     rng = np.random.default_rng(seed)
