@@ -112,7 +112,7 @@ def track(pose, u, duration, robot, substeps=10):
     return pose, point_velocity(pose, v_wheels, w_wheels, robot), saturated
 
 
-# ---- 3. The world: starts, context and the original rules ---------------------------------------
+# ---- 3. The world: starts and context ------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
 class World:
@@ -157,26 +157,22 @@ def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", o
     return world, starts
 
 
-def rules_velocity(states, world):
-    """The original rules' next velocity (sims.integrate's v + a dt) for the robots' states (E, A, 4)."""
-    pos, vel = states[..., :2], states[..., 2:]
-    if world.behaviour == "chaser":
-        acc = sims.chaser_acceleration(pos, world.chase)
-    else:
-        acc = sims.RULES[world.variant, "boids"](pos, vel, world.goal, world.obstacles, world.params)
-    return sims.integrate(pos, vel, acc, world.dt, world.params.max_speed, world.params.max_acceleration)[1]
-
-
 # ---- 4. The closed loop: policies drive the robots ----------------------------------------------
 # A policy maps the window of the swarm's observed states (E, W, N, 4), context included, to every
 # robot's desired velocity for the next step (E, A, 2).
 
 class Rules:
-    """The original swarm: its rules on the robots."""
+    """The original swarm: its rules' next velocity, sims.integrate's v + a dt, for every robot."""
     window = 1
 
     def __call__(self, window, world):
-        return rules_velocity(window[:, -1, world.node_kind == ep.AGENT], world)
+        states = window[:, -1, world.node_kind == ep.AGENT]                # (E, A, 4)
+        pos, vel = states[..., :2], states[..., 2:]
+        if world.behaviour == "chaser":
+            acc = sims.chaser_acceleration(pos, world.chase)
+        else:
+            acc = sims.RULES[world.variant, "boids"](pos, vel, world.goal, world.obstacles, world.params)
+        return sims.integrate(pos, vel, acc, world.dt, world.params.max_speed, world.params.max_acceleration)[1]
 
 
 class Clone:
