@@ -7,32 +7,11 @@
     python baselines.py edges --model nri.npz --data chaser.npz                     # NRI's edge accuracy
     python baselines.py probe --data chaser.npz --encoder-window 20                 # ... its ceiling
 
-The ladder of Table II, from Kipf et al.'s decoder to SwarmNet, is a set of configurations of
-swarmnet.py's own model, not copies of it; each rung changes one of the paper's three ideas:
-
-    decoder                Kipf's MLP decoder: the last state only (no Conv1D), agents only (no
-                           context), trained as NRI trains it (below)
-    decoder-context        + the goal and the obstacles as context nodes
-    decoder-conv           + the Conv1D encoder over a window of 7 states, without context
-    decoder-conv-context   + both
-    swarmnet               + the curriculum: SwarmNet (Context), the default configuration
-    swarmnet-no-context    SwarmNet without the goal and obstacles (Table I's "SwarmNet")
-
-"Trained as NRI trains it": NRI's decoder predicts 10 steps from the truth, then is given the
-truth again ("teacher forcing every 10 steps"), with Adam at 5e-4 and no curriculum. A 10-step
-window started at every step of an episode is exactly such a segment, so that is one curriculum
-stage at horizon 10. It gets the training work (windows x steps predicted) of the curriculum it
-replaces, so that each rung of the ladder trains as long: 7 epochs for the default's 10, 5, 3, 3
-epochs at horizons 1, 3, 5, 10. Everything else (widths, gathering, read-out, input noise) is the
-base configuration's (`--config`, and every flag of `swarmnet.py train` still applies and wins),
-so the rungs differ only in what their names say; `--config paper` gives the paper's sum and
-read-out.
-
-Beside them, Table I's rivals: the LSTM over the whole swarm (LSTMConfig) and Kipf's full NRI
-(NRIConfig), each a Config subclass whose methods the shared rollout and training call.
-swarmnet.py never imports this file.
+The ladder of Table II (decoder, decoder-context, decoder-conv, decoder-conv-context, swarmnet,
+swarmnet-no-context) is a set of configurations of swarmnet.py's own model, each rung changing
+one of the paper's three ideas; Table I's LSTM and Kipf's NRI are Config subclasses whose methods
+the shared rollout and training call (docs/baselines.md). swarmnet.py never imports this file.
 """
-import argparse
 import dataclasses
 import json
 import sys
@@ -41,8 +20,8 @@ import typing
 import numpy as np
 
 import cli
+import episodes as ep
 import evaluation
-import sims
 import swarmnet as sn
 
 # Shape legend as in swarmnet.py: B batch, T time steps, C input channels, H hidden units.
@@ -63,10 +42,7 @@ def sigmoid(x):
 
 def lstm_forward(x, Wx, Wh, b):
     """x (B, T, C), Wx (C, 4H), Wh (H, 4H), b (4H,) -> every step's hidden state (B, T, H), cache.
-
-    The state starts at zero. The input part of the gates, x @ Wx, is one product for all steps;
-    only h_{t-1} @ Wh has to wait for the step before.
-    """
+    The state starts at zero; x @ Wx is one product for all steps, only h_{t-1} @ Wh waits."""
     B, T, _ = x.shape
     H = Wh.shape[0]
     from_inputs = sn.matmul_last(x, Wx) + b                        # (B, T, 4H)
@@ -113,20 +89,14 @@ def lstm_backward(d_hs, cache):
 
 @dataclasses.dataclass(frozen=True)
 class LSTMConfig(sn.Config):
-    """The LSTM of Table I: each time step of the window is the whole swarm's state flattened into
-    one vector (every node's x, y, vx, vy, goal and obstacles included), stacked LSTM layers read
-    the W steps, and a linear read-out of the last hidden state gives every agent's change of
-    state, added to its last state as in SwarmNet (the same read-out options). It sees no graph,
-    so it is tied to the number and order of nodes it was trained on (`nodes`, set from the data).
-    SwarmNet's other fields keep their meaning where they have one (training, scales, read-out);
-    conv, edge, node and aggregation are unused. Its weights are not penalised by weight_decay,
-    which covers the MLPs' hidden weights.
-    """
+    """The LSTM of Table I: stacked LSTM layers over the whole swarm's state flattened per step, and
+    SwarmNet's read-out of the last hidden state. It sees no graph, so it is tied to the nodes it
+    was trained on (`nodes`, from the data); conv, edge, node and aggregation are unused."""
     ARCH: typing.ClassVar[str] = "lstm"
     LABEL: typing.ClassVar[str] = "LSTM"
     hidden: tuple = (256,)            # widths of the stacked LSTM layers (--lstm-hidden)
     steps: int = 7                    # the window it reads: SwarmNet's 7
-    nodes: tuple = ()                 # node kinds (sims.AGENT, GOAL, OBSTACLE) of its swarm, in order
+    nodes: tuple = ()                 # node kinds (ep.AGENT, GOAL, OBSTACLE) of its swarm, in order
 
     @property
     def window(self):
@@ -135,14 +105,14 @@ class LSTMConfig(sn.Config):
     def check(self):
         super().check()
         if not self.hidden or not all(isinstance(h, int) and h >= 1 for h in self.hidden):
-            raise ValueError(f"hidden = {self.hidden!r}: expected one or more LSTM widths >= 1")
+            raise sn.ConfigError("hidden", self.hidden, "one or more LSTM widths >= 1")
         if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise ValueError(f"steps = {self.steps!r}: expected a whole number of steps >= 1")
+            raise sn.ConfigError("steps", self.steps, "a whole number of steps >= 1")
         return self
 
     @property
     def agents(self):
-        return sum(kind == sims.AGENT for kind in self.nodes)
+        return sum(kind == ep.AGENT for kind in self.nodes)
 
     def layout(self):
         if not self.nodes:
@@ -161,7 +131,7 @@ class LSTMConfig(sn.Config):
         layouts = {tuple(int(k) for k in kinds) for one in files
                    for kinds in np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])}
         if len(layouts) > 1:
-            counts = sorted({sum(k == sims.AGENT for k in kinds) for kinds in layouts})
+            counts = sorted({sum(k == ep.AGENT for k in kinds) for kinds in layouts})
             raise ValueError(f"the LSTM reads a fixed swarm, one vector of all its nodes' states; these episodes "
                              f"have {len(layouts)} node layouts ({', '.join(map(str, counts))} agents): "
                              f"expected one (SwarmNet takes any)")
@@ -218,12 +188,9 @@ def softmax(z):
 
 
 def gumbel_softmax_forward(logits, noise, tau=0.5, hard=False):
-    """logits (..., K) and the caller's Gumbel noise (..., K) -> edge-type weights (..., K), cache.
-
-    y = softmax((logits + noise) / tau): a differentiable stand-in for a sample of the categorical
-    softmax(logits), nearly one-hot for small tau. hard=True gives the one-hot of y's largest entry
-    forward and y's gradient backward (straight-through), as NRI's reported runs do.
-    """
+    """logits (..., K) and the caller's Gumbel noise (..., K) -> edge-type weights (..., K), cache:
+    y = softmax((logits + noise) / tau), a differentiable stand-in for a categorical sample;
+    hard=True gives y's one-hot forward and y's gradient backward (straight-through), as NRI's runs."""
     y = softmax((logits + noise) / tau)
     out = y
     if hard:
@@ -239,9 +206,8 @@ def gumbel_softmax_backward(d_out, cache):
 
 
 def kl_forward(logits, log_prior=None):
-    """The mean over rows of KL(q || prior), q = softmax(logits) (..., K); the prior is uniform
-    unless log_prior (K,) is given. -> (value, cache). NRI divides its sum by (nodes x batch);
-    the caller scales this mean as it needs."""
+    """The mean over rows of KL(q || prior), q = softmax(logits) (..., K), the prior uniform unless
+    log_prior (K,) is given. -> (value, cache)."""
     K = logits.shape[-1]
     log_prior = np.full(K, -np.log(K)) if log_prior is None else np.asarray(log_prior)
     shifted = logits - logits.max(axis=-1, keepdims=True)
@@ -257,46 +223,24 @@ def kl_backward(d_value, cache):
     return d_value / per_row.size * q * (ratio - per_row[..., None])
 
 
-def full_graph(graph, N):
-    """NRI's graph: an edge into every agent from every other node, whatever edges the data hold
-    (their types are what NRI infers). One edge type (3) carries them all in a swarmnet.Graph."""
-    kinds = np.full(N, sims.GOAL)
-    kinds[graph.obstacles], kinds[graph.agents] = sims.OBSTACLE, sims.AGENT
-    into_agent = (kinds == sims.AGENT)[None, :] & ~np.eye(N, dtype=bool)   # [src, dst]
-    return sn.Graph.build(kinds, np.where(into_agent, 3, 0), dtype=np.float64)
-
-
-def _as(graph, dtype):
-    """The graph's one-hot matrices in `dtype` (float32 training must stay float32)."""
-    if graph.into_agents[3].dtype == dtype:
-        return graph
-    cast = lambda d: {t: m.astype(dtype) for t, m in d.items()}
-    return dataclasses.replace(graph, into_agents=cast(graph.into_agents), from_nodes=cast(graph.from_nodes),
-                               mean_into=cast(graph.mean_into))
+def full_graph(graph, N, dtype=np.float64):
+    """NRI's graph: an edge into every agent from every other node, all of type 3 in a swarmnet.Graph
+    (their types are what NRI infers), its matrices in `dtype` (float32 training stays float32)."""
+    kinds = np.full(N, ep.GOAL)
+    kinds[graph.obstacles], kinds[graph.agents] = ep.OBSTACLE, ep.AGENT
+    into_agent = (kinds == ep.AGENT)[None, :] & ~np.eye(N, dtype=bool)   # [src, dst]
+    return sn.Graph.build(kinds, np.where(into_agent, 3, 0), dtype=dtype)
 
 
 @dataclasses.dataclass(frozen=True)
 class NRIConfig(sn.Config):
-    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN").
+    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN", docs/baselines.md).
 
-    An encoder reads the first window (W states of every node) and gives, for every edge into an
-    agent, logits over `types` edge types: node MLP -> edge MLP on [sender, receiver] -> the mean
-    of each agent's incoming edges -> node MLP -> edge MLP on [sender, receiver, the first edge
-    features] (NRI's factor-graph encoder with its skip connection) -> a linear layer. One type per
-    edge is drawn with the Gumbel-softmax (temperature `tau`, one-hot forward if `hard`) and kept
-    for the whole rollout; at evaluation, without noise, it is the most likely type. The decoder is
-    Kipf's Markovian MLP decoder: for every type k an edge MLP on [x_src, x_dst] of the last
-    state, weighted by the edge's sample for k, summed over types, gathered into each agent, and
-    SwarmNet's node decoder and read-out. The loss adds kl_weight x the mean KL divergence from the
-    edges' posteriors to the prior (uniform unless `prior` is given). Goals and obstacles are
-    ordinary senders whose edges it must infer (their states are carried, as for SwarmNet).
-    NRI's own options: `skip_first` makes type 0 "no edge" (it carries no message; NRI's
-    --skip-first), `prior` a sparse prior such as (0.75, 0.25), and `steps` a longer window for
-    the encoder than the decoder's one state (the rollout then starts from `steps` states, of
-    which the decoder reads the last). Left out: NRI's ELU and batch norm (ReLU here, as in
-    SwarmNet's MLPs), edges into goals and obstacles, which predict nothing, and NRI's training
-    encoder, which reads the very steps its decoder reconstructs; ours reads only the past, as
-    at prediction time.
+    The factor-graph encoder reads the first window and gives logits over `types` for every edge
+    into an agent; one type per edge is drawn with the Gumbel-softmax and kept for the rollout (the
+    most likely type at evaluation); Kipf's Markovian decoder weighs each type's messages by the
+    samples; the loss adds kl_weight x the KL divergence to the prior. Unlike NRI's, the encoder
+    reads only the past, as at prediction time.
     """
     ARCH: typing.ClassVar[str] = "nri"
     LABEL: typing.ClassVar[str] = "NRI"
@@ -328,7 +272,7 @@ class NRIConfig(sn.Config):
         if self.aggregation == "attention":
             raise ValueError("aggregation = 'attention': NRI gathers by the sum or the mean")
         if not (isinstance(self.types, int) and self.types >= 2):
-            raise ValueError(f"types = {self.types!r}: expected a whole number of edge types >= 2")
+            raise sn.ConfigError("types", self.types, "a whole number of edge types >= 2")
         if not self.encoder or not all(isinstance(w, int) and w >= 1 for w in self.encoder):
             raise ValueError(f"encoder = {self.encoder!r}: expected one or more widths >= 1")
         number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
@@ -339,11 +283,11 @@ class NRIConfig(sn.Config):
         if self.conv:
             raise ValueError(f"conv = {self.conv!r}: NRI's decoder is Markovian (conv = ())")
         if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise ValueError(f"steps = {self.steps!r}: expected the encoder's window, a whole number >= 1")
+            raise sn.ConfigError("steps", self.steps, "the encoder's window, a whole number >= 1")
         if self.prior and not (len(self.prior) == self.types and all(number(p) and p > 0 for p in self.prior)
                                and abs(sum(self.prior) - 1) < 1e-6):
-            raise ValueError(f"prior = {self.prior!r}: expected {self.types} probabilities > 0 (one per edge "
-                             f"type) that sum to 1")
+            raise sn.ConfigError("prior", self.prior, f"{self.types} probabilities > 0 (one per edge type) "
+                                 "that sum to 1")
         return self
 
     def layout(self):
@@ -370,7 +314,7 @@ class NRIConfig(sn.Config):
 
     def rollout_begin(self, window, params, graph, scales, rng=None, active=False):
         B, W, N, D = window.shape
-        full = _as(full_graph(graph, N), window.dtype)
+        full = full_graph(graph, N, window.dtype)
         logits, c_encoder = encoder_forward(window, params, self, full, scales)      # (B, E, K)
         noise = gumbel_noise(rng, logits.shape, logits.dtype) if rng is not None else np.zeros_like(logits)
         edges, c_gumbel = gumbel_softmax_forward(logits, noise, self.tau, self.hard)  # (B, E, K)
@@ -443,9 +387,8 @@ def encoder_backward(d_logits, cache):
 
 
 class NRIDecoder:
-    """NRI's decoder for one rollout, with that rollout's sampled edges (B, E, K): what
-    rollout_forward runs the steps with. Its backward hands the edges' gradient back as the
-    pseudo-weight "nri.edges", which the rollout sums over the steps like a weight's."""
+    """NRI's decoder for one rollout's sampled edges (B, E, K); its backward hands their gradient
+    back as the pseudo-weight "nri.edges", which the rollout sums over the steps like a weight's."""
 
     def __init__(self, config, full, edges):
         self.config, self.full, self.edges = config, full, edges
@@ -495,9 +438,8 @@ class NRIDecoder:
 
 
 class EdgeTruth:
-    """A file's true graph, edge by edge of NRI's full graph: a chaser file's `chase_graph`
-    (whether the receiver chases the sender; its edge_type lets everyone see everyone), else the
-    file's edge_type."""
+    """A file's true graph, edge by edge of NRI's full graph: a chaser file's `chase_graph` (its
+    edge_type lets everyone see everyone), else the file's edge_type."""
 
     def __init__(self, data):
         states = np.asarray(data["states"])
@@ -505,7 +447,7 @@ class EdgeTruth:
         kinds = np.unique(np.asarray(data["node_kind"]).reshape(-1, N), axis=0)
         if len(kinds) > 1:
             raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
-        self.graph = sn.Graph.build(kinds[0], sims.edge_types(kinds[0]))
+        self.graph = sn.Graph.build(kinds[0], ep.edge_types(kinds[0]))
         self.full = full_graph(self.graph, N)
         self.receivers = self.full.agents[self.full.dst[3]]
         if "chase_graph" in data:                                  # (E, A, A) [target, chaser]
@@ -521,15 +463,9 @@ class EdgeTruth:
 
 
 def edge_accuracy(model, data, episodes, batch=512):
-    """How often NRI's inferred edge types match the data's true graph (NRI's edge accuracy).
-
-    Every window of `episodes` is encoded (without noise: each edge's most likely type), and each
-    edge into an agent is compared with the data's true graph (EdgeTruth). The type labels are
-    arbitrary, so the accuracy is the best over the assignments of the K types to the two classes
-    (K = 2: the two permutations). Returns {"accuracy", "windows", "edges", "true_share" (the
-    share of true edges), "majority" (the accuracy of always guessing the larger class), "counts"
-    [[type x class]]}.
-    """
+    """How often NRI's most likely edge types, on every window of `episodes`, match the data's true
+    graph (EdgeTruth), under the best assignment of the arbitrary type labels to the two classes.
+    -> {"accuracy", "windows", "edges", "true_share", "majority" (always the larger class), "counts"}."""
     config = model.config
     if not isinstance(config, NRIConfig):
         raise ValueError(f"edge accuracy is NRI's: this checkpoint holds a '{config.ARCH}' model, which is "
@@ -556,17 +492,14 @@ def edge_accuracy(model, data, episodes, batch=512):
 
 
 def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=print):
-    """NRI's encoder trained *with* the answer: cross-entropy between its logits over two types
-    and the file's true graph (EdgeTruth), on random windows of the training split (split seed
-    0), then its edge accuracy on up to 2,000 validation windows. What the encoder can read from
-    windows of config.window states when told what to look for: the ceiling for the edge
-    accuracy of an NRI trained without the answer. Returns {"accuracy", "majority",
-    "iterations", "loss"}."""
+    """NRI's encoder trained *with* the answer (cross-entropy against EdgeTruth on training windows),
+    then its edge accuracy on up to 2,000 validation windows: the ceiling for an NRI trained
+    without it. -> {"accuracy", "majority", "iterations", "loss"}."""
     config = dataclasses.replace(config, types=2).check()
     states = np.asarray(data["states"], dtype=np.float32)
-    E, T = states.shape[:2]
+    E, T, N, _ = states.shape
     truth = EdgeTruth(data)
-    full = _as(truth.full, np.float32)
+    full = full_graph(truth.graph, N, np.float32)
     split = sn.split_episodes(E, 0)
     scales = sn.measure_scales(data, split["train"])
     rng = np.random.default_rng(seed)
@@ -634,25 +567,21 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, nri=None):
     if arch not in ARCHS:
         raise ValueError(f"--arch {arch!r}: expected one of {', '.join(ARCHS)}")
     config = ARCHS[arch](base)
-    if nri:
-        if arch != "nri":
-            raise ValueError(f"{', '.join(NRI_FLAGS)} are NRI's; --arch {arch} has none")
-        if nri.get("types", 2) < 2:
-            raise ValueError(f"--edge-types {nri['types']}: expected a whole number >= 2")
-        if nri.get("steps", 1) < 1:
-            raise ValueError(f"--encoder-window {nri['steps']}: expected a whole number of states >= 1")
-        prior, types = nri.get("prior"), nri.get("types", config.types)
-        if prior is not None and not (len(prior) == types and min(prior) > 0 and abs(sum(prior) - 1) < 1e-6):
-            raise ValueError(f"--prior {' '.join(map(str, prior))}: expected {types} probabilities > 0 (one per "
-                             f"edge type, --edge-types {types}) that sum to 1")
-        config = dataclasses.replace(config, **nri)
+    if nri and arch != "nri":
+        raise ValueError(f"{', '.join(NRI_FLAGS)} are NRI's; --arch {arch} has none")
+    if lstm_hidden is not None and arch != "lstm":
+        raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
+    given = dict(nri or {})
     if lstm_hidden is not None:
-        if arch != "lstm":
-            raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
-        if not lstm_hidden or min(lstm_hidden) < 1:
-            raise ValueError(f"--lstm-hidden {' '.join(map(str, lstm_hidden))}: expected widths >= 1")
-        config = dataclasses.replace(config, hidden=tuple(lstm_hidden))
-    return config.check()
+        given["hidden"] = tuple(lstm_hidden)
+    try:
+        return dataclasses.replace(config, **given).check()
+    except sn.ConfigError as err:          # the flag that set the field, as swarmnet.py's train names its own
+        flag = {"hidden": "--lstm-hidden", **{field: flag for flag, field in NRI_FLAGS.items()}}.get(err.field)
+        if err.field not in given or flag is None:
+            raise
+        shown = " ".join(map(str, given[err.field])) if isinstance(given[err.field], tuple) else given[err.field]
+        raise ValueError(f"{flag} {shown}: expected {err.expected}") from None
 
 
 def describe(config):
@@ -687,12 +616,10 @@ def _train_flags(train):
     train.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
     train.add_argument("--soft", action="store_true", default=None,
                        help="NRI: soft Gumbel-softmax samples (default: hard, straight-through)")
-    train.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7, the "
-                                                          "decoder's window; at most T - 40 for 40-step evaluation)")
+    train.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7)")
     train.add_argument("--skip-first", action="store_true", default=None,
                        help="NRI: edge type 0 means no edge and carries no message (NRI's --skip-first)")
-    train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types, one probability "
-                                                              "each (default uniform; e.g. 0.75 0.25)")
+    train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types (default uniform)")
 
 
 def _nri_fields(args):
@@ -753,28 +680,31 @@ def _edges_flags(sub):
 def _edges_command(args):
     """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
     episodes (all of them if it is not the model's training file)."""
+    def work(log):
+        model, data = sn.load_checkpoint(args.model, KINDS), ep.load(args.data)
+        return edge_accuracy(model, data, evaluation.held_out_episodes(model, data, log))
+
+    return _report(args, work, lambda result: (
+        f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
+        f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
+        f"{result['majority']:.4f}); inferred type x true class: {result['counts']}"))
+
+
+def _report(args, work, summary):
+    """A command's result, work(log), printed as one JSON object (--json) or as summary(result)."""
     try:
-        model, data = sn.load_checkpoint(args.model, KINDS), sims.load(args.data)
-        episodes = evaluation.held_out_episodes(model, data, (lambda t: None) if args.json else print)
-        result = edge_accuracy(model, data, episodes)
+        result = work((lambda text: None) if args.json else print)
     except (ValueError, OSError) as err:
         print(f"baselines.py: error: {err}", file=sys.stderr)
         return 2
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
-              f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
-              f"{result['majority']:.4f}); inferred type x true class: {result['counts']}")
+    print(json.dumps(result) if args.json else summary(result))
     return 0
 
 
 def _probe_flags(sub):
-    p = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it (the "
-                                     "ceiling for an NRI trained without it)")
+    p = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
     p.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
-    p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states the encoder reads "
-                                                                               "(default %(default)s)")
+    p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states it reads (default %(default)s)")
     p.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -782,19 +712,15 @@ def _probe_flags(sub):
 
 def _probe_command(args):
     """`baselines.py probe --data chaser.npz`: NRI's encoder trained with the true graph."""
-    try:
+    def work(log):
         if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
             raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
-        config = NRIConfig(steps=args.encoder_window)
-        result = edge_probe(sims.load(args.data), config, args.iterations, seed=args.seed,
-                            log=(lambda t: None) if args.json else print)
-    except (ValueError, OSError) as err:
-        print(f"baselines.py: error: {err}", file=sys.stderr)
-        return 2
-    print(json.dumps(result) if args.json else
-          f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing the larger "
-          f"class: {result['majority']:.4f})")
-    return 0
+        return edge_probe(ep.load(args.data), NRIConfig(steps=args.encoder_window), args.iterations, seed=args.seed,
+                          log=log)
+
+    return _report(args, work, lambda result: (
+        f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing the larger "
+        f"class: {result['majority']:.4f})"))
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 
-import sims
+import episodes as ep
 import swarmnet as sn
 
 
@@ -30,8 +30,8 @@ def forward_flops(config, graph):
 
 
 def _boids_graph(agents, obstacles=1):
-    kind = np.array([sims.GOAL] + [sims.OBSTACLE] * obstacles + [sims.AGENT] * agents)
-    return sn.Graph.build(kind, sims.edge_types(kind)), len(kind)
+    kind = np.array([ep.GOAL] + [ep.OBSTACLE] * obstacles + [ep.AGENT] * agents)
+    return sn.Graph.build(kind, ep.edge_types(kind)), len(kind)
 
 
 def _rate(work, seconds):

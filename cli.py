@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 import bench
+import episodes as ep
 import evaluation
 import plots
 import sampling
@@ -31,8 +32,8 @@ def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
     started = time.perf_counter()
     log(f"1/4 simulating {episodes} Boids episodes (5 agents, a goal, an obstacle), seed {seed}")
     data = sims.simulate("boids", episodes, agents=5, obstacles=1, seed=seed)
-    sims.save(os.path.join(folder, "boids.npz"), data)
-    data = sims.validate(data)
+    ep.save(os.path.join(folder, "boids.npz"), data)
+    data = ep.validate(data)
     budget = "" if max_minutes is None else f", for at most {max_minutes} minutes"
     log(f"2/4 training the demo configuration (the default's mechanisms in narrower layers; one epoch a stage{budget})")
     model = sn.train(data, sn.CONFIGS["demo"], seed=seed, out=os.path.join(folder, "model.npz"), max_minutes=max_minutes,
@@ -277,7 +278,7 @@ def train_command(args, train_parser, configs, kinds, log):
             raise ValueError(f"--resume goes on with the checkpoint's own settings; drop --{given[0].replace('_', '-')}")
         if not os.path.exists(args.out):
             raise ValueError(f"--resume: '{args.out}' does not exist, so there is nothing to resume")
-        model = sn.resume(args.out, [sims.load(path) for path in args.data], args.max_minutes, log, kinds)
+        model = sn.resume(args.out, [ep.load(path) for path in args.data], args.max_minutes, log, kinds)
     else:
         init = None
         if args.init:
@@ -286,7 +287,7 @@ def train_command(args, train_parser, configs, kinds, log):
             init = sn.load_checkpoint(args.init, kinds)
             log(f"fine-tuning {args.init}" + (f": only {', '.join(args.trainable)} train" if args.trainable else ""))
         config = _configure(init.config if init else configs[args.config or "default"], args)
-        data = [sims.load(path) for path in args.data]
+        data = [ep.load(path) for path in args.data]
         model = sn.train(data, config, args.seed or 0, args.out, args.epoch_scale or 1.0, args.max_minutes,
                       log, split_seed=args.split_seed or 0, init=init)
     curve = os.path.splitext(args.out)[0] + "_history.png"
@@ -318,7 +319,7 @@ def eval_command(args, kinds, log):
         return eval_sizes_command(args, kinds, log)
     if not args.data:
         raise ValueError("eval: give --data (an episode file) or --sizes")
-    models, data = [sn.load_checkpoint(path, kinds) for path in args.model], sims.load(args.data)
+    models, data = [sn.load_checkpoint(path, kinds) for path in args.model], ep.load(args.data)
     quiet = (lambda t: None) if args.json else log
     chosen = [evaluation.held_out_episodes(model, data, quiet if i == 0 else (lambda t: None)) for i, model in enumerate(models)]
     if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
@@ -343,7 +344,7 @@ def eval_command(args, kinds, log):
 
 def predict_command(args, kinds, log):
     sims.check_output(args.out, (".png",))
-    model, data = sn.load_checkpoint(args.model, kinds), sims.load(args.data)
+    model, data = sn.load_checkpoint(args.model, kinds), ep.load(args.data)
     E = len(data["states"])
     if not 0 <= args.episode < E:
         raise ValueError(f"--episode {args.episode}: expected 0 to {E - 1}")
@@ -357,7 +358,7 @@ def predict_command(args, kinds, log):
 
 def sample_command(args, kinds, log):
     sims.check_output(args.out, (".png",))
-    model, data = sn.load_checkpoint(args.model, kinds), sims.load(args.data)
+    model, data = sn.load_checkpoint(args.model, kinds), ep.load(args.data)
     if model.config.dropout == 0 and args.input_noise == 0:
         log("note: the model has no dropout and there is no --input-noise: every sample is the same rollout")
     elif model.config.dropout == 0 and not args.no_dropout:
@@ -378,14 +379,14 @@ def sample_command(args, kinds, log):
         reference = sims.continuations(data, args.episode, last, args.steps, args.continuations,
                                        seed=args.seed + 1)[:, :, graph.agents]
         saved["continuations"] = reference
-    sims.write_npz(arrays, saved)
+    ep.write_npz(arrays, saved)
     plots.plot_samples(data, args.episode, args.start, model.config.window, futures, truth, graph, args.out,
                  tuple(args.highlight), reference=reference)
     log(f"wrote {args.out} and {arrays} (samples {futures.shape}: samples, steps, agents, state)")
 
 
 def calibrate_command(args, kinds, log):
-    model, data = sn.load_checkpoint(args.model, kinds), sims.load(args.data)
+    model, data = sn.load_checkpoint(args.model, kinds), ep.load(args.data)
     if not (data.get("meta") or {}).get("noise"):
         log("note: the file's simulator has no noise (sims.py --perception-noise / --motor-noise): its "
             "continuations are all one future")

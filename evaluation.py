@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+import episodes as ep
 import paper
 import sims
 import swarmnet as sn
@@ -136,8 +137,8 @@ def paper_reference(data):
     """The paper's figures for data of the same kind: a file of the authors' variant of a model
     with the paper's agents (5) and obstacles (Boids and social 1, chaser 0); else None."""
     meta = data.get("meta") or {}
-    model = sims.meta_text(meta, "simulator", None)
-    if sims.meta_text(meta, "variant", None) == "authors" and model in PAPER and meta.get("agents") == 5 \
+    model = ep.meta_text(meta, "simulator", None)
+    if ep.meta_text(meta, "variant", None) == "authors" and model in PAPER and meta.get("agents") == 5 \
             and meta.get("obstacles") == (0 if model == "chaser" else 1):
         return PAPER[model]
     return None
@@ -242,7 +243,7 @@ def episodes_like_training(model, agents, episodes, seed):
         raise ValueError(f"{what} has no '{missing[0]}'; expected how the data were made (files made by sims.py "
                          f"say it)")
     try:
-        return sims.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
+        return ep.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
                                            steps=meta["steps"], dt=meta["dt"], seed=seed, params=params,
                                            variant=variant))
     except ValueError as err:
@@ -308,11 +309,11 @@ def obstacle_in_the_way(data, episode, step):
     segment from the agents' centre to the goal passes through it, so a prediction from there
     must go round it."""
     kind, now = sn.node_kinds(data)[episode], data["states"][episode, step, :, :2].astype(np.float64)   # (N,), (N, 2)
-    if not (kind == sims.GOAL).any():
+    if not (kind == ep.GOAL).any():
         return False
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
-    start, goal = now[kind == sims.AGENT].mean(axis=0), now[kind == sims.GOAL][0]
-    for centre in now[kind == sims.OBSTACLE]:
+    radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)
+    start, goal = now[kind == ep.AGENT].mean(axis=0), now[kind == ep.GOAL][0]
+    for centre in now[kind == ep.OBSTACLE]:
         along = np.clip(np.dot(centre - start, goal - start) / max(np.dot(goal - start, goal - start), 1e-12), 0, 1)
         if np.linalg.norm(start + along * (goal - start) - centre) < radius:   # the segment's nearest point
             return True
@@ -325,9 +326,9 @@ def route(data, episode, agents, predicted):
     approach to an obstacle's surface (negative: inside); "inside", the share of agent-steps
     inside an obstacle. predicted (P, A, 4), the episode's last P steps."""
     states, kind = data["states"][episode].astype(np.float64), sn.node_kinds(data)[episode]   # (T, N, 4), (N,)
-    radius = sims.meta_param(data["meta"], "obstacle_radius", 1.0)
+    radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)
     truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
-    goal, obstacles = states[0, kind == sims.GOAL, :2], states[0, kind == sims.OBSTACLE, :2]
+    goal, obstacles = states[0, kind == ep.GOAL, :2], states[0, kind == ep.OBSTACLE, :2]
     gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
             for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
     ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]

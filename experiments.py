@@ -43,6 +43,7 @@ import time
 import numpy as np
 
 import baselines as bl
+import episodes as ep
 import evaluation
 import paper
 import plots
@@ -123,7 +124,7 @@ class Step:
 def make_data(out, simulator, variant, episodes, seed, agents=5, log=print):
     """The episode file of `simulator` with its default obstacles and steps (sims.simulate)."""
     started = time.perf_counter()
-    sims.save(out, sims.simulate(simulator, episodes, agents=agents, seed=seed, variant=variant))
+    ep.save(out, sims.simulate(simulator, episodes, agents=agents, seed=seed, variant=variant))
     log(f"  wrote {out} in {sn.clock(time.perf_counter() - started)}")
 
 
@@ -134,7 +135,7 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
     and the curriculum is `horizons` (default: the configuration's) with `epochs`. An unfinished
     checkpoint at `out` is resumed to the same weights as a run that never stopped; `max_minutes`
     is a budget after which training stops cleanly, resumable."""
-    files = [sims.load(path) for path in data]
+    files = [ep.load(path) for path in data]
     if os.path.exists(out) and _finished(out) is False:
         log(f"  resuming {out}")
         return sn.resume(out, files, max_minutes, log, bl.KINDS)
@@ -147,7 +148,7 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
 def evaluate_model(out, model, data, horizons, log=print):
     """The evaluation table of checkpoint `model` on `data` (its test split if it is the training
     file), beside the paper's figures for data of that kind."""
-    checkpoint, episodes = sn.load_checkpoint(model, bl.KINDS), sims.load(data)
+    checkpoint, episodes = sn.load_checkpoint(model, bl.KINDS), ep.load(data)
     held_out = evaluation.held_out_episodes(checkpoint, episodes, log)
     table = evaluation.evaluate(checkpoint, episodes, held_out, tuple(horizons))
     _write_json(out, {**table, "paper": evaluation.paper_reference(episodes)})
@@ -440,7 +441,7 @@ def environment():
     import scipy
     return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
             "matplotlib": matplotlib.__version__, "machine": platform.platform(), "processor": platform.processor(),
-            "cpus": os.cpu_count(), "memory_gib": round(sims.machine_memory() / 2 ** 30, 1),
+            "cpus": os.cpu_count(), "memory_gib": round(ep.machine_memory() / 2 ** 30, 1),
             "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
 
 

@@ -1,4 +1,4 @@
-"""sims.py: three swarm simulators that make SwarmNet's training data, and the episode file format.
+"""sims.py: three swarm simulators that make SwarmNet's training data (docs/simulators.md).
 
     python sims.py boids  --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out boids.npz
     python sims.py social --episodes 1000 --agents 5 --obstacles 1 --seed 0 --out social.npz
@@ -6,317 +6,30 @@
     python sims.py boids  --variant authors ...                    (the authors' 2019 rules, bugs included)
     python sims.py boids  --perception-noise 1 --motor-noise 2 ...  (a noisy swarm, for SwarmNet+)
     python sims.py show boids.npz --episode 0 --out boids.png      (or .gif for an animation)
+    python sims.py stats boids.npz
     python sims.py bench
 
-Models (paper, "Swarm Data Sets"; numbers from the authors' code, see shared/design.md §3):
-  boids   Reynolds' flocking towards a goal around spherical obstacles.
-  social  Helbing, Farkas & Vicsek's (2000) social-force model: goal-driven, repulsive only.
-  chaser  agents on a circle, each steering towards the agent(s) before it in a random ring.
-
-Every model is vectorised over episodes *and* agents (arrays like (E, N, N, 2)), updates all agents
-from the same snapshot, and integrates with semi-implicit Euler: clip the acceleration, v += a*dt,
-clip the speed, x += v*dt. Each model's rule is a plain function from the current states to the
-agents' accelerations (`boids_acceleration`, `social_force_acceleration`, `chaser_acceleration`),
-so other code can use the original rules as controllers.
-
-Two variants. Ours (the default) changes the authors' code where it was wrong: the authors never
-applied the acceleration limit and let boids fly through obstacles; we apply the limit, add a
-braking term to the obstacle avoidance, and make obstacles solid (an agent that would end a step
-inside one is put back on its surface with the inward part of its velocity removed), so no
-trajectory passes through an obstacle; our social force is Helbing's, measured to surfaces.
-`variant="authors"` (`--variant authors`) runs the rules of their 2019 code instead, bugs included
-(section 3b), for data like the paper's. In both, all agents are updated from one snapshot.
+Every model is vectorised over episodes and agents, updates all agents from one snapshot and
+integrates with semi-implicit Euler; each rule is a plain function from states to accelerations,
+so that robots.py can use it as a controller. Ours (the default variant) applies the acceleration
+limit and keeps agents out of obstacles; `--variant authors` runs the authors' code (section 3b).
 """
 import argparse
 import dataclasses
-import json
 import math
 import os
 import platform
 import sys
 import secrets
 import time
-import zipfile
-import zlib
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+import episodes as ep
+
 # Shape legend: E episodes, T recorded steps, N nodes (context first, then agents), A agents,
 # K obstacles, D state (4: x, y, vx, vy).
-
-# ---- 1. The episode format ----------------------------------------------------------------------
-
-AGENT, GOAL, OBSTACLE = 0, 1, 2                        # node_kind values
-NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE = 0, 1, 2, 3  # edge_type values: who influences an agent
-FORMAT_VERSION = 1
-FLOAT32_LIMIT = float(np.finfo(np.float32).max)   # states beyond it become inf when training casts them
-
-
-class DatasetError(ValueError):
-    """An episode file (or the arrays for one) is not in the format; the message says what and where."""
-
-
-def edge_types(node_kind):
-    """The directed graph of who influences whom: edge_type[src, dst] for one node layout.
-
-    node_kind (N,) -> (N, N). Context nodes (goal, obstacles) send to every agent, every agent sends
-    to every other agent, nothing is sent to a context node (it is not predicted) or to itself.
-    """
-    node_kind = np.asarray(node_kind)
-    is_agent = node_kind == AGENT
-    types = np.zeros((len(node_kind), len(node_kind)), dtype=np.int8)   # (N, N)
-    for kind, edge in ((GOAL, GOAL_EDGE), (OBSTACLE, OBSTACLE_EDGE), (AGENT, AGENT_EDGE)):
-        types[np.ix_(node_kind == kind, is_agent)] = edge
-    np.fill_diagonal(types, NO_EDGE)
-    return types
-
-
-def _fail(key, found, expected):
-    raise DatasetError(f"'{key}': found {found}; expected {expected}")
-
-
-def validate(data):
-    """Check an episode dict against the format and return it with `meta` parsed to a dict.
-
-    Checks every key, shape, dtype and value, and raises DatasetError naming the key, what was found
-    and what was expected. Nothing is reshaped or converted behind the user's back.
-    """
-    for key in ("states", "node_kind", "edge_type", "dt"):
-        if key not in data:
-            _fail(key, f"no such key (keys: {sorted(data)})", "the keys states, node_kind, edge_type, dt "
-                  "(and optionally meta)")
-    states = np.asarray(data["states"])
-    if states.ndim != 4 or states.shape[-1] != 4:
-        _fail("states", f"shape {states.shape}", "shape (E, T, N, 4): episodes, steps, nodes, [x, y, vx, vy]")
-    if not np.issubdtype(states.dtype, np.floating):
-        _fail("states", f"dtype {states.dtype}", "a floating-point dtype (float32 or float64)")
-    E, T, N, _ = states.shape
-    if E < 1 or T < 2 or N < 1:
-        _fail("states", f"shape {states.shape}", "at least 1 episode, 2 steps and 1 node")
-    if not np.isfinite(states).all():
-        bad = np.argwhere(~np.isfinite(states))[0]
-        _fail("states", f"a non-finite value at [episode, step, node, component] = {bad.tolist()}",
-              "finite numbers only")
-    largest = float(np.abs(states).max())
-    if largest > FLOAT32_LIMIT:
-        bad = np.unravel_index(int(np.argmax(np.abs(states))), states.shape)
-        _fail("states", f"{largest:.3g} at [episode, step, node, component] = {list(map(int, bad))}",
-              f"values within float32's range (+-{FLOAT32_LIMIT:.3g}), in which training and evaluation "
-              f"compute (rescale your units)")
-
-    node_kind, edge_type = _checked_graph(data, states.shape)
-    dt = np.asarray(data["dt"])
-    real = np.issubdtype(dt.dtype, np.floating) or np.issubdtype(dt.dtype, np.integer)
-    if dt.shape != () or not real or not (np.isfinite(dt) and dt > 0):
-        _fail("dt", f"{dt!r}", "one positive finite number (seconds between recorded steps)")
-
-    meta = _parsed_meta(data.get("meta", "{}"))
-    return {**data, "states": states, "node_kind": node_kind, "edge_type": edge_type,
-            "dt": float(dt), "meta": meta}
-
-
-def _checked_graph(data, shape):
-    """validate()'s checks of node_kind and edge_type against states of `shape`: (node_kind, edge_type)."""
-    E, _, N, _ = shape
-    node_kind = np.asarray(data["node_kind"])
-    if node_kind.shape not in ((N,), (E, N)):
-        _fail("node_kind", f"shape {node_kind.shape}", f"({N},) or ({E}, {N}) to match states {shape}")
-    if not np.issubdtype(node_kind.dtype, np.integer):
-        _fail("node_kind", f"dtype {node_kind.dtype}", "an integer dtype")
-    if not np.isin(node_kind, (AGENT, GOAL, OBSTACLE)).all():
-        _fail("node_kind", f"values {np.unique(node_kind).tolist()}", "0 (agent), 1 (goal) or 2 (obstacle)")
-    kinds = np.broadcast_to(node_kind, (E, N))          # (E, N), a view
-    if not (kinds == AGENT).any(axis=1).all():
-        _fail("node_kind", f"episode {int(np.argmin((kinds == AGENT).any(axis=1)))} without agents",
-              "at least one agent (0) in every episode")
-
-    edge_type = np.asarray(data["edge_type"])
-    if edge_type.shape not in ((N, N), (E, N, N)):
-        _fail("edge_type", f"shape {edge_type.shape}", f"({N}, {N}) or ({E}, {N}, {N}) to match states {shape}")
-    if not np.issubdtype(edge_type.dtype, np.integer):
-        _fail("edge_type", f"dtype {edge_type.dtype}", "an integer dtype")
-    if not np.isin(edge_type, (NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE)).all():
-        _fail("edge_type", f"values {np.unique(edge_type).tolist()}",
-              "0 (none), 1 (goal->agent), 2 (obstacle->agent), 3 (agent->agent)")
-    edges = np.broadcast_to(edge_type, (E, N, N))       # (E, N, N)
-    if np.diagonal(edges, axis1=1, axis2=2).any():
-        _fail("edge_type", "an edge from a node to itself", "0 on the diagonal (no self-loops)")
-    src_kind = {GOAL_EDGE: GOAL, OBSTACLE_EDGE: OBSTACLE, AGENT_EDGE: AGENT}
-    for edge, kind in src_kind.items():
-        e, src, dst = np.nonzero(edges == edge)
-        wrong = (kinds[e, src] != kind) | (kinds[e, dst] != AGENT)
-        if wrong.any():
-            i = int(np.argmax(wrong))
-            _fail("edge_type", f"type {edge} on edge {src[i]}->{dst[i]} of episode {e[i]} between a "
-                  f"node of kind {kinds[e[i], src[i]]} and a node of kind {kinds[e[i], dst[i]]}",
-                  f"type {edge} only from a node of kind {kind} to an agent (kind 0)")
-    return node_kind, edge_type
-
-
-def _parsed_meta(meta):
-    """validate()'s reading of meta: a dict, or a JSON string (or 0-d array of one) of a dict."""
-    if isinstance(meta, np.ndarray):
-        meta = meta.item() if meta.shape == () else meta
-    if isinstance(meta, str):
-        try:
-            meta = json.loads(meta)
-        except json.JSONDecodeError as err:
-            _fail("meta", f"text that is not JSON ({err})", "a JSON string")
-    if not isinstance(meta, dict):
-        _fail("meta", f"{type(meta).__name__}", "a JSON object (a dict) or a JSON string of one")
-    return meta
-
-
-def save(path, data):
-    """Write an episode dict to `path` (.npz, readable with numpy.load alone), atomically.
-
-    The file is written next to its final place and renamed into it, so an interrupted save leaves
-    either the old file or none, never half a file.
-    """
-    data = validate(data)
-    if not str(path).endswith(".npz"):
-        raise DatasetError(f"output '{path}': expected a file name ending in .npz")
-    arrays = {key: np.asarray(value) for key, value in data.items() if key != "meta"}
-    arrays["meta"] = np.array(json.dumps(data["meta"], sort_keys=True))
-    write_npz(path, arrays)
-
-
-PARTIAL = ".partial-"    # a file being written: .partial-<writer's process id>-<random>.npz beside its target
-
-
-def write_npz(path, arrays):
-    """np.savez to a temporary file beside `path`, then rename it into place (atomic on POSIX).
-
-    The temporary file is named .partial-<pid>-<random>.npz. A process killed while writing leaves
-    one behind, so every write first removes the partial files of writers that no longer run (two
-    processes may write into one folder side by side). The file is created with the usual mode of
-    a new file (0o666 less the umask), which the rename keeps. Errors name `path`, not the temporary.
-    """
-    folder = os.path.dirname(os.path.abspath(path))
-    remove_stale_partials(folder)
-    tmp = os.path.join(folder, f"{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}.npz")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    except OSError as err:
-        raise OSError(f"'{path}': cannot be written ({err.strerror or err})") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException as err:
-        os.unlink(tmp)
-        if isinstance(err, OSError):
-            raise OSError(f"'{path}': writing failed ({err.strerror or err}); nothing was written") from None
-        raise
-
-
-def remove_stale_partials(folder):
-    """Delete the .partial-<pid>-*.npz files in `folder` whose writer process no longer runs."""
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return
-    for name in names:
-        pid = name[len(PARTIAL):].split("-", 1)[0]
-        if name.startswith(PARTIAL) and name.endswith(".npz") and pid.isdigit() and not _running(int(pid)):
-            try:
-                os.unlink(os.path.join(folder, name))
-            except OSError:
-                pass                                   # another process cleaned it up first
-
-
-def _running(pid):
-    """Whether a process with this id exists (signal 0 checks without sending anything)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError, ValueError):
-        return pid > 0 and not isinstance(pid, bool)  # another user's process, or an id the OS rejects
-    return True
-
-
-def read_npz(path, error=DatasetError, what="an episode file"):
-    """Every array of an .npz file as a dict, or `error` saying why the file cannot be read.
-
-    Each array's header is read first: an array of Python objects (a pickle) is refused, never
-    unpickled, and so is one whose header declares more bytes than the archive holds for it (a
-    damaged or hostile header) or than this machine's memory, before anything is allocated.
-    """
-    def unreadable(reason):
-        return error(f"'{path}': not a readable .npz file ({reason}); expected {what} (.npz, numpy.savez)")
-
-    if os.path.isdir(path):
-        raise unreadable("it is a folder")
-    try:
-        size = os.path.getsize(path)
-        if size == 0:
-            raise unreadable("the file is empty")
-        with zipfile.ZipFile(path) as archive:
-            arrays = {}
-            for member in archive.infolist():
-                if not member.filename.endswith(".npy"):
-                    raise unreadable(f"it holds '{member.filename}', which is not a .npy array")
-                with archive.open(member) as f:
-                    arrays[member.filename[:-4]] = _read_member(f, member, unreadable)
-            return arrays
-    except FileNotFoundError:
-        raise error(f"'{path}': no such file") from None
-    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, UnicodeDecodeError) as err:
-        if isinstance(err, (DatasetError, error)):
-            raise
-        if isinstance(err, PermissionError):
-            raise unreadable(f"it cannot be opened: {err.strerror}") from None
-        with open(path, "rb") as f:
-            start = f.read(6)
-        reason = ("it is a single .npy array (numpy.save); an episode file is an .npz archive of named arrays"
-                  if start == b"\x93NUMPY" else
-                  "it is not a zip archive, or one cut short" if isinstance(err, zipfile.BadZipFile) else
-                  f"the archive is damaged or cut short: {type(err).__name__}: {err}")
-        raise unreadable(reason) from None
-
-
-def _read_member(f, member, unreadable):
-    """One .npy member of an archive, its header checked before its data is read."""
-    version = np.lib.format.read_magic(f)
-    readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
-    if version not in readers:
-        raise unreadable(f"'{member.filename}' has .npy version {version}; expected 1.0 or 2.0")
-    shape, fortran, dtype = readers[version](f)
-    if dtype.hasobject:
-        raise unreadable(f"'{member.filename}' holds Python objects (a pickle), which are never loaded")
-    claimed = math.prod(shape) * dtype.itemsize
-    if claimed > member.file_size:
-        raise unreadable(f"'{member.filename}' declares shape {shape} of {dtype} ({claimed:,} bytes), "
-                         f"but the archive holds {member.file_size:,} bytes for it")
-    if claimed > machine_memory():
-        raise unreadable(f"'{member.filename}' would need {claimed / 2**30:.1f} GiB, more than this "
-                         f"machine's memory ({machine_memory() / 2**30:.1f} GiB)")
-    # Read straight into the array's own memory: one copy of the data, not two.
-    array = np.empty(shape[::-1] if fortran else shape, dtype=dtype)
-    got = f.readinto(memoryview(array.reshape(-1)).cast("B")) if claimed else 0
-    if got != claimed:
-        raise unreadable(f"'{member.filename}' is cut short: {got:,} of {claimed:,} bytes")
-    return array.T if fortran else array
-
-
-def machine_memory():
-    """The machine's physical memory in bytes (a large number where the OS does not say)."""
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return 1 << 50
-
-
-def load(path):
-    """Read and validate an episode file; returns a dict with `meta` as a dict."""
-    data = read_npz(path)
-    try:
-        return validate(data)
-    except DatasetError as err:
-        raise DatasetError(f"'{path}': {err}") from None
-
 
 # ---- 2. Model parameters ------------------------------------------------------------------------
 # Arena units: the arena is [-100, 100]^2, time in seconds, recorded every dt = 0.3 (authors).
@@ -342,13 +55,8 @@ class BoidsParams:
 
 @dataclasses.dataclass(frozen=True)
 class SocialParams:
-    """Helbing, Farkas & Vicsek (2000) in arena units.
-
-    Their per-mass constants (A/m = 25 m/s^2, B = 0.08 m, k/m = 1.5e3 /s^2, kappa/m = 3e3 /(m s)) make
-    agents touch before they repel; at the arena's scale that is invisible and needs sub-steps of
-    a millisecond. These softer constants make agents keep a visible gap of about one body radius
-    from each other, the obstacles and the walls, and are stable with sub-steps of 0.03 s.
-    """
+    """Helbing, Farkas & Vicsek (2000) in arena units, softer than their SI constants so that agents
+    keep a visible gap at the arena's scale (docs/simulators.md)."""
     radius: float = 3.0               # body radius r_i
     desired_speed: float = 8.0        # v0
     relaxation_time: float = 0.5      # tau
@@ -379,13 +87,9 @@ class ChaserParams:
 
 @dataclasses.dataclass(frozen=True)
 class Noise:
-    """A swarm whose future is uncertain (SwarmNet+'s test bed; off by default). Perceptual
-    noise: every agent sees the others' positions and velocities, the goal and the obstacles
-    through its own Gaussian error of standard deviation `perception` (arena units, and arena
-    units per second for velocities), drawn afresh at every step; it knows its own state exactly.
-    Motor noise: N(0, motor^2) on every component of every agent's acceleration (arena units per
-    second squared) before it is clipped. Not the paper's "actuation noise", which is its name for
-    SwarmNet+'s test-time dropout."""
+    """A swarm whose future is uncertain (SwarmNet+'s test bed; off by default): each agent sees the
+    others, the goal and the obstacles with N(0, perception^2) errors drawn afresh every step, and
+    N(0, motor^2) is added to its acceleration before clipping (docs/simulators.md)."""
     perception: float = 0.0
     motor: float = 0.0
 
@@ -403,20 +107,16 @@ class Noise:
 
 @dataclasses.dataclass(frozen=True)
 class AuthorsBoidsParams(BoidsParams):
-    """Boids as the authors' 2019 code ran them (`--variant authors`): their agents were built with
-    an acceleration limit of 5 that the code never applied, so there is none here; the walls at
-    +-wall are obstacles the agents steer away from, not nodes."""
+    """Boids as the authors' 2019 code ran them (`--variant authors`): no acceleration limit (theirs
+    was never applied), and walls at +-wall that agents steer away from but are not nodes."""
     max_acceleration: float = math.inf
     wall: float = 100.0
 
 
 @dataclasses.dataclass(frozen=True)
 class AuthorsSocialParams:
-    """The authors' social model ("Vicsek" in their code, `--variant authors`), their constants.
-
-    Helbing's terms with A 1, B 2, k 2, kappa 1 and the Boids goal term; their tau (1) was read but
-    never used, so it is left out. Their acceleration limit (5) was never applied either.
-    """
+    """The authors' social model ("Vicsek" in their code, `--variant authors`) and their constants;
+    their tau and acceleration limit were never used, so neither is here."""
     radius: float = 3.0               # agent size; an obstacle's interaction radius is radius + obstacle_radius
     repulsion: float = 1.0            # A
     repulsion_range: float = 2.0      # B
@@ -469,9 +169,7 @@ def _pairwise(pos):
 
 def boids_acceleration(pos, vel, goal, obstacles, p=BoidsParams()):
     """Boids' steering: 0.2 cohesion + 2 separation + 0.2 alignment + 2 avoidance + 0.5 goal seeking.
-
-    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> acceleration (E, A, 2).
-    """
+    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> acceleration (E, A, 2)."""
     acc = _flocking(pos, vel, goal, p)
     if obstacles.shape[1]:
         acc += p.obstacle_avoidance * obstacle_avoidance(pos, vel, obstacles, p)
@@ -499,13 +197,9 @@ def _flocking(pos, vel, goal, p):
 def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
     """Steer around obstacles. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2).
 
-    The turn is the authors': for the nearest obstacle in front whose surface the velocity ray passes
-    within `size` of, sideways and away from its centre, stronger the more the ray is obstructed. A
-    lateral turn alone cannot always clear an obstacle within the acceleration limit, and goal
-    seeking pulls agents into an obstacle that stands before the goal, so we add two terms: a brake,
-    the deceleration v_r^2 / 2s that stops the approach (speed v_r towards the centre) before the
-    surface (distance s), and a stand-off push away from every obstacle closer than `size`.
-    """
+    The authors' sideways turn from the nearest obstacle in front, plus what a turn within the
+    acceleration limit lacks: a brake v_r^2 / 2s that stops the approach before the surface, and a
+    stand-off push from every obstacle closer than `size` (docs/simulators.md)."""
     to_centre = obstacles[:, None, :, :] - pos[:, :, None, :]    # (E, A, K, 2)
     centre_dist = _norm(to_centre)                               # (E, A, K)
     surface_dist = centre_dist - p.obstacle_radius
@@ -533,14 +227,9 @@ def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
 
 
 def social_force_acceleration(pos, vel, goal, obstacles, p=SocialParams()):
-    """Helbing's social force per unit mass: driving + agents + obstacles + walls.
-
-    Driving (v0 e - v) / tau towards the goal (v0 falling off inside `arrive_radius`). Against
-    another agent, an obstacle or a wall at distance d (to its surface for obstacles and walls) with
-    overlap g = max(r - d, 0): repulsion A exp((r - d)/B) n + body force k g n + sliding friction
-    kappa g (dv . t) t, where n points away from it and t is the tangent.
-    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2).
-    """
+    """Helbing's social force per unit mass: driving (v0 e - v) / tau towards the goal, and against
+    every other agent, obstacle and wall (distances to their surfaces) _contact's repulsion, body
+    force and sliding friction. pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
     acc = arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time
     # Agents: touching distance r_ij = 2r.
     offset, dist, other = _pairwise(pos)
@@ -573,34 +262,23 @@ def _contact(away, overlap, relative_velocity, p):
 
 def chaser_acceleration(pos, chase):
     """Each agent accelerates towards its targets: a_i = sum over targets j of (x_j - x_i).
-
-    pos (E, A, 2); chase (E, A, A) with chase[e, j, i] = 1 when agent i chases agent j (the same
-    src -> dst orientation as edge_type) -> (E, A, 2).
-    """
+    pos (E, A, 2); chase (E, A, A), chase[e, j, i] = 1 when i chases j (src -> dst) -> (E, A, 2)."""
     offset = pos[:, :, None, :] - pos[:, None, :, :]             # x_j - x_i at [e, j, i]  (E, A, A, 2)
     return (chase[..., None] * offset).sum(1)
 
 
 # ---- 3b. The authors' 2019 rules (`--variant authors`) -------------------------------------------
-# As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), so that anyone can
-# train on data like the paper's. Integration is the same semi-implicit Euler, with no acceleration
-# limit and nothing that keeps an agent out of an obstacle.
+# As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), for data like the paper's.
 
 def _walls(wall):
-    """The four walls at +-wall as the authors built them: each a plane through an anchor point,
-    (+-wall, 0) or (0, +-wall), with its normal pointing into the arena: anchors, normals (4, 2)."""
+    """The authors' four walls: anchor points (+-wall, 0), (0, +-wall) and inward normals, (4, 2) each."""
     normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
     return -wall * normals, normals
 
 
 def authors_obstacle_avoidance(pos, vel, obstacles, p=AuthorsBoidsParams()):
-    """The authors' avoidance, walls included. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2).
-
-    Of the obstacles "in front" (moving towards them, (-n).v > 0), the nearest by distance to its
-    surface (floored at 0.1 for spheres; a wall's is the signed distance to its plane); with
-    o = -n and sin = |heading x o|, normal_distance = (dist + R) sin - R; if it is below `size`,
-    normalise(heading cos - o) * (size - normal_distance)^2 / max(dist, size), else 0.
-    """
+    """The authors' avoidance, walls included (design.md §3): a turn from the nearest obstacle in
+    front. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2)."""
     anchors, normals = _walls(p.wall)
     to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
     centre_dist = _norm(to_agent)                                # (E, A, K)
@@ -631,10 +309,8 @@ def authors_boids_acceleration(pos, vel, goal, obstacles, p=AuthorsBoidsParams()
 
 def authors_social_acceleration(pos, vel, goal, obstacles, p=AuthorsSocialParams()):
     """The authors' social model: the goal term plus Helbing's interaction with every other agent,
-    obstacle and wall, with r the sum of the two radii (a wall's is 0) and d the distance between
-    centres, for a wall the distance to its anchor point (their bug: not to the plane).
-    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2).
-    """
+    obstacle and wall, a wall's distance measured to its anchor point (their bug; design.md §3).
+    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
     acc = p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius)
     offset, dist, other = _pairwise(pos)
     away = -offset / dist[..., None]                             # from j to i  (E, A, A, 2)
@@ -661,9 +337,7 @@ def integrate(pos, vel, acc, dt, max_speed, max_acceleration):
 
 def keep_out_of_obstacles(pos, vel, obstacles, radius):
     """Solid obstacles: put an agent that ended inside one back on its surface, minus its inward speed.
-
-    Returns (pos, vel, how many agent-obstacle contacts there were).
-    """
+    -> (pos, vel, how many agent-obstacle contacts there were)."""
     contacts = 0
     for k in range(obstacles.shape[1]):                          # K is small; agents are vectorised
         out = pos - obstacles[:, None, k, :]                     # (E, A, 2)
@@ -699,30 +373,23 @@ def _block_draws(model, p, agents, obstacles, seed, block, variant="ours"):
         chase = np.zeros((BLOCK, agents, agents), dtype=np.int8)          # [target, chaser]
         episode = np.arange(BLOCK)[:, None]
         if variant == "authors":
-            # Their simulator: each agent draws its targets from the others, without replacement;
-            # two agents may chase the same one, and some agent may be chased by nobody.
+            # Theirs: targets drawn from the others, so some agent may be chased by nobody.
             keys = rng.random((BLOCK, agents, agents))                    # [episode, chaser, candidate]
             keys[:, np.arange(agents), np.arange(agents)] = np.inf        # never itself
             targets = np.argsort(keys, axis=2)[:, :, :p.targets]          # (BLOCK, A, targets)
             chase[episode[:, :, None], targets, np.arange(agents)[None, :, None]] = 1
         else:
-            # A ring in a random order (the authors' unused chasers_edges): the agent at place i of
-            # a random cyclic order chases the agents at places i-1, ..., i-targets, so nobody
-            # chases itself and everybody is chased.
+            # A random ring (the authors' unused chasers_edges): nobody chases itself, everybody is chased.
             ring = np.argsort(rng.random((BLOCK, agents)), axis=1)        # (BLOCK, A): agent at each place
             for back in range(1, p.targets + 1):
                 chase[episode, np.roll(ring, back, axis=1), ring] = 1
         return {"pos": pos, "vel": clip_norm(vel, p.max_speed), "chase": chase}
     pos = rng.uniform(-p.start_spread, p.start_spread, shape)
-    if variant == "authors":
-        # No redraw of overlapping bodies and nobody is moved out of an obstacle; each obstacle is
-        # placed on its own, as their random_obstacle did.
-        vel = clip_norm(rng.uniform(-p.start_speed, p.start_speed, shape), p.max_speed)
-        goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
-        return {"pos": pos, "vel": vel, "goal": goal,
-                "obstacles": _authors_obstacles(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius)}
     vel = clip_norm(rng.uniform(-p.start_speed, p.start_speed, shape), p.max_speed)
     goal = rng.uniform(-p.goal_spread, p.goal_spread, (BLOCK, 2))
+    if variant == "authors":     # as their random_obstacle: no redraw of bodies that overlap
+        return {"pos": pos, "vel": vel, "goal": goal,
+                "obstacles": _authors_obstacles(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius)}
     # An agent that starts inside an obstacle (or in touch with it) starts on its edge instead.
     margin = p.size if model == "boids" else p.radius
     obstacle_pos = _obstacles_on_the_way(rng, pos.mean(axis=1), goal, obstacles, p.obstacle_radius, 4 * margin)
@@ -733,12 +400,8 @@ def _block_draws(model, p, agents, obstacles, seed, block, variant="ours"):
 
 
 def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
-    """Obstacle centres (E, K, 2) between the flock's centre and the goal (as the authors placed them).
-
-    Along the segment from the goal: U(2 + r, length - r); sideways: U(-2r, 2r). An obstacle closer
-    than `gap` to an earlier one's surface is redrawn, in a region that widens with every attempt
-    (a short segment has no room for many obstacles), so that an agent fits between any two.
-    """
+    """Obstacle centres (E, K, 2) between the flock's centre and the goal, as the authors placed them;
+    one closer than `gap` to another is redrawn in a region that widens with every attempt."""
     E = len(goal)
     along = flock - goal                                          # (E, 2)
     length = _norm(along)
@@ -764,10 +427,8 @@ def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
 
 def _move_apart(rng, pos, spread, gap, obstacles, clearance):
     """Redraw start positions (E, A, 2), in place, until every pair is at least `gap` apart and
-    every agent at least `clearance` from every obstacle centre (E, K, 2): agent by agent against
-    the ones before it, so memory grows with E * A, not E * A * A. Random sequential placement
-    fills at most about half of a square with discs; _check_arguments refuses swarms denser than
-    MAX_START_DENSITY, well below that, so this ends within its tries."""
+    every agent at least `clearance` from every obstacle centre (E, K, 2), agent by agent so that
+    memory grows with E * A; MAX_START_DENSITY keeps swarms sparse enough for this to end."""
     for i in range(pos.shape[1]):
         todo = np.arange(len(pos))                                 # episodes whose agent i may be too close
         for _ in range(10_000):
@@ -785,9 +446,8 @@ def _move_apart(rng, pos, spread, gap, obstacles, clearance):
 
 
 def _authors_obstacles(rng, flock, goal, count, radius):
-    """The authors' random_obstacle, `count` times: centres (E, K, 2) at U(2 + r, length - r) along
-    the segment from the goal to the flock's centre and U(-2r, 2r) sideways, each on its own (so two
-    obstacles may overlap, and on a short segment the first draw's bounds are reversed, as theirs)."""
+    """The authors' random_obstacle, `count` times, each on its own (two may overlap): centres
+    (E, K, 2) along the segment from the goal to the flock's centre and U(-2r, 2r) sideways."""
     along = flock - goal                                          # (E, 2)
     length = np.sqrt((along ** 2).sum(-1))                        # (E,)
     unit = along / np.maximum(length, EPS)[:, None]
@@ -798,12 +458,17 @@ def _authors_obstacles(rng, flock, goal, count, radius):
     return goal[:, None] + a[..., None] * unit[:, None] + s[..., None] * side[:, None]
 
 
+def _blocks(start, stop):
+    """(block, lo, hi) for every block that episodes start..stop-1 fall in: theirs are its rows lo:hi."""
+    return [(block, max(start - block * BLOCK, 0), min(stop - block * BLOCK, BLOCK))
+            for block in range(start // BLOCK, (stop - 1) // BLOCK + 1)]
+
+
 def _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant="ours"):
     """Initial conditions of episodes start..stop-1, cut from their blocks."""
     parts = []
-    for block in range(start // BLOCK, (stop - 1) // BLOCK + 1):
+    for block, lo, hi in _blocks(start, stop):
         draws = _block_draws(model, p, agents, obstacles, seed, block, variant)
-        lo, hi = max(start - block * BLOCK, 0), min(stop - block * BLOCK, BLOCK)
         parts.append({key: value[lo:hi] for key, value in draws.items()})
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
@@ -875,29 +540,21 @@ def _run(model, p, pos, vel, init, steps, dt, variant, noise=Noise(), normal=Non
     return record, contacts
 
 
-class _BlockNormals:
-    """Standard normal numbers for episodes start..stop-1, block by block: block b's from
-    Generator([seed, b, 1]), drawn for all its BLOCK episodes at every call and cut, so that an
+def _block_normals(seed, start, stop):
+    """normal(shape): standard normal numbers for episodes start..stop-1, block b's from
+    Generator([seed, b, 1]) drawn for all its BLOCK episodes at every call and cut, so that an
     episode's noise is the same whatever the chunking or the number of workers."""
+    cuts = [(np.random.default_rng([seed, block, 1]), lo, hi) for block, lo, hi in _blocks(start, stop)]
 
-    def __init__(self, seed, start, stop):
-        self.start, self.stop = start, stop
-        self.blocks = list(range(start // BLOCK, (stop - 1) // BLOCK + 1))
-        self.rngs = [np.random.default_rng([seed, block, 1]) for block in self.blocks]
-
-    def __call__(self, shape):
-        parts = []
-        for block, rng in zip(self.blocks, self.rngs):
-            draw = rng.standard_normal((BLOCK,) + tuple(shape[1:]))
-            lo, hi = max(self.start - block * BLOCK, 0), min(self.stop - block * BLOCK, BLOCK)
-            parts.append(draw[lo:hi])
-        return np.concatenate(parts)
+    def normal(shape):
+        return np.concatenate([rng.standard_normal((BLOCK,) + tuple(shape[1:]))[lo:hi] for rng, lo, hi in cuts])
+    return normal
 
 
 def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop, variant="ours", noise=Noise()):
     """Simulate episodes start..stop-1: (agent states (E, T, A, 4), initial conditions, contacts)."""
     init = _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant)
-    normal = _BlockNormals(seed, start, stop) if noise.on else None
+    normal = _block_normals(seed, start, stop) if noise.on else None
     # The authors' Boids and social model recorded their first state after one update.
     skip_first = variant == "authors" and model != "chaser"
     record, contacts = _run(model, p, init["pos"], init["vel"], init, steps, dt, variant, noise, normal, skip_first)
@@ -964,10 +621,10 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
                              f"{MAX_START_DENSITY:.0%}, so that they can start apart (fewer agents, or a "
                              f"larger start_spread)")
     need, states = _memory_needed(model, episodes, agents, obstacles, steps, workers)
-    if need > MEMORY_SHARE * machine_memory():
+    if need > MEMORY_SHARE * ep.machine_memory():
         raise ValueError(f"{episodes:,} episodes x {steps:,} steps x {agents} agents would need about "
                          f"{need / 2**30:,.1f} GiB of memory ({states / 2**30:,.1f} GiB for the states "
-                         f"alone); this machine has {machine_memory() / 2**30:,.1f} GiB: ask for fewer "
+                         f"alone); this machine has {ep.machine_memory() / 2**30:,.1f} GiB: ask for fewer "
                          f"episodes or steps, or make the file in parts")
 
 
@@ -996,15 +653,11 @@ def _memory_needed(model, episodes, agents, obstacles, steps, workers, chunk=204
 
 def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed=0, params=None,
              workers=1, chunk=2048, progress=None, variant="ours", noise=Noise()):
-    """Generate `episodes` episodes of `model` and return them as an episode dict (the file format).
+    """Generate `episodes` episodes of `model` as an episode dict (the file format, episodes.py).
 
-    obstacles defaults to 1 (boids, social) or 0 (chaser, which has none); steps to the authors' 60
-    (boids, social) or 50 (chaser); params to the model's dataclass of defaults in `variant`: "ours",
-    or "authors" for the rules of the authors' 2019 code (VARIANTS lists the classes). workers > 1
-    simulates chunks in parallel processes; the result is bit-identical for any chunk and any
-    number of workers. progress(done, total) is called after every chunk. `noise` (Noise) makes
-    the agents' perception and motion noisy; it is recorded in meta.
-    """
+    obstacles defaults to 1 (chaser 0), steps to the authors' 60 (chaser 50), params to the
+    defaults of `variant` ("ours" or "authors", VARIANTS). The result is bit-identical for any
+    chunk and any number of workers; progress(done, total) is called after every chunk."""
     if params is None and model in MODELS and variant in VARIANTS:
         params = VARIANTS[variant][model]()
     steps = (50 if model == "chaser" else 60) if steps is None else steps
@@ -1047,17 +700,17 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
             for job, result in zip(jobs, pool.map(_simulate_chunk, *zip(*jobs))):
                 store(job[-4], result)
 
-    node_kind = np.array([GOAL] * (context > 0) + [OBSTACLE] * K + [AGENT] * agents, dtype=np.int8)
+    node_kind = np.array([ep.GOAL] * (context > 0) + [ep.OBSTACLE] * K + [ep.AGENT] * agents, dtype=np.int8)
     meta = _recorded_meta(model, variant, params, episodes, agents, K, steps, dt, seed, noise)
     if variant == "ours" and model != "chaser":
         meta["obstacle_contacts"] = contacts                      # solid-surface projections
-    return {"states": states, "node_kind": node_kind, "edge_type": edge_types(node_kind),
+    return {"states": states, "node_kind": node_kind, "edge_type": ep.edge_types(node_kind),
             "dt": np.float64(dt), "meta": meta, **extra}
 
 
 def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, dt, seed, noise):
     """What simulate() writes into meta: everything that made the episodes, and the versions."""
-    meta = {"simulator": model, "variant": variant, "format_version": FORMAT_VERSION,
+    meta = {"simulator": model, "variant": variant, "format_version": ep.FORMAT_VERSION,
             "params": dataclasses.asdict(params),
             "episodes": episodes, "agents": agents, "obstacles": obstacles, "steps": steps, "dt": dt, "seed": seed,
             "versions": {"python": platform.python_version(), "numpy": np.__version__}}
@@ -1067,31 +720,9 @@ def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, d
     return meta
 
 
-# ---- 5b. What a file's meta says --------------------------------------------------------------
-# `meta` is free-form and optional: whatever JSON object the file's writer chose. Readers take from
-# it only through these three, which check the form of what they take: a label or a picture's
-# radius falls back to a default, and what a computation needs is refused naming meta.
-
-def meta_text(meta, key, default):
-    """meta[key] if meta holds it as text, else `default` (a title, a label)."""
-    value = meta.get(key) if isinstance(meta, dict) else None
-    return value if isinstance(value, str) else default
-
-
-def meta_param(meta, name, default=None):
-    """The simulator parameter `name` as meta records it (meta["params"][name]), if it is a
-    finite number > 0; else `default`."""
-    params = meta.get("params") if isinstance(meta, dict) else None
-    value = params.get(name) if isinstance(params, dict) else None
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-    return value if ok else default
-
-
 def made_by(meta, what="meta"):
-    """(simulator, variant, params, noise) that made a file, from its meta: the simulator's name,
-    its variant, its parameter dataclass and its Noise, each checked as simulate() checks them.
-    ValueError naming `what` (the meta's name to the user) when meta does not say or says it in
-    a form sims.py cannot run."""
+    """(simulator, variant, params, noise) that made a file, from its meta, each checked as
+    simulate() checks them; ValueError naming `what` (the meta's name to the user) otherwise."""
     def refuse(found, expected):
         raise ValueError(f"{what}: {found}; expected {expected} (files made by sims.py have it)")
     if not isinstance(meta, dict):
@@ -1118,11 +749,9 @@ def made_by(meta, what="meta"):
 
 
 def continuations(data, episode, start, steps, samples, seed=0, noise=None):
-    """`samples` runs of the file's own simulator (its meta: model, variant, parameters, noise)
-    from the recorded state of `episode` at step `start`, each with its own noise: the true
-    distribution of that episode's futures. -> (samples, steps, N, 4), the first step being the
-    one after `start`; goal and obstacles stay where they are. `noise` (Noise) overrides the
-    file's. Vectorised over the samples (they are the episode axis of one simulation)."""
+    """`samples` runs of the file's own simulator (made_by) from the recorded state of `episode` at
+    step `start`, each with its own noise: the true distribution of that episode's futures.
+    -> (samples, steps, N, 4) from the step after `start`. `noise` (Noise) overrides the file's."""
     model, variant, params, recorded = made_by(data.get("meta") or {}, "continuations need the file's simulator: "
                                                                         "its meta")
     noise = recorded if noise is None else noise
@@ -1135,15 +764,15 @@ def continuations(data, episode, start, steps, samples, seed=0, noise=None):
             raise ValueError(f"{name} = {value!r}: expected a whole number from {low}"
                              + (f" to {high}" if high is not None else " up"))
     kinds = np.broadcast_to(np.asarray(data["node_kind"]), (E, N))[episode]
-    agents = np.flatnonzero(kinds == AGENT)
+    agents = np.flatnonzero(kinds == ep.AGENT)
     now = states[episode, start].astype(np.float64)                # (N, 4)
     repeat = lambda x: np.repeat(x[None], samples, axis=0)
     init = {}
     if model == "chaser":
         init["chase"] = repeat(np.asarray(data["chase_graph"])[episode])
     else:
-        init["goal"] = repeat(now[kinds == GOAL, :2][0])
-        init["obstacles"] = repeat(now[kinds == OBSTACLE, :2])
+        init["goal"] = repeat(now[kinds == ep.GOAL, :2][0])
+        init["obstacles"] = repeat(now[kinds == ep.OBSTACLE, :2])
     rng = np.random.default_rng(seed)
     # The state after `start` is the first step of a run that records steps + 1 states.
     record, _ = _run(model, params, repeat(now[agents, :2]), repeat(now[agents, 2:]), init, steps + 1,
@@ -1155,11 +784,6 @@ def continuations(data, episode, start, steps, samples, seed=0, noise=None):
 
 # ---- 6. Pictures --------------------------------------------------------------------------------
 
-def _context_radii(data):
-    """Radius to draw each obstacle with: from meta when the simulator wrote it, else 1."""
-    return meta_param(data["meta"], "obstacle_radius", 1.0)
-
-
 def draw_episode(ax, data, episode, upto=None):
     """Draw one episode's agent trajectories (lines, a dot at the start, an arrow at the end), the
     goal (star) and the obstacles (circles) on a Matplotlib axes. `upto` cuts the episode at a step."""
@@ -1168,7 +792,7 @@ def draw_episode(ax, data, episode, upto=None):
     kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
     T = len(states) if upto is None else upto
     colours = plt.get_cmap("tab10")
-    agents = np.flatnonzero(kinds == AGENT)
+    agents = np.flatnonzero(kinds == ep.AGENT)
     for i, node in enumerate(agents):
         path = states[:T, node, :2]
         c = colours(i % 10)
@@ -1184,10 +808,10 @@ def draw_context(ax, data, episode, step=0):
     import matplotlib.pyplot as plt
     states = data["states"][episode]                              # (T, N, 4)
     kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
-    radius = _context_radii(data)
-    for node in np.flatnonzero(kinds == OBSTACLE):
+    radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)       # 1 where meta does not say
+    for node in np.flatnonzero(kinds == ep.OBSTACLE):
         ax.add_patch(plt.Circle(states[step, node, :2], radius, color="0.3", alpha=0.6))
-    for node in np.flatnonzero(kinds == GOAL):
+    for node in np.flatnonzero(kinds == ep.GOAL):
         ax.plot(*states[step, node, :2], "*", color="gold", mec="k", ms=14)
     ax.set_aspect("equal")
     ax.set_xlabel("x")
@@ -1207,8 +831,8 @@ def show(data, episode, out, fps=10):
         raise ValueError(f"output '{out}': expected a file name ending in .png or .gif")
     states = data["states"][episode]
     low, high = states[..., :2].min(axis=(0, 1)), states[..., :2].max(axis=(0, 1))
-    pad = 0.08 * (high - low).max() + _context_radii(data)
-    title = f"{meta_text(data['meta'], 'simulator', 'episodes')}: episode {episode}"
+    pad = 0.08 * (high - low).max() + ep.meta_param(data["meta"], "obstacle_radius", 1.0)
+    title = f"{ep.meta_text(data['meta'], 'simulator', 'episodes')}: episode {episode}"
     fig, ax = plt.subplots(figsize=(6, 6))
 
     def frame(t):
@@ -1229,33 +853,29 @@ def show(data, episode, out, fps=10):
 # ---- 7. Statistics and speed --------------------------------------------------------------------
 
 def describe(data, max_acceleration=5.0):
-    """What a data set's agents do, as numbers: {name: value}. Used to compare the two variants.
-
-    Shares are over agent-steps (the acceleration one over recorded steps |v[t+1] - v[t]| / dt).
-    'inside obstacle' counts an agent more than 0.001 inside an obstacle's radius (meta's
-    obstacle_radius; float32 storage puts agents on a surface a hair inside it).
-    """
+    """What a data set's agents do, as numbers: {name: value}, shares over agent-steps. 'Inside' an
+    obstacle is 0.001 inside its radius, since float32 storage puts agents on a surface a hair inside."""
     E, T, N, _ = data["states"].shape
     kinds = np.broadcast_to(data["node_kind"], (E, N))[0]
-    agents = data["states"][:, :, kinds == AGENT].astype(np.float64)          # (E, T, A, 4)
-    max_speed, radius = meta_param(data["meta"], "max_speed"), meta_param(data["meta"], "obstacle_radius")
+    agents = data["states"][:, :, kinds == ep.AGENT].astype(np.float64)          # (E, T, A, 4)
+    max_speed, radius = ep.meta_param(data["meta"], "max_speed"), ep.meta_param(data["meta"], "obstacle_radius")
     speed = np.sqrt((agents[..., 2:] ** 2).sum(-1))                          # (E, T, A)
     change = np.sqrt((np.diff(agents[..., 2:], axis=1) ** 2).sum(-1)) / data["dt"]
-    stats = {"episodes": E, "steps": T, "agents": int((kinds == AGENT).sum()),
+    stats = {"episodes": E, "steps": T, "agents": int((kinds == ep.AGENT).sum()),
              f"share of agent-steps with |dv|/dt above {max_acceleration:g}":
                  float((change > max_acceleration * (1 + 1e-4)).mean()),
              "99th percentile of |dv|/dt": float(np.percentile(change, 99)),
              "mean speed": float(speed.mean())}
     if max_speed is not None:
         stats[f"share of agent-steps at the speed cap ({max_speed:g})"] = float((speed > max_speed * (1 - 1e-5)).mean())
-    obstacles = data["states"][:, 0, kinds == OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
+    obstacles = data["states"][:, 0, kinds == ep.OBSTACLE, :2].astype(np.float64)   # (E, K, 2)
     if obstacles.shape[1] and radius is not None:
         gap = np.sqrt(((agents[:, :, :, None, :2] - obstacles[:, None, None]) ** 2).sum(-1)).min(-1)  # (E, T, A)
         inside = gap < radius - 1e-3
         stats["share of agent-steps inside an obstacle"] = float(inside.mean())
         stats["share of episodes with an agent inside an obstacle"] = float(inside.any(axis=(1, 2)).mean())
         stats["closest approach to an obstacle's centre"] = float(gap.min())
-    goal = data["states"][:, 0, kinds == GOAL, :2].astype(np.float64)         # (E, 1, 2)
+    goal = data["states"][:, 0, kinds == ep.GOAL, :2].astype(np.float64)         # (E, 1, 2)
     if goal.shape[1]:
         distance = np.sqrt(((agents[..., :2] - goal[:, None]) ** 2).sum(-1)).mean(axis=(0, 2))   # (T,)
         stats["mean distance to the goal, first recorded step"] = float(distance[0])
@@ -1296,9 +916,8 @@ def _parse_settings(model, settings, variant="ours"):
 
 
 def check_output(path, suffixes):
-    """Fail before any work if `path` has the wrong suffix, is a folder, or cannot be written: by
-    actually creating (and removing) a file beside it, since permissions alone do not say whether
-    a filesystem takes writes (read-only mounts, quotas, root)."""
+    """Fail before any work if `path` has the wrong suffix, is a folder, or cannot be written, by
+    creating (and removing) a file beside it: permissions alone miss read-only mounts, quotas, root."""
     if not str(path).endswith(suffixes):
         raise ValueError(f"--out {path}: expected a file name ending in {' or '.join(suffixes)}")
     if os.path.isdir(path):
@@ -1306,9 +925,7 @@ def check_output(path, suffixes):
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise ValueError(f"--out {path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"--out {path}: the folder {folder} cannot be written")
-    probe = os.path.join(folder, f"{PARTIAL}{os.getpid()}-probe-{secrets.token_hex(4)}.npz")
+    probe = os.path.join(folder, f"{ep.PARTIAL}{os.getpid()}-probe-{secrets.token_hex(4)}.npz")
     try:
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
         os.unlink(probe)
@@ -1329,17 +946,14 @@ def main(argv=None):
         gen.add_argument("--obstacles", type=int, default=0 if model == "chaser" else 1,
                          help="obstacles per episode (default %(default)s)")
         gen.add_argument("--steps", type=int, default=50 if model == "chaser" else 60,
-                         help="recorded steps per episode, the first being the start (default %(default)s)")
+                         help="recorded steps per episode, the start included (default %(default)s)")
         gen.add_argument("--dt", type=float, default=0.3, help="seconds between recorded steps (default 0.3)")
         gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         gen.add_argument("--variant", choices=sorted(VARIANTS), default="ours",
-                         help="ours (default), or authors: the rules of the authors' 2019 code, bugs "
-                              "included, for data like the paper's (docs/simulators.md, 'Two variants')")
-        gen.add_argument("--workers", type=int, default=1,
-                         help="parallel processes; the file is the same for any number (default 1)")
+                         help="ours (default), or authors: the authors' 2019 rules, bugs included")
+        gen.add_argument("--workers", type=int, default=1, help="parallel processes, the same file (default 1)")
         gen.add_argument("--perception-noise", type=float, default=0.0, metavar="SIGMA",
-                         help="each agent sees the others, the goal and the obstacles with N(0, SIGMA^2) errors "
-                              "(arena units; default 0)")
+                         help="N(0, SIGMA^2) on what each agent sees of the others, goal and obstacles (default 0)")
         gen.add_argument("--motor-noise", type=float, default=0.0, metavar="SIGMA",
                          help="N(0, SIGMA^2) on every agent's acceleration (arena units / s^2; default 0)")
         gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -1351,8 +965,7 @@ def main(argv=None):
     show_cmd.add_argument("--out", required=True, help="output picture: .png, or .gif for an animation")
     stats_cmd = sub.add_parser("stats", help="what a file's agents do: accelerations, speeds, obstacles, goal")
     stats_cmd.add_argument("file", help="an episode file (.npz)")
-    stats_cmd.add_argument("--max-acceleration", type=float, default=5.0,
-                           help="count the agent-steps whose |dv|/dt is above this (default 5)")
+    stats_cmd.add_argument("--max-acceleration", type=float, default=5.0, help="count |dv|/dt above it (default 5)")
     bench_cmd = sub.add_parser("bench", help="print simulator throughput (agent-steps per second)")
     bench_cmd.add_argument("--episodes", type=int, default=2000, help="episodes per run (default 2000)")
     args = parser.parse_args(argv)
@@ -1361,18 +974,18 @@ def main(argv=None):
         if args.command == "bench":
             bench(args.episodes)
         elif args.command == "stats":
-            data = load(args.file)
-            print(f"{args.file}: {meta_text(data['meta'], 'simulator', 'episodes')}, "
-                  f"{meta_text(data['meta'], 'variant', 'unknown')} variant")
+            data = ep.load(args.file)
+            print(f"{args.file}: {ep.meta_text(data['meta'], 'simulator', 'episodes')}, "
+                  f"{ep.meta_text(data['meta'], 'variant', 'unknown')} variant")
             for name, value in describe(data, args.max_acceleration).items():
                 print(f"  {name:55} {value:.4g}" if isinstance(value, float) else f"  {name:55} {value}")
         elif args.command == "show":
             check_output(args.out, (".png", ".gif"))
-            show(load(args.file), args.episode, args.out)
+            show(ep.load(args.file), args.episode, args.out)
             print(f"wrote {args.out}")
         else:
             run(args)
-    except (ValueError, OSError) as err:           # DatasetError is a ValueError
+    except (ValueError, OSError) as err:           # ep.DatasetError is a ValueError
         print(f"sims.py {args.command}: error: {err}", file=sys.stderr)
         return 2
     return 0
@@ -1382,8 +995,6 @@ def run(args):
     """Generate a data set from the command line, with progress on stderr and a summary line."""
     check_output(args.out, (".npz",))
     params = _parse_settings(args.command, args.set, args.variant)
-    _check_arguments(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
-                     args.seed, params, args.workers, args.variant)
     for flag, value in (("--perception-noise", args.perception_noise), ("--motor-noise", args.motor_noise)):
         if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"{flag} {value}: expected a standard deviation, a finite number >= 0")
@@ -1401,7 +1012,7 @@ def run(args):
     data = simulate(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
                     args.seed, params, workers=args.workers, progress=progress, variant=args.variant,
                     noise=noise)
-    save(args.out, data)
+    ep.save(args.out, data)
     size = os.path.getsize(args.out)
     print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x "
           f"{args.agents} agents "

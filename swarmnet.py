@@ -28,7 +28,7 @@ import typing
 
 import numpy as np
 
-import sims
+import episodes as ep
 
 
 # Shape legend: B batch, W window (time steps in), P predicted steps, N nodes, A agents,
@@ -208,7 +208,7 @@ def mlp_backward(dout, cache):
 
 # ---- 2. Configuration and parameters ----------------------------------------------------------
 
-EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (sims.edge_types)
+EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (ep.edge_types)
 CONTEXT_EDGE_TYPES = (1, 2)   # the edges from context nodes, which Config.context=False drops
 AGGREGATIONS = ("sum", "mean", "attention")
 READOUTS = ("change", "kinematic")
@@ -462,7 +462,7 @@ class Graph:
     @classmethod
     def build(cls, node_kind, edge_type, dtype=np.float32):
         node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
-        agents = np.flatnonzero(node_kind == sims.AGENT)
+        agents = np.flatnonzero(node_kind == ep.AGENT)
         position = np.full(len(node_kind), -1)
         position[agents] = np.arange(len(agents))
         src, dst, into_agents, from_nodes, mean_into = {}, {}, {}, {}, {}
@@ -475,7 +475,7 @@ class Graph:
             from_nodes[t][s, np.arange(len(s))] = 1
             degree = np.maximum(into_agents[t].sum(axis=1, keepdims=True), 1)     # (A, 1)
             mean_into[t] = (into_agents[t] / degree).astype(dtype)
-        return cls(agents, np.flatnonzero(node_kind != sims.AGENT), np.flatnonzero(node_kind == sims.OBSTACLE),
+        return cls(agents, np.flatnonzero(node_kind != ep.AGENT), np.flatnonzero(node_kind == ep.OBSTACLE),
                    src, dst, into_agents, from_nodes, mean_into)
 
     def collect(self, aggregation):
@@ -581,15 +581,15 @@ class BatchGraph:
         edge_type (B, N, N) (e.g. who sees whom at that moment; robots.py's decentralised swarm)."""
         node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
         B, N = len(edge_type), len(node_kind)
-        agents = np.flatnonzero(node_kind == sims.AGENT)
+        agents = np.flatnonzero(node_kind == ep.AGENT)
         position = np.full(N, -1)
         position[agents] = np.arange(len(agents))
         flat_src, flat_dst = {}, {}
         for t in EDGE_TYPES:
             window, src, dst = np.nonzero(edge_type == t)                                  # (E,) each
             flat_src[t], flat_dst[t] = window * N + src, window * len(agents) + position[dst]
-        return cls._assemble(agents, np.flatnonzero(node_kind != sims.AGENT),
-                             np.flatnonzero(node_kind == sims.OBSTACLE), B, flat_src, flat_dst, dtype)
+        return cls._assemble(agents, np.flatnonzero(node_kind != ep.AGENT),
+                             np.flatnonzero(node_kind == ep.OBSTACLE), B, flat_src, flat_dst, dtype)
 
     @classmethod
     def _assemble(cls, agents, context, obstacles, B, flat_src, flat_dst, dtype):
@@ -1001,7 +1001,7 @@ def node_kinds(data):
 
 
 def _agent_mask(data):
-    return node_kinds(data) == sims.AGENT
+    return node_kinds(data) == ep.AGENT
 
 
 def measure_scales(data, episodes, dtype=np.float32):
@@ -1205,7 +1205,7 @@ def _fine_tuning_start(init, config, dts):
 def _agent_counts(files):
     """The number of agents in each file's first episode."""
     first_kinds = [np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])[0] for one in files]
-    return [int((kinds == sims.AGENT).sum()) for kinds in first_kinds]
+    return [int((kinds == ep.AGENT).sum()) for kinds in first_kinds]
 
 
 def resume(path, data, max_minutes=None, log=print, kinds=None):
@@ -1435,14 +1435,14 @@ def save_checkpoint(path, model, state=None):
                                                             "losses", "windows", "done", "elapsed_s", "finished")}
         progress.update(adam_t=state.adam.get("t", 0), rng=state.rng.bit_generator.state)
         arrays["resume"] = np.array(json.dumps(progress))
-    sims.write_npz(path, arrays)
+    ep.write_npz(path, arrays)
 
 
 def _read_checkpoint(path, kinds=None):
     """A checkpoint's arrays, its Model, and the expected shape of every weight. `kinds` maps each
     model kind's ARCH to its Config class (baselines.py passes its own); default: SwarmNet only."""
     kinds = {Config.ARCH: Config} if kinds is None else kinds
-    arrays = sims.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
+    arrays = ep.read_npz(path, CheckpointError, "a SwarmNet checkpoint")
     found = str(arrays.get("format", ""))
     if not found.startswith("swarmnet-checkpoint"):
         raise CheckpointError(f"'{path}': not a SwarmNet checkpoint (no 'format' key saying "

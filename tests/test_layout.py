@@ -10,7 +10,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LONGEST = 60
 
 # Every module, each importing only modules before it: the house from the simulators up.
-ORDER = ("paper", "sims", "gradcheck", "swarmnet", "evaluation", "sampling", "plots", "bench", "cli",
+ORDER = ("paper", "episodes", "sims", "gradcheck", "swarmnet", "evaluation", "sampling", "plots", "bench", "cli",
          "baselines", "robots", "experiments")
 
 
