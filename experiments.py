@@ -198,14 +198,18 @@ def train_step(work, arch, data, episodes, seed, scale, changes=(), stem=None):
     tag = "-".join(map(str, scale.epochs))
     files = [data] if isinstance(data, str) else list(data)
     stem = stem or os.path.splitext(os.path.basename(files[0]))[0]
-    flags = {field: flag for flag, field in bl.NRI_FLAGS.items()}               # named as the flags, as
-    suffix = "".join(f"{flags[name][2:].replace('-', '')}{value}" for name, value in changes)   # results/ does
+    flags = {field: flag[2:] for flag, field in bl.NRI_FLAGS.items()}          # NRI's fields named as flags
+    suffix = "".join(f"{flags.get(name, name).replace('-', '')}{_as_text(value)}" for name, value in changes)
     out = os.path.join(work, f"{stem}__{arch}{suffix}__e{tag}__seed{seed}.npz")
     horizons, epochs = curriculum(arch, scale)
     changes = tuple(changes) + scale.changes + (scale.lstm_changes if arch == "lstm" else ())
     return Step("train", out, dict(data=files, seed=seed, epochs=epochs, horizons=horizons, arch=arch,
                                    changes=changes), tuple(files), work=0.8 * episodes * window_steps(arch, scale),
                 label=f"{NAMES[arch]} on {stem}, seed {seed}")
+
+
+def _as_text(value):
+    return "-".join(map(str, value)) if isinstance(value, tuple) else str(value)
 
 
 def eval_step(model, data, horizons):

@@ -127,7 +127,7 @@ def test_the_experiments_train_and_evaluate_a_file_with_own_graphs(chaser, tmp_p
     data = str(tmp_path / "chaser.npz")
     ep.save(data, chaser)
     scale = dataclasses.replace(ex.SCALES["tiny"], horizons=(1, 3), epochs=(1, 1))
-    step = ex.train_step(str(tmp_path), "swarmnet", data, 30, 0, scale, extra=("--batch", "300"))   # > 256
+    step = ex.train_step(str(tmp_path), "swarmnet", data, 30, 0, scale, changes=(("batch", (300,)),))   # > 256
     trained, ran = ex.run_step(step, log=quiet)
     assert ran
     table, _ = ex.run_step(ex.eval_step(trained, data, (1, 5)), log=quiet)
