@@ -3,6 +3,7 @@ and none reaches into another's private names or its command line (each check wi
 control: a source it must refuse)."""
 import ast
 import os
+import re
 
 import pytest
 
@@ -48,8 +49,11 @@ def reaches_in(module_tree, known):
             and (node.attr.startswith("_") or node.attr == "main")]
 
 
-def test_every_module_has_its_place_in_the_order():
+def test_every_module_has_its_place_in_the_order_and_the_readme_maps_them_in_it():
     assert set(modules()) == set(ORDER), "add the module to ORDER, above every module that imports it"
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as f:
+        mapped = re.findall(r"^\| `([a-z_]+)\.py` \|", f.read(), flags=re.MULTILINE)
+    assert tuple(mapped) == ORDER
 
 
 @pytest.mark.parametrize("name", ORDER)
