@@ -350,18 +350,22 @@ def waves(steps):
     return [[s for s, n in zip(steps, level) if n == wave] for wave in range(max(level, default=-1) + 1)]
 
 
-def _wait(futures, log, report_every):
-    """The workers' results as they finish; while they run, every `report_every` seconds, the last
-    line of each running step's log if it has moved on."""
-    reported = {}
-    pending = set(futures)
-    while pending:
-        finished, pending = cf.wait(pending, timeout=report_every, return_when=cf.FIRST_COMPLETED)
-        yield from finished
-        for future in pending if not finished else ():
-            step = futures[future]
+def _wave(pool, name, wave, jobs, stop, log, report_every):
+    """Run the steps of one wave on the pool, at most `jobs` at a time, so that once `stop()` is
+    true nothing new starts; yields (step, future) as each finishes, and every `report_every`
+    seconds without one, the last line of each running step's log if it has moved on."""
+    waiting, running, reported = list(wave), {}, {}
+    while running or (waiting and not stop()):
+        while waiting and len(running) < jobs and not stop():
+            step = waiting.pop(0)
+            running[pool.submit(_run_in_worker, step)] = step
+            log(f"[{name}] start: {step.label}  (output: {step_log(step)})")
+        finished, _ = cf.wait(running, timeout=report_every, return_when=cf.FIRST_COMPLETED)
+        for future in finished:
+            yield running.pop(future), future
+        for step in running.values() if not finished else ():
             line = _last_line(step_log(step))
-            if future.running() and line and line != reported.get(step.out):
+            if line and line != reported.get(step.out):
                 log(f"  running {step.label}: {line}")
                 reported[step.out] = line
 
@@ -372,37 +376,30 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
     goes to step_log(step). If a step fails, nothing new starts, the running steps finish (their
     files are kept either way) and ExperimentError names the failure; a rerun goes on from there."""
     results, failed, started, done_work, spent = {}, [], time.perf_counter(), 0.0, 0.0
-    done = 0
     with one_blas_thread(), cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         for wave in waves(steps):
             for step in [s for s in wave if _made(s)]:                 # read back here: no worker needed
-                results[step.out], done = run_step(step, log)[0], done + 1
+                results[step.out] = run_step(step, log)[0]
                 if step.kind != "data":
                     log(f"[{name}] already made: read back: {step.label}")
-            futures = {pool.submit(_run_in_worker, s): s for s in wave if s.out not in results}
-            for step in futures.values():
-                log(f"[{name}] start: {step.label}  (output: {step_log(step)})")
-            for future in _wait(futures, log, report_every):
-                step = futures[future]
+            for step, future in _wave(pool, name, [s for s in wave if s.out not in results], jobs,
+                                      lambda: failed, log, report_every):
                 try:
                     results[step.out], ran, seconds = future.result()
                 except Exception as err:                               # the step's own error, or a dead worker
                     failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
                     log(f"[{name}] FAILED: {failed[-1]}")
-                    for other in futures:
-                        other.cancel()                                 # those not started yet
                     continue
-                done += 1
                 if ran and step.work:
                     done_work, spent = done_work + step.work, spent + seconds
                 rate = done_work / spent if spent > 0 else None        # window-steps per second per worker
                 left = sum(s.work for s in steps if s.out not in results)
                 eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
-                log(f"[{name}] done in {sn.clock(seconds)}: {step.label}  ({done} of {len(steps)} steps done, "
-                    f"{sn.clock(time.perf_counter() - started)} elapsed{eta})")
+                log(f"[{name}] done in {sn.clock(seconds)}: {step.label}  ({len(results)} of {len(steps)} steps "
+                    f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
             if failed:
-                raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed)
-                                      + f". The {done} finished steps are kept: rerun the same command to go on.")
+                raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed) + f". The "
+                                      f"{len(results)} finished steps are kept: rerun the same command to go on.")
     total = sum(s.work for s in steps)
     log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)} with {jobs} workers"
         + (f" ({total:,.0f} window-steps of training)" if total else ""))

@@ -149,11 +149,13 @@ def test_a_failed_step_in_a_worker_stops_new_steps_keeps_the_finished_ones_and_s
     good = ex.data_step(str(tmp_path), "boids", "authors", 4, 0)
     bad = ex.data_step(str(tmp_path), "boids", "authors", 4, 1)
     bad.args["episodes"] = 0
+    waiting = [ex.data_step(str(tmp_path), "boids", "authors", 4000, seed) for seed in (2, 3, 4)]   # same wave
     after = ex.train_step(str(tmp_path), "swarmnet", bad.out, 4, 0, ex.SCALES["tiny"])
     logs = []
     with pytest.raises(ex.ExperimentError, match="1 step.s. failed: 4 episodes of Boids .* rerun the same command"):
-        ex.run_parallel("test", [good, bad, after], 2, logs.append)
+        ex.run_parallel("test", [bad, good, *waiting, after], 2, logs.append)
     assert os.path.exists(good.out) and not os.path.exists(bad.out) and not os.path.exists(after.out)
+    assert sum(os.path.exists(step.out) for step in waiting) < len(waiting)   # not all started after the failure
     assert any("FAILED" in line for line in logs) and not any(after.label in line for line in logs)
     assert "episodes = 0: expected a whole number" in open(ex.step_log(bad)).read()   # the worker's own error
 
