@@ -679,7 +679,7 @@ EXPERIMENTS = {
 
 
 def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
-    """Run experiment `name` (resuming whatever an earlier run left) with `jobs` worker processes
+    """Run experiment `name` (going on from whatever a stopped run left) with `jobs` worker processes
     and write OUT/NAME.json and OUT/NAME.md; returns the JSON's dictionary."""
     if name not in EXPERIMENTS:
         raise ValueError(f"experiment {name!r}: expected one of {', '.join(EXPERIMENTS)}")
@@ -725,7 +725,7 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
                 f"measured them (on {record['environment']['cpus']} CPUs, shared with whatever else ran; "
                 f"the JSON has each); this run took {sn.clock(record['wall_seconds_this_run'])}"
                 + (f" with {jobs} worker processes" if jobs > 1 else "") + ", reading back "
-                "what earlier runs had made. Cells are the mean ± sample standard deviation over the seeds.",
+                "what the runs before it had made. Cells are the mean ± sample standard deviation over the seeds.",
                 "", "```", *[s.command for s in steps if s.kind in ("data", "train")], "```", ""]
     with open(os.path.join(out, f"{name}.md"), "w") as f:
         f.write("\n".join(lines + commands))
