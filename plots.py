@@ -1,5 +1,5 @@
-"""plots.py: the pictures: a rollout over the truth, a learning curve, error against swarm size,
-and SwarmNet+'s sampled futures. Only this module imports matplotlib, and only when it draws.
+"""plots.py: a trained model's pictures: a rollout over the truth, a learning curve, error against
+swarm size, and SwarmNet+'s sampled futures. matplotlib is imported only when a picture is drawn.
 """
 import numpy as np
 
