@@ -136,9 +136,12 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
     checkpoint at `out` is resumed to the same weights as a run that never stopped; `max_minutes`
     is a budget after which training stops cleanly, resumable."""
     files = [ep.load(path) for path in data]
-    if os.path.exists(out) and _finished(out) is False:
+    finished = _finished(out) if os.path.exists(out) else True
+    if finished is False:
         log(f"  resuming {out}")
         return sn.resume(out, files, max_minutes, log, bl.KINDS)
+    if finished is None:
+        log(f"  {out} cannot be read as a checkpoint: training it afresh")
     start = None if init is None else sn.load_checkpoint(init, bl.KINDS)
     config = bl.arch_config(arch) if start is None else start.config
     config = dataclasses.replace(config, **dict(changes)).with_curriculum(horizons, epochs).check()
@@ -262,8 +265,6 @@ def run_step(step, log=print):
     """Make what `step` makes, unless it is there: returns (what it made, whether it ran)."""
     ran = not _made(step)
     if ran:
-        if step.kind == "train" and os.path.exists(step.out) and _finished(step.out) is None:
-            log(f"  {step.out} cannot be read as a checkpoint: training it afresh")
         MAKERS[step.kind](step.out, **step.args, log=log)
     if step.kind in ("eval", "sizes"):
         with open(step.out) as f:

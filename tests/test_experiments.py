@@ -185,6 +185,19 @@ def test_an_interrupted_training_is_resumed_to_its_end(tmp_path):
     assert any("resuming" in line for line in logs) and ex._finished(train.out) is True
 
 
+def test_a_damaged_checkpoint_is_trained_afresh(tmp_path):
+    scale = ex.SCALES["tiny"]
+    data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
+    ex.run_step(data, log=quiet)
+    train = ex.train_step(str(tmp_path), "swarmnet", data.out, scale.episodes, 0, scale)
+    with open(train.out, "wb") as f:
+        f.write(b"not a checkpoint")
+    logs = []
+    assert ex.run_step(train, logs.append)[1] is True
+    assert any("cannot be read as a checkpoint: training it afresh" in line for line in logs)
+    assert ex._finished(train.out) is True
+
+
 def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
     for argv, message in ((["table1", "--seeds", "0"], "--seeds 0: expected a whole number"),
                           (["table9"], "invalid choice: 'table9'"),
