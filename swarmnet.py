@@ -439,6 +439,15 @@ def mlp_layers(params, prefix, count):
 
 # ---- 3. The graph ------------------------------------------------------------------------------
 
+def _nodes(node_kind):
+    """A layout's node indices: (agents, context, obstacles, position), where position[n] is node
+    n's place among the agents (-1 for a context node)."""
+    agents = np.flatnonzero(node_kind == ep.AGENT)
+    position = np.full(len(node_kind), -1)
+    position[agents] = np.arange(len(agents))
+    return agents, np.flatnonzero(node_kind != ep.AGENT), np.flatnonzero(node_kind == ep.OBSTACLE), position
+
+
 @dataclasses.dataclass(frozen=True)
 class Graph:
     """The edges of one node layout, and the one-hot matrices that move vectors along them.
@@ -450,6 +459,8 @@ class Graph:
     `into_agents[t]` with each row divided by its agent's number of incoming edges of type t: the
     mean instead of the sum, which does not grow with the swarm (Config.aggregation).
     """
+    node_kind: np.ndarray     # (N,)
+    edge_type: np.ndarray     # (N, N), edge_type[src, dst]
     agents: np.ndarray        # (A,) node index of each agent
     context: np.ndarray       # (N - A,) node index of each goal or obstacle
     obstacles: np.ndarray     # node index of each obstacle
@@ -462,9 +473,7 @@ class Graph:
     @classmethod
     def build(cls, node_kind, edge_type, dtype=np.float32):
         node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
-        agents = np.flatnonzero(node_kind == ep.AGENT)
-        position = np.full(len(node_kind), -1)
-        position[agents] = np.arange(len(agents))
+        agents, context, obstacles, position = _nodes(node_kind)
         src, dst, into_agents, from_nodes, mean_into = {}, {}, {}, {}, {}
         for t in EDGE_TYPES:
             s, d = np.nonzero(edge_type == t)
@@ -475,8 +484,7 @@ class Graph:
             from_nodes[t][s, np.arange(len(s))] = 1
             degree = np.maximum(into_agents[t].sum(axis=1, keepdims=True), 1)     # (A, 1)
             mean_into[t] = (into_agents[t] / degree).astype(dtype)
-        return cls(agents, np.flatnonzero(node_kind != ep.AGENT), np.flatnonzero(node_kind == ep.OBSTACLE),
-                   src, dst, into_agents, from_nodes, mean_into)
+        return cls(node_kind, edge_type, agents, context, obstacles, src, dst, into_agents, from_nodes, mean_into)
 
     def collect(self, aggregation):
         """The (A, E_t) matrices that gather each type's messages into the agents: sum or mean."""
@@ -525,37 +533,17 @@ class Graph:
 
 
 @dataclasses.dataclass(frozen=True)
-class LayoutTable:
-    """The edge layouts of one swarm shape (the same nodes and node kinds; edges that differ from
-    episode to episode), padded into arrays so that a batch's edges are gathered without a loop."""
-    graphs: list              # one Graph per layout; all share agents, context and obstacles
-    src: dict                 # t -> (L, E_max) source node of each edge, padded
-    dst: dict                 # t -> (L, E_max) destination agent, padded
-    valid: dict               # t -> (L, E_max) which entries are edges
-
-    @classmethod
-    def build(cls, graphs):
-        src, dst, valid = {}, {}, {}
-        for t in EDGE_TYPES:
-            counts = np.array([len(g.src[t]) for g in graphs])
-            valid[t] = np.arange(counts.max(initial=0))[None, :] < counts[:, None]            # (L, E_max)
-            src[t], dst[t] = np.zeros(valid[t].shape, dtype=int), np.zeros(valid[t].shape, dtype=int)
-            src[t][valid[t]] = np.concatenate([g.src[t] for g in graphs])
-            dst[t][valid[t]] = np.concatenate([g.dst[t] for g in graphs])
-        return cls(list(graphs), src, dst, valid)
-
-
-@dataclasses.dataclass(frozen=True)
 class BatchGraph:
-    """The edges of a batch whose windows have different edges (a chaser's chase graphs): every
-    edge in one flat list, from node flat_src[t][e] of the batch's B*N nodes to agent
-    flat_dst[t][e] of its B*A agents, with sparse matrices that sum along them. It answers the
-    graph step's questions as Graph does.
+    """The edges of a batch whose windows share their nodes but not their edges (the chaser's
+    chase graphs, who sees whom among robots): every edge in one flat list, from node flat_src[t][e]
+    of the batch's B*N nodes to agent flat_dst[t][e] of its B*A agents, window by window, with
+    sparse matrices that sum along them. It answers the graph step's questions as Graph does.
     """
+    node_kind: np.ndarray     # (N,)
+    edge_type: np.ndarray     # (B, N, N), each window's edge_type[src, dst]
     agents: np.ndarray
     context: np.ndarray
     obstacles: np.ndarray
-    windows: int
     flat_src: dict            # t -> (E,)
     flat_dst: dict            # t -> (E,)
     into_agents: dict         # t -> (B*A, E) sparse one-hot
@@ -563,65 +551,37 @@ class BatchGraph:
     from_nodes: dict          # t -> (B*N, E) sparse one-hot
 
     @classmethod
-    def build(cls, table, layout, dtype=np.float32):
-        """The batch graph of windows whose layouts are table.graphs[layout[b]]; layout (B,)."""
-        first = table.graphs[0]
-        B, A, N = len(layout), len(first.agents), len(first.agents) + len(first.context)
-        flat_src, flat_dst = {}, {}
-        window = np.arange(B)[:, None]                                                     # (B, 1)
-        for t in EDGE_TYPES:
-            valid = table.valid[t][layout]                                                 # (B, E_max)
-            flat_src[t] = (table.src[t][layout] + window * N)[valid]                       # (E,)
-            flat_dst[t] = (table.dst[t][layout] + window * A)[valid]
-        return cls._assemble(first.agents, first.context, first.obstacles, B, flat_src, flat_dst, dtype)
-
-    @classmethod
     def from_edge_types(cls, node_kind, edge_type, dtype=np.float32):
         """The batch graph of windows that share node_kind (N,) but each have their own edges,
-        edge_type (B, N, N) (e.g. who sees whom at that moment; robots.py's decentralised swarm)."""
+        edge_type (B, N, N)."""
+        from scipy import sparse
         node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
-        B, N = len(edge_type), len(node_kind)
-        agents = np.flatnonzero(node_kind == ep.AGENT)
-        position = np.full(N, -1)
-        position[agents] = np.arange(len(agents))
-        flat_src, flat_dst = {}, {}
+        (B, N, _), (agents, context, obstacles, position) = edge_type.shape, _nodes(node_kind)
+        A = len(agents)
+        flat_src, flat_dst, into_agents, mean_into, from_nodes = {}, {}, {}, {}, {}
         for t in EDGE_TYPES:
             window, src, dst = np.nonzero(edge_type == t)                                  # (E,) each
-            flat_src[t], flat_dst[t] = window * N + src, window * len(agents) + position[dst]
-        return cls._assemble(agents, np.flatnonzero(node_kind != ep.AGENT),
-                             np.flatnonzero(node_kind == ep.OBSTACLE), B, flat_src, flat_dst, dtype)
-
-    @classmethod
-    def _assemble(cls, agents, context, obstacles, B, flat_src, flat_dst, dtype):
-        """The sparse sums along a batch's flat edge lists."""
-        from scipy import sparse
-        A, N = len(agents), len(agents) + len(context)
-        into_agents, mean_into, from_nodes = {}, {}, {}
-        for t in EDGE_TYPES:
-            edges = np.arange(len(flat_src[t]))
-            ones = np.ones(len(edges), dtype=dtype)
+            flat_src[t], flat_dst[t] = window * N + src, window * A + position[dst]
+            edges, ones = np.arange(len(src)), np.ones(len(src), dtype=dtype)
             into_agents[t] = sparse.csr_matrix((ones, (flat_dst[t], edges)), shape=(B * A, len(edges)))
             degree = np.maximum(np.bincount(flat_dst[t], minlength=B * A), 1)
             mean_into[t] = sparse.csr_matrix(((1 / degree[flat_dst[t]]).astype(dtype), (flat_dst[t], edges)),
                                              shape=(B * A, len(edges)))
             from_nodes[t] = sparse.csr_matrix((ones, (flat_src[t], edges)), shape=(B * N, len(edges)))
-        return cls(agents, context, obstacles, B, flat_src, flat_dst, into_agents, mean_into, from_nodes)
+        return cls(node_kind, edge_type, agents, context, obstacles, flat_src, flat_dst, into_agents, mean_into,
+                   from_nodes)
+
+    @property
+    def windows(self):
+        return len(self.edge_type)
 
     def has(self, t):
         return len(self.flat_src[t]) > 0
 
     def part(self, start, stop):
-        """The batch graph of windows start .. stop - 1 alone (a micro-batch of this batch): their
-        edges, numbered from that part's first node and agent. Edges are stored window by window."""
-        A, N = len(self.agents), len(self.agents) + len(self.context)
-        stop = min(stop, self.windows)
-        flat_src, flat_dst = {}, {}
-        for t in EDGE_TYPES:
-            first, last = np.searchsorted(self.flat_dst[t], [start * A, stop * A])
-            flat_src[t] = self.flat_src[t][first:last] - start * N
-            flat_dst[t] = self.flat_dst[t][first:last] - start * A
-        return self._assemble(self.agents, self.context, self.obstacles, stop - start, flat_src, flat_dst,
-                              self.into_agents[EDGE_TYPES[0]].dtype)
+        """The batch graph of windows start .. stop - 1 alone (a micro-batch of this batch)."""
+        return BatchGraph.from_edge_types(self.node_kind, self.edge_type[start:stop],
+                                          self.into_agents[EDGE_TYPES[0]].dtype)
 
     def from_sources(self, x, t):                                  # (B, N, H) -> (E, H)
         return np.take(x.reshape(-1, x.shape[-1]), self.flat_src[t], axis=0)
@@ -977,20 +937,19 @@ def graph_groups(data):
 
 
 def shape_groups(groups, episodes):
-    """graph_groups() gathered by swarm shape (the same nodes and kinds, any edges): [(LayoutTable,
-    episode indices, layout (episodes,): each episode's place in the table, -1 if not in it)].
-    Windows of one shape can share a batch whatever their edges (a BatchGraph)."""
+    """graph_groups() gathered by swarm shape (the same node kinds, any edges): [(graphs, edge types
+    (L, N, N) of those L layouts, episode indices, layout (episodes,): each episode's place among
+    them, -1 if not there)]. Windows of one shape can share a batch whatever their edges (a BatchGraph)."""
     shapes = {}
     for graph, members in groups:
-        key = (len(graph.agents) + len(graph.context), graph.agents.tobytes(), graph.obstacles.tobytes())
-        shapes.setdefault(key, []).append((graph, members))
+        shapes.setdefault(graph.node_kind.tobytes(), []).append((graph, members))
     result = []
     for layouts in shapes.values():
         layout = np.full(episodes, -1)
         for i, (_, members) in enumerate(layouts):
             layout[members] = i
-        result.append((LayoutTable.build([g for g, _ in layouts]), np.sort(np.concatenate([m for _, m in layouts])),
-                       layout))
+        result.append(([g for g, _ in layouts], np.stack([g.edge_type for g, _ in layouts]),
+                       np.sort(np.concatenate([m for _, m in layouts])), layout))
     return result
 
 
@@ -1091,7 +1050,7 @@ def _batches(parts, config, horizon, batch, rng):
     and one swarm shape; a batch whose windows have different edges gets a BatchGraph."""
     batches = []
     for p, part in enumerate(parts):
-        for table, members, layout in part.shapes:
+        for graphs, edges, members, layout in part.shapes:
             index = window_index(np.intersect1d(members, part.split["train"]), part.states.shape[1],
                                  config.window, horizon)
             index = index[rng.permutation(len(index))]
@@ -1099,7 +1058,8 @@ def _batches(parts, config, horizon, batch, rng):
                 rows = index[i:i + batch]
                 which = layout[rows[:, 0]]
                 one = (which == which[0]).all()
-                batches.append((p, table.graphs[which[0]] if one else BatchGraph.build(table, which), rows))
+                graph = graphs[which[0]] if one else BatchGraph.from_edge_types(graphs[0].node_kind, edges[which])
+                batches.append((p, graph, rows))
     order = rng.permutation(len(batches))
     return [batches[i] for i in order]
 

@@ -247,7 +247,8 @@ def chase_layouts(rng, count, agents=4, hears=1):
 def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggregation):
     graphs = chase_layouts(rng, 3, hears=2)                         # two each: attention has a choice
     layout = np.array([0, 2, 1, 2, 0])
-    batch_graph = sn.BatchGraph.build(sn.LayoutTable.build(graphs), layout, dtype=np.float64)
+    batch_graph = sn.BatchGraph.from_edge_types(graphs[0].node_kind, np.stack([graphs[w].edge_type for w in layout]),
+                                                dtype=np.float64)
     config = dataclasses.replace(TINY, aggregation=aggregation)
     params, scales = random_params(config, rng), random_scales(rng)
     window = rng.standard_normal((5, config.window, 4, 4))
@@ -263,17 +264,13 @@ def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggreg
 
 
 @pytest.mark.parametrize("aggregation", ["sum", "mean", "attention"])
-def test_a_batch_graph_from_each_windows_edge_types_is_the_one_from_their_layouts(rng, aggregation):
+def test_a_batch_graph_with_context_edges_computes_what_each_window_computes_on_its_own(rng, aggregation):
     # Goal, obstacle and 4 agents; each window drops edges at random (robots.py's decentralised swarm).
     kind = np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * 4)
     full = ep.edge_types(kind)
     edge_type = np.where(rng.random((5,) + full.shape) < 0.6, full, ep.NO_EDGE)   # (5, N, N)
     graphs = [sn.Graph.build(kind, e, dtype=np.float64) for e in edge_type]
-    from_layouts = sn.BatchGraph.build(sn.LayoutTable.build(graphs), np.arange(5), dtype=np.float64)
     from_edges = sn.BatchGraph.from_edge_types(kind, edge_type, dtype=np.float64)
-    for t in sn.EDGE_TYPES:
-        np.testing.assert_array_equal(from_edges.flat_src[t], from_layouts.flat_src[t])
-        np.testing.assert_array_equal(from_edges.flat_dst[t], from_layouts.flat_dst[t])
     config = dataclasses.replace(TINY, aggregation=aggregation)
     params, scales = random_params(config, rng), random_scales(rng)
     window = rng.standard_normal((5, config.window, len(kind), 4))
@@ -284,7 +281,8 @@ def test_a_batch_graph_from_each_windows_edge_types_is_the_one_from_their_layout
 
 def batch_graph_step_error(rng, backward=sn.step_backward):
     graphs = chase_layouts(rng, 2)
-    graph = sn.BatchGraph.build(sn.LayoutTable.build(graphs), np.array([0, 1, 1]), dtype=np.float64)
+    graph = sn.BatchGraph.from_edge_types(graphs[0].node_kind, np.stack([graphs[w].edge_type for w in (0, 1, 1)]),
+                                          dtype=np.float64)
     params, scales = random_params(TINY, rng), random_scales(rng)
     window = rng.standard_normal((3, TINY.window, 4, 4))
     G = rng.standard_normal((3, 4, 4))
