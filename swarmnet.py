@@ -320,46 +320,50 @@ class Config:
         return dataclasses.replace(self, **changes)
 
     def check(self):
-        """Raise ValueError naming the first field that no model can be built or trained with."""
-        whole = lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool)
-        number = lambda v: isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and np.isfinite(v)
-        for name in ("conv", "edge", "node"):
-            widths = getattr(self, name)
-            empty_ok = name == "conv"                              # no Conv1D: the last state only
-            if (not isinstance(widths, tuple) or not (widths or empty_ok)
-                    or not all(whole(w) and w >= 1 for w in widths)):
-                expected = "zero or more" if empty_ok else "one or more"
-                raise ConfigError(name, widths, f"{expected} layer widths >= 1")
-        if not isinstance(self.context, (bool, np.bool_)):
-            raise ConfigError("context", self.context, "True or False")
-        if self.aggregation not in AGGREGATIONS:
-            raise ConfigError("aggregation", self.aggregation, f"one of {', '.join(AGGREGATIONS)}")
-        if not (whole(self.kernel) and self.kernel >= 1):
-            raise ConfigError("kernel", self.kernel, "a whole number >= 1")
-        if not (number(self.dropout) and 0 <= self.dropout < 1):
-            raise ConfigError("dropout", self.dropout, "a probability in [0, 1)")
-        for name in ("weight_decay", "input_noise", "clip_norm"):
-            if not (number(getattr(self, name)) and getattr(self, name) >= 0):
-                raise ConfigError(name, getattr(self, name), "a number >= 0")
-        if self.readout not in READOUTS:
-            raise ConfigError("readout", self.readout, f"one of {', '.join(READOUTS)}")
-        if not (isinstance(self.trainable, tuple) and all(isinstance(g, str) for g in self.trainable)):
-            raise ConfigError("trainable", self.trainable, "a tuple of weight groups' names")
-        if self.trainable:
-            groups = sorted({weight_group(name) for name in self.layout()})
-            unknown = [g for g in self.trainable if g not in groups]
-            if unknown:
-                raise ConfigError("trainable", unknown[0], f"weight groups of this model: {', '.join(groups)}")
-        stages = len(self.horizons) if isinstance(self.horizons, tuple) else -1
+        """Raise ConfigError naming the first field that no model can be built or trained with."""
+        stages = len(self.horizons) if isinstance(self.horizons, tuple) else 0
+        rules = [("conv", widths(self.conv, 0), "zero or more layer widths >= 1"),
+                 ("edge", widths(self.edge, 1), "one or more layer widths >= 1"),
+                 ("node", widths(self.node, 1), "one or more layer widths >= 1"),
+                 ("context", isinstance(self.context, (bool, np.bool_)), "True or False"),
+                 ("aggregation", self.aggregation in AGGREGATIONS, f"one of {', '.join(AGGREGATIONS)}"),
+                 ("kernel", whole(self.kernel) and self.kernel >= 1, "a whole number >= 1"),
+                 ("dropout", number(self.dropout) and 0 <= self.dropout < 1, "a probability in [0, 1)")]
+        rules += [(name, number(getattr(self, name)) and getattr(self, name) >= 0, "a number >= 0")
+                  for name in ("weight_decay", "input_noise", "clip_norm")]
+        rules += [("readout", self.readout in READOUTS, f"one of {', '.join(READOUTS)}"),
+                  ("trainable", isinstance(self.trainable, tuple) and all(isinstance(g, str) for g in self.trainable),
+                   "a tuple of weight groups' names")]
         for name in ("horizons", "epochs", "batch", "lr"):
             values = getattr(self, name)
-            if not isinstance(values, tuple) or len(values) != stages or stages < 1:
-                raise ConfigError(name, values, "one value per curriculum stage, as many as horizons")
+            rules.append((name, isinstance(values, tuple) and len(values) == stages > 0,
+                          "one value per curriculum stage, as many as horizons"))
             good = (lambda v: number(v) and v > 0) if name == "lr" else (lambda v: whole(v) and v >= 1)
-            if not all(good(v) for v in values):
-                expected = "numbers > 0" if name == "lr" else "whole numbers >= 1"
-                raise ConfigError(name, values, expected)
+            rules.append((name, isinstance(values, tuple) and all(good(v) for v in values),
+                          "numbers > 0" if name == "lr" else "whole numbers >= 1"))
+        for name, holds, expected in rules:
+            if not holds:
+                raise ConfigError(name, getattr(self, name), expected)
+        groups = sorted({weight_group(name) for name in self.layout()}) if self.trainable else []
+        unknown = [g for g in self.trainable if g not in groups]
+        if unknown:
+            raise ConfigError("trainable", unknown[0], f"weight groups of this model: {', '.join(groups)}")
         return self
+
+
+def whole(value):
+    """Whether a configuration value is a whole number (and not a bool)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def number(value):
+    """Whether a configuration value is a finite number (and not a bool)."""
+    return isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and bool(np.isfinite(value))
+
+
+def widths(value, least):
+    """Whether a configuration value is a tuple of at least `least` layer widths, each >= 1."""
+    return isinstance(value, tuple) and len(value) >= least and all(whole(w) and w >= 1 for w in value)
 
 
 CONFIGS = {
