@@ -2,9 +2,9 @@
 
 Read it top to bottom: layers (each forward beside its backward) -> configuration -> the graph
 (one layout, or a batch of layouts) -> the graph step -> rollout and backpropagation through time
--> loss and Adam -> windows -> the training loop -> the checkpoint file. Evaluation is in
-evaluation.py, SwarmNet+'s sampling in sampling.py, pictures in plots.py, speed in bench.py and
-the command line (`python swarmnet.py --help`) in cli.py.
+-> loss and Adam -> windows -> the training loop; then resuming, fine-tuning and the checkpoint
+file. Evaluation is in evaluation.py, SwarmNet+'s sampling in sampling.py, pictures in plots.py,
+speed in bench.py and the command line (`python swarmnet.py --help`) in cli.py.
 
 The network (paper Fig. 3): a Conv1D encoder over each node's window of W = 7 states, one message
 MLP per edge type (goal -> agent, obstacle -> agent, agent -> agent) on [h_src, h_dst], a sum of
@@ -1149,47 +1149,10 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     return _run_curriculum(files, model, state, out, max_minutes, log)
 
 
-def _fine_tuning_start(init, config, dts):
-    """The weights a fine-tuning starts from: a copy of `init`'s, which must fit `config`."""
-    if type(init.config) is not type(config):
-        raise ValueError(f"--init holds a '{init.config.ARCH}' model; this training is of a '{config.ARCH}' model")
-    expected = {name: shape for name, (shape, _) in config.layout().items()}
-    found = {name: value.shape for name, value in init.params.items()}
-    for name in sorted(set(expected) | set(found)):
-        if expected.get(name) != found.get(name):
-            raise ValueError(f"--init: its weight '{name}' is {found.get(name, 'missing')}, this configuration's "
-                             f"{expected.get(name, 'missing')}; fine-tuning keeps the model's architecture (its "
-                             f"widths, edge types and gathering)")
-    if config.readout == "kinematic" and not np.isclose(dts[0], init.scales.dt):
-        raise ValueError(f"--init moves positions by dt x velocity with dt {init.scales.dt}; these files have dt "
-                         f"{dts[0]}")
-    return {name: value.astype(np.float32, copy=True) for name, value in init.params.items()}
-
-
 def _agent_counts(files):
     """The number of agents in each file's first episode."""
     first_kinds = [np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])[0] for one in files]
     return [int((kinds == ep.AGENT).sum()) for kinds in first_kinds]
-
-
-def resume(path, data, max_minutes=None, log=print, kinds=None):
-    """Go on with the training whose checkpoint is `path`, on the file(s) it was trained on, in the
-    same order, to the same weights as a run that never stopped; `max_minutes` is this run's budget."""
-    model, state = load_training_state(path, kinds)
-    files, known = _as_files(data), training_files(model.info)
-    if len(files) != len(known) or any(trained_on(model, one) != i for i, one in enumerate(files)):
-        raise ValueError(f"'{path}' was trained on another data set: {len(known)} file(s) with fingerprints "
-                         f"{', '.join(k.get('data', '?') for k in known)}; these are "
-                         f"{', '.join(fingerprint(one) for one in files)}: resume on the same files, in the same order")
-    if state.finished:
-        raise ValueError(f"'{path}': nothing to resume, its training finished all its stages")
-    # A partial epoch's record (a budget stopped it) is replaced by the whole epoch's.
-    model.info["history"] = [r for r in model.info["history"] if not r.get("partial")]
-    model.info.pop("stopped_early", None)
-    log(f"resuming '{path}' at stage {state.stage}, epoch {state.epoch}"
-        + (f", batch {state.batch + 1}" if state.batch else "")
-        + f" ({state.done:,} window-steps done, best validation score {state.best:.4f})")
-    return _run_curriculum(files, model, state, path, max_minutes, log)
 
 
 def _validation_score(model, parts, val_indices, horizon):
@@ -1343,7 +1306,44 @@ def evaluate_windows(model, states, index, horizon, groups, batch=512):
     return total / max(count, 1) / model.scales.skip
 
 
-# ---- 9. Checkpoint files -----------------------------------------------------------------------
+# ---- 9. Resuming, fine-tuning and checkpoint files ---------------------------------------------
+
+def resume(path, data, max_minutes=None, log=print, kinds=None):
+    """Go on with the training whose checkpoint is `path`, on the file(s) it was trained on, in the
+    same order, to the same weights as a run that never stopped; `max_minutes` is this run's budget."""
+    model, state = load_training_state(path, kinds)
+    files, known = _as_files(data), training_files(model.info)
+    if len(files) != len(known) or any(trained_on(model, one) != i for i, one in enumerate(files)):
+        raise ValueError(f"'{path}' was trained on another data set: {len(known)} file(s) with fingerprints "
+                         f"{', '.join(k.get('data', '?') for k in known)}; these are "
+                         f"{', '.join(fingerprint(one) for one in files)}: resume on the same files, in the same order")
+    if state.finished:
+        raise ValueError(f"'{path}': nothing to resume, its training finished all its stages")
+    # A partial epoch's record (a budget stopped it) is replaced by the whole epoch's.
+    model.info["history"] = [r for r in model.info["history"] if not r.get("partial")]
+    model.info.pop("stopped_early", None)
+    log(f"resuming '{path}' at stage {state.stage}, epoch {state.epoch}"
+        + (f", batch {state.batch + 1}" if state.batch else "")
+        + f" ({state.done:,} window-steps done, best validation score {state.best:.4f})")
+    return _run_curriculum(files, model, state, path, max_minutes, log)
+
+
+def _fine_tuning_start(init, config, dts):
+    """The weights a fine-tuning starts from: a copy of `init`'s, which must fit `config`."""
+    if type(init.config) is not type(config):
+        raise ValueError(f"--init holds a '{init.config.ARCH}' model; this training is of a '{config.ARCH}' model")
+    expected = {name: shape for name, (shape, _) in config.layout().items()}
+    found = {name: value.shape for name, value in init.params.items()}
+    for name in sorted(set(expected) | set(found)):
+        if expected.get(name) != found.get(name):
+            raise ValueError(f"--init: its weight '{name}' is {found.get(name, 'missing')}, this configuration's "
+                             f"{expected.get(name, 'missing')}; fine-tuning keeps the model's architecture (its "
+                             f"widths, edge types and gathering)")
+    if config.readout == "kinematic" and not np.isclose(dts[0], init.scales.dt):
+        raise ValueError(f"--init moves positions by dt x velocity with dt {init.scales.dt}; these files have dt "
+                         f"{dts[0]}")
+    return {name: value.astype(np.float32, copy=True) for name, value in init.params.items()}
+
 
 class CheckpointError(ValueError):
     """A checkpoint file is missing, damaged or not a SwarmNet checkpoint; the message says which."""
