@@ -86,40 +86,38 @@ def _configure(config, args):
         raise ValueError(f"--{err.field.replace('_', '-')} {shown}: expected {err.expected}") from None
 
 
+at_least = lambda low: lambda v: v is None or (np.isfinite(v) and v >= low)
+above = lambda low: lambda v: v is None or (np.isfinite(v) and v > low)
+# Every value a command reads that no run can use: (command, flag, holds, expected); a list's
+# smallest value is checked. The Config fields' flags are checked by Config.check (_configure).
+FLAG_RULES = ((None, "--seed", at_least(0), "a whole number >= 0"),
+              (None, "--split-seed", at_least(0), "a whole number >= 0"),
+              ("train", "--epoch-scale", above(0), "a finite number > 0"),
+              ("train", "--max-minutes", lambda v: v is None or v > 0, "a number of minutes > 0"),
+              ("eval", "--steps", at_least(1), "horizons >= 1"),
+              ("eval", "--sizes", at_least(2), "numbers of agents >= 2"),
+              ("eval", "--size-episodes", at_least(1), "a whole number >= 1"),
+              ("eval", "--size-seed", at_least(0), "a whole number >= 0"),
+              ("sample", "--samples", at_least(1), "a whole number >= 1"),
+              ("sample", "--steps", at_least(1), "a whole number >= 1"),
+              ("sample", "--input-noise", at_least(0), "a standard deviation >= 0"),
+              ("sample", "--continuations", at_least(0), "a whole number >= 0"),
+              ("calibrate", "--windows", at_least(1), "a whole number >= 1"),
+              ("calibrate", "--samples", at_least(2), "a whole number >= 2"),
+              ("calibrate", "--steps", at_least(1), "a whole number >= 1"),
+              ("calibrate", "--input-noise", at_least(0), "a standard deviation >= 0"),
+              ("bench", "--batch", at_least(1), "a whole number >= 1"),
+              ("bench", "--seconds", above(0), "a finite number > 0"))
+
+
 def _check_flags(args):
     """Refuse, before any work, flags whose values no run can use; each message names its flag."""
-    def need(ok, flag, expected):
-        if not ok:
-            raise ValueError(f"{flag} {getattr(args, flag[2:].replace('-', '_'))}: expected {expected}")
-
-    finite = lambda v: v is None or np.isfinite(v)
     if args.demo and args.demo_minutes is not None and not args.demo_minutes > 0:
         raise ValueError(f"--max-minutes {args.demo_minutes}: expected a number of minutes > 0")
-    for flag in ("--seed", "--split-seed"):
+    for command, flag, holds, expected in FLAG_RULES:
         value = getattr(args, flag[2:].replace("-", "_"), None)
-        need(value is None or value >= 0, flag, "a whole number >= 0")
-    if args.command == "train":
-        need(args.epoch_scale is None or (finite(args.epoch_scale) and args.epoch_scale > 0), "--epoch-scale",
-             "a finite number > 0")
-        need(args.max_minutes is None or args.max_minutes > 0, "--max-minutes", "a number of minutes > 0")
-    if args.command == "eval":
-        need(min(args.steps) >= 1, "--steps", "horizons >= 1")
-        need(args.sizes is None or min(args.sizes) >= 2, "--sizes", "numbers of agents >= 2")
-        need(args.size_episodes >= 1, "--size-episodes", "a whole number >= 1")
-        need(args.size_seed >= 0, "--size-seed", "a whole number >= 0")
-    if args.command == "sample":
-        need(args.samples >= 1, "--samples", "a whole number >= 1")
-        need(args.steps >= 1, "--steps", "a whole number >= 1")
-        need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
-        need(args.continuations >= 0, "--continuations", "a whole number >= 0")
-    if args.command == "calibrate":
-        need(args.windows >= 1, "--windows", "a whole number >= 1")
-        need(args.samples >= 2, "--samples", "a whole number >= 2")
-        need(args.steps >= 1, "--steps", "a whole number >= 1")
-        need(finite(args.input_noise) and args.input_noise >= 0, "--input-noise", "a standard deviation >= 0")
-    if args.command == "bench":
-        need(args.batch >= 1, "--batch", "a whole number >= 1")
-        need(finite(args.seconds) and args.seconds > 0, "--seconds", "a finite number > 0")
+        if command in (None, args.command) and not holds(min(value) if isinstance(value, list) else value):
+            raise ValueError(f"{flag} {value}: expected {expected}")
 
 
 def _train_flags(sub):
