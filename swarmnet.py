@@ -1438,26 +1438,13 @@ def _read_checkpoint(path, kinds=None):
 
 
 def _read_scales(path, arrays):
-    """The checkpoint's fixed units, each checked: four finite numbers (std and delta > 0, since
-    states are divided by them) and a positive finite natural skip."""
-    values = {}
-    for name in ("mean", "std", "delta", "skip"):
-        key = f"scales/{name}"
-        value = arrays.get(key)
-        shape = () if name == "skip" else (4,)
-        if value is None:
-            raise CheckpointError(f"'{path}': '{key}' is missing")
-        if value.shape != shape or not np.issubdtype(value.dtype, np.floating) or not np.isfinite(value).all():
-            what = "a number" if name == "skip" else "four numbers"
-            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected {what}, finite floating point")
-        if name != "mean" and not (value > 0).all():
-            raise CheckpointError(f"'{path}': '{key}' is {value!r}; expected values > 0 (states are divided by them)")
-        values[name] = float(value) if name == "skip" else value
-    dt = arrays.get("scales/dt")
-    if dt is None or dt.shape != () or not np.isfinite(dt) or not dt > 0:
-        found = "missing" if dt is None else repr(dt)
-        raise CheckpointError(f"'{path}': 'scales/dt' is {found}; expected the data's dt, a number > 0")
-    return Scales(**values, dt=float(dt))
+    """The checkpoint's fixed units, each checked like a weight, and all but the mean > 0: states
+    are divided by std, the read-out is in units of delta, losses by skip; dt is the data's."""
+    values = _weights(path, arrays, "scales/", {"mean": (4,), "std": (4,), "delta": (4,), "skip": (), "dt": ()})
+    for name in ("std", "delta", "skip", "dt"):
+        if not (values[name] > 0).all():
+            raise CheckpointError(f"'{path}': 'scales/{name}' is {values[name]!r}; expected values > 0")
+    return Scales(values["mean"], values["std"], values["delta"], float(values["skip"]), float(values["dt"]))
 
 
 def _weights(path, arrays, prefix, expected):
@@ -1465,12 +1452,12 @@ def _weights(path, arrays, prefix, expected):
     params = {}
     for name, shape in expected.items():
         value = arrays.get(prefix + name)
-        label = f"weight '{name}'" if prefix == "param/" else f"training state '{prefix}{name}'"
+        label = f"weight '{name}'" if prefix == "param/" else f"'{prefix}{name}'"
         if value is None:
             raise CheckpointError(f"'{path}': {label} is missing")
         if value.shape != shape or not np.issubdtype(value.dtype, np.floating):
-            raise CheckpointError(f"'{path}': {label} has shape {value.shape} and dtype "
-                                  f"{value.dtype}; expected {shape}, floating point, for this configuration")
+            raise CheckpointError(f"'{path}': {label} has shape {value.shape} and dtype {value.dtype}; expected "
+                                  f"{shape}, floating point" + (", for this configuration" if "param/" in prefix else ""))
         if not np.isfinite(value).all():
             raise CheckpointError(f"'{path}': {label} holds non-finite values")
         params[name] = value

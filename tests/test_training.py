@@ -709,7 +709,7 @@ def test_the_kinematic_readout_keeps_its_dt_and_refuses_another(boids, tmp_path)
     for dt in (np.float64(0.0), None):
         broken = {k: v for k, v in {**arrays, "scales/dt": dt}.items() if v is not None}
         np.savez(tmp_path / "broken.npz", **broken)
-        with pytest.raises(sn.CheckpointError, match="'scales/dt' is (array\\(0\\.\\)|missing); expected the data's dt"):
+        with pytest.raises(sn.CheckpointError, match="'scales/dt' (is array\\(0\\.\\); expected values > 0|is missing)"):
             sn.load_checkpoint(str(tmp_path / "broken.npz"))
 
 
