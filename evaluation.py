@@ -32,20 +32,19 @@ def baseline_predictions(window, horizon, dt):
 REFERENCE_WINDOW = 7
 
 
-def _rollouts(model, states, groups, episodes, horizon, batch):
+def _rollouts(model, states, shapes, episodes, horizon, batch):
     """Batch by batch, the `horizon`-step rollouts of every window of `episodes`: yields
     (graph, history (B, H, N, 4), future (B, P, N, 4), predictions (B, P, A, 4)), the history
     being the H = max(W, REFERENCE_WINDOW) states before the first predicted step, of which the
-    model reads the last W."""
+    model reads the last W. Windows of one swarm shape share a batch whatever their edges."""
     W = model.config.window
     H = max(W, REFERENCE_WINDOW)
-    for graph, members in groups:
-        index = sn.window_index(np.intersect1d(members, episodes), states.shape[1], H, horizon)
-        for i in range(0, len(index), batch):
-            history, future = sn.gather(states, index[i:i + batch], H, horizon)
-            predictions, _ = sn.rollout_forward(history[:, H - W:], model.params, model.config, graph, model.scales,
-                                             horizon, future[:, :, graph.context], keep=False)
-            yield graph, history, future, predictions
+    index = sn.window_index(np.unique(episodes), states.shape[1], H, horizon)
+    for graph, rows in sn.shape_batches(shapes, index, batch):
+        history, future = sn.gather(states, rows, H, horizon)
+        predictions, _ = sn.rollout_forward(history[:, H - W:], model.params, model.config, graph, model.scales,
+                                            horizon, future[:, :, graph.context], keep=False)
+        yield graph, history, future, predictions
 
 
 METHODS = (("swarmnet", "SwarmNet"), ("copy_last", "copy last state"), ("constant_velocity", "constant velocity"))
@@ -76,7 +75,7 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
     T = states.shape[1]
     episodes = np.asarray(episodes)
     skip = sn.measure_scales(data, episodes).skip
-    groups = sn.graph_groups(data)
+    shapes = sn.shape_groups(data)
     table = {"episodes": len(episodes), "horizons": {}}
     history = max(model.config.window, REFERENCE_WINDOW)
     for horizon in horizons:
@@ -87,7 +86,7 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
         node_error = {name: 0.0 for name, _ in METHODS}           # ... over every node
         agent_count = node_count = windows = 0
         input_change = input_count = 0.0
-        for graph, window, future, predictions in _rollouts(model, states, groups, episodes, horizon, batch):
+        for graph, window, future, predictions in _rollouts(model, states, shapes, episodes, horizon, batch):
             truth = future.astype(np.float64)                          # (B, P, N, 4)
             given = future.copy()                                      # SwarmNet is given the context
             given[:, :, graph.agents] = predictions
@@ -193,7 +192,7 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
         raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
     skip = sn.measure_scales(data, episodes).skip
     at_step, by_component, per_window, approach = np.zeros(horizon), np.zeros(4), [], []
-    for graph, window, future, predictions in _rollouts(model, states, sn.graph_groups(data), episodes, horizon, batch):
+    for graph, window, future, predictions in _rollouts(model, states, sn.shape_groups(data), episodes, horizon, batch):
         error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
         at_step += error.mean(axis=(2, 3)).sum(axis=0)
         by_component += error.mean(axis=(1, 2)).sum(axis=0)

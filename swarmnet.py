@@ -940,21 +940,46 @@ def graph_groups(data):
             for g, layout in enumerate(layouts)]
 
 
-def shape_groups(groups, episodes):
-    """graph_groups() gathered by swarm shape (the same node kinds, any edges): [(graphs, edge types
-    (L, N, N) of those L layouts, episode indices, layout (episodes,): each episode's place among
-    them, -1 if not there)]. Windows of one shape can share a batch whatever their edges (a BatchGraph)."""
+@dataclasses.dataclass(frozen=True)
+class Shape:
+    """The episodes of one swarm shape (the same nodes and node kinds), whatever their edges:
+    windows of these episodes can share a batch."""
+    graphs: list              # one Graph per edge layout among them
+    edges: np.ndarray         # (L, N, N) the edge types of each layout
+    members: np.ndarray       # episode indices
+    layout: np.ndarray        # (E,) each episode's place in `graphs`, -1 if not of this shape
+
+    def graph(self, rows):
+        """The graph of a batch of windows `rows` (B, 2) of these episodes: their layout's Graph
+        when they share one, else a BatchGraph of each window's edges."""
+        which = self.layout[rows[:, 0]]
+        if (which == which[0]).all():
+            return self.graphs[which[0]]
+        return BatchGraph.from_edge_types(self.graphs[0].node_kind, self.edges[which])
+
+
+def shape_groups(data):
+    """A file's episodes by swarm shape: [Shape], the graph_groups() of one shape in each."""
     shapes = {}
-    for graph, members in groups:
+    for graph, members in graph_groups(data):
         shapes.setdefault(graph.node_kind.tobytes(), []).append((graph, members))
     result = []
     for layouts in shapes.values():
-        layout = np.full(episodes, -1)
+        layout = np.full(len(data["states"]), -1)
         for i, (_, members) in enumerate(layouts):
             layout[members] = i
-        result.append(([g for g, _ in layouts], np.stack([g.edge_type for g, _ in layouts]),
-                       np.sort(np.concatenate([m for _, m in layouts])), layout))
+        result.append(Shape([g for g, _ in layouts], np.stack([g.edge_type for g, _ in layouts]),
+                            np.sort(np.concatenate([m for _, m in layouts])), layout))
     return result
+
+
+def shape_batches(shapes, index, batch):
+    """The windows `index` (K, 2) in batches of at most `batch`, each within one swarm shape and
+    in the order of `index`: yields (graph, rows)."""
+    for shape in shapes:
+        rows = index[np.isin(index[:, 0], shape.members)]
+        for i in range(0, len(rows), batch):
+            yield shape.graph(rows[i:i + batch]), rows[i:i + batch]
 
 
 def node_kinds(data):
@@ -1054,16 +1079,11 @@ def _batches(parts, config, horizon, batch, rng):
     and one swarm shape; a batch whose windows have different edges gets a BatchGraph."""
     batches = []
     for p, part in enumerate(parts):
-        for graphs, edges, members, layout in part.shapes:
-            index = window_index(np.intersect1d(members, part.split["train"]), part.states.shape[1],
+        for shape in part.shapes:
+            index = window_index(np.intersect1d(shape.members, part.split["train"]), part.states.shape[1],
                                  config.window, horizon)
             index = index[rng.permutation(len(index))]
-            for i in range(0, len(index), batch):
-                rows = index[i:i + batch]
-                which = layout[rows[:, 0]]
-                one = (which == which[0]).all()
-                graph = graphs[which[0]] if one else BatchGraph.from_edge_types(graphs[0].node_kind, edges[which])
-                batches.append((p, graph, rows))
+            batches += [(p, graph, rows) for graph, rows in shape_batches([shape], index, batch)]
     order = rng.permutation(len(batches))
     return [batches[i] for i in order]
 
@@ -1082,11 +1102,10 @@ def _stages(config, epoch_scale, steps):
 
 @dataclasses.dataclass
 class Part:
-    """One training file as the loop uses it: its states (float32), graph groups and split."""
+    """One training file as the loop uses it: its states (float32), split and swarm shapes."""
     states: np.ndarray                 # (E, T, N, 4)
-    groups: list                       # graph_groups(data)
     split: dict                        # "train", "val", "test" -> episode indices
-    shapes: list                       # shape_groups(groups, E)
+    shapes: list                       # shape_groups(data)
 
 
 def _as_files(data):
@@ -1160,8 +1179,9 @@ def _validation_score(model, parts, val_indices, horizon):
     weighted by how many values each predicted."""
     scores, weights = [], []
     for part, index in zip(parts, val_indices):
-        scores.append(evaluate_windows(model, part.states, index, horizon, part.groups))
-        weights.append(len(index) * horizon * sum(len(g.agents) * len(m) for g, m in part.groups) / len(part.states))
+        scores.append(evaluate_windows(model, part.states, index, horizon, part.shapes))
+        agents = sum(len(shape.graphs[0].agents) * len(shape.members) for shape in part.shapes)
+        weights.append(len(index) * horizon * agents / len(part.states))
     if len(scores) == 1:
         return scores[0]
     return float(np.dot(scores, weights) / max(sum(weights), 1e-300))
@@ -1228,10 +1248,8 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
     config, info = model.config, model.info
     parts = []
     for one, known in zip(files, training_files(info)):
-        groups = graph_groups(one)
-        parts.append(Part(np.asarray(one["states"], dtype=np.float32), groups,
-                          {k: np.array(v, dtype=int) for k, v in known["split"].items()},
-                          shape_groups(groups, len(one["states"]))))
+        parts.append(Part(np.asarray(one["states"], dtype=np.float32),
+                          {k: np.array(v, dtype=int) for k, v in known["split"].items()}, shape_groups(one)))
     T = min(part.states.shape[1] for part in parts)
     stages = _stages(config, info["epoch_scale"], T)
     val_horizon = min(max(config.horizons), T - config.window)
@@ -1289,20 +1307,16 @@ def _non_finite(what, state, horizon, lr, out):
                         f"Try a smaller learning rate for that stage (--lr).")
 
 
-def evaluate_windows(model, states, index, horizon, groups, batch=512):
-    """Normalised MSE of the model's `horizon`-step rollouts on the windows `index` (K, 2)."""
-    episode_group = np.zeros(len(states), dtype=int)
-    for g, (_, members) in enumerate(groups):
-        episode_group[members] = g
+def evaluate_windows(model, states, index, horizon, shapes, batch=512):
+    """Normalised MSE of the model's `horizon`-step rollouts on the windows `index` (K, 2) of
+    episodes of these shapes (shape_groups)."""
     total, count = 0.0, 0
-    for g, (graph, _) in enumerate(groups):
-        rows = index[episode_group[index[:, 0]] == g]
-        for i in range(0, len(rows), batch):
-            window, future = gather(states, rows[i:i + batch], model.config.window, horizon)
-            predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
-                                             horizon, future[:, :, graph.context], keep=False)
-            total += float(np.sum((predictions - future[:, :, graph.agents]).astype(np.float64) ** 2))
-            count += predictions.size
+    for graph, rows in shape_batches(shapes, index, batch):
+        window, future = gather(states, rows, model.config.window, horizon)
+        predictions, _ = rollout_forward(window, model.params, model.config, graph, model.scales,
+                                         horizon, future[:, :, graph.context], keep=False)
+        total += float(np.sum((predictions - future[:, :, graph.agents]).astype(np.float64) ** 2))
+        count += predictions.size
     return total / max(count, 1) / model.scales.skip
 
 

@@ -70,10 +70,11 @@ def mixed_batch_error(chaser, batch, micro_batch):
     model = sn.Model(sn.init_params(TINY, np.random.default_rng(0), np.float64), TINY,
                      sn.measure_scales(chaser, np.arange(12)))
     states = chaser["states"].astype(np.float64)
-    graphs, edges, _, layout = sn.shape_groups(sn.graph_groups(chaser), len(states))[0]
+    shape = sn.shape_groups(chaser)[0]
     index = sn.window_index(np.arange(12), states.shape[1], TINY.window, 3)
     index = index[np.random.default_rng(1).permutation(len(index))[:batch]]
-    graph = sn.BatchGraph.from_edge_types(graphs[0].node_kind, edges[layout[index[:, 0]]], dtype=np.float64)
+    graph = sn.BatchGraph.from_edge_types(shape.graphs[0].node_kind, shape.edges[shape.layout[index[:, 0]]],
+                                          dtype=np.float64)
     loss, grads = sn.batch_gradients(model, states, graph, index, 3, micro_batch=micro_batch)
     expected_loss, expected = one_layout_at_a_time(model, chaser, states, index, 3)
     return max([abs(loss - expected_loss) / expected_loss]

@@ -81,7 +81,7 @@ def test_training_improves_on_the_copy_baseline_and_keeps_the_best(trained, boid
     states, split = boids["states"], model.info["split"]
     val_index = np.random.default_rng([model.info["split_seed"], 1]).permutation(
         sn.window_index(np.array(split["val"]), 20, 7, 3))[:2048]
-    again = sn.evaluate_windows(model, states, val_index, 3, sn.graph_groups(boids))
+    again = sn.evaluate_windows(model, states, val_index, 3, sn.shape_groups(boids))
     assert again == pytest.approx(min(r["val"] for r in history), rel=1e-6)
     assert min(r["val"] for r in history) < history[0]["val"]     # and training did improve it
     assert all(p.dtype == np.float32 for p in model.params.values())     # float32 by default
@@ -882,8 +882,7 @@ def test_windows_with_different_edges_share_full_batches():
     data = chaser_with_its_own_graphs()
     assert len(sn.graph_groups(data)) > 5                          # many layouts, one swarm shape
     split = {k: v for k, v in sn.split_episodes(40, 0).items()}
-    groups = sn.graph_groups(data)
-    part = sn.Part(data["states"].astype(np.float32), groups, split, sn.shape_groups(groups, 40))
+    part = sn.Part(data["states"].astype(np.float32), split, sn.shape_groups(data))
     batches = sn._batches([part], QUICK, 3, 64, np.random.default_rng(0))
     sizes = sorted(len(index) for _, _, index in batches)
     assert sizes[1:] == [64] * (len(sizes) - 1)                    # every batch full but one
