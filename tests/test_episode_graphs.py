@@ -124,6 +124,22 @@ def test_training_evaluation_predict_and_sample_run_on_own_graphs_with_batches_p
     assert all(np.isfinite(s["crps"]).all() for s in scores.values())
 
 
+def test_evaluation_and_validation_batch_the_windows_of_many_layouts_together(chaser, monkeypatch):
+    """30 episodes, one layout nearly each: their windows share batches of the requested size,
+    so evaluation rolls out once per batch, not once per layout."""
+    model = sn.Model(sn.init_params(TINY, np.random.default_rng(0)), TINY, sn.measure_scales(chaser, np.arange(30)))
+    rollout, sizes = sn.rollout_forward, []
+    monkeypatch.setattr(sn, "rollout_forward", lambda window, *args, **kwargs: sizes.append(len(window))
+                        or rollout(window, *args, **kwargs))
+    table = evaluation.evaluate(model, chaser, np.arange(30), (5,), batch=128)
+    windows = table["horizons"][5]["windows"]
+    assert sizes == [128] * (windows // 128) + [windows % 128]
+    sizes.clear()
+    index = sn.window_index(np.arange(30), chaser["states"].shape[1], TINY.window, 3)
+    sn.evaluate_windows(model, chaser["states"].astype(np.float32), index, 3, sn.shape_groups(chaser), batch=100)
+    assert sizes == [100] * (len(index) // 100) + [len(index) % 100]
+
+
 def test_the_experiments_train_and_evaluate_a_file_with_own_graphs(chaser, tmp_path):
     data = str(tmp_path / "chaser.npz")
     ep.save(data, chaser)
