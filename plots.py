@@ -9,13 +9,25 @@ import sims
 CONVENTION_NAMES = {"ours": "our convention", "authors": "the authors' convention"}
 
 
+def pyplot():
+    """matplotlib.pyplot, drawing into files only: imported when the first picture is drawn."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def save(fig, out, tight=True):
+    """Write the figure at 110 dpi, cropped to what is drawn if `tight`, and free it."""
+    fig.savefig(out, dpi=110, bbox_inches="tight" if tight else None)
+    pyplot().close(fig)
+
+
 def plot_sizes(tables, labels, out, title=""):
     """Error against swarm size, log scales: a panel per convention (rows) and horizon (columns),
     a line per model (tables[i] is labels[i]'s {agents: table}, over any of the sizes; e.g. a
     model fine-tuned on each larger size) and the first model's constant velocity, dashed."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     sizes = sorted({n for table in tables for n in table})
     first = next(iter(tables[0].values()))
     horizons = list(first["horizons"])
@@ -31,19 +43,16 @@ def plot_sizes(tables, labels, out, title=""):
             ax.set_title(f"{horizon} steps, {CONVENTION_NAMES[convention]}", fontsize=9)
             ax.set_xlabel("agents")
             ax.set_ylabel("normalised MSE")
-            ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())   # only the sizes measured
+            ax.xaxis.set_minor_locator(plt.NullLocator())   # only the sizes measured
             ax.set_xticks(sizes, [str(n) for n in sizes])
             ax.legend(fontsize=7)
     fig.suptitle(title or "error against swarm size")
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    save(fig, out)
 
 
 def plot_prediction(data, episode, predictions, graph, window, out, title=""):
     """Predicted trajectories (coloured, arrows) over the true ones (grey dashed), as in the paper."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     states = data["states"][episode]                               # (T, N, 4)
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
     sims.draw_context(ax, data, episode)
@@ -60,15 +69,12 @@ def plot_prediction(data, episode, predictions, graph, window, out, title=""):
     ax.plot([], [], "-", color=colours(0), label="SwarmNet rollout")
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title or f"episode {episode}: {len(predictions)}-step rollout")
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    save(fig, out)
 
 
 def plot_history(history, out):
     """Training loss and validation score per epoch, log scale, one shade per curriculum stage."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     epochs = np.arange(1, len(history) + 1)
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.semilogy(epochs, [r["train"] for r in history], "o-", label="training loss (at the stage's horizon)")
@@ -81,8 +87,7 @@ def plot_history(history, out):
     ax.set_xlabel("epoch")
     ax.set_ylabel("normalised MSE")
     ax.legend(fontsize=8)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    save(fig, out)
 
 
 def plot_samples(data, episode, start, window, futures, truth, graph, out, highlight=(0, 1), at=30, title="",
@@ -91,37 +96,32 @@ def plot_samples(data, episode, start, window, futures, truth, graph, out, highl
     two agents highlighted, the truth dashed, and the distributions of x and y `at` steps ahead
     for the highlighted agents. `reference` (M, P, A, 4), e.g. the simulator's own continuations
     of the same state, is drawn as an outline over those distributions, to compare with."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    S, P, A, _ = futures.shape
+    plt = pyplot()
+    S, P = futures.shape[:2]
     at = min(at, P)
-    states = np.asarray(data["states"][episode])                   # (T, N, 4)
+    given = np.asarray(data["states"][episode])[start:start + window, graph.agents, :2]    # (W, A, 2)
     fig = plt.figure(figsize=(12, 6.5), layout="constrained")
     grid = fig.add_gridspec(2, 3, width_ratios=[2, 1, 1])
     ax = fig.add_subplot(grid[:, 0])
     sims.draw_context(ax, data, episode, start + window - 1)
     colours = plt.get_cmap("tab10")
     lines = max(0.02, min(0.3, 8.0 / S))
-    for a, node in enumerate(graph.agents):
-        chosen = a in highlight
-        colour = colours(highlight.index(a)) if chosen else "0.6"
-        given = states[start:start + window, node, :2]
-        for sample in futures[:, :, a, :2]:
-            path = np.concatenate([given[-1:], sample])
-            ax.plot(path[:, 0], path[:, 1], "-", color=colour, lw=0.7, alpha=lines if chosen else lines / 2)
-        path = np.concatenate([given[-1:], truth[:, a, :2]])
-        ax.plot(path[:, 0], path[:, 1], "--", color="k", lw=1.2)
-        ax.plot(given[:, 0], given[:, 1], "-", color="k", lw=2.5)
-        if chosen:
-            ax.plot(*truth[at - 1, a, :2], "x", color="k", ms=9)
+    paths = np.concatenate([np.repeat(given[None, -1:], S, axis=0), futures[..., :2]], axis=1)   # (S, 1 + P, A, 2)
+    for a in range(given.shape[1]):
+        colour, alpha = (colours(highlight.index(a)), lines) if a in highlight else ("0.6", lines / 2)
+        ax.plot(paths[:, :, a, 0].T, paths[:, :, a, 1].T, "-", color=colour, lw=0.7, alpha=alpha)
+    future = np.concatenate([given[-1:], truth[..., :2]])                   # (1 + P, A, 2)
+    ax.plot(future[..., 0], future[..., 1], "--", color="k", lw=1.2)
+    ax.plot(given[..., 0], given[..., 1], "-", color="k", lw=2.5)
+    ahead = truth[at - 1, list(highlight)]
+    ax.plot(ahead[:, 0], ahead[:, 1], "x", color="k", ms=9)
     ax.plot([], [], "--", color="k", label="truth")
     ax.plot([], [], "-", color=colours(0), label=f"{S} sampled futures")
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title or f"episode {episode}: {S} futures of {P} steps")
     for row, a in enumerate(highlight[:2]):
-        for col, (k, name) in enumerate(((0, "x"), (1, "y"))):
-            hist = fig.add_subplot(grid[row, 1 + col])
+        for k, name in enumerate("xy"):
+            hist = fig.add_subplot(grid[row, 1 + k])
             values = futures[:, at - 1, a, k]
             bins = 30
             if reference is not None:
@@ -134,5 +134,4 @@ def plot_samples(data, episode, start, window, futures, truth, graph, out, highl
             hist.axvline(truth[at - 1, a, k], color="k", ls="--", label="truth")
             hist.set_title(f"agent {a}: {name} at step {at}", fontsize=9)
             hist.legend(fontsize=7)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save(fig, out, tight=False)
