@@ -5,11 +5,9 @@
     python robots.py --model boids_model.npz --agents 3 5 10 20                  # one model, other swarm sizes
     python robots.py --model boids_model.npz --radius 80 40 20 10 --plot radius.png   # decentralised
 
-The paper's second use of SwarmNet: a model trained on Boids or chaser trajectories becomes the
-policy of simulated differential-drive robots, compared with the same robots from the same starts
-under the original rules. One arena unit is 2.5 cm and one time unit 2 s, so that the e-puck fits
-the Boids' scale. Bodies that touch pass through each other and every contact is counted, for the
-clone and the original alike (docs/clone_swarms.md: the robot, the controller, the metrics).
+The paper's second use of SwarmNet: a model trained on Boids or chaser trajectories drives
+differential-drive robots, compared with the same robots from the same starts under the original
+rules (docs/clone_swarms.md: the units, the controller, the metrics; contacts are counted, not simulated).
 """
 import argparse
 import dataclasses
@@ -21,6 +19,7 @@ import time
 import numpy as np
 
 import episodes as ep
+import plots
 import sims
 import swarmnet as sn
 
@@ -87,29 +86,20 @@ def look_ahead_point(pose, robot):
     return pose[..., :2] + robot.look_ahead * along
 
 
-def point_velocity(pose, v, w, robot):
-    """The look-ahead point's velocity under (v, w): v e + d w e_perp (E, A, 2)."""
-    along, across = _heading(pose)
-    return v[..., None] * along + (robot.look_ahead * w)[..., None] * across
-
-
-def look_ahead_command(pose, u, robot):
-    """The (v, w) that move the look-ahead point at the desired velocity u (E, A, 2)."""
-    along, across = _heading(pose)
-    return (u * along).sum(-1), (u * across).sum(-1) / robot.look_ahead
-
-
 def track(pose, u, duration, robot, substeps=10):
-    """Hold the desired velocity u (E, A, 2) for `duration` in `substeps` control steps. -> (pose,
-    the look-ahead point's velocity at the end (E, A, 2), whether a wheel saturated (E, A))."""
+    """Hold the desired velocity u (E, A, 2) for `duration` in `substeps` control steps, each driving
+    v = u.e, w = u.e_perp / d, which move the look-ahead point at u. -> (pose, the point's velocity
+    at the end, v e + d w e_perp (E, A, 2), whether a wheel saturated (E, A))."""
     h = duration / substeps
     saturated = np.zeros(pose.shape[:-1], dtype=bool)
     for _ in range(substeps):
-        v, w = look_ahead_command(pose, u, robot)
+        along, across = _heading(pose)
+        v, w = (u * along).sum(-1), (u * across).sum(-1) / robot.look_ahead
         v_wheels, w_wheels = saturate(v, w, robot)
         saturated |= np.abs(v_wheels - v) + np.abs(w_wheels - w) > 1e-12
         pose = move(pose, v_wheels, w_wheels, h)
-    return pose, point_velocity(pose, v_wheels, w_wheels, robot), saturated
+    along, across = _heading(pose)
+    return pose, v_wheels[..., None] * along + (robot.look_ahead * w_wheels)[..., None] * across, saturated
 
 
 # ---- 3. The world: starts and context ------------------------------------------------------------
@@ -147,14 +137,13 @@ def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", o
                          params=params, variant=variant)
     first = data["states"][:, 0].astype(np.float64)                # (E, N, 4)
     kind = data["node_kind"]
-    starts = first[:, kind == ep.AGENT]
     params = sims.VARIANTS[variant][behaviour]() if params is None else params   # as simulate() took them
     if behaviour == "chaser":
         world = World(behaviour, variant, params, dt, kind, chase=data["chase_graph"].astype(np.float64))
     else:
         world = World(behaviour, variant, params, dt, kind, goal=first[:, kind == ep.GOAL, :2][:, 0],
                       obstacles=first[:, kind == ep.OBSTACLE, :2])
-    return world, starts
+    return world, first[:, kind == ep.AGENT]
 
 
 # ---- 4. The closed loop: policies drive the robots ----------------------------------------------
@@ -175,6 +164,9 @@ class Rules:
         return sims.integrate(pos, vel, acc, world.dt, world.params.max_speed, world.params.max_acceleration)[1]
 
 
+COMMANDS = ("displacement", "velocity")
+
+
 class Clone:
     """SwarmNet as the policy: centralised (`radius` None), or decentralised, each robot hearing only
     what is within `radius` of it (visible_edges); one round of messages makes that exactly each
@@ -185,36 +177,33 @@ class Clone:
             raise ValueError(f"command '{command}': expected one of {', '.join(COMMANDS)}")
         self.model, self.command, self.radius = model, command, radius
         self.window = model.config.window
-        self._graphs = {}
 
     def graph(self, window, world):
-        kind = tuple(world.node_kind)
-        if kind not in self._graphs:
-            self._graphs[kind] = sn.Graph.build(world.node_kind, ep.edge_types(world.node_kind))
+        """Every edge of training, or with a radius only those each robot sees at the window's last step."""
         if self.radius is None:
-            return self._graphs[kind]
+            return sn.Graph.build(world.node_kind, ep.edge_types(world.node_kind))     # cheap enough for every step
         return sn.BatchGraph.from_edge_types(world.node_kind, visible_edges(window[:, -1], world, self.radius))
 
     def __call__(self, window, world):
         model = self.model
-        graph = self.graph(window, world)
-        prediction, _ = sn.rollout_forward(window.astype(np.float32), model.params, model.config, graph,
-                                           model.scales, 1, keep=False)
+        prediction, _ = sn.rollout_forward(window.astype(np.float32), model.params, model.config,
+                                           self.graph(window, world), model.scales, 1, keep=False)
         following = prediction[:, 0].astype(np.float64)            # (E, A, 4)
         if self.command == "velocity":
             return following[..., 2:]
-        return (following[..., :2] - window[:, -1, graph.agents, :2]) / world.dt
+        return (following[..., :2] - window[:, -1, world.node_kind == ep.AGENT, :2]) / world.dt
 
 
-COMMANDS = ("displacement", "velocity")
+def _distances(a, b):
+    """Every distance between the points a (..., n, 2) and b (..., m, 2): (..., n, m)."""
+    return np.sqrt(((a[..., :, None, :] - b[..., None, :, :]) ** 2).sum(-1))
 
 
 def visible_edges(states, world, radius):
     """Every episode's edges (E, N, N) without those from robots farther than `radius` from the
     destination, or obstacles whose surface is farther; the goal is always seen. states (E, N, 4)."""
     kind = world.node_kind
-    pos = states[..., :2]
-    distance = np.sqrt(((pos[:, :, None] - pos[:, None, :]) ** 2).sum(-1))          # (E, src, dst)
+    distance = _distances(states[..., :2], states[..., :2])                         # (E, src, dst)
     distance = np.where((kind == ep.OBSTACLE)[None, :, None], distance - world.obstacle_radius, distance)
     seen = (distance <= radius) | (kind == ep.GOAL)[None, :, None]
     return np.where(seen, ep.edge_types(kind)[None], ep.NO_EDGE)
@@ -228,33 +217,25 @@ class Run:
     saturated: np.ndarray
 
 
-def start_poses(starts, robot):
-    """Robots facing along their start velocities, look-ahead points at the starts: (E, A, 4) -> (E, A, 3)."""
-    heading = np.arctan2(starts[..., 3], starts[..., 2])
-    along = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-    return np.concatenate([starts[..., :2] - robot.look_ahead * along, heading[..., None]], axis=-1)
-
-
 def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10):
     """Drive E swarms of robots for `steps` recorded states from `starts` (E, A, 4), the first
     policy.window states under the original rules, then under `policy`. -> Run."""
-    first = Rules()
     E, A, _ = starts.shape
-    context = world.context                                         # (E, N - A, 4)
     robots = world.node_kind == ep.AGENT
-    pose = start_poses(starts, robot)
-    along, _ = _heading(pose)
-    # A robot starts moving along its heading at its start speed, within the wheels' top speed.
+    # Robots face along their start velocities, their look-ahead points at the starts, and move at
+    # their start speed within the wheels' top speed.
+    heading = np.arctan2(starts[..., 3], starts[..., 2])
+    along = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    pose = np.concatenate([starts[..., :2] - robot.look_ahead * along, heading[..., None]], axis=-1)   # (E, A, 3)
     speed = np.minimum((starts[..., 2:] * along).sum(-1), robot.top_speed)
-    state = np.concatenate([look_ahead_point(pose, robot), speed[..., None] * along], axis=-1)
     nodes = np.zeros((E, steps, len(world.node_kind), 4))          # (E, T, N, 4)
-    nodes[:, :, ~robots] = context[:, None]
-    nodes[:, 0, robots] = state
+    nodes[:, :, ~robots] = world.context[:, None]
+    nodes[:, 0, robots] = np.concatenate([look_ahead_point(pose, robot), speed[..., None] * along], axis=-1)
     poses = np.zeros((E, steps, A, 3))
     poses[:, 0] = pose
     saturated = np.zeros((E, steps, A), dtype=bool)
     for t in range(1, steps):
-        driver = first if t < policy.window else policy
+        driver = Rules() if t < policy.window else policy
         window = nodes[:, max(0, t - driver.window):t]             # (E, W, N, 4)
         u = driver(window, world)                                  # (E, A, 2)
         pose, velocity, saturated[:, t] = track(pose, u, world.dt, robot, substeps)
@@ -286,16 +267,13 @@ def behaviour(run, world, robot=EPuck(), since=0):
     """The behaviour metrics of a run as distributions: {name: 1-D array of values, one per what
     METRICS says}. The per-step ones are taken from step `since` on (the clone's own steps)."""
     pos, vel = run.states[..., :2], run.states[..., 2:]             # (E, T, A, 2)
-    E, T, A, _ = pos.shape
-    values = {}
+    T, A = pos.shape[1:3]
     body = run.poses[..., :2]                                       # the bodies' centres (E, T, A, 2)
-    gap = np.sqrt(((body[:, :, :, None] - body[:, :, None, :]) ** 2).sum(-1))      # (E, T, A, A)
-    pairs = np.triu(np.ones((A, A), dtype=bool), 1)
-    contacts = ((gap < 2 * robot.body_radius) & pairs).sum(axis=(2, 3))           # (E, T)
-    values["robot contacts"] = contacts.sum(axis=1).astype(float)
+    touching = _distances(body, body) < 2 * robot.body_radius      # (E, T, A, A)
+    contacts = np.triu(touching, 1).sum(axis=(2, 3))                # each pair once: (E, T)
+    values = {"robot contacts": contacts.sum(axis=1).astype(float)}
     if world.behaviour != "chaser":
-        centre = pos.mean(axis=2)                                   # (E, T, 2)
-        near = np.sqrt(((centre - world.goal[:, None]) ** 2).sum(-1)) < REACH      # (E, T)
+        near = np.linalg.norm(pos.mean(axis=2) - world.goal[:, None], axis=-1) < REACH      # (E, T)
         reached = near.any(axis=1)
         arrival = np.where(reached, np.argmax(near, axis=1), T)     # (E,)
         values["goal reached"] = reached.astype(float)
@@ -303,17 +281,15 @@ def behaviour(run, world, robot=EPuck(), since=0):
         # Boids crowd round the goal once there; the contacts on the way say more about flocking.
         values["contacts en route"] = (contacts * (np.arange(T) < arrival[:, None])).sum(axis=1).astype(float)
     if world.obstacles is not None and world.obstacles.shape[1]:
-        to_obstacle = np.sqrt(((body[:, :, :, None] - world.obstacles[:, None, None]) ** 2).sum(-1))  # (E, T, A, K)
-        values["obstacle contacts"] = (to_obstacle < world.obstacle_radius + robot.body_radius).sum(
-            axis=(1, 2, 3)).astype(float)
-    later = slice(since, None)
-    speed = np.sqrt((vel ** 2).sum(-1))                             # (E, T, A)
+        inside = _distances(body, world.obstacles[:, None]) < world.obstacle_radius + robot.body_radius  # (E, T, A, K)
+        values["obstacle contacts"] = inside.sum(axis=(1, 2, 3)).astype(float)
+    speed = np.linalg.norm(vel, axis=-1)                            # (E, T, A)
     heading = vel / np.maximum(speed, 1e-9)[..., None]
-    values["polarisation"] = np.sqrt((heading.mean(axis=2) ** 2).sum(-1))[:, later].ravel()
+    values["polarisation"] = np.linalg.norm(heading.mean(axis=2), axis=-1)[:, since:].ravel()
     if A > 1:
-        gap_points = np.sqrt(((pos[:, :, :, None] - pos[:, :, None, :]) ** 2).sum(-1)) + np.diag(np.full(A, np.inf))
-        values["nearest neighbour"] = gap_points.min(axis=-1)[:, later].ravel()
-    values["speed"] = speed[:, later].ravel()
+        apart = _distances(pos, pos) + np.diag(np.full(A, np.inf))  # (E, T, A, A), none from a robot to itself
+        values["nearest neighbour"] = apart.min(axis=-1)[:, since:].ravel()
+    values["speed"] = speed[:, since:].ravel()
     turn = np.diff(run.poses[..., 2], axis=1)                       # unwrapped headings: (E, T - 1, A)
     values["turn rate"] = (np.abs(turn) / world.dt)[:, max(since - 1, 0):].ravel()
     values["saturated"] = run.saturated[:, max(since, 1):].ravel().astype(float)
@@ -323,14 +299,13 @@ def behaviour(run, world, robot=EPuck(), since=0):
 def compare(original, clone):
     """Rows (name, unit, original's mean, clone's mean, 1-Wasserstein distance) for every metric both have."""
     from scipy.stats import wasserstein_distance
+    mean = lambda x: float(x.mean()) if len(x) else math.nan
     rows = []
     for name, _, unit in METRICS:
-        if name not in original or name not in clone:
-            continue
-        a, b = original[name], clone[name]
-        mean = lambda x: float(x.mean()) if len(x) else math.nan
-        distance = float(wasserstein_distance(a, b)) if len(a) and len(b) else math.nan
-        rows.append((name, unit, mean(a), mean(b), distance))
+        if name in original and name in clone:
+            a, b = original[name], clone[name]
+            distance = float(wasserstein_distance(a, b)) if len(a) and len(b) else math.nan
+            rows.append((name, unit, mean(a), mean(b), distance))
     return rows
 
 
@@ -344,7 +319,7 @@ def format_compare(rows, title):
 # ---- 6. Pictures ---------------------------------------------------------------------------------
 
 def _draw(ax, run, world, episode, upto, robot, title):
-    import matplotlib.pyplot as plt
+    plt = plots.pyplot()
     colours = plt.get_cmap("tab10")
     if world.behaviour != "chaser":
         for centre in world.obstacles[episode]:
@@ -352,12 +327,11 @@ def _draw(ax, run, world, episode, upto, robot, title):
         ax.plot(*world.goal[episode], "*", color="gold", mec="k", ms=14)
     for a in range(run.states.shape[2]):
         colour = colours(a % 10)
-        trace = run.states[episode, :upto, a, :2]
-        ax.plot(trace[:, 0], trace[:, 1], "-", color=colour, lw=1, alpha=0.7)
+        ax.plot(*run.states[episode, :upto, a, :2].T, "-", color=colour, lw=1, alpha=0.7)
         x, y, heading = run.poses[episode, upto - 1, a]
         ax.add_patch(plt.Circle((x, y), robot.body_radius, fc=colour, ec="k", lw=0.8, zorder=3))
-        ax.plot([x, x + 1.6 * robot.body_radius * np.cos(heading)], [y, y + 1.6 * robot.body_radius * np.sin(heading)],
-                "-", color="k", lw=1.2, zorder=4)
+        nose = 1.6 * robot.body_radius * np.array([np.cos(heading), np.sin(heading)])
+        ax.plot([x, x + nose[0]], [y, y + nose[1]], "-", color="k", lw=1.2, zorder=4)
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=10)
 
@@ -365,15 +339,12 @@ def _draw(ax, run, world, episode, upto, robot, title):
 def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10):
     """The robots of one episode under each run {label: Run}, side by side: bodies, headings, traces,
     goal and obstacles; .png for the whole episode, .gif for an animation."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plots.pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
     labels = list(runs)
     T = runs[labels[0]].states.shape[1]
-    every = np.concatenate([runs[k].states[episode, :, :, :2].reshape(-1, 2) for k in labels])
-    if world.behaviour != "chaser":
-        every = np.concatenate([every, world.goal[episode][None], world.obstacles[episode]])
+    every = np.concatenate([world.context[episode, :, :2]]                     # the goal and obstacles, if any
+                           + [run.states[episode, :, :, :2].reshape(-1, 2) for run in runs.values()])
     low, high = every.min(axis=0), every.max(axis=0)
     pad = 0.05 * (high - low).max() + world.obstacle_radius + robot.body_radius
     fig, axes = plt.subplots(1, len(labels), figsize=(5.5 * len(labels), 5.5), squeeze=False)
@@ -387,39 +358,33 @@ def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10):
 
     if str(out).endswith(".png"):
         frame(T)
-        fig.savefig(out, dpi=110, bbox_inches="tight")
+        plots.save(fig, out)
     else:
         FuncAnimation(fig, frame, frames=range(1, T + 1)).save(out, writer=PillowWriter(fps=fps))
-    plt.close(fig)
+        plt.close(fig)
 
 
-def plot_metrics(tables, xlabel, out, title=""):
-    """Each metric's mean for the clone(s) and the original, against swarm size or sensing
-    radius: tables {x: {label: rows}} with rows from compare()."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def plot_metrics(tables, xlabel, out, title):
+    """Each metric's mean for the clone and the original, against swarm size or sensing radius:
+    tables {x: rows} with rows from compare()."""
+    plt = plots.pyplot()
     xs = list(tables)
-    first = next(iter(tables.values()))
-    names = [name for name, _, _ in METRICS if any(row[0] == name for rows in first.values() for row in rows)]
+    means = {x: {name: (a, b) for name, _, a, b, _ in rows} for x, rows in tables.items()}   # name -> means
+    names = [name for name, _, _ in METRICS if name in means[xs[0]]]
     columns = math.ceil(len(names) / 2)
     fig, axes = plt.subplots(2, columns, figsize=(3.2 * columns, 6.0), layout="constrained", squeeze=False)
     positions = np.arange(len(xs))
     for ax in axes.ravel()[len(names):]:
         ax.axis("off")
     for ax, name in zip(axes.ravel(), names):
-        for label in first:
-            row = lambda x: next(r for r in tables[x][label] if r[0] == name)
-            ax.plot(positions, [row(x)[3] for x in xs], "o-", label=label)
-        ax.plot(positions, [row(x)[2] for x in xs], "k--", label="original")
+        ax.plot(positions, [means[x][name][1] for x in xs], "o-", label="clone")
+        ax.plot(positions, [means[x][name][0] for x in xs], "k--", label="original")
         ax.set_xticks(positions, [str(x) for x in xs])
         ax.set_xlabel(xlabel)
         ax.set_title(name, fontsize=10)
     axes[0, 0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    fig.suptitle(title)
+    plots.save(fig, out, tight=False)
 
 
 # ---- 7. Command line -----------------------------------------------------------------------------
@@ -513,9 +478,10 @@ def _check_flags(args):
 def run(args):
     _check_flags(args)
     model = sn.load_checkpoint(args.model)
-    if args.steps <= model.config.window:
-        raise ValueError(f"--steps {args.steps}: expected more than the model's window of {model.config.window} "
-                         f"(the first {model.config.window} states come from the original rules)")
+    W = model.config.window
+    if args.steps <= W:
+        raise ValueError(f"--steps {args.steps}: expected more than the model's window of {W} "
+                         f"(the first {W} states come from the original rules)")
     radii = [None] + sorted(args.radius or [], reverse=True)
     sizes = args.agents or [None]
     everything = {}
@@ -526,24 +492,20 @@ def run(args):
         everything[A] = tables
         for label, rows in tables.items():
             print(format_compare(rows, f"{world.behaviour}, {A} robots, {args.episodes} episodes x {args.steps} "
-                                       f"steps (seed {args.seed}): {label} against the original"))
-            print()
+                                       f"steps (seed {args.seed}): {label} against the original") + "\n")
         if args.out is not None and agents == sizes[0]:
             # The original, the centralised clone and, with --radius, the one that sees least.
-            shown = list(runs)[:2] + list(runs)[-1:] if len(runs) > 2 else list(runs)
+            shown = list(runs)[:2] + list(runs)[2:][-1:]
             plot_episode({label: runs[label] for label in shown}, world, args.episode, args.out)
             print(f"wrote {args.out} (episode {args.episode})")
     print("W1: the 1-Wasserstein distance between the clone's and the original's distributions of each metric "
           "(0: the same); per-step metrics from the clone's first own step on")
     if args.plot is not None:
         if len(sizes) > 1:
-            plot_metrics({A: {"clone": tables["clone"]} for A, tables in everything.items()}, "robots",
-                         args.plot, "clone against original, by swarm size")
-        elif len(radii) > 1:
-            only = next(iter(everything.values()))
-            by_radius = {("all" if r is None else f"{r:g}"): {"clone": only["clone" if r is None else
-                                                                              f"clone, radius {r:g}"]}
-                         for r in radii}
+            plot_metrics({A: tables["clone"] for A, tables in everything.items()}, "robots", args.plot,
+                         "clone against original, by swarm size")
+        else:                                                      # one size, several radii (_check_flags)
+            by_radius = {"all" if r is None else f"{r:g}": rows for r, rows in zip(radii, tables.values())}
             plot_metrics(by_radius, "sensing radius", args.plot, "decentralised clone against original")
         print(f"wrote {args.plot}")
     if args.json is not None:
