@@ -1,9 +1,8 @@
 """sampling.py: SwarmNet+, many possible futures of one window, and how good they are.
 
-The paper's SwarmNet+ keeps dropout on at prediction time (Monte-Carlo dropout) and may add
-perceptual noise to its inputs, and rolls out many stochastic futures of one window. The samples
-are the batch axis of one rollout, so S futures cost one batched rollout, not S. `calibration`
-scores them against the simulator's own noisy continuations of the same state.
+SwarmNet+ keeps dropout on at prediction time (Monte-Carlo dropout) and may add noise to its inputs;
+S futures are the batch axis of one rollout, not S rollouts, and `calibration` scores them against
+the simulator's own noisy continuations of the same state.
 """
 import time
 
@@ -14,15 +13,14 @@ import swarmnet as sn
 
 
 def sample_futures(model, window, graph, steps, samples, rng, context=None, input_noise=0.0, dropout=True):
-    """`samples` stochastic rollouts of one window (W, N, 4): dropout on (if the model was
-    trained with it and `dropout`), and N(0, input_noise^2) (arena units) added to what the model
-    sees at every step. context (P, N - A, 4) as for rollout_forward. -> (S, P, A, 4); with
-    neither source of randomness every sample is the deterministic rollout."""
+    """`samples` stochastic rollouts of one window (W, N, 4), context (P, N - A, 4) as for rollout_forward:
+    dropout on if the model has it and `dropout`, and N(0, input_noise^2) (arena units) on what it sees
+    at every step. -> (S, P, A, 4); with neither, every sample is the deterministic rollout."""
     batch = np.repeat(window[None], samples, axis=0)               # (S, W, N, 4)
     given = None if context is None else np.repeat(context[None], samples, axis=0)
     active = bool(dropout) and model.config.dropout > 0
     predictions, _ = sn.rollout_forward(batch, model.params, model.config, graph, model.scales, steps, given,
-                                     rng=rng, active=active, keep=False, input_noise=input_noise)
+                                        rng=rng, active=active, keep=False, input_noise=input_noise)
     return predictions
 
 
@@ -98,8 +96,7 @@ def calibration(model, data, episodes, windows=50, samples=100, steps=40, input_
     state (sims.continuations, the truth). Returns {sampler: {"coverage50", "coverage90" (P, 4),
     "crps" (P, 4), "energy" (P,), "wasserstein" (2,) at step `at` (or the last, if sooner)}},
     each averaged over the windows, agents and truths; steps 1, ..., P."""
-    states = np.asarray(data["states"], dtype=np.float32)
-    T, W = states.shape[1], model.config.window
+    T, W = np.shape(data["states"])[1], model.config.window
     if T < W + steps:
         raise ValueError(f"--steps {steps}: a window of {W} and {steps} steps must fit in episodes of {T} steps")
     at = min(at, steps)
@@ -135,10 +132,9 @@ def format_calibration(scores, at=30):
     lines = ["sampler        cover 50%  cover 90%   CRPS x     y      vx     vy    energy  "
              f"W1 x, y at step {at}"]
     for name, s in scores.items():
-        c = s["crps"].mean(axis=0)
-        lines.append(f"{name:14s} {s['coverage50'].mean():9.3f} {s['coverage90'].mean():9.3f}  "
-                     f"{c[0]:7.3f}{c[1]:7.3f}{c[2]:7.3f}{c[3]:7.3f}  {s['energy'].mean():7.3f}  "
-                     f"{s['wasserstein'][0]:6.3f} {s['wasserstein'][1]:6.3f}")
+        crps_by_component = "".join(f"{c:7.3f}" for c in s["crps"].mean(axis=0))        # x, y, vx, vy
+        lines.append(f"{name:14s} {s['coverage50'].mean():9.3f} {s['coverage90'].mean():9.3f}  {crps_by_component}  "
+                     f"{s['energy'].mean():7.3f}  {s['wasserstein'][0]:6.3f} {s['wasserstein'][1]:6.3f}")
     marks = [p for p in (1, 5, 10, 20, 40) if p <= P]
     lines.append("coverage of the 90% interval (positions) at step " + ", ".join(map(str, marks)) + ":")
     for name, s in scores.items():
