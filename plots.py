@@ -29,8 +29,7 @@ def plot_sizes(tables, labels, out, title=""):
     model fine-tuned on each larger size) and the first model's constant velocity, dashed."""
     plt = pyplot()
     sizes = sorted({n for table in tables for n in table})
-    first = next(iter(tables[0].values()))
-    horizons = list(first["horizons"])
+    horizons = list(next(iter(tables[0].values()))["horizons"])
     fig, axes = plt.subplots(2, len(horizons), figsize=(5 * len(horizons), 7), sharex=True, squeeze=False,
                              layout="constrained")
     for row, convention in enumerate(("ours", "authors")):

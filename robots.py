@@ -369,7 +369,8 @@ def plot_metrics(tables, xlabel, out, title):
     tables {x: rows} with rows from compare()."""
     plt = plots.pyplot()
     xs = list(tables)
-    means = {x: {name: (a, b) for name, _, a, b, _ in rows} for x, rows in tables.items()}   # name -> means
+    # {x: {metric: (the original's mean, the clone's)}}
+    means = {x: {name: (a, b) for name, _, a, b, _ in rows} for x, rows in tables.items()}
     names = [name for name, _, _ in METRICS if name in means[xs[0]]]
     columns = math.ceil(len(names) / 2)
     fig, axes = plt.subplots(2, columns, figsize=(3.2 * columns, 6.0), layout="constrained", squeeze=False)
