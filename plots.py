@@ -52,17 +52,16 @@ def plot_sizes(tables, labels, out, title=""):
 def plot_prediction(data, episode, predictions, graph, window, out, title=""):
     """Predicted trajectories (coloured, arrows) over the true ones (grey dashed), as in the paper."""
     plt = pyplot()
-    states = data["states"][episode]                               # (T, N, 4)
+    truth = np.asarray(data["states"][episode])[:, graph.agents, :2]               # (T, A, 2)
+    paths = np.concatenate([truth[window - 1:window], predictions[..., :2]])       # (1 + P, A, 2)
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
     sims.draw_context(ax, data, episode)
     colours = plt.get_cmap("tab10")
-    for a, node in enumerate(graph.agents):
-        truth = states[:, node, :2]
-        ax.plot(truth[:, 0], truth[:, 1], "--", color="0.55", lw=1.2)
-        path = np.concatenate([truth[window - 1:window], predictions[:, a, :2]])
-        ax.plot(path[:, 0], path[:, 1], "-", color=colours(a % 10), lw=1.8)
-        ax.plot(truth[:window, 0], truth[:window, 1], "-", color="k", lw=2.5)
-        ax.annotate("", path[-1], path[-2], arrowprops=dict(arrowstyle="->", color=colours(a % 10), lw=1.8))
+    ax.plot(truth[..., 0], truth[..., 1], "--", color="0.55", lw=1.2)
+    for a in range(paths.shape[1]):
+        ax.plot(paths[:, a, 0], paths[:, a, 1], "-", color=colours(a % 10), lw=1.8)
+        ax.annotate("", paths[-1, a], paths[-2, a], arrowprops=dict(arrowstyle="->", color=colours(a % 10), lw=1.8))
+    ax.plot(truth[:window, :, 0], truth[:window, :, 1], "-", color="k", lw=2.5)
     ax.plot([], [], "--", color="0.55", label="truth")
     ax.plot([], [], "-", color="k", lw=2.5, label=f"given ({window} steps)")
     ax.plot([], [], "-", color=colours(0), label="SwarmNet rollout")
