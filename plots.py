@@ -40,8 +40,7 @@ def plot_sizes(tables, labels, out, title=""):
                 ax.loglog(*line(table, "swarmnet"), "o-", color=f"C{i}", label=label)
             ax.loglog(*line(tables[0], "constant_velocity"), "s--", color="0.4", label="constant velocity")
             ax.set_title(f"{horizon} steps, {CONVENTION_NAMES[convention]}", fontsize=9)
-            ax.set_xlabel("agents")
-            ax.set_ylabel("normalised MSE")
+            ax.set(xlabel="agents", ylabel="normalised MSE")
             ax.xaxis.set_minor_locator(plt.NullLocator())   # only the sizes measured
             ax.set_xticks(sizes, [str(n) for n in sizes])
             ax.legend(fontsize=7)
@@ -82,8 +81,7 @@ def plot_history(history, out):
         ax.axvspan(in_stage[0] - 0.5, in_stage[-1] + 0.5, color=f"C{stage % 10}", alpha=0.08)
         ax.text(np.mean(in_stage), ax.get_ylim()[1], f"P={history[in_stage[0] - 1]['horizon']}",
                 ha="center", va="top", fontsize=8)
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("normalised MSE")
+    ax.set(xlabel="epoch", ylabel="normalised MSE")
     ax.legend(fontsize=8)
     save(fig, out)
 

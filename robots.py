@@ -106,16 +106,15 @@ def track(pose, u, duration, robot, substeps=10):
 
 @dataclasses.dataclass(frozen=True)
 class World:
-    """What the swarm lives in, for E episodes: the behaviour's rule and its parameters, the goal
-    (E, 2) and obstacles (E, K, 2) of Boids, the chase graph (E, A, A) of the chaser."""
+    """What the swarm lives in, for E episodes: the behaviour's rule, its parameters and its context."""
     behaviour: str
     variant: str
     params: object
     dt: float
     node_kind: np.ndarray                 # (N,) context first, then the robots, as in training
-    goal: np.ndarray = None
-    obstacles: np.ndarray = None
-    chase: np.ndarray = None
+    goal: np.ndarray = None               # (E, 2), Boids only
+    obstacles: np.ndarray = None          # (E, K, 2), Boids only
+    chase: np.ndarray = None              # (E, A, A), 1 where the destination chases the source: the chaser only
 
     @property
     def context(self):
