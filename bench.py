@@ -3,30 +3,55 @@ import ctypes
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 import episodes as ep
 import swarmnet as sn
 
 
-def forward_flops(config, graph):
-    """Multiply-add FLOPs of one step's forward pass for one window (matrix products only; the
-    one-hot sums along edges are bookkeeping, not model work, and are not counted)."""
+def step_products(config, graph, batch):
+    """The matrix products of one training step at a 1-step horizon, as (rows, inner, columns):
+    every dense layer's forward x @ W, and then its backward's dout @ W.T and x.T @ dout. The
+    one-hot sums along edges are bookkeeping, not model work, and are not listed."""
     N, A = len(graph.agents) + len(graph.context), len(graph.agents)
-    flops, steps, channels = 0, config.window, 4
+    forward, steps, channels = [], config.window, 4
     for filters in config.conv:
         steps -= config.kernel - 1
-        flops += 2 * N * steps * config.kernel * channels * filters
+        forward.append((batch * N * steps, config.kernel * channels, filters))   # im2col
         channels = filters
     for t in sn.edge_types(config):
         edges = len(graph.src[t])
-        if edges:
-            flops += 2 * (N + A) * channels * config.edge[0]     # the first layer, on the nodes
-            flops += sum(2 * edges * a * b for a, b in zip(config.edge, config.edge[1:]))
+        if edges:                                                  # the first layer acts on the nodes
+            forward += [(batch * N, channels, config.edge[0]), (batch * A, channels, config.edge[0])]
+            forward += [(batch * edges, a, b) for a, b in zip(config.edge, config.edge[1:])]
     width = 4 + config.edge[-1]
     for hidden in config.node + (4,):
-        flops += 2 * A * width * hidden
+        forward.append((batch * A, width, hidden))
         width = hidden
-    return flops
+    return forward, [shape for m, k, n in forward for shape in ((m, n, k), (k, m, n))]
+
+
+def forward_flops(config, graph):
+    """Multiply-add FLOPs of one step's forward pass for one window (its matrix products)."""
+    return sum(2 * m * k * n for m, k, n in step_products(config, graph, 1)[0])
+
+
+def product_seconds(shapes, repeats=7, seed=0):
+    """This machine's own time for each float32 product (m, k) @ (k, n): {shape: seconds}, the
+    median of `repeats` timings, each of enough calls to last a millisecond."""
+    rng, seconds = np.random.default_rng(seed), {}
+    for m, k, n in sorted(set(shapes)):
+        a = rng.standard_normal((m, k), dtype=np.float32)
+        b = rng.standard_normal((k, n), dtype=np.float32)
+        calls = max(1, int(1e-3 * _rate(lambda: a @ b, 0.0)))
+        timings = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            for _ in range(calls):
+                a @ b
+            timings.append((time.perf_counter() - start) / calls)
+        seconds[(m, k, n)] = float(np.median(timings))
+    return seconds
 
 
 def _boids_graph(agents, obstacles=1):
@@ -65,28 +90,27 @@ def training_step_rate(config, agents=5, batch=256, seconds=2.0, seed=0):
     return batch * _rate(step, seconds), graph
 
 
-def bench(batch=256, seconds=2.0, log=print):
-    """Training speed of both configurations against this machine's own float32 matmul."""
-    log(f"training step, 1-step horizon, batch {batch}, 5 agents + goal + obstacle "
-        f"(GFLOP/s counts 3x the forward matrix products: forward + backward)")
-    log(f"{'config':8} {'weights':>8} {'windows/s':>10} {'GFLOP/s':>8} {'matmul GFLOP/s':>15} {'ratio':>6}")
-    rng = np.random.default_rng(0)
-    for name in ("default", "paper"):                              # "plus" is the default's speed
-        config = sn.CONFIGS[name]
-        rate, graph = training_step_rate(config, batch=batch, seconds=seconds)
-        achieved = 3 * forward_flops(config, graph) * rate / 1e9
-        # The reference: the model's main product, all edges of a batch through one edge layer.
-        rows, width = batch * sum(len(s) for s in graph.src.values()), config.edge[0]
-        a = rng.standard_normal((rows, width)).astype(np.float32)
-        b = rng.standard_normal((width, config.edge[1])).astype(np.float32)
-        matmul = 2 * rows * width * config.edge[1] * _rate(lambda: a @ b, seconds) / 1e9
-        weights = sum(p.size for p in sn.init_params(config, rng).values())
-        log(f"{name:8} {weights:8,} {rate:10,.0f} {achieved:8.1f} {matmul:15.1f} {100 * achieved / matmul:5.0f}%")
-    log("time per training window as the swarm grows (default config, batch 64):")
-    log(f"{'agents':>6} {'edges':>6} {'ms/window':>10}")
-    for agents in (5, 10, 20, 40):
-        rate, graph = training_step_rate(sn.CONFIGS["default"], agents=agents, batch=64, seconds=seconds / 2)
-        log(f"{agents:6d} {sum(len(s) for s in graph.src.values()):6d} {1e3 / rate:10.3f}")
+def bench(batch=256, seconds=2.0, threads=None, log=print):
+    """Training speed of the default and paper configurations with 5 agents at `batch`, and of the
+    default with 20 agents at batch 64, each against this machine's own float32 products of the
+    step's shapes, timed in the same run: the ratio is the time those products alone take over the
+    step's time. `threads` limits BLAS's threads (default: all)."""
+    cases = (("default", 5, batch), ("paper", 5, batch), ("default", 20, 64))   # (config, agents, batch)
+    with threadpool_limits(threads, user_api="blas"):
+        log(f"training step, 1-step horizon, goal + obstacle; BLAS threads: {threads or 'all'}; products: "
+            f"the step's own matrix products, each timed alone (median of 7)")
+        log(f"{'config':8} {'agents':>6} {'batch':>5} {'weights':>8} {'windows/s':>10} {'step ms':>8} "
+            f"{'products ms':>11} {'GFLOP/s':>8} {'ratio':>6}")
+        for name, agents, batch in cases:
+            config = sn.CONFIGS[name]
+            rate, graph = training_step_rate(config, agents=agents, batch=batch, seconds=seconds)
+            forward, backward = step_products(config, graph, batch)
+            alone = product_seconds(forward + backward)
+            products = sum(alone[shape] for shape in forward + backward)
+            flops = sum(2 * m * k * n for m, k, n in forward + backward)
+            weights = sum(np.prod(shape) for shape, _ in config.layout().values())
+            log(f"{name:8} {agents:6d} {batch:5d} {weights:8,} {rate:10,.0f} {1e3 * batch / rate:8.2f} "
+                f"{1e3 * products:11.2f} {flops * rate / batch / 1e9:8.1f} {100 * products * rate / batch:5.0f}%")
 
 
 def reuse_freed_memory():

@@ -107,7 +107,8 @@ FLAG_RULES = ((None, "--seed", at_least(0), "a whole number >= 0"),
               ("calibrate", "--steps", at_least(1), "a whole number >= 1"),
               ("calibrate", "--input-noise", at_least(0), "a standard deviation >= 0"),
               ("bench", "--batch", at_least(1), "a whole number >= 1"),
-              ("bench", "--seconds", above(0), "a finite number > 0"))
+              ("bench", "--seconds", above(0), "a finite number > 0"),
+              ("bench", "--threads", at_least(1), "a whole number >= 1"))
 
 
 def _check_flags(args):
@@ -236,6 +237,8 @@ def _sampling_flags(sub):
     p = sub.add_parser("bench", help="training speed against this machine's matrix multiply")
     p.add_argument("--batch", type=int, default=256, help="windows per training batch (default 256)")
     p.add_argument("--seconds", type=float, default=2.0, help="seconds to time each case (default 2)")
+    p.add_argument("--threads", type=int, default=None, help="BLAS threads (default: all; 1 is what every "
+                                                               "training of experiments.py --jobs 2 gets)")
 
 
 def command_line(prog="swarmnet.py"):
@@ -422,7 +425,7 @@ def run(args, train_parser, configs=sn.CONFIGS, kinds=None, prog="swarmnet.py"):
         elif args.command == "bench":
             log("malloc: freed memory is kept for reuse (glibc)" if reused else
                 "malloc: the system's defaults (not glibc, so reuse_freed_memory() does nothing)")
-            bench.bench(args.batch, args.seconds, log)
+            bench.bench(args.batch, args.seconds, args.threads, log)
         else:
             {"eval": eval_command, "predict": predict_command, "sample": sample_command,
              "calibrate": calibrate_command}[args.command](args, kinds, log)

@@ -611,6 +611,7 @@ BAD_FLAGS = {
     "bench --batch 0": (cli.main, ["bench", "--batch", "0", "--seconds", "0.01"], ["--batch"]),
     "bench --seconds 0": (cli.main, ["bench", "--seconds", "0"], ["--seconds"]),
     "bench --seconds nan": (cli.main, ["bench", "--seconds", "nan"], ["--seconds"]),
+    "bench --threads 0": (cli.main, ["bench", "--threads", "0", "--seconds", "0.01"], ["--threads"]),
 }
 
 

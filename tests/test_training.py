@@ -325,13 +325,36 @@ def test_cli_without_a_command_explains_itself(capsys):
     assert stop.value.code == 2 and "--demo" in capsys.readouterr().err
 
 
-def test_bench_reports_both_configurations_and_the_swarm_sizes():
-    lines = []
-    bench.bench(batch=8, seconds=0.01, log=lines.append)
-    text = "\n".join(lines)
-    for word in ("default", "paper", "matmul", "%", "agents"):
-        assert word in text
-    assert sum(line.split()[0] in ("5", "10", "20", "40") for line in lines) == 4
+def test_bench_reports_each_case_against_its_own_products_with_the_threads_asked_for(monkeypatch):
+    import threadpoolctl
+    threads, rate = [], bench.training_step_rate
+
+    def counting(*args, **kwargs):
+        threads.append({info["num_threads"] for info in threadpoolctl.threadpool_info() if info["user_api"] == "blas"})
+        return rate(*args, **kwargs)
+
+    monkeypatch.setattr(bench, "training_step_rate", counting)
+    for asked in (1, 2):                                           # whatever the environment's own setting
+        lines, threads[:] = [], []
+        bench.bench(batch=8, seconds=0.01, threads=asked, log=lines.append)
+        rows = [line.split() for line in lines[2:]]
+        assert [(row[0], row[1], row[2]) for row in rows] == [("default", "5", "8"), ("paper", "5", "8"),
+                                                               ("default", "20", "64")]
+        assert all(float(row[-1].rstrip("%")) > 0 and float(row[6]) > 0 for row in rows)
+        assert threads == [{asked}] * 3 and f"BLAS threads: {asked}" in lines[0]
+
+
+def test_the_step_products_are_the_forward_flops_and_twice_them_backward():
+    kind = np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * 5)
+    graph = sn.Graph.build(kind, ep.edge_types(kind))
+    for config in sn.CONFIGS.values():
+        forward, backward = bench.step_products(config, graph, batch=3)
+        flops = lambda shapes: sum(2 * m * k * n for m, k, n in shapes)
+        assert flops(forward) == 3 * bench.forward_flops(config, graph)
+        assert flops(backward) == 2 * flops(forward)
+        # Every weight is in one forward product: its (inner, columns), or the Conv1D's flattened kernel.
+        weights = sum(np.prod(shape) for name, (shape, _) in config.layout().items() if name.endswith(".W"))
+        assert sum(k * n for _, k, n in forward) == weights
 
 
 FAULTS_OF_TEMPORARIES = """
