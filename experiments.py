@@ -92,6 +92,9 @@ SIMULATORS = {"boids": "Boids", "social": "Helbing", "chaser": "Chaser"}
 VARIANT_NAMES = {"authors": "the authors' variant (the paper's data)", "ours": "our variant"}
 HORIZONS = (5, 40)
 SAMPLE_HORIZONS = (1, 5, 10, 20, 40)
+SAMPLE_LABELS = {h: f"{h} step{'s' * (h > 1)}" for h in SAMPLE_HORIZONS}
+TABLE1_ARCHS = ("nri", "lstm", "swarmnet-no-context", "swarmnet")
+BASELINE_ROWS = ("copy_last", "constant_velocity")              # the rows of every table that need no training
 NRI_TRAINED = {"nri", "decoder", "decoder-context", "decoder-conv", "decoder-conv-context"}
 
 
@@ -416,17 +419,18 @@ def mean_std(values):
             "values": values}
 
 
+def seed_stats(tables, method, horizons):
+    """{convention: {horizon: mean_std}} of `method` over eval `tables`, one per seed."""
+    return {c: {h: mean_std(t["horizons"][str(h)][c][method] for t in tables) for h in horizons}
+            for c in ("ours", "authors")}
+
+
 def rows_from_tables(tables_by_arch, horizons):
     """{arch: [eval tables, one per seed]} -> {method: {convention: {horizon: mean_std}}}, with the
     copy-last-state and constant-velocity rows from the first table (the same test episodes)."""
-    rows = {}
-    for arch, tables in tables_by_arch.items():
-        rows[arch] = {c: {h: mean_std(t["horizons"][str(h)][c]["swarmnet"] for t in tables) for h in horizons}
-                      for c in ("ours", "authors")}
+    rows = {arch: seed_stats(tables, "swarmnet", horizons) for arch, tables in tables_by_arch.items()}
     first = next(iter(tables_by_arch.values()))[0]
-    for method in ("copy_last", "constant_velocity"):
-        rows[method] = {c: {h: mean_std([first["horizons"][str(h)][c][method]]) for h in horizons}
-                        for c in ("ours", "authors")}
+    rows.update({method: seed_stats([first], method, horizons) for method in BASELINE_ROWS})
     return rows
 
 
@@ -435,6 +439,12 @@ def _cell(stat, paper=None):
     if paper is not None:
         text += f" ({paper[0]:.4g} ± {paper[1]:.2g})"
     return text
+
+
+def table_lines(title, header, rows):
+    """A markdown section: `title`, then a table of `rows` (lists of cells) under `header`."""
+    return [title, "", "| " + " | ".join(header) + " |", "|---" * len(header) + "|",
+            *("| " + " | ".join(row) + " |" for row in rows), ""]
 
 
 def environment():
@@ -540,25 +550,23 @@ def table1_report(plan, results):
     for variant in ("authors", "ours"):
         for simulator in SIMULATORS:
             tables = {arch: [results[p] for p in plan[(variant, simulator, arch)]]
-                      for arch in ("nri", "lstm", "swarmnet-no-context", "swarmnet")
-                      if (variant, simulator, arch) in plan}
+                      for arch in TABLE1_ARCHS if (variant, simulator, arch) in plan}
             rows.setdefault(variant, {})[simulator] = rows_from_tables(tables, HORIZONS)
-            if simulator == "chaser":        # no context to remove: the same model, as in the paper
-                rows[variant][simulator]["swarmnet-no-context"] = rows[variant][simulator]["swarmnet"]
+        chaser = rows[variant]["chaser"]
+        chaser["swarmnet-no-context"] = chaser["swarmnet"]      # no context to remove: the same model, as in the paper
     lines = ["# Table I: normalised MSE at 5 and 40 steps", ""]
+    header = ["method"] + [f"{SIMULATORS[s]}, {h} steps" for h in HORIZONS for s in SIMULATORS]
     for variant in ("authors", "ours"):
         for convention in ("authors", "ours"):
             like_for_like = variant == "authors" and convention == "authors"
-            lines += [f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}"
-                      + (" (the paper's numbers in brackets: like for like)" if like_for_like else ""), "",
-                      "| method | " + " | ".join(f"{SIMULATORS[s]}, {h} steps" for h in HORIZONS for s in SIMULATORS)
-                      + " |", "|---" * (1 + len(HORIZONS) * len(SIMULATORS)) + "|"]
-            for method in ("nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last", "constant_velocity"):
-                cells = [_cell(rows[variant][s][method][convention][h],
-                               paper.TABLE1.get(method, {}).get(s, {}).get(h) if like_for_like else None)
-                         for h in HORIZONS for s in SIMULATORS]
-                lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
-            lines.append("")
+            reference = paper.TABLE1 if like_for_like else {}
+            cells = [[NAMES[method]] + [_cell(rows[variant][s][method][convention][h],
+                                              reference.get(method, {}).get(s, {}).get(h))
+                                        for h in HORIZONS for s in SIMULATORS]
+                     for method in TABLE1_ARCHS + BASELINE_ROWS]
+            lines += table_lines(f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}"
+                                 + (" (the paper's numbers in brackets: like for like)" if like_for_like else ""),
+                                 header, cells)
     return {"rows": rows, "paper": paper.TABLE1}, lines
 
 
@@ -566,14 +574,12 @@ def table2_report(plan, results):
     rows = rows_from_tables({arch: [results[p] for p in paths] for arch, paths in plan.items()}, HORIZONS)
     lines = ["# Table II: from Kipf's decoder to SwarmNet, Boids of the authors' variant", ""]
     for convention in ("authors", "ours"):
-        like_for_like = convention == "authors"
-        lines += [f"## {plots.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)" if like_for_like else ""),
-                  "", "| method | 5 steps | 40 steps |", "|---|---|---|"]
-        for method in list(paper.TABLE2) + ["copy_last", "constant_velocity"]:
-            cells = [_cell(rows[method][convention][h], paper.TABLE2.get(method, {}).get(h) if like_for_like else None)
-                     for h in HORIZONS]
-            lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
-        lines.append("")
+        reference = paper.TABLE2 if convention == "authors" else {}
+        cells = [[NAMES[method]] + [_cell(rows[method][convention][h], reference.get(method, {}).get(h))
+                                    for h in HORIZONS] for method in tuple(paper.TABLE2) + BASELINE_ROWS]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)"
+                                                                          if reference else ""),
+                             ["method"] + [f"{h} steps" for h in HORIZONS], cells)
     return {"rows": rows, "paper": paper.TABLE2}, lines
 
 
@@ -584,12 +590,9 @@ def samples_report(plan, results, out_png):
     lines = ["# Error against the number of training demonstrations (SwarmNet (Context), the authors' Boids)", "",
              f"![error against training demonstrations]({os.path.basename(out_png)})", ""]
     for convention in ("authors", "ours"):
-        lines += [f"## {plots.CONVENTION_NAMES[convention]}", "",
-                  "| demonstrations | " + " | ".join(f"{h} step{'s' * (h > 1)}" for h in SAMPLE_HORIZONS) + " |",
-                  "|---" * (1 + len(SAMPLE_HORIZONS)) + "|"]
-        for n, row in rows.items():
-            lines.append(f"| {n:,} | " + " | ".join(_cell(row[convention][h]) for h in SAMPLE_HORIZONS) + " |")
-        lines.append("")
+        cells = [[f"{n:,}"] + [_cell(row[convention][h]) for h in SAMPLE_HORIZONS] for n, row in rows.items()]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}",
+                             ["demonstrations"] + list(SAMPLE_LABELS.values()), cells)
     return {"rows": rows}, lines
 
 
@@ -603,9 +606,8 @@ def plot_samples(rows, out):
     for ax, convention in zip(axes, ("authors", "ours")):
         for h in SAMPLE_HORIZONS:
             stats = [rows[n][convention][h] for n in counts]
-            mean = np.array([s["mean"] for s in stats])
-            std = np.array([s["std"] or 0.0 for s in stats])
-            ax.errorbar(counts, mean, yerr=std, marker="o", capsize=3, label=f"{h} step{'s' * (h > 1)}")
+            ax.errorbar(counts, [s["mean"] for s in stats], yerr=[s["std"] or 0.0 for s in stats], marker="o",
+                        capsize=3, label=SAMPLE_LABELS[h])
         ax.axvline(5000, color="grey", linestyle=":", label="5,000: the paper's long-horizon error\ngrows only below it")
         ax.set(xscale="log", yscale="log", xlabel="training demonstrations (episodes)",
                ylabel="normalised MSE", title=plots.CONVENTION_NAMES[convention])
@@ -630,40 +632,31 @@ def sizes_report(plan, results, out_png):
     """{row: {agents: {convention: {horizon: mean_std}}}} and the table: every size's 5 / 40-step
     error before and after fine-tuning."""
     def size_rows(tables):                                          # [{agents: eval table}] -> stats
-        sizes = sorted({int(n) for t in tables for n in t})
-        return {n: {c: {h: mean_std(t[str(n)]["horizons"][str(h)][c]["swarmnet"] for t in tables) for h in HORIZONS}
-                    for c in ("ours", "authors")} for n in sizes}
+        return {n: seed_stats([t[str(n)] for t in tables], "swarmnet", HORIZONS)
+                for n in sorted({int(n) for t in tables for n in t})}
     before = [results[p]["models"] for p in plan["before"]]
-    paths = list(before[0])                                         # single, then mix
-    rows = {"single": size_rows([b[paths[0]] for b in before]), "mix": size_rows([b[paths[1]] for b in before])}
-    first = before[0][paths[0]]
-    rows["constant_velocity"] = {int(n): {c: {h: mean_std([t["horizons"][str(h)][c]["constant_velocity"]])
-                                              for h in HORIZONS} for c in ("ours", "authors")}
-                                 for n, t in first.items()}
+    single, mix = before[0]                                         # the two models' checkpoints
+    rows = {"single": size_rows([b[single] for b in before]), "mix": size_rows([b[mix] for b in before]),
+            "constant_velocity": {int(n): seed_stats([t], "constant_velocity", HORIZONS)
+                                  for n, t in before[0][single].items()}}
     for kind in ("single", "mix"):
-        tuned = {}
-        for (k, n), evaluations in plan["tuned"].items():
-            if k == kind:
-                tuned.update(size_rows([results[p]["sizes"] for p in evaluations]))
-        rows[f"{kind}_tuned"] = tuned
+        rows[f"{kind}_tuned"] = {n: size_rows([results[p]["sizes"] for p in evaluations])[n]
+                                 for (k, n), evaluations in plan["tuned"].items() if k == kind}
     # the figure: the means over the seeds, in the shape plot_sizes reads
     as_tables = lambda stats: {n: {"horizons": {h: {c: {"swarmnet": stats[n][c][h]["mean"],
                                                         "constant_velocity": rows["constant_velocity"][n][c][h]["mean"]}
                                                     for c in ("ours", "authors")} for h in HORIZONS}} for n in stats}
     order = ("single", "mix", "single_tuned", "mix_tuned")
     plots.plot_sizes([as_tables(rows[r]) for r in order], [SIZE_ROWS[r] for r in order], out_png,
-                  "SwarmNet (Context) on our Boids: error against swarm size, before and after fine-tuning")
+                     "SwarmNet (Context) on our Boids: error against swarm size, before and after fine-tuning")
     sizes = sorted(rows["single"])
     lines = ["# One model for any swarm size (our Boids variant)", "",
              f"![error against swarm size]({os.path.basename(out_png)})", ""]
     for convention in ("ours", "authors"):
-        lines += [f"## {plots.CONVENTION_NAMES[convention]}: 5 / 40 steps", "",
-                  "| model | " + " | ".join(f"{n} agents" for n in sizes) + " |", "|---" * (1 + len(sizes)) + "|"]
-        for row, label in SIZE_ROWS.items():
-            cells = [" / ".join(_cell(rows[row][n][convention][h]) for h in HORIZONS) if n in rows[row] else ""
-                     for n in sizes]
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
-        lines.append("")
+        cells = [[label] + [" / ".join(_cell(rows[row][n][convention][h]) for h in HORIZONS) if n in rows[row] else ""
+                            for n in sizes] for row, label in SIZE_ROWS.items()]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}: 5 / 40 steps",
+                             ["model"] + [f"{n} agents" for n in sizes], cells)
     return {"rows": rows}, lines
 
 
