@@ -39,6 +39,7 @@ import os
 import platform
 import sys
 import time
+from unittest import mock
 
 import numpy as np
 
@@ -226,7 +227,7 @@ def eval_step(model, data, horizons):
                 label=f"evaluate {os.path.basename(model)}")
 
 
-def tune_step(work, model, data, agents, scale):
+def tune_step(model, data, agents, scale):
     """Fine-tune checkpoint `model` on `data` (episodes of `agents` agents): only the node decoder
     and the read-out train (the authors' transfer experiment), with a short curriculum."""
     out = os.path.splitext(model)[0] + f"__tuned{agents}.npz"
@@ -329,20 +330,10 @@ def _last_line(path):
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-@contextlib.contextmanager
 def one_blas_thread():
     """One BLAS thread for the worker processes started inside (each reads these at import), so
     that the workers share the cores instead of fighting over them; restored afterwards."""
-    saved = {v: os.environ.get(v) for v in THREAD_VARIABLES}
-    os.environ.update({v: "1" for v in THREAD_VARIABLES})
-    try:
-        yield
-    finally:
-        for variable, value in saved.items():
-            if value is None:
-                os.environ.pop(variable, None)
-            else:
-                os.environ[variable] = value
+    return mock.patch.dict(os.environ, dict.fromkeys(THREAD_VARIABLES, "1"))
 
 
 def waves(steps):
@@ -536,7 +527,7 @@ def sizes_steps(work, scale, seeds):
         plan["before"].append(before.out)
         for kind, model in zip(("single", "mix"), models):
             for n in larger:
-                tune = tune_step(work, model.out, tune_data[n].out, n, scale)
+                tune = tune_step(model.out, tune_data[n].out, n, scale)
                 evaluation = sizes_eval_step([tune.out], [n], scale, os.path.splitext(tune.out)[0] + "__sizes.json")
                 steps += [tune, evaluation]
                 plan["tuned"].setdefault((kind, n), []).append(evaluation.out)
