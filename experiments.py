@@ -666,14 +666,12 @@ EXPERIMENTS = {
 def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
     """Run experiment `name` (going on from whatever a stopped run left) with `jobs` worker processes
     and write OUT/NAME.json and OUT/NAME.md; returns the JSON's dictionary."""
-    if name not in EXPERIMENTS:
-        raise ValueError(f"experiment {name!r}: expected one of {', '.join(EXPERIMENTS)}")
-    if scale_name not in SCALES:
-        raise ValueError(f"--scale {scale_name!r}: expected one of {', '.join(SCALES)}")
-    if not (isinstance(seeds, int) and seeds >= 1):
-        raise ValueError(f"--seeds {seeds!r}: expected a whole number of training seeds >= 1")
-    if not (isinstance(jobs, int) and jobs >= 1):
-        raise ValueError(f"--jobs {jobs!r}: expected a whole number of worker processes >= 1")
+    for what, value, known in (("experiment", name, EXPERIMENTS), ("--scale", scale_name, SCALES)):
+        if value not in known:
+            raise ValueError(f"{what} {value!r}: expected one of {', '.join(known)}")
+    for flag, value, what in (("--seeds", seeds, "training seeds"), ("--jobs", jobs, "worker processes")):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{flag} {value!r}: expected a whole number of {what} >= 1")
     scale = SCALES[scale_name]
     work = os.path.join(out, "work", scale_name)
     os.makedirs(work, exist_ok=True)
@@ -793,11 +791,7 @@ def main(argv=None):
                   f"{args.out}/*.json: " + ", ".join(f"{arch} {rate:,.0f}" for arch, rate in sorted(rates.items()))
                   + "; some ran beside other work, which made them up to 2.8 times slower than on an idle machine")
         return 0
-    if args.seeds < 1:
-        parser.error(f"--seeds {args.seeds}: expected a whole number of training seeds >= 1")
-    if args.jobs < 1:
-        parser.error(f"--jobs {args.jobs}: expected a whole number of worker processes >= 1")
-    try:
+    try:                                                           # run checks --seeds and --jobs before any work
         run(args.name, args.scale, args.seeds, args.out, jobs=args.jobs)
     except (ValueError, OSError, ExperimentError, sn.TrainingError) as err:
         print(f"experiments.py: error: {err}", file=sys.stderr)

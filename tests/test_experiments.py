@@ -199,12 +199,14 @@ def test_a_damaged_checkpoint_is_trained_afresh(tmp_path):
 
 
 def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
-    for argv, message in ((["table1", "--seeds", "0"], "--seeds 0: expected a whole number"),
-                          (["table9"], "invalid choice: 'table9'"),
-                          (["table1", "--scale", "huge"], "invalid choice: 'huge'"),
-                          (["table1", "--jobs", "0"], "--jobs 0: expected a whole number")):
+    for argv, message in ((["table9"], "invalid choice: 'table9'"),
+                          (["table1", "--scale", "huge"], "invalid choice: 'huge'")):
         with pytest.raises(SystemExit):
             ex.main(argv + ["--out", str(tmp_path)])
+        assert message in capsys.readouterr().err
+    for argv, message in ((["table1", "--seeds", "0"], "error: --seeds 0: expected a whole number"),
+                          (["table1", "--jobs", "0"], "error: --jobs 0: expected a whole number")):
+        assert ex.main(argv + ["--out", str(tmp_path)]) == 2
         assert message in capsys.readouterr().err
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")
