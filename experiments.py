@@ -7,26 +7,10 @@
     python experiments.py table1 --jobs 2  # two trainings at a time, one core each
     python experiments.py list             # what each experiment runs at each scale
 
-An experiment is a list of steps, each a file made by calling the modules' functions: the data
-(seeded), one checkpoint per model and training seed, its evaluation (JSON). Every file lives in
-OUT/work/, named after what made it, so an interrupted run goes on where it stopped: data and
-evaluations already made are read back, an unfinished training is resumed (to the same weights
-as a run that never stopped), a finished one is not redone, and experiments that need the same
-training (table1's and table2's SwarmNet on Boids) share it. `--seeds 3` after `--seeds 1` adds
-the two missing seeds. `--jobs 2` runs two steps at a time in worker processes of one BLAS
-thread each, each step once the steps that make its files are done; each worker's output goes
-to a .log beside the file it makes. At the end OUT/NAME.json holds every number with the calls
-that made them, seeds, package versions, machine and wall time, and OUT/NAME.md the table or
-figure beside the paper's numbers.
-
-Scales (`list` prints them): `tiny` is for the tests (seconds: a few episodes, one epoch, narrow
-layers); `small` is what this machine runs (1,000 episodes per file, a shortened curriculum; each
-experiment within about two hours on two cores with --seeds 1); `paper` is the paper's 50,000
-demonstrations and the authors' full curriculum, documented and runnable, but days of CPU here.
-
-Every model is trained with its own way of training (baselines.py: the curriculum for SwarmNet
-and the LSTM, NRI's 10-step segments for NRI and the decoder rungs, with the same training work),
-on top of the default configuration, which the JSON records.
+An experiment is a list of steps, each a file in OUT/work/ named after what made it (the data, a
+checkpoint per model and training seed, its evaluation), so a stopped run goes on where it was
+and more seeds add only the missing trainings. OUT/NAME.json holds every number with the calls
+that made them, OUT/NAME.md the table or figure beside the paper's numbers (docs/experiments.md).
 """
 import argparse
 import concurrent.futures as cf
@@ -108,9 +92,8 @@ class ExperimentError(RuntimeError):
 
 @dataclasses.dataclass
 class Step:
-    """One file an experiment makes: `out`, made by MAKERS[kind](out, **args), from the files of
-    the steps in `needs`; `work` is its expected share of the run's time (window-steps trained),
-    from which the time left is estimated."""
+    """One file an experiment makes: `out`, made by MAKERS[kind](out, **args) from the files in
+    `needs`; `work` is the window-steps it trains, from which the time left is estimated."""
     kind: str                   # "data", "train" (a checkpoint), "eval" or "sizes" (JSON)
     out: str
     args: dict
@@ -134,11 +117,9 @@ def make_data(out, simulator, variant, episodes, seed, agents=5, log=print):
 
 def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes=(), init=None, max_minutes=None,
                 log=print):
-    """A checkpoint trained on the files `data`: baselines' `arch` on the default configuration,
-    or, with `init`, that checkpoint fine-tuned; `changes` are Config fields ((name, value) pairs)
-    and the curriculum is `horizons` (default: the configuration's) with `epochs`. An unfinished
-    checkpoint at `out` is resumed to the same weights as a run that never stopped; `max_minutes`
-    is a budget after which training stops cleanly, resumable."""
+    """A checkpoint of baselines' `arch` (or `init` fine-tuned) trained on the files `data` with the
+    Config fields `changes`; an unfinished checkpoint at `out` is resumed, a damaged one trained
+    afresh, and `max_minutes` stops the training cleanly, resumable."""
     files = [ep.load(path) for path in data]
     finished = _finished(out) if os.path.exists(out) else True
     if finished is False:
@@ -153,8 +134,7 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
 
 
 def evaluate_model(out, model, data, horizons, log=print):
-    """The evaluation table of checkpoint `model` on `data` (its test split if it is the training
-    file), beside the paper's figures for data of that kind."""
+    """The evaluation table of checkpoint `model` on `data` (its test split if trained on it)."""
     checkpoint, episodes = sn.load_checkpoint(model, bl.KINDS), ep.load(data)
     held_out = evaluation.held_out_episodes(checkpoint, episodes, log)
     table = evaluation.evaluate(checkpoint, episodes, held_out, tuple(horizons))
@@ -175,8 +155,7 @@ MAKERS = {"data": make_data, "train": train_model, "eval": evaluate_model, "size
 
 
 def data_step(work, simulator, variant, episodes, seed, agents=5):
-    """The episode file of `simulator` (the paper's 1 obstacle, or none for chaser; 5 agents
-    unless told)."""
+    """The episode file of `simulator` (its default obstacles; 5 agents unless told)."""
     size = "" if agents == 5 else f"-a{agents}"
     out = os.path.join(work, f"{simulator}-{variant}{size}-{episodes}-seed{seed}.npz")
     return Step("data", out, dict(simulator=simulator, variant=variant, episodes=episodes, seed=seed, agents=agents),
@@ -184,8 +163,8 @@ def data_step(work, simulator, variant, episodes, seed, agents=5):
 
 
 def curriculum(arch, scale):
-    """(horizons, epochs) of `arch` at `scale`: the curriculum, or for the NRI-trained models one
-    stage at NRI's 10-step segments with the same training work (baselines.nri_training)."""
+    """(horizons, epochs) of `arch` at `scale`: for NRI-trained models one stage of the same work at
+    NRI's segments (baselines.nri_training)."""
     if arch in NRI_TRAINED:
         base = dataclasses.replace(sn.CONFIGS["default"], horizons=scale.horizons, epochs=scale.epochs)
         return None, bl.nri_training(base)["epochs"]
@@ -199,9 +178,8 @@ def window_steps(arch, scale):
 
 
 def train_step(work, arch, data, episodes, seed, scale, changes=(), stem=None):
-    """Train `arch` on the file `data` (or a list of files; `episodes` in all) with training seed
-    `seed`; `changes` are its own Config fields; `stem` names the checkpoint (default: after the
-    data file)."""
+    """Train `arch` on the file(s) `data` (`episodes` in all) with the Config fields `changes`;
+    `stem` names the checkpoint (default: after the data file)."""
     tag = "-".join(map(str, scale.epochs))
     files = [data] if isinstance(data, str) else list(data)
     stem = stem or os.path.splitext(os.path.basename(files[0]))[0]
@@ -228,8 +206,7 @@ def eval_step(model, data, horizons):
 
 
 def tune_step(model, data, agents, scale):
-    """Fine-tune checkpoint `model` on `data` (episodes of `agents` agents): only the node decoder
-    and the read-out train (the authors' transfer experiment), with a short curriculum."""
+    """Fine-tune the node decoder and read-out of `model` on `data` of `agents` agents (the authors' transfer)."""
     out = os.path.splitext(model)[0] + f"__tuned{agents}.npz"
     work_done = 0.8 * scale.tune_episodes * sum(h * e for h, e in zip(scale.tune_horizons, scale.tune_epochs))
     return Step("train", out, dict(data=[data], seed=0, epochs=scale.tune_epochs, horizons=scale.tune_horizons,
@@ -277,9 +254,8 @@ def run_step(step, log=print):
 
 
 def run_steps(name, steps, log=print, jobs=1):
-    """Run every step with progress and the time left (from the rate of this run's trainings, in
-    window-steps per second); returns {step.out: result}. With `jobs` > 1 the steps run in that
-    many worker processes (run_parallel)."""
+    """Run every step, saying the time left from this run's trainings; {step.out: result}. With
+    `jobs` > 1 the steps run in that many worker processes (run_parallel)."""
     if jobs > 1:
         return run_parallel(name, steps, jobs, log)
     results, started, done_work, spent = {}, time.perf_counter(), 0.0, 0.0
@@ -346,9 +322,8 @@ def waves(steps):
 
 
 def _wave(pool, name, wave, jobs, stop, log, report_every):
-    """Run the steps of one wave on the pool, at most `jobs` at a time, so that once `stop()` is
-    true nothing new starts; yields (step, future) as each finishes, and every `report_every`
-    seconds without one, the last line of each running step's log if it has moved on."""
+    """Yield (step, future) of the steps of `wave` as each finishes, at most `jobs` submitted so that
+    none starts once `stop()`; logs each running step's last line when it moves on."""
     waiting, running, reported = list(wave), {}, {}
     while running or (waiting and not stop()):
         while waiting and len(running) < jobs and not stop():
@@ -366,10 +341,8 @@ def _wave(pool, name, wave, jobs, stop, log, report_every):
 
 
 def run_parallel(name, steps, jobs, log=print, report_every=60.0):
-    """run_steps over `jobs` worker processes (fresh ones, "spawn", of one BLAS thread each), a
-    wave at a time: a step starts once the steps whose files it reads are done. A worker's output
-    goes to step_log(step). If a step fails, nothing new starts, the running steps finish (their
-    files are kept either way) and ExperimentError names the failure; a rerun goes on from there."""
+    """run_steps over `jobs` spawned workers of one BLAS thread, a wave at a time; after a failure
+    nothing new starts, the running steps finish and ExperimentError names it."""
     results, failed, started, done_work, spent = {}, [], time.perf_counter(), 0.0, 0.0
     with one_blas_thread(), cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         for wave in waves(steps):
@@ -417,8 +390,8 @@ def seed_stats(tables, method, horizons):
 
 
 def rows_from_tables(tables_by_arch, horizons):
-    """{arch: [eval tables, one per seed]} -> {method: {convention: {horizon: mean_std}}}, with the
-    copy-last-state and constant-velocity rows from the first table (the same test episodes)."""
+    """{arch: [eval tables, one per seed]} -> {method: {convention: {horizon: mean_std}}}; the
+    BASELINE_ROWS from the first table, whose test episodes every seed shares."""
     rows = {arch: seed_stats(tables, "swarmnet", horizons) for arch, tables in tables_by_arch.items()}
     first = next(iter(tables_by_arch.values()))[0]
     rows.update({method: seed_stats([first], method, horizons) for method in BASELINE_ROWS})
@@ -451,9 +424,8 @@ def environment():
 # ---- 4. The experiments -----------------------------------------------------------------------
 
 def table1_steps(work, scale, seeds):
-    """Table I: every simulator, both data variants; NRI, the LSTM, SwarmNet with and without
-    context. Chaser has no goal or obstacles, so its SwarmNet without context is SwarmNet (the
-    paper's table shows one figure for both): it is trained once."""
+    """Table I: NRI, the LSTM, SwarmNet with and without context on every simulator and variant
+    (Chaser has no context to remove: its SwarmNet is trained once)."""
     steps, plan = [], {}
     for variant in ("authors", "ours"):
         for simulator in SIMULATORS:
@@ -471,8 +443,7 @@ def table1_steps(work, scale, seeds):
 
 
 def table2_steps(work, scale, seeds):
-    """Table II: the ladder from Kipf's decoder to SwarmNet (Context), and NRI, on the authors'
-    Boids (the paper's data)."""
+    """Table II: the ladder from Kipf's decoder to SwarmNet (Context), and NRI, on the authors' Boids."""
     data = data_step(work, "boids", "authors", scale.episodes, 0)
     steps, plan = [data], {}
     for arch in paper.TABLE2:
@@ -485,9 +456,8 @@ def table2_steps(work, scale, seeds):
 
 
 def samples_steps(work, scale, seeds):
-    """The training-set-size figure: SwarmNet (Context) on the authors' Boids with each number of
-    training demonstrations (a file of n / 0.8 episodes, since 80% of a file is trained on), all
-    measured on one fresh test file (another seed) at horizons 1, 5, 10, 20 and 40."""
+    """The training-set-size figure: SwarmNet (Context) trained on n demonstrations (n / 0.8 episodes:
+    80% of a file is trained on), all measured on one fresh test file."""
     test = data_step(work, "boids", "authors", scale.test_episodes, 1)
     steps, plan = [test], {}
     for n in scale.samples:
@@ -505,11 +475,8 @@ MIX = (3, 5, 7, 10, 20)
 
 
 def sizes_steps(work, scale, seeds):
-    """One model for any swarm size: SwarmNet (Context) trained on 5 agents, and one trained on a
-    mix of 3, 5, 7, 10 and 20 agents (as many episodes in all), on our Boids (agents go round the
-    obstacle at any size), evaluated on fresh episodes of every size in `scale.sizes`; then each
-    fine-tuned on every size larger than 5 (node decoder and read-out only) and evaluated again
-    on that size's same fresh episodes."""
+    """One model for any swarm size: SwarmNet (Context) on 5 agents and on a mix of MIX, evaluated on
+    every size of `scale.sizes`, then fine-tuned on each size above 5 and evaluated there again."""
     single = data_step(work, "boids", "ours", scale.episodes, 0)
     mix = [data_step(work, "boids", "ours", max(10, scale.episodes // len(MIX)), 100 + n, agents=n) for n in MIX]
     steps, plan = [single, *mix], {"before": [], "tuned": {}}
@@ -620,8 +587,7 @@ SIZE_ROWS = {"single": "trained on 5 agents", "mix": "trained on the mix of 3-20
 
 
 def sizes_report(plan, results, out_png):
-    """{row: {agents: {convention: {horizon: mean_std}}}} and the table: every size's 5 / 40-step
-    error before and after fine-tuning."""
+    """{row: {agents: {convention: {horizon: mean_std}}}} and the table, before and after fine-tuning."""
     def size_rows(tables):                                          # [{agents: eval table}] -> stats
         return {n: seed_stats([t[str(n)] for t in tables], "swarmnet", HORIZONS)
                 for n in sorted({int(n) for t in tables for n in t})}
@@ -664,8 +630,7 @@ EXPERIMENTS = {
 
 
 def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
-    """Run experiment `name` (going on from whatever a stopped run left) with `jobs` worker processes
-    and write OUT/NAME.json and OUT/NAME.md; returns the JSON's dictionary."""
+    """Run experiment `name`, going on from what a stopped run left; writes and returns OUT/NAME.json."""
     for what, value, known in (("experiment", name, EXPERIMENTS), ("--scale", scale_name, SCALES)):
         if value not in known:
             raise ValueError(f"{what} {value!r}: expected one of {', '.join(known)}")
@@ -724,9 +689,7 @@ def _arch(step):
 
 
 def measured_rates(out):
-    """How fast each kind of model trained on this machine, in window-steps per second: from the
-    trainings of the small-scale results in OUT (their JSON's training_seconds, measured by the
-    checkpoints). {arch: rate}; empty when no small-scale result is there yet."""
+    """{arch: window-steps per second} of the small-scale trainings recorded in OUT/*.json (or {})."""
     totals = {}
     for name, (make_steps, _, _) in EXPERIMENTS.items():
         path = os.path.join(out, f"{name}.json")
@@ -747,8 +710,7 @@ def measured_rates(out):
 
 
 def expected_seconds(steps, rates):
-    """The training time of `steps` at the measured `rates` (a kind not measured yet gets the
-    slowest measured rate), or None without any rate."""
+    """The training time of `steps` at `rates` (an unmeasured kind: the slowest), or None without any."""
     if not rates:
         return None
     slowest = min(rates.values())
