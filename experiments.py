@@ -171,25 +171,23 @@ def curriculum(arch, scale):
     return scale.horizons, scale.epochs
 
 
-def window_steps(arch, scale):
-    """Window-steps trained per training window (the horizons times their epochs)."""
-    horizons, epochs = curriculum(arch, scale)
+def window_steps(horizons, epochs):
+    """Window-steps trained per training window: each horizon (None: NRI's segment) times its epochs."""
     return sum(h * e for h, e in zip(horizons or (bl.NRI_SEGMENT,), epochs))
 
 
 def train_step(work, arch, data, episodes, seed, scale, changes=(), stem=None):
     """Train `arch` on the file(s) `data` (`episodes` in all) with the Config fields `changes`;
     `stem` names the checkpoint (default: after the data file)."""
-    tag = "-".join(map(str, scale.epochs))
     files = [data] if isinstance(data, str) else list(data)
     stem = stem or os.path.splitext(os.path.basename(files[0]))[0]
     flags = {field: flag[2:] for flag, field in bl.NRI_FLAGS.items()}          # NRI's fields named as flags
     suffix = "".join(f"{flags.get(name, name).replace('-', '')}{_as_text(value)}" for name, value in changes)
-    out = os.path.join(work, f"{stem}__{arch}{suffix}__e{tag}__seed{seed}.npz")
+    out = os.path.join(work, f"{stem}__{arch}{suffix}__e{_as_text(scale.epochs)}__seed{seed}.npz")
     horizons, epochs = curriculum(arch, scale)
     changes = tuple(changes) + scale.changes + (scale.lstm_changes if arch == "lstm" else ())
     return Step("train", out, dict(data=files, seed=seed, epochs=epochs, horizons=horizons, arch=arch,
-                                   changes=changes), tuple(files), work=0.8 * episodes * window_steps(arch, scale),
+                                   changes=changes), tuple(files), work=0.8 * episodes * window_steps(horizons, epochs),
                 label=f"{NAMES[arch]} on {stem}, seed {seed}")
 
 
@@ -208,7 +206,7 @@ def eval_step(model, data, horizons):
 def tune_step(model, data, agents, scale):
     """Fine-tune the node decoder and read-out of `model` on `data` of `agents` agents (the authors' transfer)."""
     out = os.path.splitext(model)[0] + f"__tuned{agents}.npz"
-    work_done = 0.8 * scale.tune_episodes * sum(h * e for h, e in zip(scale.tune_horizons, scale.tune_epochs))
+    work_done = 0.8 * scale.tune_episodes * window_steps(scale.tune_horizons, scale.tune_epochs)
     return Step("train", out, dict(data=[data], seed=0, epochs=scale.tune_epochs, horizons=scale.tune_horizons,
                                    init=model, changes=(("trainable", ("node", "out")),)), (model, data),
                 work=work_done * agents * (agents - 1) / 20,   # edges, against 5 agents'
@@ -306,12 +304,6 @@ def _last_line(path):
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def one_blas_thread():
-    """One BLAS thread for the worker processes started inside (each reads these at import), so
-    that the workers share the cores instead of fighting over them; restored afterwards."""
-    return mock.patch.dict(os.environ, dict.fromkeys(THREAD_VARIABLES, "1"))
-
-
 def waves(steps):
     """The steps in waves: each step in the first wave after every step whose file it reads."""
     made_by = {step.out: i for i, step in enumerate(steps)}
@@ -344,7 +336,9 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
     """run_steps over `jobs` spawned workers of one BLAS thread, a wave at a time; after a failure
     nothing new starts, the running steps finish and ExperimentError names it."""
     results, failed, started, done_work, spent = {}, [], time.perf_counter(), 0.0, 0.0
-    with one_blas_thread(), cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    # one BLAS thread per worker (each reads these at import), so that they share the cores instead of fighting
+    one_blas_thread = mock.patch.dict(os.environ, dict.fromkeys(THREAD_VARIABLES, "1"))   # restored on leaving
+    with one_blas_thread, cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         for wave in waves(steps):
             for step in [s for s in wave if _made(s)]:                 # read back here: no worker needed
                 results[step.out] = run_step(step, log)[0]
@@ -400,9 +394,7 @@ def rows_from_tables(tables_by_arch, horizons):
 
 def _cell(stat, paper=None):
     text = f"{stat['mean']:.4g}" + (f" ± {stat['std']:.2g}" if stat["std"] is not None else "")
-    if paper is not None:
-        text += f" ({paper[0]:.4g} ± {paper[1]:.2g})"
-    return text
+    return text + (f" ({paper[0]:.4g} ± {paper[1]:.2g})" if paper is not None else "")
 
 
 def table_lines(title, header, rows):
@@ -683,11 +675,6 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
 
 # ---- 6. Expected time ---------------------------------------------------------------------------
 
-def _arch(step):
-    """The kind of model a training step trains (a fine-tuning: SwarmNet's, whose rate it shares)."""
-    return step.args.get("arch", "swarmnet")
-
-
 def measured_rates(out):
     """{arch: window-steps per second} of the small-scale trainings recorded in OUT/*.json (or {})."""
     totals = {}
@@ -704,8 +691,9 @@ def measured_rates(out):
         for file, seconds in record["training_seconds"].items():
             step = by_file.get(file)
             if step is not None and seconds > 0:
-                work, spent = totals.get(_arch(step), (0.0, 0.0))
-                totals[_arch(step)] = (work + step.work, spent + seconds)
+                arch = step.args.get("arch", "swarmnet")                   # a fine-tuning: SwarmNet's rate
+                work, spent = totals.get(arch, (0.0, 0.0))
+                totals[arch] = (work + step.work, spent + seconds)
     return {arch: work / spent for arch, (work, spent) in totals.items()}
 
 
@@ -714,7 +702,8 @@ def expected_seconds(steps, rates):
     if not rates:
         return None
     slowest = min(rates.values())
-    return sum(step.work / rates.get(_arch(step), slowest) for step in steps if step.kind == "train")
+    return sum(step.work / rates.get(step.args.get("arch", "swarmnet"), slowest) for step in steps
+               if step.kind == "train")
 
 
 # ---- 7. Command line ----------------------------------------------------------------------------

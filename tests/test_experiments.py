@@ -234,7 +234,7 @@ def test_list_expects_the_time_of_each_scale_from_the_rates_the_small_runs_measu
     with open(os.path.join(out, "table2.json"), "w") as f:
         json.dump(record, f)
     rates = ex.measured_rates(out)
-    assert rates["nri"] == pytest.approx(next(s.work for s in trainings if ex._arch(s) == "nri") / 100.0)
+    assert rates["nri"] == pytest.approx(next(s.work for s in trainings if s.args["arch"] == "nri") / 100.0)
     assert ex.expected_seconds(steps, rates) == pytest.approx(100.0 * len(trainings))
     paper, _ = ex.table2_steps(os.path.join(out, "work", "paper"), ex.SCALES["paper"], 1)
     ratio = sum(s.work for s in paper) / sum(s.work for s in steps)
