@@ -470,19 +470,18 @@ def sizes_steps(work, scale, seeds):
     """One model for any swarm size: SwarmNet (Context) on 5 agents and on a mix of MIX, evaluated on
     every size of `scale.sizes`, then fine-tuned on each size above 5 and evaluated there again."""
     single = data_step(work, "boids", "ours", scale.episodes, 0)
-    mix = [data_step(work, "boids", "ours", max(10, scale.episodes // len(MIX)), 100 + n, agents=n) for n in MIX]
-    steps, plan = [single, *mix], {"before": [], "tuned": {}}
+    per_size = max(10, scale.episodes // len(MIX))
+    mix = [data_step(work, "boids", "ours", per_size, 100 + n, agents=n) for n in MIX]
     larger = [n for n in scale.sizes if n > 5]
     tune_data = {n: data_step(work, "boids", "ours", scale.tune_episodes, 200 + n, agents=n) for n in larger}
-    steps += list(tune_data.values())
+    steps, plan = [single, *mix, *tune_data.values()], {"before": [], "tuned": {}}
     for seed in range(seeds):
         models = [train_step(work, "swarmnet", single.out, scale.episodes, seed, scale),
-                  train_step(work, "swarmnet", [m.out for m in mix], len(MIX) * max(10, scale.episodes // len(MIX)),
-                             seed, scale, stem=f"boids-ours-mix{'-'.join(map(str, MIX))}")]
-        steps += models
+                  train_step(work, "swarmnet", [m.out for m in mix], len(MIX) * per_size, seed, scale,
+                             stem=f"boids-ours-mix{_as_text(MIX)}")]
         before = sizes_eval_step([m.out for m in models], scale.sizes, scale,
                                  os.path.join(work, f"sizes__seed{seed}__{os.path.basename(models[0].out)[:-4]}.json"))
-        steps.append(before)
+        steps += [*models, before]
         plan["before"].append(before.out)
         for kind, model in zip(("single", "mix"), models):
             for n in larger:
@@ -642,14 +641,12 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
     extra = (os.path.join(out, f"{name}.png"),) if name in ("samples", "sizes") else ()
     numbers, lines = report(plan, results, *extra)
     trained, seconds = {}, {}                                      # each kind of model, as trained
-    for step in steps:
-        if step.kind == "train":
-            model = sn.load_checkpoint(step.out, bl.KINDS)
-            seconds[os.path.basename(step.out)] = round(model.info["history"][-1]["elapsed_s"], 1)
-            config = model.config
-            arch = step.args["arch"] if step.args.get("init") is None else \
-                f"{config.ARCH}, fine-tuned (only {', '.join(config.trainable)} train)"
-            trained.setdefault(arch, bl.describe(config))
+    for step in (s for s in steps if s.kind == "train"):
+        model = sn.load_checkpoint(step.out, bl.KINDS)
+        seconds[os.path.basename(step.out)] = round(model.info["history"][-1]["elapsed_s"], 1)
+        arch = step.args["arch"] if step.args.get("init") is None else \
+            f"{model.config.ARCH}, fine-tuned (only {', '.join(model.config.trainable)} train)"
+        trained.setdefault(arch, bl.describe(model.config))
     record = {"experiment": name, "what": what, "scale": scale_name, "scale_settings": dataclasses.asdict(scale),
               "seeds": list(range(seeds)), "data_seed": 0, "split_seed": 0,
               "default_config": dataclasses.asdict(sn.CONFIGS["default"]), "models": trained,
@@ -713,14 +710,12 @@ def main(argv=None):
                                      epilog="`python experiments.py list` says what each experiment runs.")
     parser.add_argument("name", choices=list(EXPERIMENTS) + ["list"], help="the experiment to run, or list")
     parser.add_argument("--scale", choices=list(SCALES), default="small",
-                        help="tiny (tests), small (this machine: about two hours each with --seeds 1; the "
-                             "default) or paper (the paper's 50,000 demonstrations)")
+                        help="tiny (tests), small (this machine; the default) or paper (the paper's data sizes)")
     parser.add_argument("--seeds", type=int, default=1, help="training seeds 0 .. N-1 (default 1); more "
                                                              "seeds later add only the missing trainings")
     parser.add_argument("--out", default="results", help="folder of NAME.json, NAME.md and work/ (default results)")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="worker processes, each training one model on one BLAS thread (default 1; 2 uses "
-                             "both cores of a two-core machine); their output goes to a .log beside each file")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes of one BLAS thread each (default 1); "
+                                                           "their output goes to a .log beside each file")
     args = parser.parse_args(argv)
     if hasattr(sys.stdout, "reconfigure"):
         sys.stdout.reconfigure(line_buffering=True)                # progress shows at once in a log file too
