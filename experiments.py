@@ -251,6 +251,11 @@ def run_step(step, log=print):
     return step.out, ran
 
 
+def time_left(left, done_work, spent, workers=1):
+    """", about 4m07s left": the work `left` at the rate of this run's trainings (`done_work` in `spent` s)."""
+    return f", about {sn.clock(left * spent / (done_work * workers))} left" if done_work and spent and left else ""
+
+
 def run_steps(name, steps, log=print, jobs=1):
     """Run every step, saying the time left from this run's trainings; {step.out: result}. With
     `jobs` > 1 the steps run in that many worker processes (run_parallel)."""
@@ -259,9 +264,7 @@ def run_steps(name, steps, log=print, jobs=1):
     results, started, done_work, spent = {}, time.perf_counter(), 0.0, 0.0
     total = sum(s.work for s in steps)
     for i, step in enumerate(steps, 1):
-        rate = done_work / spent if spent > 0 else None
-        left = sum(s.work for s in steps[i - 1:])
-        eta = f", about {sn.clock(left / rate)} left" if rate and left else ""
+        eta = time_left(sum(s.work for s in steps[i - 1:]), done_work, spent)
         log(f"[{name} {i}/{len(steps)}] {step.label}  ({sn.clock(time.perf_counter() - started)} elapsed{eta})")
         t0 = time.perf_counter()
         results[step.out], ran = run_step(step, log)
@@ -354,9 +357,7 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
                     continue
                 if ran and step.work:
                     done_work, spent = done_work + step.work, spent + seconds
-                rate = done_work / spent if spent > 0 else None        # window-steps per second per worker
-                left = sum(s.work for s in steps if s.out not in results)
-                eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
+                eta = time_left(sum(s.work for s in steps if s.out not in results), done_work, spent, jobs)
                 log(f"[{name}] done in {sn.clock(seconds)}: {step.label}  ({len(results)} of {len(steps)} steps "
                     f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
             if failed:
@@ -423,14 +424,12 @@ def table1_steps(work, scale, seeds):
         for simulator in SIMULATORS:
             data = data_step(work, simulator, variant, scale.episodes, 0)
             steps.append(data)
-            archs = ["nri", "lstm", "swarmnet"] + ([] if simulator == "chaser" else ["swarmnet-no-context"])
-            for arch in archs:
+            for arch in ["nri", "lstm", "swarmnet"] + ([] if simulator == "chaser" else ["swarmnet-no-context"]):
                 extra = (("types", 2),) if arch == "nri" and simulator == "chaser" else ()
                 for seed in range(seeds):
                     train = train_step(work, arch, data.out, scale.episodes, seed, scale, extra)
-                    evaluation = eval_step(train.out, data.out, HORIZONS)
-                    steps += [train, evaluation]
-                    plan.setdefault((variant, simulator, arch), []).append(evaluation.out)
+                    steps += [train, eval_step(train.out, data.out, HORIZONS)]
+                    plan.setdefault((variant, simulator, arch), []).append(steps[-1].out)
     return steps, plan
 
 
@@ -441,9 +440,8 @@ def table2_steps(work, scale, seeds):
     for arch in paper.TABLE2:
         for seed in range(seeds):
             train = train_step(work, arch, data.out, scale.episodes, seed, scale)
-            evaluation = eval_step(train.out, data.out, HORIZONS)
-            steps += [train, evaluation]
-            plan.setdefault(arch, []).append(evaluation.out)
+            steps += [train, eval_step(train.out, data.out, HORIZONS)]
+            plan.setdefault(arch, []).append(steps[-1].out)
     return steps, plan
 
 
@@ -457,9 +455,8 @@ def samples_steps(work, scale, seeds):
         steps.append(data)
         for seed in range(seeds):
             train = train_step(work, "swarmnet", data.out, math.ceil(n / 0.8), seed, scale)
-            evaluation = eval_step(train.out, test.out, SAMPLE_HORIZONS)
-            steps += [train, evaluation]
-            plan.setdefault(n, []).append(evaluation.out)
+            steps += [train, eval_step(train.out, test.out, SAMPLE_HORIZONS)]
+            plan.setdefault(n, []).append(steps[-1].out)
     return steps, plan
 
 
@@ -486,9 +483,8 @@ def sizes_steps(work, scale, seeds):
         for kind, model in zip(("single", "mix"), models):
             for n in larger:
                 tune = tune_step(model.out, tune_data[n].out, n, scale)
-                evaluation = sizes_eval_step([tune.out], [n], scale, os.path.splitext(tune.out)[0] + "__sizes.json")
-                steps += [tune, evaluation]
-                plan["tuned"].setdefault((kind, n), []).append(evaluation.out)
+                steps += [tune, sizes_eval_step([tune.out], [n], scale, os.path.splitext(tune.out)[0] + "__sizes.json")]
+                plan["tuned"].setdefault((kind, n), []).append(steps[-1].out)
     return steps, plan
 
 
