@@ -529,8 +529,7 @@ def table2_report(plan, results):
 
 
 def samples_report(plan, results, out_png):
-    rows = {n: rows_from_tables({"swarmnet": [results[p] for p in paths]}, SAMPLE_HORIZONS)["swarmnet"]
-            for n, paths in plan.items()}
+    rows = {n: seed_stats([results[p] for p in paths], "swarmnet", SAMPLE_HORIZONS) for n, paths in plan.items()}
     plot_samples(rows, out_png)
     lines = ["# Error against the number of training demonstrations (SwarmNet (Context), the authors' Boids)", "",
              f"![error against training demonstrations]({os.path.basename(out_png)})", ""]
