@@ -256,13 +256,19 @@ def time_left(left, done_work, spent, workers=1):
     return f", about {sn.clock(left * spent / (done_work * workers))} left" if done_work and spent and left else ""
 
 
+def all_done(name, steps, started, how=""):
+    """A run's last line: its steps, the time since `started` and the window-steps it trained."""
+    total = sum(s.work for s in steps)
+    return (f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)}{how}"
+            + (f" ({total:,.0f} window-steps of training)" if total else ""))
+
+
 def run_steps(name, steps, log=print, jobs=1):
     """Run every step, saying the time left from this run's trainings; {step.out: result}. With
     `jobs` > 1 the steps run in that many worker processes (run_parallel)."""
     if jobs > 1:
         return run_parallel(name, steps, jobs, log)
     results, started, done_work, spent = {}, time.perf_counter(), 0.0, 0.0
-    total = sum(s.work for s in steps)
     for i, step in enumerate(steps, 1):
         eta = time_left(sum(s.work for s in steps[i - 1:]), done_work, spent)
         log(f"[{name} {i}/{len(steps)}] {step.label}  ({sn.clock(time.perf_counter() - started)} elapsed{eta})")
@@ -272,8 +278,7 @@ def run_steps(name, steps, log=print, jobs=1):
             done_work, spent = done_work + step.work, spent + time.perf_counter() - t0
         elif not ran and step.kind != "data":
             log("  already made: read back")
-    log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)}"
-        + (f" ({total:,.0f} window-steps of training)" if total else ""))
+    log(all_done(name, steps, started))
     return results
 
 
@@ -363,9 +368,7 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
             if failed:
                 raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed) + f". The "
                                       f"{len(results)} finished steps are kept: rerun the same command to go on.")
-    total = sum(s.work for s in steps)
-    log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)} with {jobs} workers"
-        + (f" ({total:,.0f} window-steps of training)" if total else ""))
+    log(all_done(name, steps, started, f" with {jobs} workers"))
     return results
 
 
