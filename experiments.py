@@ -7,26 +7,10 @@
     python experiments.py table1 --jobs 2  # two trainings at a time, one core each
     python experiments.py list             # what each experiment runs at each scale
 
-An experiment is a list of steps, each a file made by calling the modules' functions: the data
-(seeded), one checkpoint per model and training seed, its evaluation (JSON). Every file lives in
-OUT/work/, named after what made it, so an interrupted run goes on where it stopped: data and
-evaluations already made are read back, an unfinished training is resumed (to the same weights
-as a run that never stopped), a finished one is not redone, and experiments that need the same
-training (table1's and table2's SwarmNet on Boids) share it. `--seeds 3` after `--seeds 1` adds
-the two missing seeds. `--jobs 2` runs two steps at a time in worker processes of one BLAS
-thread each, each step once the steps that make its files are done; each worker's output goes
-to a .log beside the file it makes. At the end OUT/NAME.json holds every number with the calls
-that made them, seeds, package versions, machine and wall time, and OUT/NAME.md the table or
-figure beside the paper's numbers.
-
-Scales (`list` prints them): `tiny` is for the tests (seconds: a few episodes, one epoch, narrow
-layers); `small` is what this machine runs (1,000 episodes per file, a shortened curriculum; each
-experiment within about two hours on two cores with --seeds 1); `paper` is the paper's 50,000
-demonstrations and the authors' full curriculum, documented and runnable, but days of CPU here.
-
-Every model is trained with its own way of training (baselines.py: the curriculum for SwarmNet
-and the LSTM, NRI's 10-step segments for NRI and the decoder rungs, with the same training work),
-on top of the default configuration, which the JSON records.
+An experiment is a list of steps, each a file in OUT/work/ named after what made it (the data, a
+checkpoint per model and training seed, its evaluation), so a stopped run goes on where it was
+and more seeds add only the missing trainings. OUT/NAME.json holds every number with the calls
+that made them, OUT/NAME.md the table or figure beside the paper's numbers (docs/experiments.md).
 """
 import argparse
 import concurrent.futures as cf
@@ -39,6 +23,7 @@ import os
 import platform
 import sys
 import time
+from unittest import mock
 
 import numpy as np
 
@@ -92,6 +77,9 @@ SIMULATORS = {"boids": "Boids", "social": "Helbing", "chaser": "Chaser"}
 VARIANT_NAMES = {"authors": "the authors' variant (the paper's data)", "ours": "our variant"}
 HORIZONS = (5, 40)
 SAMPLE_HORIZONS = (1, 5, 10, 20, 40)
+SAMPLE_LABELS = {h: f"{h} step{'s' * (h > 1)}" for h in SAMPLE_HORIZONS}
+TABLE1_ARCHS = ("nri", "lstm", "swarmnet-no-context", "swarmnet")
+BASELINE_ROWS = ("copy_last", "constant_velocity")              # the rows of every table that need no training
 NRI_TRAINED = {"nri", "decoder", "decoder-context", "decoder-conv", "decoder-conv-context"}
 
 
@@ -104,9 +92,8 @@ class ExperimentError(RuntimeError):
 
 @dataclasses.dataclass
 class Step:
-    """One file an experiment makes: `out`, made by MAKERS[kind](out, **args), from the files of
-    the steps in `needs`; `work` is its expected share of the run's time (window-steps trained),
-    from which the time left is estimated."""
+    """One file an experiment makes: `out`, made by MAKERS[kind](out, **args) from the files in
+    `needs`; `work` is the window-steps it trains, from which the time left is estimated."""
     kind: str                   # "data", "train" (a checkpoint), "eval" or "sizes" (JSON)
     out: str
     args: dict
@@ -130,11 +117,9 @@ def make_data(out, simulator, variant, episodes, seed, agents=5, log=print):
 
 def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes=(), init=None, max_minutes=None,
                 log=print):
-    """A checkpoint trained on the files `data`: baselines' `arch` on the default configuration,
-    or, with `init`, that checkpoint fine-tuned; `changes` are Config fields ((name, value) pairs)
-    and the curriculum is `horizons` (default: the configuration's) with `epochs`. An unfinished
-    checkpoint at `out` is resumed to the same weights as a run that never stopped; `max_minutes`
-    is a budget after which training stops cleanly, resumable."""
+    """A checkpoint of baselines' `arch` (or `init` fine-tuned) trained on the files `data` with the
+    Config fields `changes`; an unfinished checkpoint at `out` is resumed, a damaged one trained
+    afresh, and `max_minutes` stops the training cleanly, resumable."""
     files = [ep.load(path) for path in data]
     finished = _finished(out) if os.path.exists(out) else True
     if finished is False:
@@ -149,8 +134,7 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
 
 
 def evaluate_model(out, model, data, horizons, log=print):
-    """The evaluation table of checkpoint `model` on `data` (its test split if it is the training
-    file), beside the paper's figures for data of that kind."""
+    """The evaluation table of checkpoint `model` on `data` (its test split if trained on it)."""
     checkpoint, episodes = sn.load_checkpoint(model, bl.KINDS), ep.load(data)
     held_out = evaluation.held_out_episodes(checkpoint, episodes, log)
     table = evaluation.evaluate(checkpoint, episodes, held_out, tuple(horizons))
@@ -171,8 +155,7 @@ MAKERS = {"data": make_data, "train": train_model, "eval": evaluate_model, "size
 
 
 def data_step(work, simulator, variant, episodes, seed, agents=5):
-    """The episode file of `simulator` (the paper's 1 obstacle, or none for chaser; 5 agents
-    unless told)."""
+    """The episode file of `simulator` (its default obstacles; 5 agents unless told)."""
     size = "" if agents == 5 else f"-a{agents}"
     out = os.path.join(work, f"{simulator}-{variant}{size}-{episodes}-seed{seed}.npz")
     return Step("data", out, dict(simulator=simulator, variant=variant, episodes=episodes, seed=seed, agents=agents),
@@ -180,34 +163,31 @@ def data_step(work, simulator, variant, episodes, seed, agents=5):
 
 
 def curriculum(arch, scale):
-    """(horizons, epochs) of `arch` at `scale`: the curriculum, or for the NRI-trained models one
-    stage at NRI's 10-step segments with the same training work (baselines.nri_training)."""
+    """(horizons, epochs) of `arch` at `scale`: for NRI-trained models one stage of the same work at
+    NRI's segments (baselines.nri_training)."""
     if arch in NRI_TRAINED:
         base = dataclasses.replace(sn.CONFIGS["default"], horizons=scale.horizons, epochs=scale.epochs)
         return None, bl.nri_training(base)["epochs"]
     return scale.horizons, scale.epochs
 
 
-def window_steps(arch, scale):
-    """Window-steps trained per training window (the horizons times their epochs)."""
-    horizons, epochs = curriculum(arch, scale)
+def window_steps(horizons, epochs):
+    """Window-steps trained per training window: each horizon (None: NRI's segment) times its epochs."""
     return sum(h * e for h, e in zip(horizons or (bl.NRI_SEGMENT,), epochs))
 
 
 def train_step(work, arch, data, episodes, seed, scale, changes=(), stem=None):
-    """Train `arch` on the file `data` (or a list of files; `episodes` in all) with training seed
-    `seed`; `changes` are its own Config fields; `stem` names the checkpoint (default: after the
-    data file)."""
-    tag = "-".join(map(str, scale.epochs))
+    """Train `arch` on the file(s) `data` (`episodes` in all) with the Config fields `changes`;
+    `stem` names the checkpoint (default: after the data file)."""
     files = [data] if isinstance(data, str) else list(data)
     stem = stem or os.path.splitext(os.path.basename(files[0]))[0]
     flags = {field: flag[2:] for flag, field in bl.NRI_FLAGS.items()}          # NRI's fields named as flags
     suffix = "".join(f"{flags.get(name, name).replace('-', '')}{_as_text(value)}" for name, value in changes)
-    out = os.path.join(work, f"{stem}__{arch}{suffix}__e{tag}__seed{seed}.npz")
+    out = os.path.join(work, f"{stem}__{arch}{suffix}__e{_as_text(scale.epochs)}__seed{seed}.npz")
     horizons, epochs = curriculum(arch, scale)
     changes = tuple(changes) + scale.changes + (scale.lstm_changes if arch == "lstm" else ())
     return Step("train", out, dict(data=files, seed=seed, epochs=epochs, horizons=horizons, arch=arch,
-                                   changes=changes), tuple(files), work=0.8 * episodes * window_steps(arch, scale),
+                                   changes=changes), tuple(files), work=0.8 * episodes * window_steps(horizons, epochs),
                 label=f"{NAMES[arch]} on {stem}, seed {seed}")
 
 
@@ -223,11 +203,10 @@ def eval_step(model, data, horizons):
                 label=f"evaluate {os.path.basename(model)}")
 
 
-def tune_step(work, model, data, agents, scale):
-    """Fine-tune checkpoint `model` on `data` (episodes of `agents` agents): only the node decoder
-    and the read-out train (the authors' transfer experiment), with a short curriculum."""
+def tune_step(model, data, agents, scale):
+    """Fine-tune the node decoder and read-out of `model` on `data` of `agents` agents (the authors' transfer)."""
     out = os.path.splitext(model)[0] + f"__tuned{agents}.npz"
-    work_done = 0.8 * scale.tune_episodes * sum(h * e for h, e in zip(scale.tune_horizons, scale.tune_epochs))
+    work_done = 0.8 * scale.tune_episodes * window_steps(scale.tune_horizons, scale.tune_epochs)
     return Step("train", out, dict(data=[data], seed=0, epochs=scale.tune_epochs, horizons=scale.tune_horizons,
                                    init=model, changes=(("trainable", ("node", "out")),)), (model, data),
                 work=work_done * agents * (agents - 1) / 20,   # edges, against 5 agents'
@@ -272,18 +251,26 @@ def run_step(step, log=print):
     return step.out, ran
 
 
+def time_left(left, done_work, spent, workers=1):
+    """", about 4m07s left": the work `left` at the rate of this run's trainings (`done_work` in `spent` s)."""
+    return f", about {sn.clock(left * spent / (done_work * workers))} left" if done_work and spent and left else ""
+
+
+def all_done(name, steps, started, how=""):
+    """A run's last line: its steps, the time since `started` and the window-steps it trained."""
+    total = sum(s.work for s in steps)
+    return (f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)}{how}"
+            + (f" ({total:,.0f} window-steps of training)" if total else ""))
+
+
 def run_steps(name, steps, log=print, jobs=1):
-    """Run every step with progress and the time left (from the rate of this run's trainings, in
-    window-steps per second); returns {step.out: result}. With `jobs` > 1 the steps run in that
-    many worker processes (run_parallel)."""
+    """Run every step, saying the time left from this run's trainings; {step.out: result}. With
+    `jobs` > 1 the steps run in that many worker processes (run_parallel)."""
     if jobs > 1:
         return run_parallel(name, steps, jobs, log)
     results, started, done_work, spent = {}, time.perf_counter(), 0.0, 0.0
-    total = sum(s.work for s in steps)
     for i, step in enumerate(steps, 1):
-        rate = done_work / spent if spent > 0 else None
-        left = sum(s.work for s in steps[i - 1:])
-        eta = f", about {sn.clock(left / rate)} left" if rate and left else ""
+        eta = time_left(sum(s.work for s in steps[i - 1:]), done_work, spent)
         log(f"[{name} {i}/{len(steps)}] {step.label}  ({sn.clock(time.perf_counter() - started)} elapsed{eta})")
         t0 = time.perf_counter()
         results[step.out], ran = run_step(step, log)
@@ -291,8 +278,7 @@ def run_steps(name, steps, log=print, jobs=1):
             done_work, spent = done_work + step.work, spent + time.perf_counter() - t0
         elif not ran and step.kind != "data":
             log("  already made: read back")
-    log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)}"
-        + (f" ({total:,.0f} window-steps of training)" if total else ""))
+    log(all_done(name, steps, started))
     return results
 
 
@@ -326,22 +312,6 @@ def _last_line(path):
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-@contextlib.contextmanager
-def one_blas_thread():
-    """One BLAS thread for the worker processes started inside (each reads these at import), so
-    that the workers share the cores instead of fighting over them; restored afterwards."""
-    saved = {v: os.environ.get(v) for v in THREAD_VARIABLES}
-    os.environ.update({v: "1" for v in THREAD_VARIABLES})
-    try:
-        yield
-    finally:
-        for variable, value in saved.items():
-            if value is None:
-                os.environ.pop(variable, None)
-            else:
-                os.environ[variable] = value
-
-
 def waves(steps):
     """The steps in waves: each step in the first wave after every step whose file it reads."""
     made_by = {step.out: i for i, step in enumerate(steps)}
@@ -352,9 +322,8 @@ def waves(steps):
 
 
 def _wave(pool, name, wave, jobs, stop, log, report_every):
-    """Run the steps of one wave on the pool, at most `jobs` at a time, so that once `stop()` is
-    true nothing new starts; yields (step, future) as each finishes, and every `report_every`
-    seconds without one, the last line of each running step's log if it has moved on."""
+    """Yield (step, future) of the steps of `wave` as each finishes, at most `jobs` submitted so that
+    none starts once `stop()`; logs each running step's last line when it moves on."""
     waiting, running, reported = list(wave), {}, {}
     while running or (waiting and not stop()):
         while waiting and len(running) < jobs and not stop():
@@ -372,12 +341,12 @@ def _wave(pool, name, wave, jobs, stop, log, report_every):
 
 
 def run_parallel(name, steps, jobs, log=print, report_every=60.0):
-    """run_steps over `jobs` worker processes (fresh ones, "spawn", of one BLAS thread each), a
-    wave at a time: a step starts once the steps whose files it reads are done. A worker's output
-    goes to step_log(step). If a step fails, nothing new starts, the running steps finish (their
-    files are kept either way) and ExperimentError names the failure; a rerun goes on from there."""
+    """run_steps over `jobs` spawned workers of one BLAS thread, a wave at a time; after a failure
+    nothing new starts, the running steps finish and ExperimentError names it."""
     results, failed, started, done_work, spent = {}, [], time.perf_counter(), 0.0, 0.0
-    with one_blas_thread(), cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    # one BLAS thread per worker (each reads these at import), so that they share the cores instead of fighting
+    one_blas_thread = mock.patch.dict(os.environ, dict.fromkeys(THREAD_VARIABLES, "1"))   # restored on leaving
+    with one_blas_thread, cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         for wave in waves(steps):
             for step in [s for s in wave if _made(s)]:                 # read back here: no worker needed
                 results[step.out] = run_step(step, log)[0]
@@ -393,17 +362,13 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
                     continue
                 if ran and step.work:
                     done_work, spent = done_work + step.work, spent + seconds
-                rate = done_work / spent if spent > 0 else None        # window-steps per second per worker
-                left = sum(s.work for s in steps if s.out not in results)
-                eta = f", about {sn.clock(left / (rate * jobs))} left" if rate and left else ""
+                eta = time_left(sum(s.work for s in steps if s.out not in results), done_work, spent, jobs)
                 log(f"[{name}] done in {sn.clock(seconds)}: {step.label}  ({len(results)} of {len(steps)} steps "
                     f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
             if failed:
                 raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed) + f". The "
                                       f"{len(results)} finished steps are kept: rerun the same command to go on.")
-    total = sum(s.work for s in steps)
-    log(f"[{name}] all {len(steps)} steps done in {sn.clock(time.perf_counter() - started)} with {jobs} workers"
-        + (f" ({total:,.0f} window-steps of training)" if total else ""))
+    log(all_done(name, steps, started, f" with {jobs} workers"))
     return results
 
 
@@ -416,25 +381,30 @@ def mean_std(values):
             "values": values}
 
 
+def seed_stats(tables, method, horizons):
+    """{convention: {horizon: mean_std}} of `method` over eval `tables`, one per seed."""
+    return {c: {h: mean_std(t["horizons"][str(h)][c][method] for t in tables) for h in horizons}
+            for c in ("ours", "authors")}
+
+
 def rows_from_tables(tables_by_arch, horizons):
-    """{arch: [eval tables, one per seed]} -> {method: {convention: {horizon: mean_std}}}, with the
-    copy-last-state and constant-velocity rows from the first table (the same test episodes)."""
-    rows = {}
-    for arch, tables in tables_by_arch.items():
-        rows[arch] = {c: {h: mean_std(t["horizons"][str(h)][c]["swarmnet"] for t in tables) for h in horizons}
-                      for c in ("ours", "authors")}
+    """{arch: [eval tables, one per seed]} -> {method: {convention: {horizon: mean_std}}}; the
+    BASELINE_ROWS from the first table, whose test episodes every seed shares."""
+    rows = {arch: seed_stats(tables, "swarmnet", horizons) for arch, tables in tables_by_arch.items()}
     first = next(iter(tables_by_arch.values()))[0]
-    for method in ("copy_last", "constant_velocity"):
-        rows[method] = {c: {h: mean_std([first["horizons"][str(h)][c][method]]) for h in horizons}
-                        for c in ("ours", "authors")}
+    rows.update({method: seed_stats([first], method, horizons) for method in BASELINE_ROWS})
     return rows
 
 
 def _cell(stat, paper=None):
     text = f"{stat['mean']:.4g}" + (f" ± {stat['std']:.2g}" if stat["std"] is not None else "")
-    if paper is not None:
-        text += f" ({paper[0]:.4g} ± {paper[1]:.2g})"
-    return text
+    return text + (f" ({paper[0]:.4g} ± {paper[1]:.2g})" if paper is not None else "")
+
+
+def table_lines(title, header, rows):
+    """A markdown section: `title`, then a table of `rows` (lists of cells) under `header`."""
+    return [title, "", "| " + " | ".join(header) + " |", "|---" * len(header) + "|",
+            *("| " + " | ".join(row) + " |" for row in rows), ""]
 
 
 def environment():
@@ -450,43 +420,37 @@ def environment():
 # ---- 4. The experiments -----------------------------------------------------------------------
 
 def table1_steps(work, scale, seeds):
-    """Table I: every simulator, both data variants; NRI, the LSTM, SwarmNet with and without
-    context. Chaser has no goal or obstacles, so its SwarmNet without context is SwarmNet (the
-    paper's table shows one figure for both): it is trained once."""
+    """Table I: NRI, the LSTM, SwarmNet with and without context on every simulator and variant
+    (Chaser has no context to remove: its SwarmNet is trained once)."""
     steps, plan = [], {}
     for variant in ("authors", "ours"):
         for simulator in SIMULATORS:
             data = data_step(work, simulator, variant, scale.episodes, 0)
             steps.append(data)
-            archs = ["nri", "lstm", "swarmnet"] + ([] if simulator == "chaser" else ["swarmnet-no-context"])
-            for arch in archs:
+            for arch in ["nri", "lstm", "swarmnet"] + ([] if simulator == "chaser" else ["swarmnet-no-context"]):
                 extra = (("types", 2),) if arch == "nri" and simulator == "chaser" else ()
                 for seed in range(seeds):
                     train = train_step(work, arch, data.out, scale.episodes, seed, scale, extra)
-                    evaluation = eval_step(train.out, data.out, HORIZONS)
-                    steps += [train, evaluation]
-                    plan.setdefault((variant, simulator, arch), []).append(evaluation.out)
+                    steps += [train, eval_step(train.out, data.out, HORIZONS)]
+                    plan.setdefault((variant, simulator, arch), []).append(steps[-1].out)
     return steps, plan
 
 
 def table2_steps(work, scale, seeds):
-    """Table II: the ladder from Kipf's decoder to SwarmNet (Context), and NRI, on the authors'
-    Boids (the paper's data)."""
+    """Table II: the ladder from Kipf's decoder to SwarmNet (Context), and NRI, on the authors' Boids."""
     data = data_step(work, "boids", "authors", scale.episodes, 0)
     steps, plan = [data], {}
     for arch in paper.TABLE2:
         for seed in range(seeds):
             train = train_step(work, arch, data.out, scale.episodes, seed, scale)
-            evaluation = eval_step(train.out, data.out, HORIZONS)
-            steps += [train, evaluation]
-            plan.setdefault(arch, []).append(evaluation.out)
+            steps += [train, eval_step(train.out, data.out, HORIZONS)]
+            plan.setdefault(arch, []).append(steps[-1].out)
     return steps, plan
 
 
 def samples_steps(work, scale, seeds):
-    """The training-set-size figure: SwarmNet (Context) on the authors' Boids with each number of
-    training demonstrations (a file of n / 0.8 episodes, since 80% of a file is trained on), all
-    measured on one fresh test file (another seed) at horizons 1, 5, 10, 20 and 40."""
+    """The training-set-size figure: SwarmNet (Context) trained on n demonstrations (n / 0.8 episodes:
+    80% of a file is trained on), all measured on one fresh test file."""
     test = data_step(work, "boids", "authors", scale.test_episodes, 1)
     steps, plan = [test], {}
     for n in scale.samples:
@@ -494,9 +458,8 @@ def samples_steps(work, scale, seeds):
         steps.append(data)
         for seed in range(seeds):
             train = train_step(work, "swarmnet", data.out, math.ceil(n / 0.8), seed, scale)
-            evaluation = eval_step(train.out, test.out, SAMPLE_HORIZONS)
-            steps += [train, evaluation]
-            plan.setdefault(n, []).append(evaluation.out)
+            steps += [train, eval_step(train.out, test.out, SAMPLE_HORIZONS)]
+            plan.setdefault(n, []).append(steps[-1].out)
     return steps, plan
 
 
@@ -504,32 +467,27 @@ MIX = (3, 5, 7, 10, 20)
 
 
 def sizes_steps(work, scale, seeds):
-    """One model for any swarm size: SwarmNet (Context) trained on 5 agents, and one trained on a
-    mix of 3, 5, 7, 10 and 20 agents (as many episodes in all), on our Boids (agents go round the
-    obstacle at any size), evaluated on fresh episodes of every size in `scale.sizes`; then each
-    fine-tuned on every size larger than 5 (node decoder and read-out only) and evaluated again
-    on that size's same fresh episodes."""
+    """One model for any swarm size: SwarmNet (Context) on 5 agents and on a mix of MIX, evaluated on
+    every size of `scale.sizes`, then fine-tuned on each size above 5 and evaluated there again."""
     single = data_step(work, "boids", "ours", scale.episodes, 0)
-    mix = [data_step(work, "boids", "ours", max(10, scale.episodes // len(MIX)), 100 + n, agents=n) for n in MIX]
-    steps, plan = [single, *mix], {"before": [], "tuned": {}}
+    per_size = max(10, scale.episodes // len(MIX))
+    mix = [data_step(work, "boids", "ours", per_size, 100 + n, agents=n) for n in MIX]
     larger = [n for n in scale.sizes if n > 5]
     tune_data = {n: data_step(work, "boids", "ours", scale.tune_episodes, 200 + n, agents=n) for n in larger}
-    steps += list(tune_data.values())
+    steps, plan = [single, *mix, *tune_data.values()], {"before": [], "tuned": {}}
     for seed in range(seeds):
         models = [train_step(work, "swarmnet", single.out, scale.episodes, seed, scale),
-                  train_step(work, "swarmnet", [m.out for m in mix], len(MIX) * max(10, scale.episodes // len(MIX)),
-                             seed, scale, stem=f"boids-ours-mix{'-'.join(map(str, MIX))}")]
-        steps += models
+                  train_step(work, "swarmnet", [m.out for m in mix], len(MIX) * per_size, seed, scale,
+                             stem=f"boids-ours-mix{_as_text(MIX)}")]
         before = sizes_eval_step([m.out for m in models], scale.sizes, scale,
                                  os.path.join(work, f"sizes__seed{seed}__{os.path.basename(models[0].out)[:-4]}.json"))
-        steps.append(before)
+        steps += [*models, before]
         plan["before"].append(before.out)
         for kind, model in zip(("single", "mix"), models):
             for n in larger:
-                tune = tune_step(work, model.out, tune_data[n].out, n, scale)
-                evaluation = sizes_eval_step([tune.out], [n], scale, os.path.splitext(tune.out)[0] + "__sizes.json")
-                steps += [tune, evaluation]
-                plan["tuned"].setdefault((kind, n), []).append(evaluation.out)
+                tune = tune_step(model.out, tune_data[n].out, n, scale)
+                steps += [tune, sizes_eval_step([tune.out], [n], scale, os.path.splitext(tune.out)[0] + "__sizes.json")]
+                plan["tuned"].setdefault((kind, n), []).append(steps[-1].out)
     return steps, plan
 
 
@@ -540,25 +498,23 @@ def table1_report(plan, results):
     for variant in ("authors", "ours"):
         for simulator in SIMULATORS:
             tables = {arch: [results[p] for p in plan[(variant, simulator, arch)]]
-                      for arch in ("nri", "lstm", "swarmnet-no-context", "swarmnet")
-                      if (variant, simulator, arch) in plan}
+                      for arch in TABLE1_ARCHS if (variant, simulator, arch) in plan}
             rows.setdefault(variant, {})[simulator] = rows_from_tables(tables, HORIZONS)
-            if simulator == "chaser":        # no context to remove: the same model, as in the paper
-                rows[variant][simulator]["swarmnet-no-context"] = rows[variant][simulator]["swarmnet"]
+        chaser = rows[variant]["chaser"]
+        chaser["swarmnet-no-context"] = chaser["swarmnet"]      # no context to remove: the same model, as in the paper
     lines = ["# Table I: normalised MSE at 5 and 40 steps", ""]
+    header = ["method"] + [f"{SIMULATORS[s]}, {h} steps" for h in HORIZONS for s in SIMULATORS]
     for variant in ("authors", "ours"):
         for convention in ("authors", "ours"):
             like_for_like = variant == "authors" and convention == "authors"
-            lines += [f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}"
-                      + (" (the paper's numbers in brackets: like for like)" if like_for_like else ""), "",
-                      "| method | " + " | ".join(f"{SIMULATORS[s]}, {h} steps" for h in HORIZONS for s in SIMULATORS)
-                      + " |", "|---" * (1 + len(HORIZONS) * len(SIMULATORS)) + "|"]
-            for method in ("nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last", "constant_velocity"):
-                cells = [_cell(rows[variant][s][method][convention][h],
-                               paper.TABLE1.get(method, {}).get(s, {}).get(h) if like_for_like else None)
-                         for h in HORIZONS for s in SIMULATORS]
-                lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
-            lines.append("")
+            reference = paper.TABLE1 if like_for_like else {}
+            cells = [[NAMES[method]] + [_cell(rows[variant][s][method][convention][h],
+                                              reference.get(method, {}).get(s, {}).get(h))
+                                        for h in HORIZONS for s in SIMULATORS]
+                     for method in TABLE1_ARCHS + BASELINE_ROWS]
+            lines += table_lines(f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}"
+                                 + (" (the paper's numbers in brackets: like for like)" if like_for_like else ""),
+                                 header, cells)
     return {"rows": rows, "paper": paper.TABLE1}, lines
 
 
@@ -566,30 +522,24 @@ def table2_report(plan, results):
     rows = rows_from_tables({arch: [results[p] for p in paths] for arch, paths in plan.items()}, HORIZONS)
     lines = ["# Table II: from Kipf's decoder to SwarmNet, Boids of the authors' variant", ""]
     for convention in ("authors", "ours"):
-        like_for_like = convention == "authors"
-        lines += [f"## {plots.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)" if like_for_like else ""),
-                  "", "| method | 5 steps | 40 steps |", "|---|---|---|"]
-        for method in list(paper.TABLE2) + ["copy_last", "constant_velocity"]:
-            cells = [_cell(rows[method][convention][h], paper.TABLE2.get(method, {}).get(h) if like_for_like else None)
-                     for h in HORIZONS]
-            lines.append(f"| {NAMES[method]} | " + " | ".join(cells) + " |")
-        lines.append("")
+        reference = paper.TABLE2 if convention == "authors" else {}
+        cells = [[NAMES[method]] + [_cell(rows[method][convention][h], reference.get(method, {}).get(h))
+                                    for h in HORIZONS] for method in tuple(paper.TABLE2) + BASELINE_ROWS]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}" + (" (the paper's numbers in brackets)"
+                                                                          if reference else ""),
+                             ["method"] + [f"{h} steps" for h in HORIZONS], cells)
     return {"rows": rows, "paper": paper.TABLE2}, lines
 
 
 def samples_report(plan, results, out_png):
-    rows = {n: rows_from_tables({"swarmnet": [results[p] for p in paths]}, SAMPLE_HORIZONS)["swarmnet"]
-            for n, paths in plan.items()}
+    rows = {n: seed_stats([results[p] for p in paths], "swarmnet", SAMPLE_HORIZONS) for n, paths in plan.items()}
     plot_samples(rows, out_png)
     lines = ["# Error against the number of training demonstrations (SwarmNet (Context), the authors' Boids)", "",
              f"![error against training demonstrations]({os.path.basename(out_png)})", ""]
     for convention in ("authors", "ours"):
-        lines += [f"## {plots.CONVENTION_NAMES[convention]}", "",
-                  "| demonstrations | " + " | ".join(f"{h} step{'s' * (h > 1)}" for h in SAMPLE_HORIZONS) + " |",
-                  "|---" * (1 + len(SAMPLE_HORIZONS)) + "|"]
-        for n, row in rows.items():
-            lines.append(f"| {n:,} | " + " | ".join(_cell(row[convention][h]) for h in SAMPLE_HORIZONS) + " |")
-        lines.append("")
+        cells = [[f"{n:,}"] + [_cell(row[convention][h]) for h in SAMPLE_HORIZONS] for n, row in rows.items()]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}",
+                             ["demonstrations"] + list(SAMPLE_LABELS.values()), cells)
     return {"rows": rows}, lines
 
 
@@ -603,9 +553,8 @@ def plot_samples(rows, out):
     for ax, convention in zip(axes, ("authors", "ours")):
         for h in SAMPLE_HORIZONS:
             stats = [rows[n][convention][h] for n in counts]
-            mean = np.array([s["mean"] for s in stats])
-            std = np.array([s["std"] or 0.0 for s in stats])
-            ax.errorbar(counts, mean, yerr=std, marker="o", capsize=3, label=f"{h} step{'s' * (h > 1)}")
+            ax.errorbar(counts, [s["mean"] for s in stats], yerr=[s["std"] or 0.0 for s in stats], marker="o",
+                        capsize=3, label=SAMPLE_LABELS[h])
         ax.axvline(5000, color="grey", linestyle=":", label="5,000: the paper's long-horizon error\ngrows only below it")
         ax.set(xscale="log", yscale="log", xlabel="training demonstrations (episodes)",
                ylabel="normalised MSE", title=plots.CONVENTION_NAMES[convention])
@@ -627,43 +576,33 @@ SIZE_ROWS = {"single": "trained on 5 agents", "mix": "trained on the mix of 3-20
 
 
 def sizes_report(plan, results, out_png):
-    """{row: {agents: {convention: {horizon: mean_std}}}} and the table: every size's 5 / 40-step
-    error before and after fine-tuning."""
+    """{row: {agents: {convention: {horizon: mean_std}}}} and the table, before and after fine-tuning."""
     def size_rows(tables):                                          # [{agents: eval table}] -> stats
-        sizes = sorted({int(n) for t in tables for n in t})
-        return {n: {c: {h: mean_std(t[str(n)]["horizons"][str(h)][c]["swarmnet"] for t in tables) for h in HORIZONS}
-                    for c in ("ours", "authors")} for n in sizes}
+        return {n: seed_stats([t[str(n)] for t in tables], "swarmnet", HORIZONS)
+                for n in sorted({int(n) for t in tables for n in t})}
     before = [results[p]["models"] for p in plan["before"]]
-    paths = list(before[0])                                         # single, then mix
-    rows = {"single": size_rows([b[paths[0]] for b in before]), "mix": size_rows([b[paths[1]] for b in before])}
-    first = before[0][paths[0]]
-    rows["constant_velocity"] = {int(n): {c: {h: mean_std([t["horizons"][str(h)][c]["constant_velocity"]])
-                                              for h in HORIZONS} for c in ("ours", "authors")}
-                                 for n, t in first.items()}
+    single, mix = before[0]                                         # the two models' checkpoints
+    rows = {"single": size_rows([b[single] for b in before]), "mix": size_rows([b[mix] for b in before]),
+            "constant_velocity": {int(n): seed_stats([t], "constant_velocity", HORIZONS)
+                                  for n, t in before[0][single].items()}}
     for kind in ("single", "mix"):
-        tuned = {}
-        for (k, n), evaluations in plan["tuned"].items():
-            if k == kind:
-                tuned.update(size_rows([results[p]["sizes"] for p in evaluations]))
-        rows[f"{kind}_tuned"] = tuned
+        rows[f"{kind}_tuned"] = {n: size_rows([results[p]["sizes"] for p in evaluations])[n]
+                                 for (k, n), evaluations in plan["tuned"].items() if k == kind}
     # the figure: the means over the seeds, in the shape plot_sizes reads
     as_tables = lambda stats: {n: {"horizons": {h: {c: {"swarmnet": stats[n][c][h]["mean"],
                                                         "constant_velocity": rows["constant_velocity"][n][c][h]["mean"]}
                                                     for c in ("ours", "authors")} for h in HORIZONS}} for n in stats}
     order = ("single", "mix", "single_tuned", "mix_tuned")
     plots.plot_sizes([as_tables(rows[r]) for r in order], [SIZE_ROWS[r] for r in order], out_png,
-                  "SwarmNet (Context) on our Boids: error against swarm size, before and after fine-tuning")
+                     "SwarmNet (Context) on our Boids: error against swarm size, before and after fine-tuning")
     sizes = sorted(rows["single"])
     lines = ["# One model for any swarm size (our Boids variant)", "",
              f"![error against swarm size]({os.path.basename(out_png)})", ""]
     for convention in ("ours", "authors"):
-        lines += [f"## {plots.CONVENTION_NAMES[convention]}: 5 / 40 steps", "",
-                  "| model | " + " | ".join(f"{n} agents" for n in sizes) + " |", "|---" * (1 + len(sizes)) + "|"]
-        for row, label in SIZE_ROWS.items():
-            cells = [" / ".join(_cell(rows[row][n][convention][h]) for h in HORIZONS) if n in rows[row] else ""
-                     for n in sizes]
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
-        lines.append("")
+        cells = [[label] + [" / ".join(_cell(rows[row][n][convention][h]) for h in HORIZONS) if n in rows[row] else ""
+                            for n in sizes] for row, label in SIZE_ROWS.items()]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}: 5 / 40 steps",
+                             ["model"] + [f"{n} agents" for n in sizes], cells)
     return {"rows": rows}, lines
 
 
@@ -680,16 +619,13 @@ EXPERIMENTS = {
 
 
 def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
-    """Run experiment `name` (going on from whatever a stopped run left) with `jobs` worker processes
-    and write OUT/NAME.json and OUT/NAME.md; returns the JSON's dictionary."""
-    if name not in EXPERIMENTS:
-        raise ValueError(f"experiment {name!r}: expected one of {', '.join(EXPERIMENTS)}")
-    if scale_name not in SCALES:
-        raise ValueError(f"--scale {scale_name!r}: expected one of {', '.join(SCALES)}")
-    if not (isinstance(seeds, int) and seeds >= 1):
-        raise ValueError(f"--seeds {seeds!r}: expected a whole number of training seeds >= 1")
-    if not (isinstance(jobs, int) and jobs >= 1):
-        raise ValueError(f"--jobs {jobs!r}: expected a whole number of worker processes >= 1")
+    """Run experiment `name`, going on from what a stopped run left; writes and returns OUT/NAME.json."""
+    for what, value, known in (("experiment", name, EXPERIMENTS), ("--scale", scale_name, SCALES)):
+        if value not in known:
+            raise ValueError(f"{what} {value!r}: expected one of {', '.join(known)}")
+    for flag, value, what in (("--seeds", seeds, "training seeds"), ("--jobs", jobs, "worker processes")):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{flag} {value!r}: expected a whole number of {what} >= 1")
     scale = SCALES[scale_name]
     work = os.path.join(out, "work", scale_name)
     os.makedirs(work, exist_ok=True)
@@ -703,14 +639,12 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
     extra = (os.path.join(out, f"{name}.png"),) if name in ("samples", "sizes") else ()
     numbers, lines = report(plan, results, *extra)
     trained, seconds = {}, {}                                      # each kind of model, as trained
-    for step in steps:
-        if step.kind == "train":
-            model = sn.load_checkpoint(step.out, bl.KINDS)
-            seconds[os.path.basename(step.out)] = round(model.info["history"][-1]["elapsed_s"], 1)
-            config = model.config
-            arch = step.args["arch"] if step.args.get("init") is None else \
-                f"{config.ARCH}, fine-tuned (only {', '.join(config.trainable)} train)"
-            trained.setdefault(arch, bl.describe(config))
+    for step in (s for s in steps if s.kind == "train"):
+        model = sn.load_checkpoint(step.out, bl.KINDS)
+        seconds[os.path.basename(step.out)] = round(model.info["history"][-1]["elapsed_s"], 1)
+        arch = step.args["arch"] if step.args.get("init") is None else \
+            f"{model.config.ARCH}, fine-tuned (only {', '.join(model.config.trainable)} train)"
+        trained.setdefault(arch, bl.describe(model.config))
     record = {"experiment": name, "what": what, "scale": scale_name, "scale_settings": dataclasses.asdict(scale),
               "seeds": list(range(seeds)), "data_seed": 0, "split_seed": 0,
               "default_config": dataclasses.asdict(sn.CONFIGS["default"]), "models": trained,
@@ -736,15 +670,8 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
 
 # ---- 6. Expected time ---------------------------------------------------------------------------
 
-def _arch(step):
-    """The kind of model a training step trains (a fine-tuning: SwarmNet's, whose rate it shares)."""
-    return step.args.get("arch", "swarmnet")
-
-
 def measured_rates(out):
-    """How fast each kind of model trained on this machine, in window-steps per second: from the
-    trainings of the small-scale results in OUT (their JSON's training_seconds, measured by the
-    checkpoints). {arch: rate}; empty when no small-scale result is there yet."""
+    """{arch: window-steps per second} of the small-scale trainings recorded in OUT/*.json (or {})."""
     totals = {}
     for name, (make_steps, _, _) in EXPERIMENTS.items():
         path = os.path.join(out, f"{name}.json")
@@ -759,18 +686,19 @@ def measured_rates(out):
         for file, seconds in record["training_seconds"].items():
             step = by_file.get(file)
             if step is not None and seconds > 0:
-                work, spent = totals.get(_arch(step), (0.0, 0.0))
-                totals[_arch(step)] = (work + step.work, spent + seconds)
+                arch = step.args.get("arch", "swarmnet")                   # a fine-tuning: SwarmNet's rate
+                work, spent = totals.get(arch, (0.0, 0.0))
+                totals[arch] = (work + step.work, spent + seconds)
     return {arch: work / spent for arch, (work, spent) in totals.items()}
 
 
 def expected_seconds(steps, rates):
-    """The training time of `steps` at the measured `rates` (a kind not measured yet gets the
-    slowest measured rate), or None without any rate."""
+    """The training time of `steps` at `rates` (an unmeasured kind: the slowest), or None without any."""
     if not rates:
         return None
     slowest = min(rates.values())
-    return sum(step.work / rates.get(_arch(step), slowest) for step in steps if step.kind == "train")
+    return sum(step.work / rates.get(step.args.get("arch", "swarmnet"), slowest) for step in steps
+               if step.kind == "train")
 
 
 # ---- 7. Command line ----------------------------------------------------------------------------
@@ -780,14 +708,12 @@ def main(argv=None):
                                      epilog="`python experiments.py list` says what each experiment runs.")
     parser.add_argument("name", choices=list(EXPERIMENTS) + ["list"], help="the experiment to run, or list")
     parser.add_argument("--scale", choices=list(SCALES), default="small",
-                        help="tiny (tests), small (this machine: about two hours each with --seeds 1; the "
-                             "default) or paper (the paper's 50,000 demonstrations)")
+                        help="tiny (tests), small (this machine; the default) or paper (the paper's data sizes)")
     parser.add_argument("--seeds", type=int, default=1, help="training seeds 0 .. N-1 (default 1); more "
                                                              "seeds later add only the missing trainings")
     parser.add_argument("--out", default="results", help="folder of NAME.json, NAME.md and work/ (default results)")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="worker processes, each training one model on one BLAS thread (default 1; 2 uses "
-                             "both cores of a two-core machine); their output goes to a .log beside each file")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes of one BLAS thread each (default 1); "
+                                                           "their output goes to a .log beside each file")
     args = parser.parse_args(argv)
     if hasattr(sys.stdout, "reconfigure"):
         sys.stdout.reconfigure(line_buffering=True)                # progress shows at once in a log file too
@@ -809,11 +735,7 @@ def main(argv=None):
                   f"{args.out}/*.json: " + ", ".join(f"{arch} {rate:,.0f}" for arch, rate in sorted(rates.items()))
                   + "; some ran beside other work, which made them up to 2.8 times slower than on an idle machine")
         return 0
-    if args.seeds < 1:
-        parser.error(f"--seeds {args.seeds}: expected a whole number of training seeds >= 1")
-    if args.jobs < 1:
-        parser.error(f"--jobs {args.jobs}: expected a whole number of worker processes >= 1")
-    try:
+    try:                                                           # run checks --seeds and --jobs before any work
         run(args.name, args.scale, args.seeds, args.out, jobs=args.jobs)
     except (ValueError, OSError, ExperimentError, sn.TrainingError) as err:
         print(f"experiments.py: error: {err}", file=sys.stderr)

@@ -199,12 +199,14 @@ def test_a_damaged_checkpoint_is_trained_afresh(tmp_path):
 
 
 def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
-    for argv, message in ((["table1", "--seeds", "0"], "--seeds 0: expected a whole number"),
-                          (["table9"], "invalid choice: 'table9'"),
-                          (["table1", "--scale", "huge"], "invalid choice: 'huge'"),
-                          (["table1", "--jobs", "0"], "--jobs 0: expected a whole number")):
+    for argv, message in ((["table9"], "invalid choice: 'table9'"),
+                          (["table1", "--scale", "huge"], "invalid choice: 'huge'")):
         with pytest.raises(SystemExit):
             ex.main(argv + ["--out", str(tmp_path)])
+        assert message in capsys.readouterr().err
+    for argv, message in ((["table1", "--seeds", "0"], "error: --seeds 0: expected a whole number"),
+                          (["table1", "--jobs", "0"], "error: --jobs 0: expected a whole number")):
+        assert ex.main(argv + ["--out", str(tmp_path)]) == 2
         assert message in capsys.readouterr().err
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")
@@ -232,7 +234,7 @@ def test_list_expects_the_time_of_each_scale_from_the_rates_the_small_runs_measu
     with open(os.path.join(out, "table2.json"), "w") as f:
         json.dump(record, f)
     rates = ex.measured_rates(out)
-    assert rates["nri"] == pytest.approx(next(s.work for s in trainings if ex._arch(s) == "nri") / 100.0)
+    assert rates["nri"] == pytest.approx(next(s.work for s in trainings if s.args["arch"] == "nri") / 100.0)
     assert ex.expected_seconds(steps, rates) == pytest.approx(100.0 * len(trainings))
     paper, _ = ex.table2_steps(os.path.join(out, "work", "paper"), ex.SCALES["paper"], 1)
     ratio = sum(s.work for s in paper) / sum(s.work for s in steps)
