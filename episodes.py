@@ -39,6 +39,12 @@ def edge_types(node_kind):
     return types
 
 
+def episode_kinds(data, episode):
+    """The node kinds (N,) of one episode, whether the dict's node_kind is one layout (N,) or one per episode (E, N)."""
+    node_kind = np.asarray(data["node_kind"])
+    return node_kind if node_kind.ndim == 1 else node_kind[episode]
+
+
 def _fail(key, found, expected):
     raise DatasetError(f"'{key}': found {found}; expected {expected}")
 
@@ -46,10 +52,10 @@ def _fail(key, found, expected):
 def validate(data):
     """Check every key, shape, dtype and value of an episode dict, raising DatasetError naming the key,
     what was found and what was expected; returns it with `meta` parsed to a dict, nothing reshaped."""
-    for key in ("states", "node_kind", "edge_type", "dt"):
-        if key not in data:
-            _fail(key, f"no such key (keys: {sorted(data)})", "the keys states, node_kind, edge_type, dt "
-                  "(and optionally meta)")
+    missing = [key for key in ("states", "node_kind", "edge_type", "dt") if key not in data]
+    if missing:
+        _fail(missing[0], f"no such key (keys: {sorted(data)})", "the keys states, node_kind, edge_type, dt "
+              "(and optionally meta)")
     states = np.asarray(data["states"])
     if states.ndim != 4 or states.shape[-1] != 4:
         _fail("states", f"shape {states.shape}", "shape (E, T, N, 4): episodes, steps, nodes, [x, y, vx, vy]")
@@ -58,56 +64,48 @@ def validate(data):
     E, T, N, _ = states.shape
     if E < 1 or T < 2 or N < 1:
         _fail("states", f"shape {states.shape}", "at least 1 episode, 2 steps and 1 node")
-    if not np.isfinite(states).all():
-        bad = np.argwhere(~np.isfinite(states))[0]
-        _fail("states", f"a non-finite value at [episode, step, node, component] = {bad.tolist()}",
-              "finite numbers only")
-    largest = float(np.abs(states).max())
-    if largest > FLOAT32_LIMIT:
-        bad = np.unravel_index(int(np.argmax(np.abs(states))), states.shape)
-        _fail("states", f"{largest:.3g} at [episode, step, node, component] = {list(map(int, bad))}",
-              f"values within float32's range (+-{FLOAT32_LIMIT:.3g}), in which training and evaluation "
+    outside = ~(np.abs(states) <= FLOAT32_LIMIT)                 # nan and inf too
+    if outside.any():
+        bad = np.argwhere(outside)[0]
+        _fail("states", f"{states[tuple(bad)]:.3g} at [episode, step, node, component] = {bad.tolist()}",
+              f"finite numbers within float32's range (+-{FLOAT32_LIMIT:.3g}), in which training and evaluation "
               f"compute (rescale your units)")
-
     node_kind, edge_type = _checked_graph(data, states.shape)
     dt = np.asarray(data["dt"])
     real = np.issubdtype(dt.dtype, np.floating) or np.issubdtype(dt.dtype, np.integer)
     if dt.shape != () or not real or not (np.isfinite(dt) and dt > 0):
         _fail("dt", f"{dt!r}", "one positive finite number (seconds between recorded steps)")
+    return {**data, "states": states, "node_kind": node_kind, "edge_type": edge_type, "dt": float(dt),
+            "meta": _parsed_meta(data.get("meta", "{}"))}
 
-    meta = _parsed_meta(data.get("meta", "{}"))
-    return {**data, "states": states, "node_kind": node_kind, "edge_type": edge_type,
-            "dt": float(dt), "meta": meta}
+
+def _checked_ints(data, key, shapes, values, meaning, states_shape):
+    """data[key] as an array, checked to have one of `shapes`, an integer dtype and only `values` (`meaning`)."""
+    array = np.asarray(data[key])
+    if array.shape not in shapes:
+        _fail(key, f"shape {array.shape}", f"{' or '.join(map(str, shapes))} to match states {states_shape}")
+    if not np.issubdtype(array.dtype, np.integer):
+        _fail(key, f"dtype {array.dtype}", "an integer dtype")
+    if not np.isin(array, values).all():
+        _fail(key, f"values {np.unique(array).tolist()}", meaning)
+    return array
 
 
 def _checked_graph(data, shape):
     """validate()'s checks of node_kind and edge_type against states of `shape`: (node_kind, edge_type)."""
     E, _, N, _ = shape
-    node_kind = np.asarray(data["node_kind"])
-    if node_kind.shape not in ((N,), (E, N)):
-        _fail("node_kind", f"shape {node_kind.shape}", f"({N},) or ({E}, {N}) to match states {shape}")
-    if not np.issubdtype(node_kind.dtype, np.integer):
-        _fail("node_kind", f"dtype {node_kind.dtype}", "an integer dtype")
-    if not np.isin(node_kind, (AGENT, GOAL, OBSTACLE)).all():
-        _fail("node_kind", f"values {np.unique(node_kind).tolist()}", "0 (agent), 1 (goal) or 2 (obstacle)")
+    node_kind = _checked_ints(data, "node_kind", ((N,), (E, N)), (AGENT, GOAL, OBSTACLE),
+                              "0 (agent), 1 (goal) or 2 (obstacle)", shape)
     kinds = np.broadcast_to(node_kind, (E, N))          # (E, N), a view
     if not (kinds == AGENT).any(axis=1).all():
         _fail("node_kind", f"episode {int(np.argmin((kinds == AGENT).any(axis=1)))} without agents",
               "at least one agent (0) in every episode")
-
-    edge_type = np.asarray(data["edge_type"])
-    if edge_type.shape not in ((N, N), (E, N, N)):
-        _fail("edge_type", f"shape {edge_type.shape}", f"({N}, {N}) or ({E}, {N}, {N}) to match states {shape}")
-    if not np.issubdtype(edge_type.dtype, np.integer):
-        _fail("edge_type", f"dtype {edge_type.dtype}", "an integer dtype")
-    if not np.isin(edge_type, (NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE)).all():
-        _fail("edge_type", f"values {np.unique(edge_type).tolist()}",
-              "0 (none), 1 (goal->agent), 2 (obstacle->agent), 3 (agent->agent)")
+    edge_type = _checked_ints(data, "edge_type", ((N, N), (E, N, N)), (NO_EDGE, GOAL_EDGE, OBSTACLE_EDGE, AGENT_EDGE),
+                              "0 (none), 1 (goal->agent), 2 (obstacle->agent), 3 (agent->agent)", shape)
     edges = np.broadcast_to(edge_type, (E, N, N))       # (E, N, N)
     if np.diagonal(edges, axis1=1, axis2=2).any():
         _fail("edge_type", "an edge from a node to itself", "0 on the diagonal (no self-loops)")
-    src_kind = {GOAL_EDGE: GOAL, OBSTACLE_EDGE: OBSTACLE, AGENT_EDGE: AGENT}
-    for edge, kind in src_kind.items():
+    for edge, kind in {GOAL_EDGE: GOAL, OBSTACLE_EDGE: OBSTACLE, AGENT_EDGE: AGENT}.items():
         e, src, dst = np.nonzero(edges == edge)
         wrong = (kinds[e, src] != kind) | (kinds[e, dst] != AGENT)
         if wrong.any():
@@ -205,8 +203,7 @@ def read_npz(path, error=DatasetError, what="an episode file"):
     if os.path.isdir(path):
         raise unreadable("it is a folder")
     try:
-        size = os.path.getsize(path)
-        if size == 0:
+        if os.path.getsize(path) == 0:
             raise unreadable("the file is empty")
         with zipfile.ZipFile(path) as archive:
             arrays = {}
