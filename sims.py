@@ -15,6 +15,7 @@ so that robots.py can use it as a controller. Ours (the default variant) applies
 limit and keeps agents out of obstacles; `--variant authors` runs the authors' code (section 3b).
 """
 import argparse
+import contextlib
 import dataclasses
 import math
 import os
@@ -55,8 +56,7 @@ class BoidsParams:
 
 @dataclasses.dataclass(frozen=True)
 class SocialParams:
-    """Helbing, Farkas & Vicsek (2000) in arena units, softer than their SI constants so that agents
-    keep a visible gap at the arena's scale (docs/simulators.md)."""
+    """Helbing, Farkas & Vicsek (2000) in arena units, softer than their SI constants (docs/simulators.md)."""
     radius: float = 3.0               # body radius r_i
     desired_speed: float = 8.0        # v0
     relaxation_time: float = 0.5      # tau
@@ -87,17 +87,18 @@ class ChaserParams:
 
 @dataclasses.dataclass(frozen=True)
 class Noise:
-    """A swarm whose future is uncertain (SwarmNet+'s test bed; off by default): each agent sees the
-    others, the goal and the obstacles with N(0, perception^2) errors drawn afresh every step, and
-    N(0, motor^2) is added to its acceleration before clipping (docs/simulators.md)."""
+    """A swarm whose future is uncertain (SwarmNet+'s test bed, docs/simulators.md): N(0, perception^2) errors
+    on what each agent sees, drawn afresh every step, and N(0, motor^2) on its acceleration before clipping."""
     perception: float = 0.0
     motor: float = 0.0
 
-    def check(self):
+    def check(self, flags=False):
+        """self, if both spreads are finite numbers >= 0; `flags` names them as the command line does."""
         for name in ("perception", "motor"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"{name} noise = {value!r}: expected a standard deviation, a finite number >= 0")
+            if not _finite_at_least_zero(value):
+                what = f"--{name}-noise {value}" if flags else f"{name} noise = {value!r}"
+                raise ValueError(f"{what}: expected a standard deviation, a finite number >= 0")
         return self
 
     @property
@@ -115,8 +116,7 @@ class AuthorsBoidsParams(BoidsParams):
 
 @dataclasses.dataclass(frozen=True)
 class AuthorsSocialParams:
-    """The authors' social model ("Vicsek" in their code, `--variant authors`) and their constants;
-    their tau and acceleration limit were never used, so neither is here."""
+    """The authors' social model ("Vicsek" in their code) and constants; their tau and limit went unused."""
     radius: float = 3.0               # agent size; an obstacle's interaction radius is radius + obstacle_radius
     repulsion: float = 1.0            # A
     repulsion_range: float = 2.0      # B
@@ -195,24 +195,18 @@ def _flocking(pos, vel, goal, p):
 
 
 def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
-    """Steer around obstacles. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2).
-
-    The authors' sideways turn from the nearest obstacle in front, plus what a turn within the
-    acceleration limit lacks: a brake v_r^2 / 2s that stops the approach before the surface, and a
-    stand-off push from every obstacle closer than `size` (docs/simulators.md)."""
-    to_centre = obstacles[:, None, :, :] - pos[:, :, None, :]    # (E, A, K, 2)
-    centre_dist = _norm(to_centre)                               # (E, A, K)
+    """Steer around obstacles: the authors' sideways turn from the nearest obstacle in front, a brake that stops
+    the approach before the surface and a stand-off push, which a turn within the acceleration limit lacks
+    (docs/simulators.md). pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2)."""
+    centre_dist, away = _from_obstacles(pos, obstacles)          # (E, A, K), (E, A, K, 2)
     surface_dist = centre_dist - p.obstacle_radius
-    towards = to_centre / centre_dist[..., None]                 # unit vectors to the centres
-    standoff = -(towards * (2 * p.max_acceleration * np.clip(1 - surface_dist / p.size, 0, 1))[..., None]).sum(2)
+    standoff = (away * (2 * p.max_acceleration * np.clip(1 - surface_dist / p.size, 0, 1))[..., None]).sum(2)
 
     speed = _norm(vel)[..., None]                                # (E, A, 1)
     heading = vel / speed                                        # (E, A, 2)
-    cos = (heading[:, :, None, :] * towards).sum(-1)             # (E, A, K)
-    nearest = np.argmin(np.where(cos > 0, surface_dist, np.inf), axis=2)[..., None]   # (E, A, 1)
-    pick = lambda a: np.take_along_axis(a, nearest, axis=2)[:, :, 0]
-    cos, centre_dist, surface_dist = pick(cos), pick(centre_dist), pick(surface_dist)  # (E, A)
-    towards = np.take_along_axis(towards, nearest[..., None], axis=2)[:, :, 0]         # (E, A, 2)
+    cos = (heading[:, :, None, :] * -away).sum(-1)               # (E, A, K)
+    cos, centre_dist, surface_dist, towards = _nearest_ahead(surface_dist, cos > 0, cos, centre_dist, surface_dist,
+                                                             -away)   # (E, A), towards (E, A, 2)
     sin = np.sqrt(np.maximum(0.0, 1.0 - cos * cos))
     ray_gap = centre_dist * sin - p.obstacle_radius              # closest approach of the ray to the surface
     on_course = (cos > 0) & (ray_gap < p.size)
@@ -226,29 +220,40 @@ def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
     return np.where(on_course[..., None], turn + brake, 0.0) + standoff
 
 
+def _from_obstacles(pos, obstacles):
+    """Distances from every obstacle centre (E, K, 2) to every agent (E, A, 2), (E, A, K), and their
+    unit vectors (E, A, K, 2)."""
+    to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
+    dist = _norm(to_agent)                                       # (E, A, K)
+    return dist, to_agent / dist[..., None]
+
+
+def _nearest_ahead(dist, ahead, *arrays):
+    """Every agent's entries of `arrays` (E, A, K) or (E, A, K, 2) at the obstacle nearest by `dist` of those
+    `ahead` (E, A, K): (E, A) or (E, A, 2) each."""
+    nearest = np.argmin(np.where(ahead, dist, np.inf), axis=2)[..., None]   # (E, A, 1)
+    return [np.take_along_axis(a, nearest[(...,) + (None,) * (a.ndim - 3)], axis=2)[:, :, 0] for a in arrays]
+
+
 def social_force_acceleration(pos, vel, goal, obstacles, p=SocialParams()):
     """Helbing's social force per unit mass: driving (v0 e - v) / tau towards the goal, and against
     every other agent, obstacle and wall (distances to their surfaces) _contact's repulsion, body
     force and sliding friction. pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
-    acc = arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time
-    # Agents: touching distance r_ij = 2r.
+    acc = arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time + _agent_contacts(pos, vel, p)
+    still = -vel[:, :, None, :]                                  # velocity relative to an obstacle or a wall
+    if obstacles.shape[1]:
+        centre_dist, away = _from_obstacles(pos, obstacles)
+        acc += _contact(away, p.radius - (centre_dist - p.obstacle_radius), still, p).sum(2)
+    wall_dist, _, normals = _walls(pos, p.wall)
+    return acc + _contact(normals, p.radius - wall_dist, still, p).sum(2)
+
+
+def _agent_contacts(pos, vel, p):
+    """_contact of every agent with every other, touching at r_ij = 2r, summed: (E, A, 2)."""
     offset, dist, other = _pairwise(pos)
     away = -offset / dist[..., None]                             # n_ij, from j to i  (E, A, A, 2)
-    sliding = (vel[:, None, :, :] - vel[:, :, None, :])          # v_j - v_i          (E, A, A, 2)
-    acc += (other[..., None] * _contact(away, 2 * p.radius - dist, sliding, p)).sum(2)
-    # Obstacles: distance to their surface, the obstacle does not move.
-    if obstacles.shape[1]:
-        to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]  # (E, A, K, 2)
-        centre_dist = _norm(to_agent)
-        away = to_agent / centre_dist[..., None]
-        overlap = p.radius - (centre_dist - p.obstacle_radius)
-        acc += _contact(away, overlap, -vel[:, :, None, :], p).sum(2)
-    # Walls at +-wall on both axes: normals point into the arena.
-    normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])        # (4, 2)
-    wall_dist = p.wall + (pos[:, :, None, :] * normals).sum(-1)   # (E, A, 4)
-    away = np.broadcast_to(normals, wall_dist.shape + (2,))
-    acc += _contact(away, p.radius - wall_dist, -vel[:, :, None, :], p).sum(2)
-    return acc
+    sliding = vel[:, None, :, :] - vel[:, :, None, :]            # v_j - v_i          (E, A, A, 2)
+    return (other[..., None] * _contact(away, 2 * p.radius - dist, sliding, p)).sum(2)
 
 
 def _contact(away, overlap, relative_velocity, p):
@@ -258,6 +263,14 @@ def _contact(away, overlap, relative_velocity, p):
     slide = (relative_velocity * tangent).sum(-1, keepdims=True)
     push = p.repulsion * np.exp(np.minimum(overlap / p.repulsion_range, 50.0))[..., None] + p.body_force * touching
     return push * away + p.friction * touching * slide * tangent
+
+
+def _walls(pos, wall):
+    """The walls at x, y = +-wall as every agent (E, A, 2) sees them: distances to the walls and to their
+    anchor points (+-wall, 0), (0, +-wall), (E, A, 4) each, and the walls' inward normals (E, A, 4, 2)."""
+    normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    from_anchor = pos[:, :, None, :] + wall * normals            # (E, A, 4, 2)
+    return (from_anchor * normals).sum(-1), _norm(from_anchor), np.broadcast_to(normals, from_anchor.shape)
 
 
 def chaser_acceleration(pos, chase):
@@ -270,29 +283,17 @@ def chaser_acceleration(pos, chase):
 # ---- 3b. The authors' 2019 rules (`--variant authors`) -------------------------------------------
 # As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), for data like the paper's.
 
-def _walls(wall):
-    """The authors' four walls: anchor points (+-wall, 0), (0, +-wall) and inward normals, (4, 2) each."""
-    normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-    return -wall * normals, normals
-
-
 def authors_obstacle_avoidance(pos, vel, obstacles, p=AuthorsBoidsParams()):
     """The authors' avoidance, walls included (design.md §3): a turn from the nearest obstacle in
     front. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2)."""
-    anchors, normals = _walls(p.wall)
-    to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
-    centre_dist = _norm(to_agent)                                # (E, A, K)
-    wall_dist = ((pos[:, :, None, :] - anchors) * normals).sum(-1)   # (E, A, 4)
+    centre_dist, from_obstacle = _from_obstacles(pos, obstacles)   # (E, A, K), (E, A, K, 2)
+    wall_dist, _, normals = _walls(pos, p.wall)                  # (E, A, 4), (E, A, 4, 2)
     # Walls first, then spheres: the authors' list order, which decides exact ties.
     dist = np.concatenate([wall_dist, np.maximum(centre_dist - p.obstacle_radius, 0.1)], axis=2)  # (E, A, 4+K)
-    away = np.concatenate([np.broadcast_to(normals, wall_dist.shape + (2,)),
-                           to_agent / centre_dist[..., None]], axis=2)   # (E, A, 4+K, 2)
-    radius = np.concatenate([np.zeros(4), np.full(obstacles.shape[1], p.obstacle_radius)])   # (4+K,)
+    away = np.concatenate([normals, from_obstacle], axis=2)      # (E, A, 4+K, 2)
+    radius = np.broadcast_to(np.concatenate([np.zeros(4), np.full(obstacles.shape[1], p.obstacle_radius)]), dist.shape)
     in_front = (-away * vel[:, :, None, :]).sum(-1) > 0          # (E, A, 4+K)
-    nearest = np.argmin(np.where(in_front, dist, np.inf), axis=2)[..., None]   # (E, A, 1)
-    pick = lambda a: np.take_along_axis(a, nearest, axis=2)[:, :, 0]
-    dist, ahead, radius = pick(dist), pick(in_front), radius[nearest[..., 0]]   # (E, A)
-    towards = -np.take_along_axis(away, nearest[..., None], axis=2)[:, :, 0]    # o (E, A, 2)
+    dist, ahead, radius, towards = _nearest_ahead(dist, in_front, dist, in_front, radius, -away)  # (E, A); o (E, A, 2)
     heading = vel / _norm(vel)[..., None]
     sin = np.abs(heading[..., 0] * towards[..., 1] - heading[..., 1] * towards[..., 0])
     normal_distance = (dist + radius) * sin - radius
@@ -311,20 +312,12 @@ def authors_social_acceleration(pos, vel, goal, obstacles, p=AuthorsSocialParams
     """The authors' social model: the goal term plus Helbing's interaction with every other agent,
     obstacle and wall, a wall's distance measured to its anchor point (their bug; design.md §3).
     pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
-    acc = p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius)
-    offset, dist, other = _pairwise(pos)
-    away = -offset / dist[..., None]                             # from j to i  (E, A, A, 2)
-    sliding = vel[:, None, :, :] - vel[:, :, None, :]            # v_j - v_i    (E, A, A, 2)
-    acc += (other[..., None] * _contact(away, 2 * p.radius - dist, sliding, p)).sum(2)
-    to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
-    centre_dist = _norm(to_agent)
-    acc += _contact(to_agent / centre_dist[..., None], p.radius + p.obstacle_radius - centre_dist,
-                    -vel[:, :, None, :], p).sum(2)
-    anchors, normals = _walls(p.wall)
-    anchor_dist = _norm(pos[:, :, None, :] - anchors)            # (E, A, 4)
-    away = np.broadcast_to(normals, anchor_dist.shape + (2,))
-    acc += _contact(away, p.radius - anchor_dist, -vel[:, :, None, :], p).sum(2)
-    return acc
+    acc = p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius) + _agent_contacts(pos, vel, p)
+    still = -vel[:, :, None, :]
+    centre_dist, away = _from_obstacles(pos, obstacles)
+    acc += _contact(away, p.radius + p.obstacle_radius - centre_dist, still, p).sum(2)
+    _, anchor_dist, normals = _walls(pos, p.wall)
+    return acc + _contact(normals, p.radius - anchor_dist, still, p).sum(2)
 
 
 # ---- 4. Integration -----------------------------------------------------------------------------
@@ -473,7 +466,7 @@ def _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant=
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
 
-def _substeps(model, p, dt):
+def _substeps(p, dt):
     """Integration steps per recorded step: our social force is stiff; the others, and the
     authors' social model (which they integrated once per dt), are not."""
     return math.ceil(dt / p.max_substep - 1e-9) if hasattr(p, "max_substep") else 1
@@ -524,7 +517,7 @@ def _run(model, p, pos, vel, init, steps, dt, variant, noise=Noise(), normal=Non
     The first recorded state is the start, or with skip_first the state one step after it."""
     record = np.empty((len(pos), steps, pos.shape[1], 4))          # (E, T, A, 4)
     contacts = 0
-    substeps = _substeps(model, p, dt)
+    substeps = _substeps(p, dt)
     solid = variant == "ours" and model != "chaser"
     for t in range(-int(skip_first), steps):
         if t >= 0:
@@ -561,43 +554,44 @@ def _simulate_chunk(model, p, agents, obstacles, steps, dt, seed, start, stop, v
     return record, init, contacts
 
 
+def _finite_at_least_zero(value):
+    """Whether `value` is a real number (not a bool), finite and >= 0."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+
+
+def _check_whole(name, value, low, high=math.inf):
+    """Refuse `value` unless it is a whole number from `low` to `high`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        span = f">= {low}" if high == math.inf else f"from {low} to {high}"
+        raise ValueError(f"{name} = {value!r}: expected a whole number {span}")
+
+
+# Parameters that divide or bound something, and so must be > 0.
+POSITIVE = ("max_speed", "max_acceleration", "obstacle_radius", "arrive_radius", "relaxation_time", "repulsion_range",
+            "max_substep", "radius", "wall")
+
+
 def _check_params(params):
-    """Every parameter a finite number >= 0 (or unbounded where its default is), lengths and
-    limits > 0, and the chaser's targets a whole number."""
+    """Every parameter a finite number >= 0 (or unbounded where its default is), the POSITIVE ones
+    > 0, and the chaser's targets a whole number."""
     for field in dataclasses.fields(params):
         value = getattr(params, field.name)
-        if value == math.inf and field.default == math.inf:     # unbounded by default: vision, or no limit
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        if not (_finite_at_least_zero(value) or value == field.default == math.inf):
             raise ValueError(f"{field.name} = {value!r}: expected a finite number >= 0")
-    if isinstance(params, ChaserParams) and not isinstance(params.targets, int):
-        raise ValueError(f"targets = {params.targets!r}: expected a whole number")
-    positive = [f for f in ("max_speed", "max_acceleration", "obstacle_radius", "arrive_radius",
-                            "relaxation_time", "repulsion_range", "max_substep", "radius", "wall")
-                if hasattr(params, f) and getattr(params, f) <= 0]
-    if positive:
-        raise ValueError(f"{positive[0]} = {getattr(params, positive[0])}: expected a number > 0")
+        if field.name in POSITIVE and value <= 0:
+            raise ValueError(f"{field.name} = {value}: expected a number > 0")
+    if isinstance(params, ChaserParams):
+        _check_whole("targets", params.targets, 1)
 
 
-def _check_run_options(chunk, noise):
-    """simulate()'s chunk size and noise, checked before any work."""
-    if not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"chunk = {chunk!r}: expected a whole number >= 1")
-    if not isinstance(noise, Noise):
-        raise ValueError(f"noise: expected a sims.Noise, found {type(noise).__name__}")
-    noise.check()
-
-
-def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant="ours"):
+def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant, chunk, noise):
     """Fail at once, with what was wrong and what was expected, before any work is done."""
-    if variant not in VARIANTS:
-        raise ValueError(f"variant '{variant}': expected one of {', '.join(VARIANTS)}")
-    if model not in MODELS:
-        raise ValueError(f"model '{model}': expected one of {', '.join(MODELS)}")
+    for name, value, known in (("variant", variant, VARIANTS), ("model", model, MODELS)):
+        if value not in known:
+            raise ValueError(f"{name} '{value}': expected one of {', '.join(known)}")
     for name, value, low in (("episodes", episodes, 1), ("agents", agents, 2), ("obstacles", obstacles, 0),
-                             ("steps", steps, 2), ("seed", seed, 0), ("workers", workers, 1)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-            raise ValueError(f"{name} = {value!r}: expected a whole number >= {low}")
+                             ("steps", steps, 2), ("seed", seed, 0), ("workers", workers, 1), ("chunk", chunk, 1)):
+        _check_whole(name, value, low)
     if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and 0 < dt <= MAX_DT):
         raise ValueError(f"dt = {dt!r}: expected the seconds between recorded steps, in (0, {MAX_DT:g}]")
     if model == "chaser" and obstacles:
@@ -607,10 +601,13 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
         raise ValueError(f"params: expected a {expected.__name__} for model '{model}' ({variant} variant), "
                          f"found {type(params).__name__}")
     _check_params(params)
-    if model == "chaser" and not 1 <= params.targets <= agents - 1:
-        raise ValueError(f"targets = {params.targets}: expected 1 to agents - 1 = {agents - 1}")
-    if _substeps(model, params, dt) > MAX_SUBSTEPS:
-        raise ValueError(f"max_substep = {params.max_substep}: {_substeps(model, params, dt):,} sub-steps per "
+    if model == "chaser":
+        _check_whole("targets", params.targets, 1, agents - 1)
+    if not isinstance(noise, Noise):
+        raise ValueError(f"noise: expected a sims.Noise, found {type(noise).__name__}")
+    noise.check()
+    if _substeps(params, dt) > MAX_SUBSTEPS:
+        raise ValueError(f"max_substep = {params.max_substep}: {_substeps(params, dt):,} sub-steps per "
                          f"recorded step of {dt} s; expected at most {MAX_SUBSTEPS:,} (max_substep >= "
                          f"{dt / MAX_SUBSTEPS:.2g})")
     if model == "social" and variant == "ours":
@@ -620,7 +617,7 @@ def _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params
                              f"{density:.0%} of the start square (+-{params.start_spread}); expected at most "
                              f"{MAX_START_DENSITY:.0%}, so that they can start apart (fewer agents, or a "
                              f"larger start_spread)")
-    need, states = _memory_needed(model, episodes, agents, obstacles, steps, workers)
+    need, states = _memory_needed(model, episodes, agents, obstacles, steps, workers, chunk)
     if need > MEMORY_SHARE * ep.machine_memory():
         raise ValueError(f"{episodes:,} episodes x {steps:,} steps x {agents} agents would need about "
                          f"{need / 2**30:,.1f} GiB of memory ({states / 2**30:,.1f} GiB for the states "
@@ -635,13 +632,13 @@ MEMORY_SHARE = 0.8         # of the machine's memory, the most a simulation may 
 CHUNK_BYTES = 256 << 20    # the most one chunk's pairwise temporaries may take
 
 
-def _chunk_episodes(agents, chunk):
-    """Episodes per chunk: `chunk`, fewer for large swarms, so that a chunk's (E, A, A, 2)
-    temporaries (about ten live at once, float64) stay within CHUNK_BYTES."""
-    return max(1, min(chunk, CHUNK_BYTES // (10 * agents * agents * 2 * 8)))
+def _chunk_episodes(agents, chunk, copies=1):
+    """Episodes per chunk: `chunk`, fewer for large swarms and for `copies` worlds per episode, so that
+    a chunk's (E, A, A, 2) temporaries (about ten live at once, float64) stay within CHUNK_BYTES."""
+    return max(1, min(chunk, CHUNK_BYTES // (10 * agents * agents * 2 * 8)) // copies)
 
 
-def _memory_needed(model, episodes, agents, obstacles, steps, workers, chunk=2048):
+def _memory_needed(model, episodes, agents, obstacles, steps, workers, chunk):
     """(bytes a simulation needs, bytes of its states array): the float32 states, plus for every
     worker one chunk's float64 record and pairwise temporaries and one block of initial draws."""
     nodes = agents + (0 if model == "chaser" else 1 + obstacles)
@@ -662,61 +659,45 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
         params = VARIANTS[variant][model]()
     steps = (50 if model == "chaser" else 60) if steps is None else steps
     obstacles = (0 if model == "chaser" else 1) if obstacles is None else obstacles
-    _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant)
-    _check_run_options(chunk, noise)
-    K = obstacles
-    context = 0 if model == "chaser" else 1 + K
+    _check_arguments(model, episodes, agents, obstacles, steps, dt, seed, params, workers, variant, chunk, noise)
+    context = 0 if model == "chaser" else 1 + obstacles
     states = np.zeros((episodes, steps, context + agents, 4), dtype=np.float32)   # (E, T, N, 4)
-    extra = {}
-    if model == "chaser":
-        extra["chase_graph"] = np.zeros((episodes, agents, agents), dtype=np.int8)
-    chunk = _chunk_episodes(agents, chunk)
-    if noise.perception > 0:                                       # every agent has its own world copy
-        chunk = max(1, chunk // agents)
-    ranges = [(s, min(s + chunk, episodes)) for s in range(0, episodes, chunk)]
-    jobs = [(model, params, agents, K, steps, dt, seed, s, e, variant, noise) for s, e in ranges]
-    contacts = done = 0
-
-    def store(start, result):
-        nonlocal contacts, done
-        record, init, hits = result
-        stop = start + len(record)
-        states[start:stop, :, context:] = record
-        if model == "chaser":
-            extra["chase_graph"][start:stop] = init["chase"]
-        else:
-            states[start:stop, :, 0, :2] = init["goal"][:, None, :]
-            states[start:stop, :, 1:context, :2] = init["obstacles"][:, None, :, :]
-        contacts += hits
-        done += len(record)
-        if progress:
-            progress(done, episodes)
-
-    if workers == 1:
-        for job in jobs:
-            store(job[-4], _simulate_chunk(*job))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for job, result in zip(jobs, pool.map(_simulate_chunk, *zip(*jobs))):
-                store(job[-4], result)
-
-    node_kind = np.array([ep.GOAL] * (context > 0) + [ep.OBSTACLE] * K + [ep.AGENT] * agents, dtype=np.int8)
-    meta = _recorded_meta(model, variant, params, episodes, agents, K, steps, dt, seed, noise)
-    if variant == "ours" and model != "chaser":
-        meta["obstacle_contacts"] = contacts                      # solid-surface projections
-    return {"states": states, "node_kind": node_kind, "edge_type": ep.edge_types(node_kind),
-            "dt": np.float64(dt), "meta": meta, **extra}
+    extra = {"chase_graph": np.zeros((episodes, agents, agents), dtype=np.int8)} if model == "chaser" else {}
+    # With perception noise every agent has its own copy of the world.
+    chunk = _chunk_episodes(agents, chunk, agents if noise.perception > 0 else 1)
+    starts = range(0, episodes, chunk)
+    jobs = [(model, params, agents, obstacles, steps, dt, seed, s, min(s + chunk, episodes), variant, noise)
+            for s in starts]
+    contacts = 0
+    with contextlib.ExitStack() as stack:                         # a pool of processes for several workers
+        run_all = stack.enter_context(ProcessPoolExecutor(max_workers=workers)).map if workers > 1 else map
+        for start, (record, init, hits) in zip(starts, run_all(_simulate_chunk, *zip(*jobs))):
+            stop = start + len(record)
+            states[start:stop, :, context:] = record
+            if model == "chaser":
+                extra["chase_graph"][start:stop] = init["chase"]
+            else:
+                states[start:stop, :, 0, :2] = init["goal"][:, None, :]
+                states[start:stop, :, 1:context, :2] = init["obstacles"][:, None, :, :]
+            contacts += hits
+            if progress:
+                progress(stop, episodes)
+    node_kind = np.array([ep.GOAL] * (context > 0) + [ep.OBSTACLE] * obstacles + [ep.AGENT] * agents, dtype=np.int8)
+    meta = _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, dt, seed, noise, contacts)
+    return {"states": states, "node_kind": node_kind, "edge_type": ep.edge_types(node_kind), "dt": np.float64(dt),
+            "meta": meta, **extra}
 
 
-def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, dt, seed, noise):
+def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, dt, seed, noise, contacts):
     """What simulate() writes into meta: everything that made the episodes, and the versions."""
     meta = {"simulator": model, "variant": variant, "format_version": ep.FORMAT_VERSION,
-            "params": dataclasses.asdict(params),
+            "params": dataclasses.asdict(params), "substeps": _substeps(params, dt),
             "episodes": episodes, "agents": agents, "obstacles": obstacles, "steps": steps, "dt": dt, "seed": seed,
             "versions": {"python": platform.python_version(), "numpy": np.__version__}}
     if noise.on:
         meta["noise"] = dataclasses.asdict(noise)
-    meta["substeps"] = _substeps(model, params, dt)
+    if variant == "ours" and model != "chaser":
+        meta["obstacle_contacts"] = contacts                      # solid-surface projections
     return meta
 
 
@@ -728,10 +709,9 @@ def made_by(meta, what="meta"):
     if not isinstance(meta, dict):
         refuse(f"a {type(meta).__name__}", "a JSON object")
     simulator, variant = meta.get("simulator"), meta.get("variant", "ours")
-    if not isinstance(simulator, str) or simulator not in MODELS:
-        refuse(f"'simulator' is {simulator!r}", f"one of {', '.join(MODELS)}")
-    if not isinstance(variant, str) or variant not in VARIANTS:
-        refuse(f"'variant' is {variant!r}", f"one of {', '.join(VARIANTS)}")
+    for key, value, known in (("simulator", simulator, MODELS), ("variant", variant, VARIANTS)):
+        if not isinstance(value, str) or value not in known:
+            refuse(f"'{key}' is {value!r}", f"one of {', '.join(known)}")
     kind, given, noise = VARIANTS[variant][simulator], meta.get("params"), meta.get("noise", {})
     names = [f.name for f in dataclasses.fields(kind)]
     if not isinstance(given, dict) or not set(given) <= set(names):
@@ -758,21 +738,17 @@ def continuations(data, episode, start, steps, samples, seed=0, noise=None):
     states = np.asarray(data["states"])
     E, T, N, _ = states.shape
     for name, value, low, high in (("episode", episode, 0, E - 1), ("start", start, 0, T - 1),
-                                   ("steps", steps, 1, None), ("samples", samples, 1, None), ("seed", seed, 0, None)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low \
-                or (high is not None and value > high):
-            raise ValueError(f"{name} = {value!r}: expected a whole number from {low}"
-                             + (f" to {high}" if high is not None else " up"))
-    kinds = np.broadcast_to(np.asarray(data["node_kind"]), (E, N))[episode]
+                                   ("steps", steps, 1, math.inf), ("samples", samples, 1, math.inf),
+                                   ("seed", seed, 0, math.inf)):
+        _check_whole(name, value, low, high)
+    kinds = ep.episode_kinds(data, episode)
     agents = np.flatnonzero(kinds == ep.AGENT)
     now = states[episode, start].astype(np.float64)                # (N, 4)
     repeat = lambda x: np.repeat(x[None], samples, axis=0)
-    init = {}
     if model == "chaser":
-        init["chase"] = repeat(np.asarray(data["chase_graph"])[episode])
+        init = {"chase": repeat(np.asarray(data["chase_graph"])[episode])}
     else:
-        init["goal"] = repeat(now[kinds == ep.GOAL, :2][0])
-        init["obstacles"] = repeat(now[kinds == ep.OBSTACLE, :2])
+        init = {"goal": repeat(now[kinds == ep.GOAL, :2][0]), "obstacles": repeat(now[kinds == ep.OBSTACLE, :2])}
     rng = np.random.default_rng(seed)
     # The state after `start` is the first step of a run that records steps + 1 states.
     record, _ = _run(model, params, repeat(now[agents, :2]), repeat(now[agents, 2:]), init, steps + 1,
@@ -789,11 +765,9 @@ def draw_episode(ax, data, episode, upto=None):
     goal (star) and the obstacles (circles) on a Matplotlib axes. `upto` cuts the episode at a step."""
     import matplotlib.pyplot as plt
     states = data["states"][episode]                              # (T, N, 4)
-    kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
     T = len(states) if upto is None else upto
     colours = plt.get_cmap("tab10")
-    agents = np.flatnonzero(kinds == ep.AGENT)
-    for i, node in enumerate(agents):
+    for i, node in enumerate(np.flatnonzero(ep.episode_kinds(data, episode) == ep.AGENT)):
         path = states[:T, node, :2]
         c = colours(i % 10)
         ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.5)
@@ -807,7 +781,7 @@ def draw_context(ax, data, episode, step=0):
     """Draw an episode's goal (a star) and obstacles (circles) as they are at `step`."""
     import matplotlib.pyplot as plt
     states = data["states"][episode]                              # (T, N, 4)
-    kinds = np.broadcast_to(data["node_kind"], data["states"].shape[:1] + data["states"].shape[2:3])[episode]
+    kinds = ep.episode_kinds(data, episode)
     radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)       # 1 where meta does not say
     for node in np.flatnonzero(kinds == ep.OBSTACLE):
         ax.add_patch(plt.Circle(states[step, node, :2], radius, color="0.3", alpha=0.6))
@@ -827,8 +801,7 @@ def show(data, episode, out, fps=10):
     E = len(data["states"])
     if not 0 <= episode < E:
         raise ValueError(f"episode {episode}: expected 0 to {E - 1} (the file has {E} episodes)")
-    if not str(out).endswith((".png", ".gif")):
-        raise ValueError(f"output '{out}': expected a file name ending in .png or .gif")
+    check_output(out, (".png", ".gif"))
     states = data["states"][episode]
     low, high = states[..., :2].min(axis=(0, 1)), states[..., :2].max(axis=(0, 1))
     pad = 0.08 * (high - low).max() + ep.meta_param(data["meta"], "obstacle_radius", 1.0)
@@ -856,7 +829,7 @@ def describe(data, max_acceleration=5.0):
     """What a data set's agents do, as numbers: {name: value}, shares over agent-steps. 'Inside' an
     obstacle is 0.001 inside its radius, since float32 storage puts agents on a surface a hair inside."""
     E, T, N, _ = data["states"].shape
-    kinds = np.broadcast_to(data["node_kind"], (E, N))[0]
+    kinds = ep.episode_kinds(data, 0)                             # the first episode's layout, taken for all
     agents = data["states"][:, :, kinds == ep.AGENT].astype(np.float64)          # (E, T, A, 4)
     max_speed, radius = ep.meta_param(data["meta"], "max_speed"), ep.meta_param(data["meta"], "obstacle_radius")
     speed = np.sqrt((agents[..., 2:] ** 2).sum(-1))                          # (E, T, A)
@@ -900,7 +873,7 @@ def bench(episodes=2000, seconds=2.0, out=None):
 
 # ---- 8. Command line ----------------------------------------------------------------------------
 
-def _parse_settings(model, settings, variant="ours"):
+def _parse_settings(model, settings, variant):
     """--set NAME=VALUE pairs -> the model's params dataclass (of the variant)."""
     cls, values = VARIANTS[variant][model], {}
     names = {f.name: f.type for f in dataclasses.fields(cls)}
@@ -909,7 +882,7 @@ def _parse_settings(model, settings, variant="ours"):
         if not sep or name not in names:
             raise ValueError(f"--set {item}: expected NAME=VALUE with NAME one of {', '.join(names)}")
         try:
-            values[name] = int(text) if names[name] in (int, "int") else float(text)
+            values[name] = int(text) if names[name] is int else float(text)
         except ValueError:
             raise ValueError(f"--set {item}: '{text}' is not a number") from None
     return cls(**values)
@@ -933,6 +906,28 @@ def check_output(path, suffixes):
         raise ValueError(f"--out {path}: the folder {folder} cannot be written ({err.strerror or err})") from None
 
 
+def _add_generate_command(sub, model):
+    """The sub-command that generates `model`'s episodes, run by run()."""
+    gen = sub.add_parser(model, help=f"generate {model} episodes")
+    chaser = model == "chaser"
+    for flag, kind, default, text in (
+            ("--episodes", int, 1000, "number of episodes"), ("--agents", int, 5, "agents per episode"),
+            ("--obstacles", int, 0 if chaser else 1, "obstacles per episode"),
+            ("--steps", int, 50 if chaser else 60, "recorded steps per episode, the start included"),
+            ("--dt", float, 0.3, "seconds between recorded steps"), ("--seed", int, 0, "random seed")):
+        gen.add_argument(flag, type=kind, default=default, help=f"{text} (default %(default)s)")
+    gen.add_argument("--variant", choices=sorted(VARIANTS), default="ours",
+                     help="ours (default), or authors: the authors' 2019 rules, bugs included")
+    gen.add_argument("--workers", type=int, default=1, help="parallel processes, the same file (default 1)")
+    for kind, text in (("perception", "on what each agent sees of the others, goal and obstacles (default 0)"),
+                       ("motor", "on every agent's acceleration (arena units / s^2; default 0)")):
+        gen.add_argument(f"--{kind}-noise", type=float, default=0.0, metavar="SIGMA", help=f"N(0, SIGMA^2) {text}")
+    gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="change a model parameter, e.g. --set max_speed=12 (repeatable)")
+    gen.add_argument("--out", required=True, help="output file, .npz")
+    gen.set_defaults(run=run)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -940,65 +935,49 @@ def main(argv=None):
                                             "see the *Params classes in sims.py for names and defaults.")
     sub = parser.add_subparsers(dest="command", required=True)
     for model in MODELS:
-        gen = sub.add_parser(model, help=f"generate {model} episodes")
-        gen.add_argument("--episodes", type=int, default=1000, help="number of episodes (default 1000)")
-        gen.add_argument("--agents", type=int, default=5, help="agents per episode (default 5)")
-        gen.add_argument("--obstacles", type=int, default=0 if model == "chaser" else 1,
-                         help="obstacles per episode (default %(default)s)")
-        gen.add_argument("--steps", type=int, default=50 if model == "chaser" else 60,
-                         help="recorded steps per episode, the start included (default %(default)s)")
-        gen.add_argument("--dt", type=float, default=0.3, help="seconds between recorded steps (default 0.3)")
-        gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-        gen.add_argument("--variant", choices=sorted(VARIANTS), default="ours",
-                         help="ours (default), or authors: the authors' 2019 rules, bugs included")
-        gen.add_argument("--workers", type=int, default=1, help="parallel processes, the same file (default 1)")
-        gen.add_argument("--perception-noise", type=float, default=0.0, metavar="SIGMA",
-                         help="N(0, SIGMA^2) on what each agent sees of the others, goal and obstacles (default 0)")
-        gen.add_argument("--motor-noise", type=float, default=0.0, metavar="SIGMA",
-                         help="N(0, SIGMA^2) on every agent's acceleration (arena units / s^2; default 0)")
-        gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                         help="change a model parameter, e.g. --set max_speed=12 (repeatable)")
-        gen.add_argument("--out", required=True, help="output file, .npz")
+        _add_generate_command(sub, model)
     show_cmd = sub.add_parser("show", help="draw one episode of a file")
     show_cmd.add_argument("file", help="an episode file (.npz)")
     show_cmd.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
     show_cmd.add_argument("--out", required=True, help="output picture: .png, or .gif for an animation")
+    show_cmd.set_defaults(run=_show_command)
     stats_cmd = sub.add_parser("stats", help="what a file's agents do: accelerations, speeds, obstacles, goal")
     stats_cmd.add_argument("file", help="an episode file (.npz)")
     stats_cmd.add_argument("--max-acceleration", type=float, default=5.0, help="count |dv|/dt above it (default 5)")
+    stats_cmd.set_defaults(run=_stats_command)
     bench_cmd = sub.add_parser("bench", help="print simulator throughput (agent-steps per second)")
     bench_cmd.add_argument("--episodes", type=int, default=2000, help="episodes per run (default 2000)")
+    bench_cmd.set_defaults(run=lambda args: bench(args.episodes))
     args = parser.parse_args(argv)
-
     try:
-        if args.command == "bench":
-            bench(args.episodes)
-        elif args.command == "stats":
-            data = ep.load(args.file)
-            print(f"{args.file}: {ep.meta_text(data['meta'], 'simulator', 'episodes')}, "
-                  f"{ep.meta_text(data['meta'], 'variant', 'unknown')} variant")
-            for name, value in describe(data, args.max_acceleration).items():
-                print(f"  {name:55} {value:.4g}" if isinstance(value, float) else f"  {name:55} {value}")
-        elif args.command == "show":
-            check_output(args.out, (".png", ".gif"))
-            show(ep.load(args.file), args.episode, args.out)
-            print(f"wrote {args.out}")
-        else:
-            run(args)
+        args.run(args)
     except (ValueError, OSError) as err:           # ep.DatasetError is a ValueError
         print(f"sims.py {args.command}: error: {err}", file=sys.stderr)
         return 2
     return 0
 
 
+def _show_command(args):
+    """sims.py show: draw one episode of a file."""
+    check_output(args.out, (".png", ".gif"))      # before the file is read
+    show(ep.load(args.file), args.episode, args.out)
+    print(f"wrote {args.out}")
+
+
+def _stats_command(args):
+    """sims.py stats: the file's simulator and what describe() finds in it."""
+    data = ep.load(args.file)
+    print(f"{args.file}: {ep.meta_text(data['meta'], 'simulator', 'episodes')}, "
+          f"{ep.meta_text(data['meta'], 'variant', 'unknown')} variant")
+    for name, value in describe(data, args.max_acceleration).items():
+        print(f"  {name:55} {value:.4g}" if isinstance(value, float) else f"  {name:55} {value}")
+
+
 def run(args):
     """Generate a data set from the command line, with progress on stderr and a summary line."""
     check_output(args.out, (".npz",))
     params = _parse_settings(args.command, args.set, args.variant)
-    for flag, value in (("--perception-noise", args.perception_noise), ("--motor-noise", args.motor_noise)):
-        if not (math.isfinite(value) and value >= 0):
-            raise ValueError(f"{flag} {value}: expected a standard deviation, a finite number >= 0")
-    noise = Noise(args.perception_noise, args.motor_noise)
+    noise = Noise(args.perception_noise, args.motor_noise).check(flags=True)
     start = last = time.perf_counter()
 
     def progress(done, total):
@@ -1013,13 +992,10 @@ def run(args):
                     args.seed, params, workers=args.workers, progress=progress, variant=args.variant,
                     noise=noise)
     ep.save(args.out, data)
-    size = os.path.getsize(args.out)
+    noisy = f", perception noise {noise.perception:g}, motor noise {noise.motor:g}" if noise.on else ""
     print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x "
-          f"{args.agents} agents "
-          f"({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'})"
-          + (f", perception noise {noise.perception:g}, motor noise {noise.motor:g}" if noise.on else "")
-          + f" -> {args.out}, {size / 2**20:.1f} MiB, "
-          f"{time.perf_counter() - start:.1f} s")
+          f"{args.agents} agents ({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'}){noisy} -> "
+          f"{args.out}, {os.path.getsize(args.out) / 2**20:.1f} MiB, {time.perf_counter() - start:.1f} s")
 
 
 if __name__ == "__main__":

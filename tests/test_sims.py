@@ -803,7 +803,7 @@ def test_noise_and_continuations_refuse_bad_arguments(tmp_path, capsys):
     data = sims.simulate("boids", 2, steps=10, seed=0)
     for kwargs, message in (({"episode": 2}, "episode = 2: expected a whole number from 0 to 1"),
                             ({"start": 10}, "start = 10: expected a whole number from 0 to 9"),
-                            ({"samples": 0}, "samples = 0: expected a whole number from 1 up")):
+                            ({"samples": 0}, "samples = 0: expected a whole number >= 1")):
         args = {"episode": 0, "start": 0, "steps": 5, "samples": 2, **kwargs}
         with pytest.raises(ValueError, match=message):
             sims.continuations(data, **args)
