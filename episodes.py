@@ -146,9 +146,8 @@ PARTIAL = ".partial-"    # a file being written: .partial-<writer's process id>-
 
 
 def write_npz(path, arrays):
-    """np.savez to a temporary file beside `path`, then rename it into place, so that an interrupted
-    write leaves the old file or none; first remove the partial files of writers that no longer run.
-    Errors name `path`, not the temporary (docs/simulators.md)."""
+    """np.savez to a temporary file beside `path`, then rename it into place, so that an interrupted write
+    leaves the old file or none; errors name `path`, not the temporary (docs/simulators.md)."""
     folder = os.path.dirname(os.path.abspath(path))
     remove_stale_partials(folder)
     tmp = os.path.join(folder, f"{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}.npz")
@@ -188,8 +187,8 @@ def _running(pid):
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OverflowError, ValueError):
-        return pid > 0 and not isinstance(pid, bool)  # another user's process, or an id the OS rejects
+    except (PermissionError, OverflowError):
+        pass                                           # another user's process, or an id too large to signal
     return True
 
 
@@ -282,8 +281,7 @@ def meta_text(meta, key, default):
 
 
 def meta_param(meta, name, default=None):
-    """The simulator parameter `name` as meta records it (meta["params"][name]), if it is a
-    finite number > 0; else `default`."""
+    """The simulator parameter meta["params"][name] if it is a finite number > 0, else `default`."""
     params = meta.get("params") if isinstance(meta, dict) else None
     value = params.get(name) if isinstance(params, dict) else None
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0

@@ -11,8 +11,7 @@
 
 Every model is vectorised over episodes and agents, updates all agents from one snapshot and
 integrates with semi-implicit Euler; each rule is a plain function from states to accelerations,
-so that robots.py can use it as a controller. Ours (the default variant) applies the acceleration
-limit and keeps agents out of obstacles; `--variant authors` runs the authors' code (section 3b).
+so that robots.py can use it as a controller. `--variant authors` runs the authors' code (section 3b).
 """
 import argparse
 import contextlib
@@ -108,8 +107,7 @@ class Noise:
 
 @dataclasses.dataclass(frozen=True)
 class AuthorsBoidsParams(BoidsParams):
-    """Boids as the authors' 2019 code ran them (`--variant authors`): no acceleration limit (theirs
-    was never applied), and walls at +-wall that agents steer away from but are not nodes."""
+    """Boids as the authors' 2019 code ran them: no acceleration limit (theirs was never applied), walls at +-wall."""
     max_acceleration: float = math.inf
     wall: float = 100.0
 
@@ -195,9 +193,8 @@ def _flocking(pos, vel, goal, p):
 
 
 def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
-    """Steer around obstacles: the authors' sideways turn from the nearest obstacle in front, a brake that stops
-    the approach before the surface and a stand-off push, which a turn within the acceleration limit lacks
-    (docs/simulators.md). pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2)."""
+    """Steer around obstacles: the authors' turn from the nearest one in front, plus a brake and a stand-off push
+    that a turn within the acceleration limit lacks (docs/simulators.md). pos, vel (E, A, 2); obstacles (E, K, 2)."""
     centre_dist, away = _from_obstacles(pos, obstacles)          # (E, A, K), (E, A, K, 2)
     surface_dist = centre_dist - p.obstacle_radius
     standoff = (away * (2 * p.max_acceleration * np.clip(1 - surface_dist / p.size, 0, 1))[..., None]).sum(2)
@@ -221,24 +218,21 @@ def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
 
 
 def _from_obstacles(pos, obstacles):
-    """Distances from every obstacle centre (E, K, 2) to every agent (E, A, 2), (E, A, K), and their
-    unit vectors (E, A, K, 2)."""
+    """From every obstacle centre (E, K, 2) to every agent (E, A, 2): distances (E, A, K), unit vectors (E, A, K, 2)."""
     to_agent = pos[:, :, None, :] - obstacles[:, None, :, :]     # (E, A, K, 2)
     dist = _norm(to_agent)                                       # (E, A, K)
     return dist, to_agent / dist[..., None]
 
 
 def _nearest_ahead(dist, ahead, *arrays):
-    """Every agent's entries of `arrays` (E, A, K) or (E, A, K, 2) at the obstacle nearest by `dist` of those
-    `ahead` (E, A, K): (E, A) or (E, A, 2) each."""
+    """Each of `arrays` (E, A, K[, 2]) at every agent's nearest obstacle by `dist` of those `ahead`: (E, A[, 2])."""
     nearest = np.argmin(np.where(ahead, dist, np.inf), axis=2)[..., None]   # (E, A, 1)
     return [np.take_along_axis(a, nearest[(...,) + (None,) * (a.ndim - 3)], axis=2)[:, :, 0] for a in arrays]
 
 
 def social_force_acceleration(pos, vel, goal, obstacles, p=SocialParams()):
-    """Helbing's social force per unit mass: driving (v0 e - v) / tau towards the goal, and against
-    every other agent, obstacle and wall (distances to their surfaces) _contact's repulsion, body
-    force and sliding friction. pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
+    """Helbing's social force per unit mass: driving (v0 e - v) / tau towards the goal, and _contact with every
+    other agent, obstacle and wall. pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
     acc = arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time + _agent_contacts(pos, vel, p)
     still = -vel[:, :, None, :]                                  # velocity relative to an obstacle or a wall
     if obstacles.shape[1]:
@@ -284,8 +278,7 @@ def chaser_acceleration(pos, chase):
 # As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), for data like the paper's.
 
 def authors_obstacle_avoidance(pos, vel, obstacles, p=AuthorsBoidsParams()):
-    """The authors' avoidance, walls included (design.md §3): a turn from the nearest obstacle in
-    front. pos, vel (E, A, 2); obstacles (E, K, 2) -> (E, A, 2)."""
+    """The authors' avoidance, walls included (design.md §3): a turn from the nearest obstacle in front. (E, A, 2)"""
     centre_dist, from_obstacle = _from_obstacles(pos, obstacles)   # (E, A, K), (E, A, K, 2)
     wall_dist, _, normals = _walls(pos, p.wall)                  # (E, A, 4), (E, A, 4, 2)
     # Walls first, then spheres: the authors' list order, which decides exact ties.
@@ -309,9 +302,8 @@ def authors_boids_acceleration(pos, vel, goal, obstacles, p=AuthorsBoidsParams()
 
 
 def authors_social_acceleration(pos, vel, goal, obstacles, p=AuthorsSocialParams()):
-    """The authors' social model: the goal term plus Helbing's interaction with every other agent,
-    obstacle and wall, a wall's distance measured to its anchor point (their bug; design.md §3).
-    pos, vel (E, A, 2); goal (E, 2); obstacles (E, K, 2) -> (E, A, 2)."""
+    """The authors' social model: the goal term and _contact with every other agent, obstacle and wall, a wall's
+    distance measured to its anchor point (their bug; design.md §3). (E, A, 2)"""
     acc = p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius) + _agent_contacts(pos, vel, p)
     still = -vel[:, :, None, :]
     centre_dist, away = _from_obstacles(pos, obstacles)
@@ -419,9 +411,8 @@ def _obstacles_on_the_way(rng, flock, goal, count, radius, gap):
 
 
 def _move_apart(rng, pos, spread, gap, obstacles, clearance):
-    """Redraw start positions (E, A, 2), in place, until every pair is at least `gap` apart and
-    every agent at least `clearance` from every obstacle centre (E, K, 2), agent by agent so that
-    memory grows with E * A; MAX_START_DENSITY keeps swarms sparse enough for this to end."""
+    """Redraw start positions (E, A, 2), in place and agent by agent (memory grows with E * A), until every
+    pair is `gap` apart and every agent `clearance` from every obstacle centre (E, K, 2)."""
     for i in range(pos.shape[1]):
         todo = np.arange(len(pos))                                 # episodes whose agent i may be too close
         for _ in range(10_000):
@@ -467,8 +458,7 @@ def _initial_conditions(model, p, agents, obstacles, seed, start, stop, variant=
 
 
 def _substeps(p, dt):
-    """Integration steps per recorded step: our social force is stiff; the others, and the
-    authors' social model (which they integrated once per dt), are not."""
+    """Integration steps per recorded step: more than one only for our social force, which is stiff."""
     return math.ceil(dt / p.max_substep - 1e-9) if hasattr(p, "max_substep") else 1
 
 
@@ -477,10 +467,8 @@ RULES = {("ours", "boids"): boids_acceleration, ("ours", "social"): social_force
 
 
 def _perceived(rule, pos, vel, context, seen, sigma, normal):
-    """The rule's accelerations when every agent sees the world through its own perceptual noise:
-    each agent gets a copy of the world (the others' states and the `seen` context entries plus
-    N(0, sigma^2)), the rule runs on all the copies at once, and each agent's own row of its own
-    copy is kept. pos, vel (E, A, 2); context {name: (E, ...)} -> (E, A, 2)."""
+    """The rule's accelerations when every agent sees its own copy of the world, the others' states and the `seen`
+    context plus N(0, sigma^2). pos, vel (E, A, 2); context {name: (E, ...)} -> (E, A, 2)."""
     E, A, _ = pos.shape
     me = np.arange(A)
     copies = lambda x: np.repeat(x[:, None], A, axis=1)           # (E, A observers, ...)
@@ -534,9 +522,8 @@ def _run(model, p, pos, vel, init, steps, dt, variant, noise=Noise(), normal=Non
 
 
 def _block_normals(seed, start, stop):
-    """normal(shape): standard normal numbers for episodes start..stop-1, block b's from
-    Generator([seed, b, 1]) drawn for all its BLOCK episodes at every call and cut, so that an
-    episode's noise is the same whatever the chunking or the number of workers."""
+    """normal(shape): standard normal numbers for episodes start..stop-1, drawn for whole blocks (block b's from
+    Generator([seed, b, 1])) and cut, so that an episode's noise is the same whatever the chunking."""
     cuts = [(np.random.default_rng([seed, block, 1]), lo, hi) for block, lo, hi in _blocks(start, stop)]
 
     def normal(shape):
@@ -914,11 +901,11 @@ def _add_generate_command(sub, model):
             ("--episodes", int, 1000, "number of episodes"), ("--agents", int, 5, "agents per episode"),
             ("--obstacles", int, 0 if chaser else 1, "obstacles per episode"),
             ("--steps", int, 50 if chaser else 60, "recorded steps per episode, the start included"),
-            ("--dt", float, 0.3, "seconds between recorded steps"), ("--seed", int, 0, "random seed")):
+            ("--dt", float, 0.3, "seconds between recorded steps"), ("--seed", int, 0, "random seed"),
+            ("--workers", int, 1, "parallel processes, the same file")):
         gen.add_argument(flag, type=kind, default=default, help=f"{text} (default %(default)s)")
     gen.add_argument("--variant", choices=sorted(VARIANTS), default="ours",
                      help="ours (default), or authors: the authors' 2019 rules, bugs included")
-    gen.add_argument("--workers", type=int, default=1, help="parallel processes, the same file (default 1)")
     for kind, text in (("perception", "on what each agent sees of the others, goal and obstacles (default 0)"),
                        ("motor", "on every agent's acceleration (arena units / s^2; default 0)")):
         gen.add_argument(f"--{kind}-noise", type=float, default=0.0, metavar="SIGMA", help=f"N(0, SIGMA^2) {text}")
