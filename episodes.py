@@ -215,7 +215,7 @@ def read_npz(path, error=DatasetError, what="an episode file"):
     except FileNotFoundError:
         raise error(f"'{path}': no such file") from None
     except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, UnicodeDecodeError) as err:
-        if isinstance(err, (DatasetError, error)):
+        if isinstance(err, error):                     # unreadable()'s own, raised inside the try
             raise
         if isinstance(err, PermissionError):
             raise unreadable(f"it cannot be opened: {err.strerror}") from None

@@ -774,9 +774,7 @@ def draw_context(ax, data, episode, step=0):
         ax.add_patch(plt.Circle(states[step, node, :2], radius, color="0.3", alpha=0.6))
     for node in np.flatnonzero(kinds == ep.GOAL):
         ax.plot(*states[step, node, :2], "*", color="gold", mec="k", ms=14)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    ax.set(aspect="equal", xlabel="x", ylabel="y")
 
 
 def show(data, episode, out, fps=10):
@@ -798,9 +796,8 @@ def show(data, episode, out, fps=10):
     def frame(t):
         ax.clear()
         draw_episode(ax, data, episode, upto=t)
-        ax.set_xlim(low[0] - pad, high[0] + pad)
-        ax.set_ylim(low[1] - pad, high[1] + pad)
-        ax.set_title(f"{title}, step {t}/{len(states)}" if t < len(states) else title)
+        ax.set(xlim=(low[0] - pad, high[0] + pad), ylim=(low[1] - pad, high[1] + pad),
+               title=f"{title}, step {t}/{len(states)}" if t < len(states) else title)
 
     if str(out).endswith(".png"):
         frame(len(states))
