@@ -812,7 +812,7 @@ def show(data, episode, out, fps=10):
 def describe(data, max_acceleration=5.0):
     """What a data set's agents do, as numbers: {name: value}, shares over agent-steps. 'Inside' an
     obstacle is 0.001 inside its radius, since float32 storage puts agents on a surface a hair inside."""
-    E, T, N, _ = data["states"].shape
+    E, T = data["states"].shape[:2]
     kinds = ep.episode_kinds(data, 0)                             # the first episode's layout, taken for all
     agents = data["states"][:, :, kinds == ep.AGENT].astype(np.float64)          # (E, T, A, 4)
     max_speed, radius = ep.meta_param(data["meta"], "max_speed"), ep.meta_param(data["meta"], "obstacle_radius")
