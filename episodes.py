@@ -187,8 +187,8 @@ def _running(pid):
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OverflowError):
-        pass                                           # another user's process, or an id too large to signal
+    except (PermissionError, OverflowError, ValueError):
+        pass                                           # another user's process, or an id the OS rejects
     return True
 
 

@@ -11,7 +11,8 @@
 
 Every model is vectorised over episodes and agents, updates all agents from one snapshot and
 integrates with semi-implicit Euler; each rule is a plain function from states to accelerations,
-so that robots.py can use it as a controller. `--variant authors` runs the authors' code (section 3b).
+so that robots.py can use it as a controller. Ours (the default variant) applies the acceleration
+limit and keeps agents out of obstacles; `--variant authors` runs the authors' code (section 3b).
 """
 import argparse
 import contextlib
@@ -194,7 +195,7 @@ def _flocking(pos, vel, goal, p):
 
 def obstacle_avoidance(pos, vel, obstacles, p=BoidsParams()):
     """Steer around obstacles: the authors' turn from the nearest one in front, plus a brake and a stand-off push
-    that a turn within the acceleration limit lacks (docs/simulators.md). pos, vel (E, A, 2); obstacles (E, K, 2)."""
+    that a turn within the acceleration limit lacks (docs/simulators.md). obstacles (E, K, 2) -> (E, A, 2)."""
     centre_dist, away = _from_obstacles(pos, obstacles)          # (E, A, K), (E, A, K, 2)
     surface_dist = centre_dist - p.obstacle_radius
     standoff = (away * (2 * p.max_acceleration * np.clip(1 - surface_dist / p.size, 0, 1))[..., None]).sum(2)
