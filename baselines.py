@@ -35,11 +35,6 @@ import swarmnet as sn
 # h_{t-1} (it fed the gates) and along the cell, d c_{t-1} = f_t * d c_t, the path that lets the
 # gradient cross many steps without passing through a squashing function.
 
-def sigmoid(x):
-    """1 / (1 + e^-x) without overflow for large negative x (tanh form)."""
-    return 0.5 * (np.tanh(0.5 * x) + 1)
-
-
 def lstm_forward(x, Wx, Wh, b):
     """x (B, T, C), Wx (C, 4H), Wh (H, 4H), b (4H,) -> every step's hidden state (B, T, H), cache.
     The state starts at zero; x @ Wx is one product for all steps, only h_{t-1} @ Wh waits."""
@@ -50,14 +45,13 @@ def lstm_forward(x, Wx, Wh, b):
     hs, steps = np.empty((B, T, H), dtype=x.dtype), []
     for t in range(T):
         gates = from_inputs[:, t] + h @ Wh                         # (B, 4H)
-        i, f, o = sigmoid(gates[:, :H]), sigmoid(gates[:, H:2 * H]), sigmoid(gates[:, 2 * H:3 * H])
+        i, f, o = np.split(0.5 * (np.tanh(0.5 * gates[:, :3 * H]) + 1), 3, axis=1)   # sigmoid, tanh form: no overflow
         g = np.tanh(gates[:, 3 * H:])
-        c_previous, h_previous = c, h
-        c = f * c_previous + i * g                                 # (B, H)
-        tanh_c = np.tanh(c)
-        h = o * tanh_c
+        c_next = f * c + i * g                                     # (B, H)
+        tanh_c = np.tanh(c_next)
+        steps.append((i, f, o, g, c, h, tanh_c))
+        c, h = c_next, o * tanh_c
         hs[:, t] = h
-        steps.append((i, f, o, g, c_previous, h_previous, tanh_c))
     return hs, (x, Wx, Wh, steps)
 
 
@@ -87,11 +81,26 @@ def lstm_backward(d_hs, cache):
 
 # ---- 2. Table I's LSTM: the whole swarm as one sequence ----------------------------------------
 
+def _whole(value, least=1):
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least
+
+
+def _widths(value):
+    return isinstance(value, tuple) and len(value) >= 1 and all(_whole(w) for w in value)
+
+
+def _check_fields(config, rules):
+    """Raise sn.ConfigError for the first field that breaks its rule, rules {field: (ok, expected)}: config."""
+    for field, (ok, expected) in rules.items():
+        if not ok(getattr(config, field)):
+            raise sn.ConfigError(field, getattr(config, field), expected)
+    return config
+
+
 @dataclasses.dataclass(frozen=True)
 class LSTMConfig(sn.Config):
-    """The LSTM of Table I: stacked LSTM layers over the whole swarm's state flattened per step, and
-    SwarmNet's read-out of the last hidden state. It sees no graph, so it is tied to the nodes it
-    was trained on (`nodes`, from the data); conv, edge, node and aggregation are unused."""
+    """Table I's LSTM: stacked layers over the swarm's flattened states, SwarmNet's read-out of the last
+    hidden state; graph-blind, so tied to the `nodes` it was trained on (conv, edge, node unused)."""
     ARCH: typing.ClassVar[str] = "lstm"
     LABEL: typing.ClassVar[str] = "LSTM"
     hidden: tuple = (256,)            # widths of the stacked LSTM layers (--lstm-hidden)
@@ -104,11 +113,8 @@ class LSTMConfig(sn.Config):
 
     def check(self):
         super().check()
-        if not self.hidden or not all(isinstance(h, int) and h >= 1 for h in self.hidden):
-            raise sn.ConfigError("hidden", self.hidden, "one or more LSTM widths >= 1")
-        if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise sn.ConfigError("steps", self.steps, "a whole number of steps >= 1")
-        return self
+        return _check_fields(self, {"hidden": (_widths, "one or more LSTM widths >= 1"),
+                                    "steps": (_whole, "a whole number of steps >= 1")})
 
     @property
     def agents(self):
@@ -128,8 +134,7 @@ class LSTMConfig(sn.Config):
         return layout
 
     def for_data(self, files):
-        layouts = {tuple(int(k) for k in kinds) for one in files
-                   for kinds in np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])}
+        layouts = {tuple(int(k) for k in kinds) for one in files for kinds in sn.node_kinds(one)}
         if len(layouts) > 1:
             counts = sorted({sum(k == ep.AGENT for k in kinds) for kinds in layouts})
             raise ValueError(f"the LSTM reads a fixed swarm, one vector of all its nodes' states; these episodes "
@@ -192,10 +197,7 @@ def gumbel_softmax_forward(logits, noise, tau=0.5, hard=False):
     y = softmax((logits + noise) / tau), a differentiable stand-in for a categorical sample;
     hard=True gives y's one-hot forward and y's gradient backward (straight-through), as NRI's runs."""
     y = softmax((logits + noise) / tau)
-    out = y
-    if hard:
-        out = (y == y.max(axis=-1, keepdims=True)).astype(y.dtype)
-    return out, (y, tau)
+    return ((y == y.max(axis=-1, keepdims=True)).astype(y.dtype) if hard else y), (y, tau)
 
 
 def gumbel_softmax_backward(d_out, cache):
@@ -208,8 +210,7 @@ def gumbel_softmax_backward(d_out, cache):
 def kl_forward(logits, log_prior=None):
     """The mean over rows of KL(q || prior), q = softmax(logits) (..., K), the prior uniform unless
     log_prior (K,) is given. -> (value, cache)."""
-    K = logits.shape[-1]
-    log_prior = np.full(K, -np.log(K)) if log_prior is None else np.asarray(log_prior)
+    log_prior = -np.log(logits.shape[-1]) if log_prior is None else np.asarray(log_prior)
     shifted = logits - logits.max(axis=-1, keepdims=True)
     log_q = shifted - np.log(np.exp(shifted).sum(axis=-1, keepdims=True))   # log-softmax, stable
     q = np.exp(log_q)
@@ -236,12 +237,10 @@ def full_graph(graph, N, dtype=np.float64):
 class NRIConfig(sn.Config):
     """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN", docs/baselines.md).
 
-    The factor-graph encoder reads the first window and gives logits over `types` for every edge
-    into an agent; one type per edge is drawn with the Gumbel-softmax and kept for the rollout (the
-    most likely type at evaluation); Kipf's Markovian decoder weighs each type's messages by the
-    samples; the loss adds kl_weight x the KL divergence to the prior. Unlike NRI's, the encoder
-    reads only the past, as at prediction time.
-    """
+    From the first window the encoder gives logits over `types` for every edge into an agent; one
+    type per edge, drawn by the Gumbel-softmax (the most likely at evaluation), weighs that edge's
+    messages in Kipf's decoder for the whole rollout; the loss adds kl_weight x KL to the prior.
+    Unlike NRI's, the encoder reads only the past, as at prediction time."""
     ARCH: typing.ClassVar[str] = "nri"
     LABEL: typing.ClassVar[str] = "NRI"
     types: int = 4                    # edge types (the authors' 4 on Boids; 2 on chaser)
@@ -269,26 +268,18 @@ class NRIConfig(sn.Config):
 
     def check(self):
         super().check()
-        if self.aggregation == "attention":
-            raise ValueError("aggregation = 'attention': NRI gathers by the sum or the mean")
-        if not (isinstance(self.types, int) and self.types >= 2):
-            raise sn.ConfigError("types", self.types, "a whole number of edge types >= 2")
-        if not self.encoder or not all(isinstance(w, int) and w >= 1 for w in self.encoder):
-            raise ValueError(f"encoder = {self.encoder!r}: expected one or more widths >= 1")
-        number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
-        if not (number(self.tau) and self.tau > 0):
-            raise ValueError(f"tau = {self.tau!r}: expected a temperature > 0")
-        if not (number(self.kl_weight) and self.kl_weight >= 0):
-            raise ValueError(f"kl_weight = {self.kl_weight!r}: expected a number >= 0")
-        if self.conv:
-            raise ValueError(f"conv = {self.conv!r}: NRI's decoder is Markovian (conv = ())")
-        if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise sn.ConfigError("steps", self.steps, "the encoder's window, a whole number >= 1")
-        if self.prior and not (len(self.prior) == self.types and all(number(p) and p > 0 for p in self.prior)
-                               and abs(sum(self.prior) - 1) < 1e-6):
-            raise sn.ConfigError("prior", self.prior, f"{self.types} probabilities > 0 (one per edge type) "
-                                 "that sum to 1")
-        return self
+        number = lambda v: isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and np.isfinite(v)
+        prior = lambda p: p == () or (isinstance(p, tuple) and len(p) == self.types
+                                      and all(number(x) and x > 0 for x in p) and abs(sum(p) - 1) < 1e-6)
+        return _check_fields(self, {
+            "aggregation": (lambda a: a != "attention", "sum or mean (NRI has no attention)"),
+            "types": (lambda k: _whole(k, 2), "a whole number of edge types >= 2"),
+            "encoder": (_widths, "one or more widths >= 1"),
+            "tau": (lambda t: number(t) and t > 0, "a temperature > 0"),
+            "kl_weight": (lambda w: number(w) and w >= 0, "a number >= 0"),
+            "conv": (lambda c: c == (), "none (NRI's decoder is Markovian)"),
+            "steps": (_whole, "the encoder's window, a whole number >= 1"),
+            "prior": (prior, f"{self.types} probabilities > 0 (one per edge type) that sum to 1")})
 
     def layout(self):
         layout = {}
@@ -313,8 +304,7 @@ class NRIConfig(sn.Config):
     # -- the encoder: the first window -> logits over edge types for every edge into an agent --
 
     def rollout_begin(self, window, params, graph, scales, rng=None, active=False):
-        B, W, N, D = window.shape
-        full = full_graph(graph, N, window.dtype)
+        full = full_graph(graph, window.shape[2], window.dtype)
         logits, c_encoder = encoder_forward(window, params, self, full, scales)      # (B, E, K)
         noise = gumbel_noise(rng, logits.shape, logits.dtype) if rng is not None else np.zeros_like(logits)
         edges, c_gumbel = gumbel_softmax_forward(logits, noise, self.tau, self.hard)  # (B, E, K)
@@ -322,8 +312,7 @@ class NRIConfig(sn.Config):
 
     def rollout_begin_backward(self, d_window, grads, cache, d_penalty=0.0):
         c_encoder, c_gumbel, logits = cache
-        d_edges = grads.pop("nri.edges")                           # summed over the rollout's steps
-        d_logits = gumbel_softmax_backward(d_edges, c_gumbel)
+        d_logits = gumbel_softmax_backward(grads.pop("nri.edges"), c_gumbel)   # the edges' grads, summed over steps
         if d_penalty and self.kl_weight:
             d_logits = d_logits + kl_backward(d_penalty * self.kl_weight, kl_forward(logits, self.log_prior)[1])
         d_window_encoder, encoder_grads = encoder_backward(d_logits, c_encoder)
@@ -332,6 +321,11 @@ class NRIConfig(sn.Config):
 
     def penalty(self, cache):
         return self.kl_weight * kl_forward(cache[2], self.log_prior)[0] if self.kl_weight else 0.0
+
+
+def _named_grads(prefix, layer_grads):
+    """An MLP's [(dW, db)] (sn.mlp_backward) named like its weights: {prefix.i.W: dW, prefix.i.b: db}."""
+    return {f"{prefix}.{i}.{part}": grad for i, pair in enumerate(layer_grads) for part, grad in zip("Wb", pair)}
 
 
 def encoder_forward(window, params, config, full, scales):
@@ -346,7 +340,7 @@ def encoder_forward(window, params, config, full, scales):
     gathered[:, full.agents] = into                                # goals and obstacles receive nothing
     nodes2, c3 = sn.mlp_forward(gathered, sn.mlp_layers(params, "enc3", depth))             # (B, N, H)
     # [sender, receiver, skip] @ W = sender @ W_s + receiver @ W_r + skip @ W_k, the first two on nodes
-    (W4, b4), rest = sn.mlp_layers(params, "enc4", depth)[0], sn.mlp_layers(params, "enc4", depth)[1:]
+    (W4, b4), *rest = sn.mlp_layers(params, "enc4", depth)
     H = nodes2.shape[-1]
     from_src, c_src = sn.dense_forward(nodes2, W4[:H], b4)                                 # (B, N, H1)
     from_dst = sn.matmul_last(nodes2[:, full.agents], W4[H:2 * H])                         # (B, A, H1)
@@ -379,9 +373,8 @@ def encoder_backward(d_logits, cache):
     dh, dh_agents, enc2 = sn.messages_backward(d_skip, c2)
     dh[:, full.agents] += dh_agents
     dx, enc1 = sn.mlp_backward(dh, c1)                                                     # (B, N, W*4)
-    for prefix, layer_grads in (("enc1", enc1), ("enc2", enc2), ("enc3", enc3), ("enc4", enc4)):
-        for i, (dW, db) in enumerate(layer_grads):
-            grads[f"{prefix}.{i}.W"], grads[f"{prefix}.{i}.b"] = dW, db
+    grads.update({**_named_grads("enc1", enc1), **_named_grads("enc2", enc2), **_named_grads("enc3", enc3),
+                  **_named_grads("enc4", enc4)})
     d_window = dx.reshape(B, N, W, D).transpose(0, 2, 1, 3) / scales.std                   # (B, W, N, 4)
     return d_window, grads
 
@@ -395,7 +388,6 @@ class NRIDecoder:
 
     def step_forward(self, window, params, graph, scales, rng=None, active=False):
         config, full, edges = self.config, self.full, self.edges
-        B, W, N, D = window.shape
         x = (window[:, -1] - scales.mean) / scales.std             # (B, N, 4): Markovian
         total, c_types = 0, []
         for k in config.message_types:
@@ -417,20 +409,17 @@ class NRIDecoder:
         d_last, d_change = sn.readout_backward(d_prediction, config, scales)
         d_hidden, grads["out.W"], grads["out.b"] = sn.dense_backward(d_change, c_out)
         d_decoder_in, node_grads = sn.mlp_backward(d_hidden, c_node)
-        for i, (dW, db) in enumerate(node_grads):
-            grads[f"node.{i}.W"], grads[f"node.{i}.b"] = dW, db
+        grads.update(_named_grads("node", node_grads))
         dx = np.zeros((B, N, D), dtype=d_prediction.dtype)
         dx[:, full.agents] = d_decoder_in[..., :D]
         d_total, _ = sn.gather_backward(d_decoder_in[..., D:], c_gather)                 # (B, E, H)
-        d_edges = np.zeros_like(edges)
+        grads["nri.edges"] = np.zeros_like(edges)
         for k, (c, messages) in zip(config.message_types, c_types):
-            d_edges[..., k] = (d_total * messages).sum(axis=-1)
+            grads["nri.edges"][..., k] = (d_total * messages).sum(axis=-1)
             dh, dh_agents, layer_grads = sn.messages_backward(d_total * edges[..., k:k + 1], c)
             dh[:, full.agents] += dh_agents
             dx += dh
-            for i, (dW, db) in enumerate(layer_grads):
-                grads[f"edge_type{k}.{i}.W"], grads[f"edge_type{k}.{i}.b"] = dW, db
-        grads["nri.edges"] = d_edges
+            grads.update(_named_grads(f"edge_type{k}", layer_grads))
         d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
         d_window[:, -1] = dx / scales.std
         d_window[:, -1, full.agents] += d_last                     # the residual: last state + change
@@ -438,22 +427,21 @@ class NRIDecoder:
 
 
 class EdgeTruth:
-    """A file's true graph, edge by edge of NRI's full graph: a chaser file's `chase_graph` (its
-    edge_type lets everyone see everyone), else the file's edge_type."""
+    """A file's states and its true graph, edge by edge of NRI's full graph: a chaser file's
+    `chase_graph` (its edge_type lets everyone see everyone), else the file's edge_type."""
 
     def __init__(self, data):
-        states = np.asarray(data["states"])
-        E, T, N, _ = states.shape
-        kinds = np.unique(np.asarray(data["node_kind"]).reshape(-1, N), axis=0)
+        self.states = np.asarray(data["states"], dtype=np.float32)
+        E, _, N, _ = self.states.shape
+        kinds = np.unique(sn.node_kinds(data), axis=0)
         if len(kinds) > 1:
             raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
         self.graph = sn.Graph.build(kinds[0], ep.edge_types(kinds[0]))
-        self.full = full_graph(self.graph, N)
+        self.full = full_graph(self.graph, N, np.float32)
         self.receivers = self.full.agents[self.full.dst[3]]
         if "chase_graph" in data:                                  # (E, A, A) [target, chaser]
             self.truth = np.zeros((E, N, N), dtype=np.int8)
-            agents = self.graph.agents
-            self.truth[:, agents[:, None], agents[None, :]] = np.asarray(data["chase_graph"])
+            self.truth[np.ix_(range(E), self.graph.agents, self.graph.agents)] = np.asarray(data["chase_graph"])
         else:
             self.truth = np.broadcast_to(np.asarray(data["edge_type"]), (E, N, N))
 
@@ -470,21 +458,17 @@ def edge_accuracy(model, data, episodes, batch=512):
     if not isinstance(config, NRIConfig):
         raise ValueError(f"edge accuracy is NRI's: this checkpoint holds a '{config.ARCH}' model, which is "
                          f"given its edges (train one with `baselines.py train --arch nri`)")
-    states = np.asarray(data["states"], dtype=np.float32)
     truth = EdgeTruth(data)
-    index = sn.window_index(np.asarray(episodes), states.shape[1], config.window, 1)
+    index = sn.window_index(np.asarray(episodes), truth.states.shape[1], config.window, 1)
     counts = np.zeros((config.types, 2))
     for start in range(0, len(index), batch):
         part = index[start:start + batch]
-        window, _ = sn.gather(states, part, config.window, 1)
-        _, (_, _, logits) = config.rollout_begin(window, model.params, truth.graph, model.scales)
-        inferred = logits.argmax(axis=-1)                          # (B, E_full)
-        np.add.at(counts, (inferred.ravel(), truth.of_windows(part).ravel().astype(int)), 1)
+        window, _ = sn.gather(truth.states, part, config.window, 1)
+        _, (_, _, logits) = config.rollout_begin(window, model.params, truth.graph, model.scales)   # (B, E_full, K)
+        np.add.at(counts, (logits.argmax(axis=-1).ravel(), truth.of_windows(part).ravel().astype(int)), 1)
     total = counts.sum()
-    # Each type to the class it agrees with most: the best assignment (for K = 2, a permutation
-    # unless both types agree most with one class, which the assignment then allows).
-    assignments = [np.array(a) for a in np.ndindex(*(2,) * config.types)]
-    accuracy = max(counts[np.arange(config.types), a].sum() for a in assignments) / total
+    # Each type to the class it agrees with most, the best assignment (two types may share a class).
+    accuracy = counts.max(axis=1).sum() / total
     true_share = counts[:, 1].sum() / total
     return {"accuracy": float(accuracy), "windows": len(index), "edges": int(total),
             "true_share": float(true_share), "majority": float(max(true_share, 1 - true_share)),
@@ -496,10 +480,9 @@ def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=pri
     then its edge accuracy on up to 2,000 validation windows: the ceiling for an NRI trained
     without it. -> {"accuracy", "majority", "iterations", "loss"}."""
     config = dataclasses.replace(config, types=2).check()
-    states = np.asarray(data["states"], dtype=np.float32)
-    E, T, N, _ = states.shape
     truth = EdgeTruth(data)
-    full = full_graph(truth.graph, N, np.float32)
+    states, full = truth.states, truth.full
+    E, T = states.shape[:2]
     split = sn.split_episodes(E, 0)
     scales = sn.measure_scales(data, split["train"])
     rng = np.random.default_rng(seed)

@@ -405,8 +405,8 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
     for bad, message in (({"tau": 0.0}, "tau = 0.0: expected a temperature > 0"),
                          ({"kl_weight": -1.0}, "kl_weight = -1.0: expected a number >= 0"),
                          ({"types": 1}, "types = 1: expected a whole number of edge types >= 2"),
-                         ({"aggregation": "attention"}, "NRI gathers by the sum or the mean"),
-                         ({"conv": (4,)}, "NRI's decoder is Markovian"),
+                         ({"aggregation": "attention"}, "aggregation = 'attention': expected sum or mean"),
+                         ({"conv": (4,)}, "conv = (4,): expected none (NRI's decoder is Markovian)"),
                          ({"types": 2, "prior": (0.5, 0.4)}, "prior = (0.5, 0.4): expected 2 probabilities"),
                          ({"steps": 0}, "steps = 0: expected the encoder's window")):
         with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
