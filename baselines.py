@@ -549,16 +549,13 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, nri=None):
     in `nri` ({field: value}, e.g. {"types": 2, "hard": False}; see NRI_FLAGS)."""
     if arch not in ARCHS:
         raise ValueError(f"--arch {arch!r}: expected one of {', '.join(ARCHS)}")
-    config = ARCHS[arch](base)
     if nri and arch != "nri":
         raise ValueError(f"{', '.join(NRI_FLAGS)} are NRI's; --arch {arch} has none")
     if lstm_hidden is not None and arch != "lstm":
         raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
-    given = dict(nri or {})
-    if lstm_hidden is not None:
-        given["hidden"] = tuple(lstm_hidden)
+    given = {**(nri or {}), **({} if lstm_hidden is None else {"hidden": tuple(lstm_hidden)})}
     try:
-        return dataclasses.replace(config, **given).check()
+        return dataclasses.replace(ARCHS[arch](base), **given).check()
     except sn.ConfigError as err:          # the flag that set the field, as swarmnet.py's train names its own
         flag = {"hidden": "--lstm-hidden", **{field: flag for flag, field in NRI_FLAGS.items()}}.get(err.field)
         if err.field not in given or flag is None:
@@ -570,21 +567,19 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, nri=None):
 def describe(config):
     """A configuration in words: what it reads, whether it has context, how it is trained."""
     if isinstance(config, NRIConfig):
-        return (f"an encoder over {config.window} states infers {config.types} edge types per edge "
-                f"({'hard' if config.hard else 'soft'} Gumbel-softmax, tau {config.tau}, KL weight {config.kl_weight} "
-                f"to a {'prior ' + '/'.join(map(str, config.prior)) if config.prior else 'uniform prior'}"
-                f"{', type 0 = no edge' if config.skip_first else ''}); "
-                f"Kipf's decoder on the last state; goal and obstacles are senders whose edges it infers; "
-                f"{config.epochs[0]} epochs at horizon {config.horizons[0]}; lr {', '.join(map(str, config.lr))}")
-    if isinstance(config, LSTMConfig):
+        prior = "prior " + "/".join(map(str, config.prior)) if config.prior else "uniform prior"
+        encoder = (f"an encoder over {config.window} states infers {config.types} edge types per edge "
+                   f"({'hard' if config.hard else 'soft'} Gumbel-softmax, tau {config.tau}, KL weight "
+                   f"{config.kl_weight} to a {prior}{', type 0 = no edge' if config.skip_first else ''}); "
+                   f"Kipf's decoder on the last state")
+        context = "goal and obstacles are senders whose edges it infers"
+    elif isinstance(config, LSTMConfig):
         encoder = f"LSTM {'-'.join(map(str, config.hidden))} over {config.window} states of the whole swarm"
-    elif config.conv:
-        encoder = f"Conv1D {'-'.join(map(str, config.conv))} over {config.window} states"
-    else:
-        encoder = "last state only"
-    context = "goal and obstacles as context" if config.context else "no context"
-    if isinstance(config, LSTMConfig):
         context = "goal and obstacles in its input"
+    else:
+        conv = "-".join(map(str, config.conv))
+        encoder = f"Conv1D {conv} over {config.window} states" if config.conv else "last state only"
+        context = "goal and obstacles as context" if config.context else "no context"
     curriculum = ("curriculum (horizon:epochs) " + ", ".join(f"{h}:{e}" for h, e in zip(config.horizons, config.epochs))
                   if len(config.horizons) > 1 else f"{config.epochs[0]} epochs at horizon {config.horizons[0]}")
     return f"{encoder}; {context}; {curriculum}; lr {', '.join(map(str, config.lr))}"
@@ -597,23 +592,19 @@ def _train_flags(train):
     train.add_argument("--arch", help=f"the model: {', '.join(ARCHS)} (`python baselines.py archs` says what each is)")
     train.add_argument("--lstm-hidden", type=int, nargs="+", help="the LSTM's layer widths (default 256)")
     train.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
-    train.add_argument("--soft", action="store_true", default=None,
+    train.add_argument("--soft", action="store_const", const=False,
                        help="NRI: soft Gumbel-softmax samples (default: hard, straight-through)")
     train.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7)")
-    train.add_argument("--skip-first", action="store_true", default=None,
+    train.add_argument("--skip-first", action="store_const", const=True,
                        help="NRI: edge type 0 means no edge and carries no message (NRI's --skip-first)")
     train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types (default uniform)")
 
 
 def _nri_fields(args):
-    """The NRIConfig fields that NRI's flags set ({field: value})."""
-    nri = {field: getattr(args, flag[2:].replace("-", "_")) for flag, field in NRI_FLAGS.items()}
-    nri = {field: value for field, value in nri.items() if value is not None}
-    if "hard" in nri:
-        nri["hard"] = False                                        # --soft
-    if "prior" in nri:
-        nri["prior"] = tuple(nri["prior"])
-    return nri
+    """The NRIConfig fields that NRI's flags set ({field: value}; --soft gives hard=False)."""
+    values = {field: getattr(args, flag[2:].replace("-", "_")) for flag, field in NRI_FLAGS.items()}
+    return {field: tuple(value) if isinstance(value, list) else value for field, value in values.items()
+            if value is not None}
 
 
 def _arch_configs(args):
@@ -632,16 +623,14 @@ def main(argv=None):
     parser.description = ("The paper's rivals and ablations (the LSTM, Kipf's NRI, the decoder ladder): train with "
                           "--arch, then every command of swarmnet.py")
     _train_flags(train)
-    sub.add_parser("archs", help="what each --arch is")
-    _edges_flags(sub)
-    _probe_flags(sub)
+    _own_commands(sub)
     args = parser.parse_args(argv)
     if args.command == "archs":
         for arch in ARCHS:
             print(f"{arch:22s} {describe(arch_config(arch))}")
         return 0
     if args.command in ("edges", "probe"):
-        return {"edges": _edges_command, "probe": _probe_command}[args.command](args)
+        return _report(args, {"edges": _edges_command, "probe": _probe_command}[args.command])
     if not args.demo and args.command is None:
         parser.error("nothing to do: give one of train, eval, predict, archs, edges, probe")
     configs = sn.CONFIGS
@@ -653,57 +642,51 @@ def main(argv=None):
     return cli.run(args, train, configs, KINDS, "baselines.py")
 
 
-def _edges_flags(sub):
-    p = sub.add_parser("edges", help="how often NRI's inferred edge types match the data's true graph")
-    p.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
-    p.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+def _own_commands(sub):
+    """The commands baselines.py adds to swarmnet.py's: archs, edges and probe."""
+    sub.add_parser("archs", help="what each --arch is")
+    edges = sub.add_parser("edges", help="how often NRI's inferred edge types match the data's true graph")
+    edges.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
+    edges.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
+    probe = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
+    probe.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
+    probe.add_argument("--encoder-window", type=int, default=NRIConfig.steps,
+                       help="states it reads (default %(default)s)")
+    probe.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
+    probe.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
+    for command in (edges, probe):
+        command.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
-def _edges_command(args):
-    """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
-    episodes (all of them if it is not the model's training file)."""
-    def work(log):
-        model, data = sn.load_checkpoint(args.model, KINDS), ep.load(args.data)
-        return edge_accuracy(model, data, evaluation.held_out_episodes(model, data, log))
-
-    return _report(args, work, lambda result: (
-        f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
-        f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
-        f"{result['majority']:.4f}); inferred type x true class: {result['counts']}"))
-
-
-def _report(args, work, summary):
-    """A command's result, work(log), printed as one JSON object (--json) or as summary(result)."""
+def _report(args, command):
+    """command(args, log) -> (result, summary), printed as one JSON object (--json) or as the summary."""
     try:
-        result = work((lambda text: None) if args.json else print)
+        result, summary = command(args, (lambda text: None) if args.json else print)
     except (ValueError, OSError) as err:
         print(f"baselines.py: error: {err}", file=sys.stderr)
         return 2
-    print(json.dumps(result) if args.json else summary(result))
+    print(json.dumps(result) if args.json else summary)
     return 0
 
 
-def _probe_flags(sub):
-    p = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
-    p.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
-    p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states it reads (default %(default)s)")
-    p.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+def _edges_command(args, log):
+    """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
+    episodes (all of them if it is not the model's training file)."""
+    model, data = sn.load_checkpoint(args.model, KINDS), ep.load(args.data)
+    result = edge_accuracy(model, data, evaluation.held_out_episodes(model, data, log))
+    return result, (f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} "
+                    f"windows (true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
+                    f"{result['majority']:.4f}); inferred type x true class: {result['counts']}")
 
 
-def _probe_command(args):
+def _probe_command(args, log):
     """`baselines.py probe --data chaser.npz`: NRI's encoder trained with the true graph."""
-    def work(log):
-        if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
-            raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
-        return edge_probe(ep.load(args.data), NRIConfig(steps=args.encoder_window), args.iterations, seed=args.seed,
-                          log=log)
-
-    return _report(args, work, lambda result: (
-        f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing the larger "
-        f"class: {result['majority']:.4f})"))
+    if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
+        raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
+    result = edge_probe(ep.load(args.data), NRIConfig(steps=args.encoder_window), args.iterations, seed=args.seed,
+                        log=log)
+    return result, (f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing "
+                    f"the larger class: {result['majority']:.4f})")
 
 
 if __name__ == "__main__":
