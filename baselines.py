@@ -7,11 +7,9 @@
     python baselines.py edges --model nri.npz --data chaser.npz                     # NRI's edge accuracy
     python baselines.py probe --data chaser.npz --encoder-window 20                 # ... its ceiling
 
-The ladder of Table II (decoder, decoder-context, decoder-conv, decoder-conv-context, swarmnet,
-swarmnet-no-context) is a set of configurations of swarmnet.py's own model, each rung changing
-one of the paper's three ideas; Table I's LSTM and Kipf's NRI are Config subclasses whose methods
-the shared rollout and training call (docs/baselines.md). swarmnet.py never imports this file.
-"""
+The ladder of Table II (ARCHS, from decoder to swarmnet) is a set of configurations of swarmnet.py's own
+model, each rung changing one of the paper's three ideas; Table I's LSTM and Kipf's NRI are Config subclasses
+whose methods the shared rollout and training call (docs/baselines.md). swarmnet.py never imports this file."""
 import dataclasses
 import json
 import sys
@@ -193,9 +191,8 @@ def softmax(z):
 
 
 def gumbel_softmax_forward(logits, noise, tau=0.5, hard=False):
-    """logits (..., K) and the caller's Gumbel noise (..., K) -> edge-type weights (..., K), cache:
-    y = softmax((logits + noise) / tau), a differentiable stand-in for a categorical sample;
-    hard=True gives y's one-hot forward and y's gradient backward (straight-through), as NRI's runs."""
+    """logits, the caller's Gumbel noise (..., K) -> y = softmax((logits + noise) / tau) (..., K), cache: a
+    differentiable categorical sample; hard=True gives y's one-hot (straight-through), as NRI's runs."""
     y = softmax((logits + noise) / tau)
     return ((y == y.max(axis=-1, keepdims=True)).astype(y.dtype) if hard else y), (y, tau)
 
@@ -291,9 +288,9 @@ class NRIConfig(sn.Config):
             return width
 
         H = mlp("enc1", 4 * self.steps, self.encoder)              # each node's window, flattened
-        mlp("enc2", 2 * H, self.encoder)                           # [sender, receiver]
-        mlp("enc3", H, self.encoder)
-        mlp("enc4", 3 * H, self.encoder)                           # [sender, receiver, skip]
+        # enc2 reads [sender, receiver] per edge, enc3 each agent's mean of those, enc4 [sender, receiver, skip]
+        for prefix, fan_in in (("enc2", 2 * H), ("enc3", H), ("enc4", 3 * H)):
+            mlp(prefix, fan_in, self.encoder)
         layout["enc.out.W"], layout["enc.out.b"] = ((H, self.types), H), ((self.types,), H)
         for k in self.message_types:
             width = mlp(f"edge_type{k}", 2 * 4, self.edge)         # [x_src, x_dst]
@@ -438,7 +435,6 @@ class EdgeTruth:
             raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
         self.graph = sn.Graph.build(kinds[0], ep.edge_types(kinds[0]))
         self.full = full_graph(self.graph, N, np.float32)
-        self.receivers = self.full.agents[self.full.dst[3]]
         if "chase_graph" in data:                                  # (E, A, A) [target, chaser]
             self.truth = np.zeros((E, N, N), dtype=np.int8)
             self.truth[np.ix_(range(E), self.graph.agents, self.graph.agents)] = np.asarray(data["chase_graph"])
@@ -447,7 +443,7 @@ class EdgeTruth:
 
     def of_windows(self, index):
         """Whether each edge of the full graph is a true edge, for windows `index` (B, 2): (B, E_full)."""
-        return self.truth[index[:, 0]][:, self.full.src[3], self.receivers] != 0
+        return self.truth[index[:, 0]][:, self.full.src[3], self.full.agents[self.full.dst[3]]] != 0
 
 
 def edge_accuracy(model, data, episodes, batch=512):
@@ -481,8 +477,7 @@ def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=pri
     without it. -> {"accuracy", "majority", "iterations", "loss"}."""
     config = dataclasses.replace(config, types=2).check()
     truth = EdgeTruth(data)
-    states, full = truth.states, truth.full
-    E, T = states.shape[:2]
+    E, T = truth.states.shape[:2]
     split = sn.split_episodes(E, 0)
     scales = sn.measure_scales(data, split["train"])
     rng = np.random.default_rng(seed)
@@ -492,14 +487,14 @@ def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=pri
     adam, loss = {}, np.nan
 
     def accuracy(index):
-        window, _ = sn.gather(states, index, config.window, 1)
-        logits, _ = encoder_forward(window, params, config, full, scales)
+        window, _ = sn.gather(truth.states, index, config.window, 1)
+        logits, _ = encoder_forward(window, params, config, truth.full, scales)
         return float((logits.argmax(-1) == truth.of_windows(index)).mean())
 
     for step in range(1, iterations + 1):
         part = train[rng.integers(0, len(train), batch)]
-        window, _ = sn.gather(states, part, config.window, 1)
-        logits, cache = encoder_forward(window, params, config, full, scales)          # (B, E, 2)
+        window, _ = sn.gather(truth.states, part, config.window, 1)
+        logits, cache = encoder_forward(window, params, config, truth.full, scales)    # (B, E, 2)
         q = softmax(logits.astype(np.float64))
         target = np.eye(2)[truth.of_windows(part).astype(int)]
         loss = float(-np.mean(np.sum(target * np.log(q + 1e-12), axis=-1)))
@@ -587,8 +582,8 @@ def describe(config):
 
 # ---- 5. Command line ----------------------------------------------------------------------------
 
-def _train_flags(train):
-    """baselines.py's own flags, added to swarmnet.py's train command."""
+def _own_flags(train, sub):
+    """baselines.py's own flags of swarmnet.py's train command, and its own commands: archs, edges, probe."""
     train.add_argument("--arch", help=f"the model: {', '.join(ARCHS)} (`python baselines.py archs` says what each is)")
     train.add_argument("--lstm-hidden", type=int, nargs="+", help="the LSTM's layer widths (default 256)")
     train.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
@@ -598,6 +593,18 @@ def _train_flags(train):
     train.add_argument("--skip-first", action="store_const", const=True,
                        help="NRI: edge type 0 means no edge and carries no message (NRI's --skip-first)")
     train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types (default uniform)")
+    sub.add_parser("archs", help="what each --arch is")
+    edges = sub.add_parser("edges", help="how often NRI's inferred edge types match the data's true graph")
+    edges.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
+    edges.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
+    probe = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
+    probe.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
+    probe.add_argument("--encoder-window", type=int, default=NRIConfig.steps,
+                       help="states it reads (default %(default)s)")
+    probe.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
+    probe.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
+    for command in (edges, probe):
+        command.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
 def _nri_fields(args):
@@ -622,8 +629,7 @@ def main(argv=None):
     parser, sub, train = cli.command_line("baselines.py")
     parser.description = ("The paper's rivals and ablations (the LSTM, Kipf's NRI, the decoder ladder): train with "
                           "--arch, then every command of swarmnet.py")
-    _train_flags(train)
-    _own_commands(sub)
+    _own_flags(train, sub)
     args = parser.parse_args(argv)
     if args.command == "archs":
         for arch in ARCHS:
@@ -640,22 +646,6 @@ def main(argv=None):
         raise SystemExit("baselines.py: --arch, --lstm-hidden and NRI's flags make a new model; a checkpoint "
                          "given by --resume or --init knows its own configuration")
     return cli.run(args, train, configs, KINDS, "baselines.py")
-
-
-def _own_commands(sub):
-    """The commands baselines.py adds to swarmnet.py's: archs, edges and probe."""
-    sub.add_parser("archs", help="what each --arch is")
-    edges = sub.add_parser("edges", help="how often NRI's inferred edge types match the data's true graph")
-    edges.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
-    edges.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
-    probe = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
-    probe.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
-    probe.add_argument("--encoder-window", type=int, default=NRIConfig.steps,
-                       help="states it reads (default %(default)s)")
-    probe.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
-    probe.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
-    for command in (edges, probe):
-        command.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
 def _report(args, command):
