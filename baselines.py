@@ -232,12 +232,10 @@ def full_graph(graph, N, dtype=np.float64):
 
 @dataclasses.dataclass(frozen=True)
 class NRIConfig(sn.Config):
-    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN", docs/baselines.md).
-
-    From the first window the encoder gives logits over `types` for every edge into an agent; one
-    type per edge, drawn by the Gumbel-softmax (the most likely at evaluation), weighs that edge's
-    messages in Kipf's decoder for the whole rollout; the loss adds kl_weight x KL to the prior.
-    Unlike NRI's, the encoder reads only the past, as at prediction time."""
+    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN", docs/baselines.md): from the first
+    window the encoder gives logits over `types` for every edge into an agent; one type per edge, drawn by the
+    Gumbel-softmax (the most likely at evaluation), weighs its messages in Kipf's decoder for the whole rollout;
+    the loss adds kl_weight x KL to the prior. Unlike NRI's, the encoder reads only the past, as predicting does."""
     ARCH: typing.ClassVar[str] = "nri"
     LABEL: typing.ClassVar[str] = "NRI"
     types: int = 4                    # edge types (the authors' 4 on Boids; 2 on chaser)
