@@ -98,7 +98,7 @@ def _check_fields(config, rules):
 @dataclasses.dataclass(frozen=True)
 class LSTMConfig(sn.Config):
     """Table I's LSTM: stacked layers over the swarm's flattened states, SwarmNet's read-out of the last
-    hidden state; graph-blind, so tied to the `nodes` it was trained on (conv, edge, node unused)."""
+    hidden state; graph-blind, so tied to the `nodes` it was trained on (conv, edge, node, aggregation unused)."""
     ARCH: typing.ClassVar[str] = "lstm"
     LABEL: typing.ClassVar[str] = "LSTM"
     hidden: tuple = (256,)            # widths of the stacked LSTM layers (--lstm-hidden)
