@@ -88,7 +88,7 @@ def _widths(value):
 
 
 def _check_fields(config, rules):
-    """Raise sn.ConfigError for the first field that breaks its rule, rules {field: (ok, expected)}: config."""
+    """Raise sn.ConfigError for the first field that breaks its rule ({field: (ok, expected)}); else config."""
     for field, (ok, expected) in rules.items():
         if not ok(getattr(config, field)):
             raise sn.ConfigError(field, getattr(config, field), expected)
