@@ -613,7 +613,12 @@ def _nri_fields(args):
 
 
 def _arch_configs(args):
-    """What --config names for `train --arch`: every named configuration as that architecture."""
+    """What --config names for `train`: each named configuration as --arch (as is with --resume, --init)."""
+    if args.resume or args.init:
+        if args.arch or args.lstm_hidden or _nri_fields(args):
+            raise SystemExit("baselines.py: --arch, --lstm-hidden and NRI's flags make a new model; a checkpoint "
+                             "given by --resume or --init knows its own configuration")
+        return sn.CONFIGS
     if args.arch is None:
         raise SystemExit(f"baselines.py train: expected --arch and one of {', '.join(ARCHS)}")
     try:
@@ -637,12 +642,7 @@ def main(argv=None):
         return _report(args, {"edges": _edges_command, "probe": _probe_command}[args.command])
     if not args.demo and args.command is None:
         parser.error("nothing to do: give one of train, eval, predict, archs, edges, probe")
-    configs = sn.CONFIGS
-    if args.command == "train" and not args.resume and not args.init:   # those keep their checkpoint's config
-        configs = _arch_configs(args)
-    elif args.command == "train" and (args.arch or args.lstm_hidden or _nri_fields(args)):
-        raise SystemExit("baselines.py: --arch, --lstm-hidden and NRI's flags make a new model; a checkpoint "
-                         "given by --resume or --init knows its own configuration")
+    configs = _arch_configs(args) if args.command == "train" else sn.CONFIGS
     return cli.run(args, train, configs, KINDS, "baselines.py")
 
 
