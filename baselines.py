@@ -7,11 +7,9 @@
     python baselines.py edges --model nri.npz --data chaser.npz                     # NRI's edge accuracy
     python baselines.py probe --data chaser.npz --encoder-window 20                 # ... its ceiling
 
-The ladder of Table II (decoder, decoder-context, decoder-conv, decoder-conv-context, swarmnet,
-swarmnet-no-context) is a set of configurations of swarmnet.py's own model, each rung changing
-one of the paper's three ideas; Table I's LSTM and Kipf's NRI are Config subclasses whose methods
-the shared rollout and training call (docs/baselines.md). swarmnet.py never imports this file.
-"""
+The ladder of Table II (ARCHS, from decoder to swarmnet) is a set of configurations of swarmnet.py's own
+model, each rung changing one of the paper's three ideas; Table I's LSTM and Kipf's NRI are Config subclasses
+whose methods the shared rollout and training call (docs/baselines.md). swarmnet.py never imports this file."""
 import dataclasses
 import json
 import sys
@@ -35,11 +33,6 @@ import swarmnet as sn
 # h_{t-1} (it fed the gates) and along the cell, d c_{t-1} = f_t * d c_t, the path that lets the
 # gradient cross many steps without passing through a squashing function.
 
-def sigmoid(x):
-    """1 / (1 + e^-x) without overflow for large negative x (tanh form)."""
-    return 0.5 * (np.tanh(0.5 * x) + 1)
-
-
 def lstm_forward(x, Wx, Wh, b):
     """x (B, T, C), Wx (C, 4H), Wh (H, 4H), b (4H,) -> every step's hidden state (B, T, H), cache.
     The state starts at zero; x @ Wx is one product for all steps, only h_{t-1} @ Wh waits."""
@@ -50,14 +43,13 @@ def lstm_forward(x, Wx, Wh, b):
     hs, steps = np.empty((B, T, H), dtype=x.dtype), []
     for t in range(T):
         gates = from_inputs[:, t] + h @ Wh                         # (B, 4H)
-        i, f, o = sigmoid(gates[:, :H]), sigmoid(gates[:, H:2 * H]), sigmoid(gates[:, 2 * H:3 * H])
+        i, f, o = np.split(0.5 * (np.tanh(0.5 * gates[:, :3 * H]) + 1), 3, axis=1)   # sigmoid, tanh form: no overflow
         g = np.tanh(gates[:, 3 * H:])
-        c_previous, h_previous = c, h
-        c = f * c_previous + i * g                                 # (B, H)
-        tanh_c = np.tanh(c)
-        h = o * tanh_c
+        c_next = f * c + i * g                                     # (B, H)
+        tanh_c = np.tanh(c_next)
+        steps.append((i, f, o, g, c, h, tanh_c))
+        c, h = c_next, o * tanh_c
         hs[:, t] = h
-        steps.append((i, f, o, g, c_previous, h_previous, tanh_c))
     return hs, (x, Wx, Wh, steps)
 
 
@@ -87,11 +79,26 @@ def lstm_backward(d_hs, cache):
 
 # ---- 2. Table I's LSTM: the whole swarm as one sequence ----------------------------------------
 
+def _whole(value, least=1):
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least
+
+
+def _widths(value):
+    return isinstance(value, tuple) and len(value) >= 1 and all(_whole(w) for w in value)
+
+
+def _check_fields(config, rules):
+    """Raise sn.ConfigError for the first field that breaks its rule ({field: (ok, expected)}); else config."""
+    for field, (ok, expected) in rules.items():
+        if not ok(getattr(config, field)):
+            raise sn.ConfigError(field, getattr(config, field), expected)
+    return config
+
+
 @dataclasses.dataclass(frozen=True)
 class LSTMConfig(sn.Config):
-    """The LSTM of Table I: stacked LSTM layers over the whole swarm's state flattened per step, and
-    SwarmNet's read-out of the last hidden state. It sees no graph, so it is tied to the nodes it
-    was trained on (`nodes`, from the data); conv, edge, node and aggregation are unused."""
+    """Table I's LSTM: stacked layers over the swarm's flattened states, SwarmNet's read-out of the last
+    hidden state; graph-blind, so tied to the `nodes` it was trained on (conv, edge, node, aggregation unused)."""
     ARCH: typing.ClassVar[str] = "lstm"
     LABEL: typing.ClassVar[str] = "LSTM"
     hidden: tuple = (256,)            # widths of the stacked LSTM layers (--lstm-hidden)
@@ -104,11 +111,8 @@ class LSTMConfig(sn.Config):
 
     def check(self):
         super().check()
-        if not self.hidden or not all(isinstance(h, int) and h >= 1 for h in self.hidden):
-            raise sn.ConfigError("hidden", self.hidden, "one or more LSTM widths >= 1")
-        if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise sn.ConfigError("steps", self.steps, "a whole number of steps >= 1")
-        return self
+        return _check_fields(self, {"hidden": (_widths, "one or more LSTM widths >= 1"),
+                                    "steps": (_whole, "a whole number of steps >= 1")})
 
     @property
     def agents(self):
@@ -128,8 +132,7 @@ class LSTMConfig(sn.Config):
         return layout
 
     def for_data(self, files):
-        layouts = {tuple(int(k) for k in kinds) for one in files
-                   for kinds in np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])}
+        layouts = {tuple(int(k) for k in kinds) for one in files for kinds in sn.node_kinds(one)}
         if len(layouts) > 1:
             counts = sorted({sum(k == ep.AGENT for k in kinds) for kinds in layouts})
             raise ValueError(f"the LSTM reads a fixed swarm, one vector of all its nodes' states; these episodes "
@@ -188,14 +191,10 @@ def softmax(z):
 
 
 def gumbel_softmax_forward(logits, noise, tau=0.5, hard=False):
-    """logits (..., K) and the caller's Gumbel noise (..., K) -> edge-type weights (..., K), cache:
-    y = softmax((logits + noise) / tau), a differentiable stand-in for a categorical sample;
-    hard=True gives y's one-hot forward and y's gradient backward (straight-through), as NRI's runs."""
+    """logits, the caller's Gumbel noise (..., K) -> y = softmax((logits + noise) / tau) (..., K), cache: a
+    differentiable categorical sample; hard=True gives y's one-hot (straight-through), as NRI's runs."""
     y = softmax((logits + noise) / tau)
-    out = y
-    if hard:
-        out = (y == y.max(axis=-1, keepdims=True)).astype(y.dtype)
-    return out, (y, tau)
+    return ((y == y.max(axis=-1, keepdims=True)).astype(y.dtype) if hard else y), (y, tau)
 
 
 def gumbel_softmax_backward(d_out, cache):
@@ -208,8 +207,7 @@ def gumbel_softmax_backward(d_out, cache):
 def kl_forward(logits, log_prior=None):
     """The mean over rows of KL(q || prior), q = softmax(logits) (..., K), the prior uniform unless
     log_prior (K,) is given. -> (value, cache)."""
-    K = logits.shape[-1]
-    log_prior = np.full(K, -np.log(K)) if log_prior is None else np.asarray(log_prior)
+    log_prior = -np.log(logits.shape[-1]) if log_prior is None else np.asarray(log_prior)
     shifted = logits - logits.max(axis=-1, keepdims=True)
     log_q = shifted - np.log(np.exp(shifted).sum(axis=-1, keepdims=True))   # log-softmax, stable
     q = np.exp(log_q)
@@ -234,14 +232,10 @@ def full_graph(graph, N, dtype=np.float64):
 
 @dataclasses.dataclass(frozen=True)
 class NRIConfig(sn.Config):
-    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN", docs/baselines.md).
-
-    The factor-graph encoder reads the first window and gives logits over `types` for every edge
-    into an agent; one type per edge is drawn with the Gumbel-softmax and kept for the rollout (the
-    most likely type at evaluation); Kipf's Markovian decoder weighs each type's messages by the
-    samples; the loss adds kl_weight x the KL divergence to the prior. Unlike NRI's, the encoder
-    reads only the past, as at prediction time.
-    """
+    """Kipf et al.'s Neural Relational Inference (Table I's "Kipf's GNN", docs/baselines.md): from the first
+    window the encoder gives logits over `types` for every edge into an agent; one type per edge, drawn by the
+    Gumbel-softmax (the most likely at evaluation), weighs its messages in Kipf's decoder for the whole rollout;
+    the loss adds kl_weight x KL to the prior. Unlike NRI's, the encoder reads only the past, as predicting does."""
     ARCH: typing.ClassVar[str] = "nri"
     LABEL: typing.ClassVar[str] = "NRI"
     types: int = 4                    # edge types (the authors' 4 on Boids; 2 on chaser)
@@ -269,26 +263,18 @@ class NRIConfig(sn.Config):
 
     def check(self):
         super().check()
-        if self.aggregation == "attention":
-            raise ValueError("aggregation = 'attention': NRI gathers by the sum or the mean")
-        if not (isinstance(self.types, int) and self.types >= 2):
-            raise sn.ConfigError("types", self.types, "a whole number of edge types >= 2")
-        if not self.encoder or not all(isinstance(w, int) and w >= 1 for w in self.encoder):
-            raise ValueError(f"encoder = {self.encoder!r}: expected one or more widths >= 1")
-        number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
-        if not (number(self.tau) and self.tau > 0):
-            raise ValueError(f"tau = {self.tau!r}: expected a temperature > 0")
-        if not (number(self.kl_weight) and self.kl_weight >= 0):
-            raise ValueError(f"kl_weight = {self.kl_weight!r}: expected a number >= 0")
-        if self.conv:
-            raise ValueError(f"conv = {self.conv!r}: NRI's decoder is Markovian (conv = ())")
-        if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise sn.ConfigError("steps", self.steps, "the encoder's window, a whole number >= 1")
-        if self.prior and not (len(self.prior) == self.types and all(number(p) and p > 0 for p in self.prior)
-                               and abs(sum(self.prior) - 1) < 1e-6):
-            raise sn.ConfigError("prior", self.prior, f"{self.types} probabilities > 0 (one per edge type) "
-                                 "that sum to 1")
-        return self
+        number = lambda v: isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and np.isfinite(v)
+        prior = lambda p: p == () or (isinstance(p, tuple) and len(p) == self.types
+                                      and all(number(x) and x > 0 for x in p) and abs(sum(p) - 1) < 1e-6)
+        return _check_fields(self, {
+            "aggregation": (lambda a: a != "attention", "sum or mean (NRI has no attention)"),
+            "types": (lambda k: _whole(k, 2), "a whole number of edge types >= 2"),
+            "encoder": (_widths, "one or more widths >= 1"),
+            "tau": (lambda t: number(t) and t > 0, "a temperature > 0"),
+            "kl_weight": (lambda w: number(w) and w >= 0, "a number >= 0"),
+            "conv": (lambda c: c == (), "none (NRI's decoder is Markovian)"),
+            "steps": (_whole, "the encoder's window, a whole number >= 1"),
+            "prior": (prior, f"{self.types} probabilities > 0 (one per edge type) that sum to 1")})
 
     def layout(self):
         layout = {}
@@ -300,9 +286,9 @@ class NRIConfig(sn.Config):
             return width
 
         H = mlp("enc1", 4 * self.steps, self.encoder)              # each node's window, flattened
-        mlp("enc2", 2 * H, self.encoder)                           # [sender, receiver]
-        mlp("enc3", H, self.encoder)
-        mlp("enc4", 3 * H, self.encoder)                           # [sender, receiver, skip]
+        # enc2 reads [sender, receiver] per edge, enc3 each agent's mean of those, enc4 [sender, receiver, skip]
+        for prefix, fan_in in (("enc2", 2 * H), ("enc3", H), ("enc4", 3 * H)):
+            mlp(prefix, fan_in, self.encoder)
         layout["enc.out.W"], layout["enc.out.b"] = ((H, self.types), H), ((self.types,), H)
         for k in self.message_types:
             width = mlp(f"edge_type{k}", 2 * 4, self.edge)         # [x_src, x_dst]
@@ -313,8 +299,7 @@ class NRIConfig(sn.Config):
     # -- the encoder: the first window -> logits over edge types for every edge into an agent --
 
     def rollout_begin(self, window, params, graph, scales, rng=None, active=False):
-        B, W, N, D = window.shape
-        full = full_graph(graph, N, window.dtype)
+        full = full_graph(graph, window.shape[2], window.dtype)
         logits, c_encoder = encoder_forward(window, params, self, full, scales)      # (B, E, K)
         noise = gumbel_noise(rng, logits.shape, logits.dtype) if rng is not None else np.zeros_like(logits)
         edges, c_gumbel = gumbel_softmax_forward(logits, noise, self.tau, self.hard)  # (B, E, K)
@@ -322,8 +307,7 @@ class NRIConfig(sn.Config):
 
     def rollout_begin_backward(self, d_window, grads, cache, d_penalty=0.0):
         c_encoder, c_gumbel, logits = cache
-        d_edges = grads.pop("nri.edges")                           # summed over the rollout's steps
-        d_logits = gumbel_softmax_backward(d_edges, c_gumbel)
+        d_logits = gumbel_softmax_backward(grads.pop("nri.edges"), c_gumbel)   # the edges' grads, summed over steps
         if d_penalty and self.kl_weight:
             d_logits = d_logits + kl_backward(d_penalty * self.kl_weight, kl_forward(logits, self.log_prior)[1])
         d_window_encoder, encoder_grads = encoder_backward(d_logits, c_encoder)
@@ -332,6 +316,11 @@ class NRIConfig(sn.Config):
 
     def penalty(self, cache):
         return self.kl_weight * kl_forward(cache[2], self.log_prior)[0] if self.kl_weight else 0.0
+
+
+def _named_grads(prefix, layer_grads):
+    """An MLP's [(dW, db)] (sn.mlp_backward) named like its weights: {prefix.i.W: dW, prefix.i.b: db}."""
+    return {f"{prefix}.{i}.{part}": grad for i, pair in enumerate(layer_grads) for part, grad in zip("Wb", pair)}
 
 
 def encoder_forward(window, params, config, full, scales):
@@ -346,7 +335,7 @@ def encoder_forward(window, params, config, full, scales):
     gathered[:, full.agents] = into                                # goals and obstacles receive nothing
     nodes2, c3 = sn.mlp_forward(gathered, sn.mlp_layers(params, "enc3", depth))             # (B, N, H)
     # [sender, receiver, skip] @ W = sender @ W_s + receiver @ W_r + skip @ W_k, the first two on nodes
-    (W4, b4), rest = sn.mlp_layers(params, "enc4", depth)[0], sn.mlp_layers(params, "enc4", depth)[1:]
+    (W4, b4), *rest = sn.mlp_layers(params, "enc4", depth)
     H = nodes2.shape[-1]
     from_src, c_src = sn.dense_forward(nodes2, W4[:H], b4)                                 # (B, N, H1)
     from_dst = sn.matmul_last(nodes2[:, full.agents], W4[H:2 * H])                         # (B, A, H1)
@@ -379,9 +368,8 @@ def encoder_backward(d_logits, cache):
     dh, dh_agents, enc2 = sn.messages_backward(d_skip, c2)
     dh[:, full.agents] += dh_agents
     dx, enc1 = sn.mlp_backward(dh, c1)                                                     # (B, N, W*4)
-    for prefix, layer_grads in (("enc1", enc1), ("enc2", enc2), ("enc3", enc3), ("enc4", enc4)):
-        for i, (dW, db) in enumerate(layer_grads):
-            grads[f"{prefix}.{i}.W"], grads[f"{prefix}.{i}.b"] = dW, db
+    grads.update({**_named_grads("enc1", enc1), **_named_grads("enc2", enc2), **_named_grads("enc3", enc3),
+                  **_named_grads("enc4", enc4)})
     d_window = dx.reshape(B, N, W, D).transpose(0, 2, 1, 3) / scales.std                   # (B, W, N, 4)
     return d_window, grads
 
@@ -395,7 +383,6 @@ class NRIDecoder:
 
     def step_forward(self, window, params, graph, scales, rng=None, active=False):
         config, full, edges = self.config, self.full, self.edges
-        B, W, N, D = window.shape
         x = (window[:, -1] - scales.mean) / scales.std             # (B, N, 4): Markovian
         total, c_types = 0, []
         for k in config.message_types:
@@ -417,20 +404,17 @@ class NRIDecoder:
         d_last, d_change = sn.readout_backward(d_prediction, config, scales)
         d_hidden, grads["out.W"], grads["out.b"] = sn.dense_backward(d_change, c_out)
         d_decoder_in, node_grads = sn.mlp_backward(d_hidden, c_node)
-        for i, (dW, db) in enumerate(node_grads):
-            grads[f"node.{i}.W"], grads[f"node.{i}.b"] = dW, db
+        grads.update(_named_grads("node", node_grads))
         dx = np.zeros((B, N, D), dtype=d_prediction.dtype)
         dx[:, full.agents] = d_decoder_in[..., :D]
         d_total, _ = sn.gather_backward(d_decoder_in[..., D:], c_gather)                 # (B, E, H)
-        d_edges = np.zeros_like(edges)
+        grads["nri.edges"] = np.zeros_like(edges)
         for k, (c, messages) in zip(config.message_types, c_types):
-            d_edges[..., k] = (d_total * messages).sum(axis=-1)
+            grads["nri.edges"][..., k] = (d_total * messages).sum(axis=-1)
             dh, dh_agents, layer_grads = sn.messages_backward(d_total * edges[..., k:k + 1], c)
             dh[:, full.agents] += dh_agents
             dx += dh
-            for i, (dW, db) in enumerate(layer_grads):
-                grads[f"edge_type{k}.{i}.W"], grads[f"edge_type{k}.{i}.b"] = dW, db
-        grads["nri.edges"] = d_edges
+            grads.update(_named_grads(f"edge_type{k}", layer_grads))
         d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
         d_window[:, -1] = dx / scales.std
         d_window[:, -1, full.agents] += d_last                     # the residual: last state + change
@@ -438,28 +422,26 @@ class NRIDecoder:
 
 
 class EdgeTruth:
-    """A file's true graph, edge by edge of NRI's full graph: a chaser file's `chase_graph` (its
-    edge_type lets everyone see everyone), else the file's edge_type."""
+    """A file's states and its true graph, edge by edge of NRI's full graph: a chaser file's
+    `chase_graph` (its edge_type lets everyone see everyone), else the file's edge_type."""
 
     def __init__(self, data):
-        states = np.asarray(data["states"])
-        E, T, N, _ = states.shape
-        kinds = np.unique(np.asarray(data["node_kind"]).reshape(-1, N), axis=0)
+        self.states = np.asarray(data["states"], dtype=np.float32)
+        E, _, N, _ = self.states.shape
+        kinds = np.unique(sn.node_kinds(data), axis=0)
         if len(kinds) > 1:
             raise ValueError(f"edge accuracy: expected one node layout, these episodes have {len(kinds)}")
         self.graph = sn.Graph.build(kinds[0], ep.edge_types(kinds[0]))
-        self.full = full_graph(self.graph, N)
-        self.receivers = self.full.agents[self.full.dst[3]]
+        self.full = full_graph(self.graph, N, np.float32)
         if "chase_graph" in data:                                  # (E, A, A) [target, chaser]
             self.truth = np.zeros((E, N, N), dtype=np.int8)
-            agents = self.graph.agents
-            self.truth[:, agents[:, None], agents[None, :]] = np.asarray(data["chase_graph"])
+            self.truth[np.ix_(range(E), self.graph.agents, self.graph.agents)] = np.asarray(data["chase_graph"])
         else:
             self.truth = np.broadcast_to(np.asarray(data["edge_type"]), (E, N, N))
 
     def of_windows(self, index):
         """Whether each edge of the full graph is a true edge, for windows `index` (B, 2): (B, E_full)."""
-        return self.truth[index[:, 0]][:, self.full.src[3], self.receivers] != 0
+        return self.truth[index[:, 0]][:, self.full.src[3], self.full.agents[self.full.dst[3]]] != 0
 
 
 def edge_accuracy(model, data, episodes, batch=512):
@@ -470,21 +452,17 @@ def edge_accuracy(model, data, episodes, batch=512):
     if not isinstance(config, NRIConfig):
         raise ValueError(f"edge accuracy is NRI's: this checkpoint holds a '{config.ARCH}' model, which is "
                          f"given its edges (train one with `baselines.py train --arch nri`)")
-    states = np.asarray(data["states"], dtype=np.float32)
     truth = EdgeTruth(data)
-    index = sn.window_index(np.asarray(episodes), states.shape[1], config.window, 1)
+    index = sn.window_index(np.asarray(episodes), truth.states.shape[1], config.window, 1)
     counts = np.zeros((config.types, 2))
     for start in range(0, len(index), batch):
         part = index[start:start + batch]
-        window, _ = sn.gather(states, part, config.window, 1)
-        _, (_, _, logits) = config.rollout_begin(window, model.params, truth.graph, model.scales)
-        inferred = logits.argmax(axis=-1)                          # (B, E_full)
-        np.add.at(counts, (inferred.ravel(), truth.of_windows(part).ravel().astype(int)), 1)
+        window, _ = sn.gather(truth.states, part, config.window, 1)
+        _, (_, _, logits) = config.rollout_begin(window, model.params, truth.graph, model.scales)   # (B, E_full, K)
+        np.add.at(counts, (logits.argmax(axis=-1).ravel(), truth.of_windows(part).ravel().astype(int)), 1)
     total = counts.sum()
-    # Each type to the class it agrees with most: the best assignment (for K = 2, a permutation
-    # unless both types agree most with one class, which the assignment then allows).
-    assignments = [np.array(a) for a in np.ndindex(*(2,) * config.types)]
-    accuracy = max(counts[np.arange(config.types), a].sum() for a in assignments) / total
+    # Each type to the class it agrees with most, the best assignment (two types may share a class).
+    accuracy = counts.max(axis=1).sum() / total
     true_share = counts[:, 1].sum() / total
     return {"accuracy": float(accuracy), "windows": len(index), "edges": int(total),
             "true_share": float(true_share), "majority": float(max(true_share, 1 - true_share)),
@@ -496,10 +474,8 @@ def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=pri
     then its edge accuracy on up to 2,000 validation windows: the ceiling for an NRI trained
     without it. -> {"accuracy", "majority", "iterations", "loss"}."""
     config = dataclasses.replace(config, types=2).check()
-    states = np.asarray(data["states"], dtype=np.float32)
-    E, T, N, _ = states.shape
     truth = EdgeTruth(data)
-    full = full_graph(truth.graph, N, np.float32)
+    E, T = truth.states.shape[:2]
     split = sn.split_episodes(E, 0)
     scales = sn.measure_scales(data, split["train"])
     rng = np.random.default_rng(seed)
@@ -509,14 +485,14 @@ def edge_probe(data, config, iterations=500, batch=128, lr=5e-4, seed=0, log=pri
     adam, loss = {}, np.nan
 
     def accuracy(index):
-        window, _ = sn.gather(states, index, config.window, 1)
-        logits, _ = encoder_forward(window, params, config, full, scales)
+        window, _ = sn.gather(truth.states, index, config.window, 1)
+        logits, _ = encoder_forward(window, params, config, truth.full, scales)
         return float((logits.argmax(-1) == truth.of_windows(index)).mean())
 
     for step in range(1, iterations + 1):
         part = train[rng.integers(0, len(train), batch)]
-        window, _ = sn.gather(states, part, config.window, 1)
-        logits, cache = encoder_forward(window, params, config, full, scales)          # (B, E, 2)
+        window, _ = sn.gather(truth.states, part, config.window, 1)
+        logits, cache = encoder_forward(window, params, config, truth.full, scales)    # (B, E, 2)
         q = softmax(logits.astype(np.float64))
         target = np.eye(2)[truth.of_windows(part).astype(int)]
         loss = float(-np.mean(np.sum(target * np.log(q + 1e-12), axis=-1)))
@@ -566,16 +542,13 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, nri=None):
     in `nri` ({field: value}, e.g. {"types": 2, "hard": False}; see NRI_FLAGS)."""
     if arch not in ARCHS:
         raise ValueError(f"--arch {arch!r}: expected one of {', '.join(ARCHS)}")
-    config = ARCHS[arch](base)
     if nri and arch != "nri":
         raise ValueError(f"{', '.join(NRI_FLAGS)} are NRI's; --arch {arch} has none")
     if lstm_hidden is not None and arch != "lstm":
         raise ValueError(f"--lstm-hidden is the LSTM's; --arch {arch} has none")
-    given = dict(nri or {})
-    if lstm_hidden is not None:
-        given["hidden"] = tuple(lstm_hidden)
+    given = {**(nri or {}), **({} if lstm_hidden is None else {"hidden": tuple(lstm_hidden)})}
     try:
-        return dataclasses.replace(config, **given).check()
+        return dataclasses.replace(ARCHS[arch](base), **given).check()
     except sn.ConfigError as err:          # the flag that set the field, as swarmnet.py's train names its own
         flag = {"hidden": "--lstm-hidden", **{field: flag for flag, field in NRI_FLAGS.items()}}.get(err.field)
         if err.field not in given or flag is None:
@@ -587,21 +560,19 @@ def arch_config(arch, base=sn.CONFIGS["default"], lstm_hidden=None, nri=None):
 def describe(config):
     """A configuration in words: what it reads, whether it has context, how it is trained."""
     if isinstance(config, NRIConfig):
-        return (f"an encoder over {config.window} states infers {config.types} edge types per edge "
-                f"({'hard' if config.hard else 'soft'} Gumbel-softmax, tau {config.tau}, KL weight {config.kl_weight} "
-                f"to a {'prior ' + '/'.join(map(str, config.prior)) if config.prior else 'uniform prior'}"
-                f"{', type 0 = no edge' if config.skip_first else ''}); "
-                f"Kipf's decoder on the last state; goal and obstacles are senders whose edges it infers; "
-                f"{config.epochs[0]} epochs at horizon {config.horizons[0]}; lr {', '.join(map(str, config.lr))}")
-    if isinstance(config, LSTMConfig):
+        prior = "prior " + "/".join(map(str, config.prior)) if config.prior else "uniform prior"
+        encoder = (f"an encoder over {config.window} states infers {config.types} edge types per edge "
+                   f"({'hard' if config.hard else 'soft'} Gumbel-softmax, tau {config.tau}, KL weight "
+                   f"{config.kl_weight} to a {prior}{', type 0 = no edge' if config.skip_first else ''}); "
+                   f"Kipf's decoder on the last state")
+        context = "goal and obstacles are senders whose edges it infers"
+    elif isinstance(config, LSTMConfig):
         encoder = f"LSTM {'-'.join(map(str, config.hidden))} over {config.window} states of the whole swarm"
-    elif config.conv:
-        encoder = f"Conv1D {'-'.join(map(str, config.conv))} over {config.window} states"
-    else:
-        encoder = "last state only"
-    context = "goal and obstacles as context" if config.context else "no context"
-    if isinstance(config, LSTMConfig):
         context = "goal and obstacles in its input"
+    else:
+        conv = "-".join(map(str, config.conv))
+        encoder = f"Conv1D {conv} over {config.window} states" if config.conv else "last state only"
+        context = "goal and obstacles as context" if config.context else "no context"
     curriculum = ("curriculum (horizon:epochs) " + ", ".join(f"{h}:{e}" for h, e in zip(config.horizons, config.epochs))
                   if len(config.horizons) > 1 else f"{config.epochs[0]} epochs at horizon {config.horizons[0]}")
     return f"{encoder}; {context}; {curriculum}; lr {', '.join(map(str, config.lr))}"
@@ -609,32 +580,45 @@ def describe(config):
 
 # ---- 5. Command line ----------------------------------------------------------------------------
 
-def _train_flags(train):
-    """baselines.py's own flags, added to swarmnet.py's train command."""
+def _own_flags(train, sub):
+    """baselines.py's own flags of swarmnet.py's train command, and its own commands: archs, edges, probe."""
     train.add_argument("--arch", help=f"the model: {', '.join(ARCHS)} (`python baselines.py archs` says what each is)")
     train.add_argument("--lstm-hidden", type=int, nargs="+", help="the LSTM's layer widths (default 256)")
     train.add_argument("--edge-types", type=int, help="NRI's number of edge types (default 4; 2 on chaser)")
-    train.add_argument("--soft", action="store_true", default=None,
+    train.add_argument("--soft", action="store_const", const=False,
                        help="NRI: soft Gumbel-softmax samples (default: hard, straight-through)")
     train.add_argument("--encoder-window", type=int, help="NRI: the states its encoder reads (default 7)")
-    train.add_argument("--skip-first", action="store_true", default=None,
+    train.add_argument("--skip-first", action="store_const", const=True,
                        help="NRI: edge type 0 means no edge and carries no message (NRI's --skip-first)")
     train.add_argument("--prior", type=float, nargs="+", help="NRI: the prior over the edge types (default uniform)")
+    sub.add_parser("archs", help="what each --arch is")
+    edges = sub.add_parser("edges", help="how often NRI's inferred edge types match the data's true graph")
+    edges.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
+    edges.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
+    probe = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
+    probe.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
+    probe.add_argument("--encoder-window", type=int, default=NRIConfig.steps,
+                       help="states it reads (default %(default)s)")
+    probe.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
+    probe.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
+    for command in (edges, probe):
+        command.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
 def _nri_fields(args):
-    """The NRIConfig fields that NRI's flags set ({field: value})."""
-    nri = {field: getattr(args, flag[2:].replace("-", "_")) for flag, field in NRI_FLAGS.items()}
-    nri = {field: value for field, value in nri.items() if value is not None}
-    if "hard" in nri:
-        nri["hard"] = False                                        # --soft
-    if "prior" in nri:
-        nri["prior"] = tuple(nri["prior"])
-    return nri
+    """The NRIConfig fields that NRI's flags set ({field: value}; --soft gives hard=False)."""
+    values = {field: getattr(args, flag[2:].replace("-", "_")) for flag, field in NRI_FLAGS.items()}
+    return {field: tuple(value) if isinstance(value, list) else value for field, value in values.items()
+            if value is not None}
 
 
 def _arch_configs(args):
-    """What --config names for `train --arch`: every named configuration as that architecture."""
+    """What --config names for `train`: each named configuration as --arch (as is with --resume, --init)."""
+    if args.resume or args.init:
+        if args.arch or args.lstm_hidden or _nri_fields(args):
+            raise SystemExit("baselines.py: --arch, --lstm-hidden and NRI's flags make a new model; a checkpoint "
+                             "given by --resume or --init knows its own configuration")
+        return sn.CONFIGS
     if args.arch is None:
         raise SystemExit(f"baselines.py train: expected --arch and one of {', '.join(ARCHS)}")
     try:
@@ -648,79 +632,49 @@ def main(argv=None):
     parser, sub, train = cli.command_line("baselines.py")
     parser.description = ("The paper's rivals and ablations (the LSTM, Kipf's NRI, the decoder ladder): train with "
                           "--arch, then every command of swarmnet.py")
-    _train_flags(train)
-    sub.add_parser("archs", help="what each --arch is")
-    _edges_flags(sub)
-    _probe_flags(sub)
+    _own_flags(train, sub)
     args = parser.parse_args(argv)
     if args.command == "archs":
         for arch in ARCHS:
             print(f"{arch:22s} {describe(arch_config(arch))}")
         return 0
     if args.command in ("edges", "probe"):
-        return {"edges": _edges_command, "probe": _probe_command}[args.command](args)
+        return _report(args, {"edges": _edges_command, "probe": _probe_command}[args.command])
     if not args.demo and args.command is None:
         parser.error("nothing to do: give one of train, eval, predict, archs, edges, probe")
-    configs = sn.CONFIGS
-    if args.command == "train" and not args.resume and not args.init:   # those keep their checkpoint's config
-        configs = _arch_configs(args)
-    elif args.command == "train" and (args.arch or args.lstm_hidden or _nri_fields(args)):
-        raise SystemExit("baselines.py: --arch, --lstm-hidden and NRI's flags make a new model; a checkpoint "
-                         "given by --resume or --init knows its own configuration")
+    configs = _arch_configs(args) if args.command == "train" else sn.CONFIGS
     return cli.run(args, train, configs, KINDS, "baselines.py")
 
 
-def _edges_flags(sub):
-    p = sub.add_parser("edges", help="how often NRI's inferred edge types match the data's true graph")
-    p.add_argument("--model", required=True, help="an NRI checkpoint (baselines.py train --arch nri)")
-    p.add_argument("--data", required=True, help="episode file whose edge_type holds the true graph (e.g. chaser)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
-
-
-def _edges_command(args):
-    """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
-    episodes (all of them if it is not the model's training file)."""
-    def work(log):
-        model, data = sn.load_checkpoint(args.model, KINDS), ep.load(args.data)
-        return edge_accuracy(model, data, evaluation.held_out_episodes(model, data, log))
-
-    return _report(args, work, lambda result: (
-        f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} windows "
-        f"(true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
-        f"{result['majority']:.4f}); inferred type x true class: {result['counts']}"))
-
-
-def _report(args, work, summary):
-    """A command's result, work(log), printed as one JSON object (--json) or as summary(result)."""
+def _report(args, command):
+    """command(args, log) -> (result, summary), printed as one JSON object (--json) or as the summary."""
     try:
-        result = work((lambda text: None) if args.json else print)
+        result, summary = command(args, (lambda text: None) if args.json else print)
     except (ValueError, OSError) as err:
         print(f"baselines.py: error: {err}", file=sys.stderr)
         return 2
-    print(json.dumps(result) if args.json else summary(result))
+    print(json.dumps(result) if args.json else summary)
     return 0
 
 
-def _probe_flags(sub):
-    p = sub.add_parser("probe", help="how well NRI's encoder reads the true graph when trained with it")
-    p.add_argument("--data", required=True, help="episode file with a true graph (e.g. chaser)")
-    p.add_argument("--encoder-window", type=int, default=NRIConfig.steps, help="states it reads (default %(default)s)")
-    p.add_argument("--iterations", type=int, default=500, help="Adam steps of 128 windows (default 500)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches (default 0)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+def _edges_command(args, log):
+    """`baselines.py edges --model NRI.npz --data FILE`: NRI's edge accuracy on the file's test
+    episodes (all of them if it is not the model's training file)."""
+    model, data = sn.load_checkpoint(args.model, KINDS), ep.load(args.data)
+    result = edge_accuracy(model, data, evaluation.held_out_episodes(model, data, log))
+    return result, (f"edge accuracy {result['accuracy']:.4f} on {result['edges']:,} edges of {result['windows']:,} "
+                    f"windows (true edges {100 * result['true_share']:.1f}%; always guessing the larger class: "
+                    f"{result['majority']:.4f}); inferred type x true class: {result['counts']}")
 
 
-def _probe_command(args):
+def _probe_command(args, log):
     """`baselines.py probe --data chaser.npz`: NRI's encoder trained with the true graph."""
-    def work(log):
-        if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
-            raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
-        return edge_probe(ep.load(args.data), NRIConfig(steps=args.encoder_window), args.iterations, seed=args.seed,
-                          log=log)
-
-    return _report(args, work, lambda result: (
-        f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing the larger "
-        f"class: {result['majority']:.4f})"))
+    if args.encoder_window < 1 or args.iterations < 1 or args.seed < 0:
+        raise ValueError("--encoder-window and --iterations: expected whole numbers >= 1, --seed >= 0")
+    result = edge_probe(ep.load(args.data), NRIConfig(steps=args.encoder_window), args.iterations, seed=args.seed,
+                        log=log)
+    return result, (f"edge accuracy {result['accuracy']:.4f} with the answer given in training (always guessing "
+                    f"the larger class: {result['majority']:.4f})")
 
 
 if __name__ == "__main__":
