@@ -79,22 +79,6 @@ def lstm_backward(d_hs, cache):
 
 # ---- 2. Table I's LSTM: the whole swarm as one sequence ----------------------------------------
 
-def _whole(value, least=1):
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least
-
-
-def _widths(value):
-    return isinstance(value, tuple) and len(value) >= 1 and all(_whole(w) for w in value)
-
-
-def _check_fields(config, rules):
-    """Raise sn.ConfigError for the first field that breaks its rule ({field: (ok, expected)}); else config."""
-    for field, (ok, expected) in rules.items():
-        if not ok(getattr(config, field)):
-            raise sn.ConfigError(field, getattr(config, field), expected)
-    return config
-
-
 @dataclasses.dataclass(frozen=True)
 class LSTMConfig(sn.Config):
     """Table I's LSTM: stacked layers over the swarm's flattened states, SwarmNet's read-out of the last
@@ -111,8 +95,8 @@ class LSTMConfig(sn.Config):
 
     def check(self):
         super().check()
-        return _check_fields(self, {"hidden": (_widths, "one or more LSTM widths >= 1"),
-                                    "steps": (_whole, "a whole number of steps >= 1")})
+        return sn.check_fields(self, [("hidden", lambda h: sn.widths(h, 1), "one or more LSTM widths >= 1"),
+                                      ("steps", lambda s: sn.whole(s) and s >= 1, "a whole number of steps >= 1")])
 
     @property
     def agents(self):
@@ -263,18 +247,17 @@ class NRIConfig(sn.Config):
 
     def check(self):
         super().check()
-        number = lambda v: isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and np.isfinite(v)
         prior = lambda p: p == () or (isinstance(p, tuple) and len(p) == self.types
-                                      and all(number(x) and x > 0 for x in p) and abs(sum(p) - 1) < 1e-6)
-        return _check_fields(self, {
-            "aggregation": (lambda a: a != "attention", "sum or mean (NRI has no attention)"),
-            "types": (lambda k: _whole(k, 2), "a whole number of edge types >= 2"),
-            "encoder": (_widths, "one or more widths >= 1"),
-            "tau": (lambda t: number(t) and t > 0, "a temperature > 0"),
-            "kl_weight": (lambda w: number(w) and w >= 0, "a number >= 0"),
-            "conv": (lambda c: c == (), "none (NRI's decoder is Markovian)"),
-            "steps": (_whole, "the encoder's window, a whole number >= 1"),
-            "prior": (prior, f"{self.types} probabilities > 0 (one per edge type) that sum to 1")})
+                                      and all(sn.number(x) and x > 0 for x in p) and abs(sum(p) - 1) < 1e-6)
+        return sn.check_fields(self, [
+            ("aggregation", lambda a: a != "attention", "sum or mean (NRI has no attention)"),
+            ("types", lambda k: sn.whole(k) and k >= 2, "a whole number of edge types >= 2"),
+            ("encoder", lambda e: sn.widths(e, 1), "one or more widths >= 1"),
+            ("tau", lambda t: sn.number(t) and t > 0, "a temperature > 0"),
+            ("kl_weight", lambda w: sn.number(w) and w >= 0, "a number >= 0"),
+            ("conv", lambda c: c == (), "none (NRI's decoder is Markovian)"),
+            ("steps", lambda s: sn.whole(s) and s >= 1, "the encoder's window, a whole number >= 1"),
+            ("prior", prior, f"{self.types} probabilities > 0 (one per edge type) that sum to 1")])
 
     def layout(self):
         layout = {}

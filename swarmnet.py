@@ -322,33 +322,39 @@ class Config:
     def check(self):
         """Raise ConfigError naming the first field that no model can be built or trained with."""
         stages = len(self.horizons) if isinstance(self.horizons, tuple) else 0
-        rules = [("conv", widths(self.conv, 0), "zero or more layer widths >= 1"),
-                 ("edge", widths(self.edge, 1), "one or more layer widths >= 1"),
-                 ("node", widths(self.node, 1), "one or more layer widths >= 1"),
-                 ("context", isinstance(self.context, (bool, np.bool_)), "True or False"),
-                 ("aggregation", self.aggregation in AGGREGATIONS, f"one of {', '.join(AGGREGATIONS)}"),
-                 ("kernel", whole(self.kernel) and self.kernel >= 1, "a whole number >= 1"),
-                 ("dropout", number(self.dropout) and 0 <= self.dropout < 1, "a probability in [0, 1)")]
-        rules += [(name, number(getattr(self, name)) and getattr(self, name) >= 0, "a number >= 0")
+        one_per_stage = lambda v: isinstance(v, tuple) and len(v) == stages > 0
+        rules = [("conv", lambda v: widths(v, 0), "zero or more layer widths >= 1"),
+                 ("edge", lambda v: widths(v, 1), "one or more layer widths >= 1"),
+                 ("node", lambda v: widths(v, 1), "one or more layer widths >= 1"),
+                 ("context", lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
+                 ("aggregation", lambda v: v in AGGREGATIONS, f"one of {', '.join(AGGREGATIONS)}"),
+                 ("kernel", lambda v: whole(v) and v >= 1, "a whole number >= 1"),
+                 ("dropout", lambda v: number(v) and 0 <= v < 1, "a probability in [0, 1)")]
+        rules += [(name, lambda v: number(v) and v >= 0, "a number >= 0")
                   for name in ("weight_decay", "input_noise", "clip_norm")]
-        rules += [("readout", self.readout in READOUTS, f"one of {', '.join(READOUTS)}"),
-                  ("trainable", isinstance(self.trainable, tuple) and all(isinstance(g, str) for g in self.trainable),
+        rules += [("readout", lambda v: v in READOUTS, f"one of {', '.join(READOUTS)}"),
+                  ("trainable", lambda v: isinstance(v, tuple) and all(isinstance(g, str) for g in v),
                    "a tuple of weight groups' names")]
         for name in ("horizons", "epochs", "batch", "lr"):
-            values = getattr(self, name)
-            rules.append((name, isinstance(values, tuple) and len(values) == stages > 0,
-                          "one value per curriculum stage, as many as horizons"))
             good = (lambda v: number(v) and v > 0) if name == "lr" else (lambda v: whole(v) and v >= 1)
-            rules.append((name, isinstance(values, tuple) and all(good(v) for v in values),
-                          "numbers > 0" if name == "lr" else "whole numbers >= 1"))
-        for name, holds, expected in rules:
-            if not holds:
-                raise ConfigError(name, getattr(self, name), expected)
+            rules += [(name, one_per_stage, "one value per curriculum stage, as many as horizons"),
+                      (name, lambda v, good=good: all(good(x) for x in v),
+                       "numbers > 0" if name == "lr" else "whole numbers >= 1")]
+        check_fields(self, rules)
         groups = sorted({weight_group(name) for name in self.layout()}) if self.trainable else []
         unknown = [g for g in self.trainable if g not in groups]
         if unknown:
             raise ConfigError("trainable", unknown[0], f"weight groups of this model: {', '.join(groups)}")
         return self
+
+
+def check_fields(config, rules):
+    """Raise ConfigError for the first field of `config` that breaks its rule, in the order of
+    `rules`, [(field, holds (a predicate on its value), expected)]; else return config."""
+    for field, holds, expected in rules:
+        if not holds(getattr(config, field)):
+            raise ConfigError(field, getattr(config, field), expected)
+    return config
 
 
 def whole(value):
