@@ -242,9 +242,9 @@ def episodes_like_training(model, agents, episodes, seed):
         raise ValueError(f"{what} has no '{missing[0]}'; expected how the data were made (files made by sims.py "
                          f"say it)")
     try:
-        return ep.validate(sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"],
-                                           steps=meta["steps"], dt=meta["dt"], seed=seed, params=params,
-                                           variant=variant))
+        data = sims.simulate(simulator, episodes, agents=agents, obstacles=meta["obstacles"], steps=meta["steps"],
+                             dt=meta["dt"], seed=seed, params=params, variant=variant)
+        return ep.validate(sims.with_chase_graph(data) if meta.get("graph") == "chase" else data)
     except ValueError as err:
         raise ValueError(f"{what}: {err}") from None
 

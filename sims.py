@@ -676,6 +676,15 @@ def simulate(model, episodes, agents=5, obstacles=None, steps=None, dt=0.3, seed
             "meta": meta, **extra}
 
 
+def with_chase_graph(data):
+    """A chaser file whose edges are each episode's true chase graph, as the authors' SwarmNet was
+    given it: an agent -> agent edge from every target to its chaser, (E, N, N), and no other."""
+    if "chase_graph" not in data:
+        raise ValueError("the chase graph: expected a chaser file (with 'chase_graph'); this file has none")
+    edges = np.where(np.asarray(data["chase_graph"]) == 1, ep.AGENT_EDGE, ep.NO_EDGE).astype(np.int8)
+    return {**data, "edge_type": edges, "meta": {**(data.get("meta") or {}), "graph": "chase"}}
+
+
 def _recorded_meta(model, variant, params, episodes, agents, obstacles, steps, dt, seed, noise, contacts):
     """What simulate() writes into meta: everything that made the episodes, and the versions."""
     meta = {"simulator": model, "variant": variant, "format_version": ep.FORMAT_VERSION,
@@ -909,6 +918,10 @@ def _add_generate_command(sub, model):
         gen.add_argument(f"--{kind}-noise", type=float, default=0.0, metavar="SIGMA", help=f"N(0, SIGMA^2) {text}")
     gen.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="change a model parameter, e.g. --set max_speed=12 (repeatable)")
+    if chaser:
+        gen.add_argument("--graph", choices=("all", "chase"), default="all",
+                         help="the episodes' edges: every agent pair (default), or each episode's true chase graph, "
+                              "target -> chaser, as the paper's SwarmNet was given it")
     gen.add_argument("--out", required=True, help="output file, .npz")
     gen.set_defaults(run=run)
 
@@ -976,8 +989,11 @@ def run(args):
     data = simulate(args.command, args.episodes, args.agents, args.obstacles, args.steps, args.dt,
                     args.seed, params, workers=args.workers, progress=progress, variant=args.variant,
                     noise=noise)
+    if getattr(args, "graph", "all") == "chase":
+        data = with_chase_graph(data)
     ep.save(args.out, data)
     noisy = f", perception noise {noise.perception:g}, motor noise {noise.motor:g}" if noise.on else ""
+    noisy += ", the chase graph as edges" if getattr(args, "graph", "all") == "chase" else ""
     print(f"{args.command} ({args.variant} variant): {args.episodes:,} episodes x {args.steps} steps x "
           f"{args.agents} agents ({args.obstacles} obstacle{'' if args.obstacles == 1 else 's'}){noisy} -> "
           f"{args.out}, {os.path.getsize(args.out) / 2**20:.1f} MiB, {time.perf_counter() - start:.1f} s")

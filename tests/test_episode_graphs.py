@@ -166,3 +166,42 @@ def test_the_decentralised_clone_predicts_each_episode_as_it_would_alone():
                                       1, keep=False)
         expected = (alone[0, 0, :, :2].astype(np.float64) - window[e, -1, graph.agents, :2]) / world.dt
         np.testing.assert_allclose(together[e], expected, rtol=1e-4, atol=1e-3)
+
+
+# ---- the chaser's true chase graph as its edges (the paper's SwarmNet was given it) ----
+
+def test_with_chase_graph_gives_each_chaser_one_edge_from_its_target_and_the_command_line_writes_it(tmp_path):
+    data = sims.simulate("chaser", 6, agents=5, steps=12, seed=3, variant="authors")
+    chased = sims.with_chase_graph(data)
+    assert chased["edge_type"].shape == (6, 5, 5) and chased["meta"]["graph"] == "chase"
+    target, chaser = np.nonzero(data["chase_graph"][2])
+    assert set(zip(*np.nonzero(chased["edge_type"][2]))) == set(zip(target, chaser))
+    assert ((chased["edge_type"] == ep.AGENT_EDGE).sum(axis=1) == 1).all()   # one target each (targets = 1)
+    ep.validate(chased)
+    out = str(tmp_path / "chase.npz")
+    assert sims.main(["chaser", "--episodes", "6", "--steps", "12", "--seed", "3", "--variant", "authors",
+                      "--graph", "chase", "--out", out]) == 0
+    np.testing.assert_array_equal(ep.load(out)["edge_type"], chased["edge_type"])
+    with pytest.raises(ValueError, match="expected a chaser file"):
+        sims.with_chase_graph(sims.simulate("boids", 2, agents=3, steps=5))
+
+
+def test_a_model_trained_on_chase_graphs_gets_them_in_fresh_episodes_and_in_the_closed_loop(tmp_path):
+    data = ep.validate(sims.with_chase_graph(sims.simulate("chaser", 20, agents=4, steps=14, seed=4)))
+    config = dataclasses.replace(TINY, batch=(64, 64))
+    model = sn.train(data, config, seed=0, log=quiet)
+    fresh = evaluation.episodes_like_training(model, 4, 3, seed=9)
+    assert fresh["edge_type"].shape == (3, 4, 4) and ((fresh["edge_type"] > 0).sum(axis=1) == 1).all()
+    world, starts = robots.world_like_training(model, None, 3, None, seed=5)
+    window = np.repeat(starts[:, None], TINY.window, axis=1)       # (E, W, A, 4): a chaser has no context
+    window[..., 2:] = np.random.default_rng(2).normal(0, 2, window[..., 2:].shape)
+    together = robots.Clone(model)(window, world)
+    for e in range(3):
+        graph = sn.Graph.build(world.node_kind, np.where(world.chase[e] == 1, ep.AGENT_EDGE, ep.NO_EDGE))
+        alone, _ = sn.rollout_forward(window[e:e + 1].astype(np.float32), model.params, config, graph, model.scales,
+                                      1, keep=False)
+        expected = (alone[0, 0, :, :2].astype(np.float64) - window[e, -1, graph.agents, :2]) / world.dt
+        np.testing.assert_allclose(together[e], expected, rtol=1e-4, atol=1e-3)
+    boids_world, _ = robots.make_world("boids", 2, 4, seed=0)
+    with pytest.raises(ValueError, match="expected a chaser world"):
+        robots.Clone(model)(np.zeros((2, TINY.window, len(boids_world.node_kind), 4)), boids_world)
