@@ -2,6 +2,7 @@
 
     python experiments.py table1  [--scale tiny|small|paper] [--seeds 1] [--out results/]
     python experiments.py table2  ...      # the ladder from Kipf's decoder to SwarmNet, Boids
+    python experiments.py chaser  ...      # the chaser's SwarmNet given its chase graph, or every pair
     python experiments.py samples ...      # error against the number of training demonstrations
     python experiments.py sizes   ...      # one model on 3 to 40 agents, before and after fine-tuning
     python experiments.py table1 --jobs 2  # two trainings at a time, one core each
@@ -108,10 +109,12 @@ class Step:
         return f"experiments.{MAKERS[self.kind].__name__}({self.out!r}{given})"
 
 
-def make_data(out, simulator, variant, episodes, seed, agents=5, log=print):
-    """The episode file of `simulator` with its default obstacles and steps (sims.simulate)."""
+def make_data(out, simulator, variant, episodes, seed, agents=5, graph="all", log=print):
+    """The episode file of `simulator` with its default obstacles and steps (sims.simulate); a
+    chaser's with graph "chase" has each episode's chase graph as its edges (sims.with_chase_graph)."""
     started = time.perf_counter()
-    ep.save(out, sims.simulate(simulator, episodes, agents=agents, seed=seed, variant=variant))
+    data = sims.simulate(simulator, episodes, agents=agents, seed=seed, variant=variant)
+    ep.save(out, sims.with_chase_graph(data) if graph == "chase" else data)
     log(f"  wrote {out} in {sn.clock(time.perf_counter() - started)}")
 
 
@@ -154,12 +157,16 @@ def evaluate_on_sizes(out, models, sizes, horizons, episodes, seed=11, log=print
 MAKERS = {"data": make_data, "train": train_model, "eval": evaluate_model, "sizes": evaluate_on_sizes}
 
 
-def data_step(work, simulator, variant, episodes, seed, agents=5):
-    """The episode file of `simulator` (its default obstacles; 5 agents unless told)."""
+def data_step(work, simulator, variant, episodes, seed, agents=5, graph="all"):
+    """The episode file of `simulator` (its default obstacles; 5 agents unless told; every pair of
+    agents as the graph, or the chaser's chase graph)."""
     size = "" if agents == 5 else f"-a{agents}"
-    out = os.path.join(work, f"{simulator}-{variant}{size}-{episodes}-seed{seed}.npz")
-    return Step("data", out, dict(simulator=simulator, variant=variant, episodes=episodes, seed=seed, agents=agents),
-                label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant}, {agents} agents)")
+    chase = graph == "chase"
+    out = os.path.join(work, f"{simulator}-{variant}{size}{'-chase' * chase}-{episodes}-seed{seed}.npz")
+    args = dict(simulator=simulator, variant=variant, episodes=episodes, seed=seed, agents=agents)
+    return Step("data", out, {**args, **({"graph": graph} if chase else {})},
+                label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant}, {agents} agents"
+                      f"{', the chase graph' * chase})")
 
 
 def curriculum(arch, scale):
@@ -463,6 +470,25 @@ def samples_steps(work, scale, seeds):
     return steps, plan
 
 
+CHASER_ROWS = {"swarmnet-chase": "SwarmNet (Context), given the chase graph (the paper's)",
+               "swarmnet-all-pairs": "SwarmNet (Context), given every agent pair (Table I's)"}
+
+
+def chaser_steps(work, scale, seeds):
+    """The chaser's SwarmNet (Context) given each episode's true chase graph, as the paper's was,
+    beside the same model given every agent pair (Table I's, the same checkpoints), both variants."""
+    steps, plan = [], {}
+    for variant in ("authors", "ours"):
+        for graph, row in zip(("chase", "all"), CHASER_ROWS):
+            data = data_step(work, "chaser", variant, scale.episodes, 0, graph=graph)
+            steps.append(data)
+            for seed in range(seeds):
+                train = train_step(work, "swarmnet", data.out, scale.episodes, seed, scale)
+                steps += [train, eval_step(train.out, data.out, HORIZONS)]
+                plan.setdefault((variant, row), []).append(steps[-1].out)
+    return steps, plan
+
+
 MIX = (3, 5, 7, 10, 20)
 
 
@@ -570,6 +596,24 @@ def plot_samples(rows, out):
     plt.close(fig)
 
 
+def chaser_report(plan, results):
+    rows = {variant: rows_from_tables({row: [results[p] for p in plan[(variant, row)]] for row in CHASER_ROWS},
+                                      HORIZONS) for variant in ("authors", "ours")}
+    reference = paper.TABLE1["swarmnet"]["chaser"]
+    lines = ["# The chaser's graph: SwarmNet (Context) given the chase graph, or every agent pair", ""]
+    for variant in ("authors", "ours"):
+        for convention in ("authors", "ours"):
+            like_for_like = variant == "authors" and convention == "authors"
+            cells = [[CHASER_ROWS.get(method) or NAMES[method]]
+                     + [_cell(rows[variant][method][convention][h],
+                              reference[h] if like_for_like and method == "swarmnet-chase" else None) for h in HORIZONS]
+                     for method in (*CHASER_ROWS, *BASELINE_ROWS)]
+            lines += table_lines(f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}"
+                                 + (" (the paper's SwarmNet in brackets: like for like)" if like_for_like else ""),
+                                 ["method"] + [f"{h} steps" for h in HORIZONS], cells)
+    return {"rows": rows, "paper": {"swarmnet": {"chaser": reference}}}, lines
+
+
 SIZE_ROWS = {"single": "trained on 5 agents", "mix": "trained on the mix of 3-20",
              "single_tuned": "5 agents, fine-tuned on that size", "mix_tuned": "the mix, fine-tuned on that size",
              "constant_velocity": "constant velocity"}
@@ -611,6 +655,8 @@ EXPERIMENTS = {
                                             "Helbing and Chaser, both data variants, 5 and 40 steps"),
     "table2": (table2_steps, table2_report, "Table II: Kipf's decoder, + context, + Conv1D, + both, SwarmNet "
                                             "(Context), and NRI, on the authors' Boids"),
+    "chaser": (chaser_steps, chaser_report, "the chaser's SwarmNet (Context) given each episode's true chase "
+                                            "graph, as the paper's was, and given every agent pair, both variants"),
     "samples": (samples_steps, samples_report, "the training-set-size figure: error against training "
                                                "demonstrations at horizons 1, 5, 10, 20, 40"),
     "sizes": (sizes_steps, sizes_report, "one model for any swarm size: trained on 5 agents or a mix, on 3 to 40 "

@@ -50,8 +50,9 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
         rows = {"table1": [ex.NAMES[m] for m in ("nri", "lstm", "swarmnet-no-context", "swarmnet", "copy_last",
                                                  "constant_velocity")],
                 "table2": [ex.NAMES[m] for m in list(paper.TABLE2) + ["copy_last", "constant_velocity"]],
-                "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values())}[name]
-        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2}[name]
+                "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values()),
+                "chaser": list(ex.CHASER_ROWS.values()) + [ex.NAMES[m] for m in ex.BASELINE_ROWS]}[name]
+        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4}[name]
         for row in rows:
             assert page.count(f"| {row} |") == tables, (name, row)
         assert f"python experiments.py {name} --scale tiny --seeds 1" in page
@@ -71,6 +72,23 @@ def test_table1_covers_both_variants_every_simulator_and_both_horizons_with_the_
     with open(os.path.join(tiny, "table1.md")) as f:
         page = f.read()
     assert "(0.2338 ± 0.0024)" in page and "(126.3 ± 3.5)" in page      # the paper's cells, like for like
+
+
+def test_chaser_trains_one_swarmnet_on_the_chase_graph_and_one_on_every_pair_of_the_same_episodes(tiny):
+    import episodes as ep
+    with open(os.path.join(tiny, "chaser.json")) as f:
+        record = json.load(f)
+    work = os.path.join(tiny, "work", "tiny")
+    chase, pairs = (ep.load(os.path.join(work, f"chaser-authors{graph}-20-seed0.npz")) for graph in ("-chase", ""))
+    assert (chase["states"] == pairs["states"]).all() and chase["edge_type"].shape == (20, 5, 5)
+    assert ((chase["edge_type"] > 0).sum(axis=1) == 1).all() and pairs["edge_type"].shape == (5, 5)
+    for variant in ("authors", "ours"):
+        rows = record["rows"][variant]
+        assert set(rows) == {*ex.CHASER_ROWS, *ex.BASELINE_ROWS}
+        assert rows["swarmnet-chase"]["ours"]["5"] != rows["swarmnet-all-pairs"]["ours"]["5"]
+    with open(os.path.join(tiny, "chaser.md")) as f:
+        page = f.read()
+    assert page.count("(0.0152 ± 0.0002)") == 1 and page.count("(3.691 ± 0.042)") == 1   # like for like only
 
 
 def test_samples_measures_every_size_on_one_test_file_and_draws_the_figure(tiny):
