@@ -3,6 +3,7 @@
     python experiments.py table1  [--scale tiny|small|paper] [--seeds 1] [--out results/]
     python experiments.py table2  ...      # the ladder from Kipf's decoder to SwarmNet, Boids
     python experiments.py chaser  ...      # the chaser's SwarmNet given its chase graph, or every pair
+    python experiments.py helbing ...      # SwarmNet on Helbing with one change to its training at a time
     python experiments.py samples ...      # error against the number of training demonstrations
     python experiments.py sizes   ...      # one model on 3 to 40 agents, before and after fine-tuning
     python experiments.py table1 --jobs 2  # two trainings at a time, one core each
@@ -489,6 +490,34 @@ def chaser_steps(work, scale, seeds):
     return steps, plan
 
 
+# What might hold SwarmNet back on Helbing, each one change to Table I's training (a row of `helbing`):
+# (the row, what it changes, times the scale's episodes, times its epochs at horizon 1, Config changes).
+HELBING_ROWS = (("default", "Table I's SwarmNet (Context)", 1, 1, ()),
+                ("epochs-at-1", "4 times the epochs at horizon 1", 1, 4, ()),
+                ("readout-change", "the paper's read-out (the change of all four components)", 1, 1,
+                 (("readout", "change"),)),
+                ("no-input-noise", "no input noise", 1, 1, (("input_noise", 0.0),)),
+                ("wider", "the paper's edge widths 256, 256, 128", 1, 1, (("edge", (256, 256, 128)),)),
+                ("data-4x", "4 times the training episodes", 4, 1, ()))
+
+
+def helbing_steps(work, scale, seeds):
+    """SwarmNet (Context) on the authors' Helbing with one change each (HELBING_ROWS), all measured
+    on one fresh test file at horizons 1 to 40, so that the one-step fit and the rollout are apart."""
+    test = data_step(work, "social", "authors", scale.test_episodes, 1)
+    steps, plan = [test], {}
+    for row, _, times, first, changes in HELBING_ROWS:
+        data = data_step(work, "social", "authors", times * scale.episodes, 0)
+        steps += [] if any(s.out == data.out for s in steps) else [data]
+        epochs = (first * scale.epochs[0],) + scale.epochs[1:]
+        for seed in range(seeds):
+            train = train_step(work, "swarmnet", data.out, times * scale.episodes, seed,
+                               dataclasses.replace(scale, epochs=epochs), changes)
+            steps += [train, eval_step(train.out, test.out, SAMPLE_HORIZONS)]
+            plan.setdefault(row, []).append(steps[-1].out)
+    return steps, plan
+
+
 MIX = (3, 5, 7, 10, 20)
 
 
@@ -614,6 +643,20 @@ def chaser_report(plan, results):
     return {"rows": rows, "paper": {"swarmnet": {"chaser": reference}}}, lines
 
 
+def helbing_report(plan, results):
+    first = results[plan["default"][0]]
+    rows = {row: seed_stats([results[p] for p in plan[row]], "swarmnet", SAMPLE_HORIZONS) for row in plan}
+    rows.update({method: seed_stats([first], method, SAMPLE_HORIZONS) for method in BASELINE_ROWS})
+    labels = {row: what for row, what, *_ in HELBING_ROWS}
+    lines = ["# What holds SwarmNet back on Helbing: one change at a time (the authors' variant)", ""]
+    for convention in ("authors", "ours"):
+        cells = [[labels.get(row) or NAMES[row]] + [_cell(rows[row][convention][h]) for h in SAMPLE_HORIZONS]
+                 for row in rows]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}, on {first['episodes']} fresh test episodes",
+                             ["training"] + list(SAMPLE_LABELS.values()), cells)
+    return {"rows": rows, "labels": labels}, lines
+
+
 SIZE_ROWS = {"single": "trained on 5 agents", "mix": "trained on the mix of 3-20",
              "single_tuned": "5 agents, fine-tuned on that size", "mix_tuned": "the mix, fine-tuned on that size",
              "constant_velocity": "constant velocity"}
@@ -657,6 +700,8 @@ EXPERIMENTS = {
                                             "(Context), and NRI, on the authors' Boids"),
     "chaser": (chaser_steps, chaser_report, "the chaser's SwarmNet (Context) given each episode's true chase "
                                             "graph, as the paper's was, and given every agent pair, both variants"),
+    "helbing": (helbing_steps, helbing_report, "what holds SwarmNet (Context) back on the authors' Helbing: "
+                                               "one change to its training at a time, at horizons 1 to 40"),
     "samples": (samples_steps, samples_report, "the training-set-size figure: error against training "
                                                "demonstrations at horizons 1, 5, 10, 20, 40"),
     "sizes": (sizes_steps, sizes_report, "one model for any swarm size: trained on 5 agents or a mix, on 3 to 40 "

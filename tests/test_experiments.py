@@ -51,8 +51,9 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
                                                  "constant_velocity")],
                 "table2": [ex.NAMES[m] for m in list(paper.TABLE2) + ["copy_last", "constant_velocity"]],
                 "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values()),
-                "chaser": list(ex.CHASER_ROWS.values()) + [ex.NAMES[m] for m in ex.BASELINE_ROWS]}[name]
-        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4}[name]
+                "chaser": list(ex.CHASER_ROWS.values()) + [ex.NAMES[m] for m in ex.BASELINE_ROWS],
+                "helbing": [what for _, what, *_ in ex.HELBING_ROWS] + [ex.NAMES[m] for m in ex.BASELINE_ROWS]}[name]
+        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2}[name]
         for row in rows:
             assert page.count(f"| {row} |") == tables, (name, row)
         assert f"python experiments.py {name} --scale tiny --seeds 1" in page
@@ -89,6 +90,20 @@ def test_chaser_trains_one_swarmnet_on_the_chase_graph_and_one_on_every_pair_of_
     with open(os.path.join(tiny, "chaser.md")) as f:
         page = f.read()
     assert page.count("(0.0152 ± 0.0002)") == 1 and page.count("(3.691 ± 0.042)") == 1   # like for like only
+
+
+def test_helbing_changes_one_thing_per_training_and_measures_all_on_one_fresh_test_file():
+    steps, plan = ex.helbing_steps("w", ex.SCALES["small"], 1)
+    trainings = {s.out: s for s in steps if s.kind == "train"}
+    evals = [s for s in steps if s.kind == "eval"]
+    assert len({s.args["data"] for s in evals}) == 1 and len(trainings) == len(ex.HELBING_ROWS) == len(plan)
+    default = next(s for s in trainings.values() if s.args["changes"] == () and s.args["epochs"] == (2, 1, 1, 2)
+                   and "1000" in s.args["data"][0])
+    table1, _ = ex.table1_steps("w", ex.SCALES["small"], 1)
+    assert default.out in {s.out for s in table1}                  # Table I's own checkpoint
+    for s in trainings.values():                                   # each differs from it in one thing
+        differences = [key for key in ("data", "epochs", "changes") if s.args[key] != default.args[key]]
+        assert len(differences) == (0 if s is default else 1), (s.out, differences)
 
 
 def test_samples_measures_every_size_on_one_test_file_and_draws_the_figure(tiny):
