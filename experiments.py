@@ -472,12 +472,12 @@ def samples_steps(work, scale, seeds):
 
 
 CHASER_ROWS = {"swarmnet-chase": "SwarmNet (Context), given the chase graph (the paper's)",
-               "swarmnet-all-pairs": "SwarmNet (Context), given every agent pair (Table I's)"}
+               "swarmnet-all-pairs": "SwarmNet (Context), given every agent pair (as in Table I)"}
 
 
 def chaser_steps(work, scale, seeds):
     """The chaser's SwarmNet (Context) given each episode's true chase graph, as the paper's was,
-    beside the same model given every agent pair (Table I's, the same checkpoints), both variants."""
+    beside the same model given every agent pair (Table I's own steps, shared with it), both variants."""
     steps, plan = [], {}
     for variant in ("authors", "ours"):
         for graph, row in zip(("chase", "all"), CHASER_ROWS):

@@ -79,7 +79,7 @@ def test_a_figure_off_by_one_in_its_last_digit_is_caught():
 
 # ---- RESULTS.md, number by number ----------------------------------------------------------------
 
-RESULT_FILES = ("table1", "table2", "samples", "sizes")
+RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing")
 
 
 @functools.lru_cache(maxsize=None)
@@ -120,6 +120,20 @@ def samples(demonstrations, steps):
 
 def sizes(row, agents, steps, convention="authors"):
     return at("sizes", f"rows.{row}.{agents}.{convention}.{steps}.mean")
+
+
+def chase(variant, row, steps, stat="mean", convention="authors"):
+    """The chaser experiment's cell: SwarmNet (Context) given the chase graph ("swarmnet-chase") or every pair."""
+    return at("chaser", f"rows.{variant}.{row}.{convention}.{steps}.{stat}")
+
+
+def helbing(row, steps, convention="authors"):
+    """The helbing experiment's cell: one training (HELBING_ROWS), one seed."""
+    return at("helbing", f"rows.{row}.{convention}.{steps}.mean")
+
+
+def helbing_row(row):
+    return [helbing(row, steps) for steps in (1, 5, 10, 20, 40)]
 
 
 def paper1(model, simulator, steps, stat=0):
@@ -300,7 +314,7 @@ RESULTS_MD = {
         ("Each section is one command", [50000]),
     ],
     "## Do the paper's findings hold here?": [
-        ("Every experiment has run at", [1000, 6, 21, 50000]),
+        ("Every experiment has run at", [1000, 4000, 6, 21, 50000]),
         ("| SwarmNet (Context) is the best model everywhere", [2, 12, 3, 5, 40, 2, 12]),
         ("| context matters most at 40 steps", [
             40, paper1(NO_CONTEXT, "boids", 40), paper1(CONTEXT, "boids", 40), 40,
@@ -359,6 +373,51 @@ RESULTS_MD = {
             paper1("lstm", "chaser", 40), t1("boids", "nri", 40), paper1("nri", "boids", 40), t1("social", "nri", 40),
             paper1("nri", "social", 40), 5, (t1("chaser", "nri", 5), t1("chaser", "lstm", 5)),
             paper1("nri", "chaser", 5), paper1("lstm", "chaser", 5)]),
+    ],
+    "## The chaser's graph": [
+        ("The authors' SwarmNet read its graph", [1000, 800, 100, 0, 1, trainings("chaser"), trained("chaser")]),
+        ("| data | graph |", [5, 40]),
+        *[(f"| {data} | {graph} |", [figure for steps in (5, 40) for figure in
+                                     [chase(variant, row, steps), chase(variant, row, steps, "std")]
+                                     + ([paper1(CONTEXT, "chaser", steps)] if paper else [])])
+          for data, variant in (("the authors' variant", "authors"), ("our variant", "ours"))
+          for graph, row, paper in (("the chase graph", "swarmnet-chase", variant == "authors"),
+                                    ("every agent pair", "swarmnet-all-pairs", False))],
+        ("**What it shows.**", [
+            ratio(chase("authors", "swarmnet-all-pairs", 5), chase("authors", "swarmnet-chase", 5)), 5,
+            ratio(chase("authors", "swarmnet-all-pairs", 40), chase("authors", "swarmnet-chase", 40)), 40,
+            ratio(chase("ours", "swarmnet-all-pairs", 5), chase("ours", "swarmnet-chase", 5)),
+            ratio(chase("ours", "swarmnet-all-pairs", 40), chase("ours", "swarmnet-chase", 40)), 40,
+            chase("authors", "swarmnet-chase", 40), paper1(CONTEXT, "chaser", 40),
+            fall(paper1(CONTEXT, "chaser", 40), chase("authors", "swarmnet-chase", 40)), 800,
+            ratio(chase("authors", "swarmnet-chase", 5), paper1(CONTEXT, "chaser", 5)), 5,
+            chase("authors", "swarmnet-all-pairs", 5), chase("authors", "swarmnet-all-pairs", 5, "std"),
+            chase("authors", "swarmnet-all-pairs", 40), chase("authors", "swarmnet-all-pairs", 40, "std"),
+            t1("chaser", CONTEXT, 5), t1("chaser", CONTEXT, 5, "std"), t1("chaser", CONTEXT, 40),
+            t1("chaser", CONTEXT, 40, "std")]),
+    ],
+    "## Helbing: what holds SwarmNet back": [
+        ("SwarmNet (Context) on the authors' Helbing", [
+            4, 1, 8, 1, 1, 2, 4, 4000, 3200, 500, 1, 1, 40, 0, trainings("helbing"), trained("helbing")]),
+        ("| training | 1 step |", [1, 5, 10, 20, 40]),
+        ("| Table I's SwarmNet (Context) |", helbing_row("default")),
+        ("| 4 times the epochs at horizon 1 |", [4, 1, *helbing_row("epochs-at-1")]),
+        ("| the paper's read-out |", helbing_row("readout-change")),
+        ("| no input noise |", helbing_row("no-input-noise")),
+        ("| the paper's edge widths 256, 256, 128 |", [256, 256, 128, *helbing_row("wider")]),
+        ("| **4 times the episodes** |", [4, *helbing_row("data-4x")]),
+        ("| constant velocity |", helbing_row("constant_velocity")),
+        ("**What it shows.**", [
+            4, ratio(helbing("default", 5), helbing("data-4x", 5)), 5,
+            ratio(helbing("default", 40), helbing("data-4x", 40)), 40, helbing("data-4x", 5), helbing("data-4x", 40),
+            paper1(CONTEXT, "social", 5), paper1(CONTEXT, "social", 40),
+            ratio(helbing("data-4x", 5), paper1(CONTEXT, "social", 5)),
+            ratio(helbing("data-4x", 40), paper1(CONTEXT, "social", 40)), 3200, 50000,
+            helbing("wider", 5), helbing("wider", 40),
+            Figure("results/helbing.json: the wider training's seconds over the default's", lambda files: (
+                files["helbing"]["training_seconds"]["social-authors-1000-seed0__swarmnetedge256-256-128__e2-1-1-2__seed0.npz"]
+                / files["helbing"]["training_seconds"]["social-authors-1000-seed0__swarmnet__e2-1-1-2__seed0.npz"])),
+            1, 5, 40, fall(helbing("default", 1), helbing("no-input-noise", 1)), 800]),
     ],
     "## Table II:": [
         ("1,000 episodes of the authors' Boids", [
@@ -448,7 +507,7 @@ QUOTED_ELSEWHERE = [
         7, 5, ratio(t1("boids", CONTEXT, 40), t1("boids", CONTEXT, 40, convention="ours")), 40, 5]),
     ("docs/experiments.md", "`--scale small` is what this machine runs", [
         trainings("table1", {0}), in_two_workers(TABLE1_SEED1_TIME), trainings("table2", {0}),
-        in_two_workers(TABLE2_SEED), *[paper_scale_hours(name) for name in RESULT_FILES]]),
+        in_two_workers(TABLE2_SEED), *[paper_scale_hours(name) for name in ("table1", "table2", "samples", "sizes")]]),
     ("docs/experiments.md", "Measured: seeds 1 and 2 of Table II", [
         1, 2, trainings("table2", {1, 2}), trained("table2", {1, 2}), wall("table2"), TABLE2_CORE_USE,
         1, trainings("table1", {1}), TABLE1_SEED1_TIME, wall("table1"), TABLE1_SEED1_RAN,
