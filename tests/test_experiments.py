@@ -245,7 +245,7 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
     blocker.write_text("not a folder")
     assert ex.main(["table2", "--scale", "tiny", "--out", str(blocker)]) == 2
     assert "experiments.py: error:" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="experiment 'x': expected one of table1, table2, samples, sizes"):
+    with pytest.raises(ValueError, match=f"experiment 'x': expected one of {', '.join(ex.EXPERIMENTS)}$"):
         ex.run("x", "tiny", 1, str(tmp_path))
     assert not os.path.exists(tmp_path / "work")                  # nothing was made
 
