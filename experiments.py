@@ -23,6 +23,7 @@ import math
 import multiprocessing
 import os
 import platform
+import shlex
 import sys
 import time
 from unittest import mock
@@ -709,8 +710,8 @@ EXPERIMENTS = {
 }
 
 
-def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
-    """Run experiment `name`, going on from what a stopped run left; writes and returns OUT/NAME.json."""
+def experiment_steps(name, scale_name="small", seeds=1, out="results", jobs=1):
+    """The checked arguments' (scale, work folder, steps, plan) of experiment `name`; the folder is made."""
     for what, value, known in (("experiment", name, EXPERIMENTS), ("--scale", scale_name, SCALES)):
         if value not in known:
             raise ValueError(f"{what} {value!r}: expected one of {', '.join(known)}")
@@ -721,8 +722,32 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
     work = os.path.join(out, "work", scale_name)
     os.makedirs(work, exist_ok=True)
     sims.check_output(os.path.join(out, f"{name}.json"), (".json",))
-    make_steps, report, what = EXPERIMENTS[name]
-    steps, plan = make_steps(work, scale, seeds)
+    return (scale, work) + EXPERIMENTS[name][0](work, scale, seeds)
+
+
+def plan_commands(name, scale_name="small", seeds=1, out="results"):
+    """Every step of experiment `name` not made yet as one shell command a line, in stages (a
+    `# stage k` line before each): the commands of a stage may all run at once, on any machines
+    that share this folder, and a stage waits for the one before; `experiments.py NAME` then only
+    collects what they made."""
+    _, _, steps, _ = experiment_steps(name, scale_name, seeds, out)
+    lines, here = [], shlex.quote(os.getcwd())
+    for k, wave in enumerate(waves([s for s in steps if not _made(s)]), 1):
+        lines.append(f"# stage {k}")
+        lines += [f"cd {here} && python -c {_shell_quoted('import experiments; ' + s.command)}" for s in wave]
+    return lines or [f"# nothing to run: every step is made; `python experiments.py {name}` collects them"]
+
+
+def _shell_quoted(text):
+    """`text` as one shell word: in double quotes when nothing in it is special there (a call's
+    repr uses single quotes), else shlex.quote's."""
+    return f'"{text}"' if not set(text) & set('"$`\\!') else shlex.quote(text)
+
+
+def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
+    """Run experiment `name`, going on from what a stopped run left; writes and returns OUT/NAME.json."""
+    scale, work, steps, plan = experiment_steps(name, scale_name, seeds, out, jobs)
+    report, what = EXPERIMENTS[name][1:]
     log(f"{name} at scale {scale_name} ({scale.about}), {seeds} training seed(s): {len(steps)} steps; "
         f"files in {work}" + (f"; {jobs} worker processes" if jobs > 1 else ""))
     started = time.perf_counter()
@@ -805,6 +830,9 @@ def main(argv=None):
     parser.add_argument("--out", default="results", help="folder of NAME.json, NAME.md and work/ (default results)")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes of one BLAS thread each (default 1); "
                                                            "their output goes to a .log beside each file")
+    parser.add_argument("--plan", action="store_true",
+                        help="print the steps not made yet as shell commands in stages, for a scheduler of your own "
+                             "(docs/experiments.md); rerunning without --plan then collects")
     args = parser.parse_args(argv)
     if hasattr(sys.stdout, "reconfigure"):
         sys.stdout.reconfigure(line_buffering=True)                # progress shows at once in a log file too
@@ -827,7 +855,10 @@ def main(argv=None):
                   + "; some ran beside other work, which made them up to 2.8 times slower than on an idle machine")
         return 0
     try:                                                           # run checks --seeds and --jobs before any work
-        run(args.name, args.scale, args.seeds, args.out, jobs=args.jobs)
+        if args.plan:
+            print("\n".join(plan_commands(args.name, args.scale, args.seeds, args.out)))
+        else:
+            run(args.name, args.scale, args.seeds, args.out, jobs=args.jobs)
     except (ValueError, OSError, ExperimentError, sn.TrainingError) as err:
         print(f"experiments.py: error: {err}", file=sys.stderr)
         return 2

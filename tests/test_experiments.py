@@ -5,6 +5,7 @@ import json
 import math
 import os
 import shutil
+import subprocess
 
 import pytest
 
@@ -248,6 +249,22 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
     with pytest.raises(ValueError, match=f"experiment 'x': expected one of {', '.join(ex.EXPERIMENTS)}$"):
         ex.run("x", "tiny", 1, str(tmp_path))
     assert not os.path.exists(tmp_path / "work")                  # nothing was made
+
+
+def test_a_plan_run_by_a_plain_shell_loop_leaves_the_experiment_only_its_collecting(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("PYTHONPATH", os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    lines = ex.plan_commands("chaser", "tiny", 1, "results")
+    assert [line for line in lines if line.startswith("#")] == ["# stage 1", "# stage 2", "# stage 3"]
+    assert len(lines) == 3 + 3 * 4                                 # 4 data files, then 4 trainings, 4 evaluations
+    for line in lines:                                             # one stage after another, a command at a time
+        if not line.startswith("#"):
+            subprocess.run(["bash", "-c", line], check=True, capture_output=True)
+    made = []
+    monkeypatch.setattr(ex, "MAKERS", {kind: lambda out, **args: made.append(out) for kind in ex.MAKERS})
+    record = ex.run("chaser", "tiny", 1, "results", log=quiet)
+    assert made == [] and math.isfinite(record["rows"]["authors"]["swarmnet-chase"]["authors"][5]["mean"])
+    assert ex.plan_commands("chaser", "tiny", 1, "results")[0].startswith("# nothing to run")
 
 
 def test_list_says_what_each_experiment_trains_at_each_scale(capsys):
