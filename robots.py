@@ -183,11 +183,12 @@ class Clone:
         own (world.chase); with a radius only those each robot sees at the window's last step."""
         if self.radius is None and not self.chase:
             return sn.Graph.build(world.node_kind, ep.edge_types(world.node_kind))     # cheap enough for every step
-        edges = np.broadcast_to(ep.edge_types(world.node_kind), (len(window),) + (len(world.node_kind),) * 2)
         if self.chase and world.chase is None:
             raise ValueError(f"the model was trained on chase graphs; expected a chaser world, not {world.behaviour}")
         if self.chase:
             edges = np.where(world.chase == 1, ep.AGENT_EDGE, ep.NO_EDGE)       # (E, N, N): a chaser has no context
+        else:
+            edges = np.broadcast_to(ep.edge_types(world.node_kind), (len(window),) + (len(world.node_kind),) * 2)
         if self.radius is not None:
             edges = np.where(visible_edges(window[:, -1], world, self.radius) > 0, edges, ep.NO_EDGE)
         return sn.BatchGraph.from_edge_types(world.node_kind, edges)
