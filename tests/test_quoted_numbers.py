@@ -127,13 +127,14 @@ def chase(variant, row, steps, stat="mean", convention="authors"):
     return at("chaser", f"rows.{variant}.{row}.{convention}.{steps}.{stat}")
 
 
-def helbing(row, steps, convention="authors"):
-    """The helbing experiment's cell: one training (HELBING_ROWS), one seed."""
-    return at("helbing", f"rows.{row}.{convention}.{steps}.mean")
+def helbing(row, steps, stat="mean", convention="authors"):
+    """The helbing experiment's cell: one kind of training (HELBING_ROWS), over its seeds."""
+    return at("helbing", f"rows.{row}.{convention}.{steps}.{stat}")
 
 
-def helbing_row(row):
-    return [helbing(row, steps) for steps in (1, 5, 10, 20, 40)]
+def helbing_row(row, spread=True):
+    return [figure for steps in (1, 5, 10, 20, 40)
+            for figure in [helbing(row, steps)] + ([helbing(row, steps, "std")] if spread else [])]
 
 
 def paper1(model, simulator, steps, stat=0):
@@ -398,7 +399,7 @@ RESULTS_MD = {
     ],
     "## Helbing: what holds SwarmNet back": [
         ("SwarmNet (Context) on the authors' Helbing", [
-            4, 1, 8, 1, 1, 2, 4, 4000, 3200, 500, 1, 1, 40, 0, trainings("helbing"), trained("helbing")]),
+            4, 1, 8, 1, 1, 2, 4, 4000, 3200, 500, 1, 1, 40, 0, 1, trainings("helbing"), trained("helbing")]),
         ("| training | 1 step |", [1, 5, 10, 20, 40]),
         ("| Table I's SwarmNet (Context) |", helbing_row("default")),
         ("| 4 times the epochs at horizon 1 |", [4, 1, *helbing_row("epochs-at-1")]),
@@ -406,18 +407,15 @@ RESULTS_MD = {
         ("| no input noise |", helbing_row("no-input-noise")),
         ("| the paper's edge widths 256, 256, 128 |", [256, 256, 128, *helbing_row("wider")]),
         ("| **4 times the episodes** |", [4, *helbing_row("data-4x")]),
-        ("| constant velocity |", helbing_row("constant_velocity")),
+        ("| constant velocity |", helbing_row("constant_velocity", spread=False)),
         ("**What it shows.**", [
             4, ratio(helbing("default", 5), helbing("data-4x", 5)), 5,
             ratio(helbing("default", 40), helbing("data-4x", 40)), 40, helbing("data-4x", 5), helbing("data-4x", 40),
             paper1(CONTEXT, "social", 5), paper1(CONTEXT, "social", 40),
-            ratio(helbing("data-4x", 5), paper1(CONTEXT, "social", 5)),
-            ratio(helbing("data-4x", 40), paper1(CONTEXT, "social", 40)), 3200, 50000,
+            ratio(helbing("data-4x", 5), paper1(CONTEXT, "social", 5)), 5, 40, 3200, 50000,
             helbing("wider", 5), helbing("wider", 40),
-            Figure("results/helbing.json: the wider training's seconds over the default's", lambda files: (
-                files["helbing"]["training_seconds"]["social-authors-1000-seed0__swarmnetedge256-256-128__e2-1-1-2__seed0.npz"]
-                / files["helbing"]["training_seconds"]["social-authors-1000-seed0__swarmnet__e2-1-1-2__seed0.npz"])),
-            1, 5, 40, fall(helbing("default", 1), helbing("no-input-noise", 1)), 800]),
+            ratio(trained("helbing", match="swarmnetedge256"), trained("helbing", match="1000-seed0__swarmnet__e2")),
+            1, 5, 40, fall(helbing("default", 1), helbing("no-input-noise", 1)), 4, 1, 800]),
     ],
     "## Table II:": [
         ("1,000 episodes of the authors' Boids", [
@@ -709,3 +707,16 @@ def test_sizes_the_five_step_error_grows_with_size_and_the_fine_tuned_five_agent
 def test_the_readmes_two_conventions_are_about_the_same_at_5_steps_on_boids():
     files = results_files()
     assert abs(t1("boids", CONTEXT, 5)(files) / t1("boids", CONTEXT, 5, convention="ours")(files) - 1) < 0.05
+
+
+def test_the_helbing_diagnosis_says_in_words_what_its_file_holds():
+    """RESULTS.md: 4 times the episodes is the best training at every horizon, the paper's widths
+    help too, and the other three changes leave every 5- to 40-step error higher, on average."""
+    rows = results_files()["helbing"]["rows"]
+    mean = lambda row, steps: rows[row]["authors"][str(steps)]["mean"]
+    trained = [row for row, *_ in ex.HELBING_ROWS]
+    for steps in (1, 5, 10, 20, 40):
+        assert min(trained, key=lambda row: mean(row, steps)) == "data-4x"
+        assert mean("wider", steps) < mean("default", steps)
+    for row in ("epochs-at-1", "readout-change", "no-input-noise"):
+        assert all(mean(row, steps) > mean("default", steps) for steps in (5, 10, 20, 40)), row
