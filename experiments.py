@@ -646,8 +646,7 @@ def chaser_report(plan, results):
 
 def helbing_report(plan, results):
     first = results[plan["default"][0]]
-    rows = {row: seed_stats([results[p] for p in plan[row]], "swarmnet", SAMPLE_HORIZONS) for row in plan}
-    rows.update({method: seed_stats([first], method, SAMPLE_HORIZONS) for method in BASELINE_ROWS})
+    rows = rows_from_tables({row: [results[p] for p in paths] for row, paths in plan.items()}, SAMPLE_HORIZONS)
     labels = {row: what for row, what, *_ in HELBING_ROWS}
     lines = ["# What holds SwarmNet back on Helbing: one change at a time (the authors' variant)", ""]
     for convention in ("authors", "ours"):
