@@ -1,10 +1,11 @@
 """swarmnet.py: SwarmNet (Zhou et al., 2019) in NumPy, every backward pass written by hand.
 
-Read it top to bottom: layers (each forward beside its backward) -> configuration -> the graph
-(one layout, or a batch of layouts) -> the graph step -> rollout and backpropagation through time
--> loss and Adam -> windows -> the training loop; then resuming, fine-tuning and the checkpoint
-file. Evaluation is in evaluation.py, SwarmNet+'s sampling in sampling.py, pictures in plots.py,
-speed in bench.py and the command line (`python swarmnet.py --help`) in cli.py.
+Read it top to bottom: layers (each forward beside its backward) -> configuration -> the graph ->
+the graph step -> rollout and backpropagation through time -> loss and Adam -> windows -> the
+training loop. After it: what the loop reads (files, scales, swarm shapes, a batch of many graphs),
+then resuming, fine-tuning and the checkpoint file. Evaluation is in evaluation.py, SwarmNet+'s
+sampling in sampling.py, pictures in plots.py, speed in bench.py and the command line
+(`python swarmnet.py --help`) in cli.py.
 
 The network (paper Fig. 3): a Conv1D encoder over each node's window of W = 7 states, one message
 MLP per edge type (goal -> agent, obstacle -> agent, agent -> agent) on [h_src, h_dst], a sum of
@@ -12,13 +13,12 @@ the messages into each agent, and a decoder from [last state, summed messages] t
 state, added to the last state. Predictions are fed back in to roll out many steps; training
 backpropagates through the whole rollout with a curriculum of growing horizons.
 
-What this adds to the paper, each explained where it is made (the measurements are in
-docs/model.md): fixed input and output scales, a learning rate per curriculum stage, the edge
-MLP's first layer applied to nodes before edges, a mean or a learned attention over incoming
-edges beside the paper's sum, batches whose windows have different edges (BatchGraph), a
-kinematic read-out and input noise in training, and optional gradient clipping. A model of
-another kind (baselines.py) is a Config subclass with its own `layout`, `step_forward` and
-`step_backward` (and `rollout_begin`), which rollout, training and checkpoints call.
+What this adds to the paper, each explained where it is made (measured in docs/model.md): fixed
+input and output scales, a learning rate per stage, the edge MLP's first layer applied to nodes
+before edges, a mean or a learned attention over incoming edges beside the sum, batches whose
+windows have different edges (BatchGraph), a kinematic read-out, input noise in training and
+optional gradient clipping. A model of another kind (baselines.py) is a Config subclass with its
+own `layout`, `step_forward` and `step_backward` (and `rollout_begin`).
 """
 import dataclasses
 import hashlib
@@ -34,7 +34,7 @@ import episodes as ep
 # Shape legend: B batch, W window (time steps in), P predicted steps, N nodes, A agents,
 # E edges, D state (4: x, y, vx, vy), C channels, H hidden, K kernel, M any number of rows.
 
-# ---- 1. Layers: each forward beside its backward -----------------------------------------------
+# ---- 1. Layers: each forward beside its backward -------------------------------------------------
 #
 # Every forward returns (out, cache); every backward takes (dout, cache) and returns the input
 # gradient first, then the parameter gradients. Backwards never touch the weights: the optimizer
@@ -206,7 +206,7 @@ def mlp_backward(dout, cache):
     return dout, grads
 
 
-# ---- 2. Configuration and parameters ----------------------------------------------------------
+# ---- 2. Configuration and parameters -------------------------------------------------------------
 
 EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (ep.edge_types)
 CONTEXT_EDGE_TYPES = (1, 2)   # the edges from context nodes, which Config.context=False drops
@@ -348,30 +348,6 @@ class Config:
         return self
 
 
-def check_fields(config, rules):
-    """Raise ConfigError for the first field of `config` that breaks its rule, in the order of
-    `rules`, [(field, holds (a predicate on its value), expected)]; else return config."""
-    for field, holds, expected in rules:
-        if not holds(getattr(config, field)):
-            raise ConfigError(field, getattr(config, field), expected)
-    return config
-
-
-def whole(value):
-    """Whether a configuration value is a whole number (and not a bool)."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def number(value):
-    """Whether a configuration value is a finite number (and not a bool)."""
-    return isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and bool(np.isfinite(value))
-
-
-def widths(value, least):
-    """Whether a configuration value is a tuple of at least `least` layer widths, each >= 1."""
-    return isinstance(value, tuple) and len(value) >= least and all(whole(w) and w >= 1 for w in value)
-
-
 CONFIGS = {
     # Half the authors' weights (263k), narrower where the time goes (the edge MLPs;
     # docs/boids_results.md); the mean over incoming edges, which serves any swarm size where the
@@ -447,7 +423,7 @@ def mlp_layers(params, prefix, count):
     return [(params[f"{prefix}.{i}.W"], params[f"{prefix}.{i}.b"]) for i in range(count)]
 
 
-# ---- 3. The graph ------------------------------------------------------------------------------
+# ---- 3. The graph --------------------------------------------------------------------------------
 
 def _nodes(node_kind):
     """A layout's node indices: (agents, context, obstacles, position), where position[n] is node
@@ -542,85 +518,7 @@ class Graph:
         return top
 
 
-@dataclasses.dataclass(frozen=True)
-class BatchGraph:
-    """The edges of a batch whose windows share their nodes but not their edges (the chaser's
-    chase graphs, who sees whom among robots): every edge in one flat list, from node flat_src[t][e]
-    of the batch's B*N nodes to agent flat_dst[t][e] of its B*A agents, window by window, with
-    sparse matrices that sum along them. It answers the graph step's questions as Graph does.
-    """
-    node_kind: np.ndarray     # (N,)
-    edge_type: np.ndarray     # (B, N, N), each window's edge_type[src, dst]
-    agents: np.ndarray
-    context: np.ndarray
-    obstacles: np.ndarray
-    flat_src: dict            # t -> (E,)
-    flat_dst: dict            # t -> (E,)
-    into_agents: dict         # t -> (B*A, E) sparse one-hot
-    mean_into: dict           # t -> (B*A, E) sparse, one-hot / in-degree
-    from_nodes: dict          # t -> (B*N, E) sparse one-hot
-
-    @classmethod
-    def from_edge_types(cls, node_kind, edge_type, dtype=np.float32):
-        """The batch graph of windows that share node_kind (N,) but each have their own edges,
-        edge_type (B, N, N)."""
-        from scipy import sparse
-        node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
-        (B, N, _), (agents, context, obstacles, position) = edge_type.shape, _nodes(node_kind)
-        A = len(agents)
-        flat_src, flat_dst, into_agents, mean_into, from_nodes = {}, {}, {}, {}, {}
-        for t in EDGE_TYPES:
-            window, src, dst = np.nonzero(edge_type == t)                                  # (E,) each
-            flat_src[t], flat_dst[t] = window * N + src, window * A + position[dst]
-            edges, ones = np.arange(len(src)), np.ones(len(src), dtype=dtype)
-            into_agents[t] = sparse.csr_matrix((ones, (flat_dst[t], edges)), shape=(B * A, len(edges)))
-            degree = np.maximum(np.bincount(flat_dst[t], minlength=B * A), 1)
-            mean_into[t] = sparse.csr_matrix(((1 / degree[flat_dst[t]]).astype(dtype), (flat_dst[t], edges)),
-                                             shape=(B * A, len(edges)))
-            from_nodes[t] = sparse.csr_matrix((ones, (flat_src[t], edges)), shape=(B * N, len(edges)))
-        return cls(node_kind, edge_type, agents, context, obstacles, flat_src, flat_dst, into_agents, mean_into,
-                   from_nodes)
-
-    @property
-    def windows(self):
-        return len(self.edge_type)
-
-    def has(self, t):
-        return len(self.flat_src[t]) > 0
-
-    def part(self, start, stop):
-        """The batch graph of windows start .. stop - 1 alone (a micro-batch of this batch)."""
-        return BatchGraph.from_edge_types(self.node_kind, self.edge_type[start:stop],
-                                          self.into_agents[EDGE_TYPES[0]].dtype)
-
-    def from_sources(self, x, t):                                  # (B, N, H) -> (E, H)
-        return np.take(x.reshape(-1, x.shape[-1]), self.flat_src[t], axis=0)
-
-    def from_destinations(self, x_agents, t):                      # (B, A, H) -> (E, H)
-        return np.take(x_agents.reshape(-1, x_agents.shape[-1]), self.flat_dst[t], axis=0)
-
-    def _collect(self, t, aggregation):
-        return self.into_agents[t] if aggregation == "sum" else self.mean_into[t]
-
-    def into_destinations(self, messages, t, aggregation):         # (E, H) -> (B, A, H)
-        return np.asarray(self._collect(t, aggregation) @ messages).reshape(self.windows, len(self.agents), -1)
-
-    def sources_backward(self, d_edges, t):                        # (E, H) -> (B, N, H)
-        return np.asarray(self.from_nodes[t] @ d_edges).reshape(self.windows, -1, d_edges.shape[-1])
-
-    def destinations_backward(self, d_edges, t):                   # (E, H) -> (B, A, H)
-        return np.asarray(self.into_agents[t] @ d_edges).reshape(self.windows, len(self.agents), -1)
-
-    def into_destinations_backward(self, d_summed, t, aggregation):   # (B, A, H) -> (E, H)
-        return np.asarray(self._collect(t, aggregation).T @ d_summed.reshape(-1, d_summed.shape[-1]))
-
-    def max_into(self, values, t):                                 # (E,) -> (B, A)
-        top = np.full(self.windows * len(self.agents), -np.inf, dtype=values.dtype)
-        np.maximum.at(top, self.flat_dst[t], values)
-        return top.reshape(self.windows, len(self.agents))
-
-
-# ---- 4. The graph step: forward and backward ---------------------------------------------------
+# ---- 4. The graph step: forward and backward -----------------------------------------------------
 
 def messages_forward(h, h_agents, layers, graph, t, dropout_p=0.0, rng=None, active=False):
     """Messages along the edges of type t: MLP_t([h_src, h_dst]) for every edge src -> dst.
@@ -793,7 +691,7 @@ def step_backward(d_prediction, cache):
     return d_window, grads
 
 
-# ---- 5. Rollout: predict many steps, backpropagate through all of them -------------------------
+# ---- 5. Rollout: predict many steps, backpropagate through all of them ---------------------------
 
 def rollout_forward(window, params, config, graph, scales, steps, context=None, rng=None,
                     active=False, keep=True, input_noise=0.0):
@@ -853,7 +751,7 @@ def rollout_backward(d_predictions, cache, d_penalty=0.0):
     return config.rollout_begin_backward(d_window, grads, c_begin, d_penalty)
 
 
-# ---- 6. Loss, penalty and optimizer -------------------------------------------------------------
+# ---- 6. Loss, penalty and optimizer --------------------------------------------------------------
 
 def mse_forward(predictions, targets, skip):
     """Mean squared error divided by the natural skip: the paper's normalised MSE.
@@ -907,7 +805,7 @@ def adam_update(params, grads, state, lr, beta1=0.9, beta2=0.999, eps=1e-8):
         p[np.abs(p) < np.finfo(p.dtype).tiny] = 0
 
 
-# ---- 7. Windows and splits ---------------------------------------------------------------------
+# ---- 7. Windows and splits -----------------------------------------------------------------------
 # A window is (episode, start): states start..start+W-1 in, start+W..start+W+P-1 as targets. Only
 # these index pairs are ever stored; the states of a batch are gathered when it is needed.
 
@@ -934,85 +832,6 @@ def gather(states, index, window, horizon):
     steps = index[:, 1:] + np.arange(window + horizon)             # (B, W + P)
     chunk = states[index[:, :1], steps]                            # (B, W + P, N, 4)
     return chunk[:, :window], chunk[:, window:]
-
-
-def graph_groups(data):
-    """Episodes grouped by node layout (node kinds and edges): [(Graph, episode indices)]."""
-    E, _, N, _ = data["states"].shape
-    kinds = node_kinds(data)
-    edges = np.broadcast_to(data["edge_type"], (E, N, N)).reshape(E, N * N)
-    layouts, which = np.unique(np.concatenate([kinds, edges], axis=1), axis=0, return_inverse=True)
-    return [(Graph.build(layout[:N], layout[N:].reshape(N, N)), np.flatnonzero(which.ravel() == g))
-            for g, layout in enumerate(layouts)]
-
-
-@dataclasses.dataclass(frozen=True)
-class Shape:
-    """The episodes of one swarm shape (the same nodes and node kinds), whatever their edges:
-    windows of these episodes can share a batch."""
-    graphs: list              # one Graph per edge layout among them
-    edges: np.ndarray         # (L, N, N) the edge types of each layout
-    members: np.ndarray       # episode indices
-    layout: np.ndarray        # (E,) each episode's place in `graphs`, -1 if not of this shape
-
-    def graph(self, rows):
-        """The graph of a batch of windows `rows` (B, 2) of these episodes: their layout's Graph
-        when they share one, else a BatchGraph of each window's edges."""
-        which = self.layout[rows[:, 0]]
-        if (which == which[0]).all():
-            return self.graphs[which[0]]
-        return BatchGraph.from_edge_types(self.graphs[0].node_kind, self.edges[which])
-
-
-def shape_groups(data):
-    """A file's episodes by swarm shape: [Shape], the graph_groups() of one shape in each."""
-    shapes = {}
-    for graph, members in graph_groups(data):
-        shapes.setdefault(graph.node_kind.tobytes(), []).append((graph, members))
-    result = []
-    for layouts in shapes.values():
-        layout = np.full(len(data["states"]), -1)
-        for i, (_, members) in enumerate(layouts):
-            layout[members] = i
-        result.append(Shape([g for g, _ in layouts], np.stack([g.edge_type for g, _ in layouts]),
-                            np.sort(np.concatenate([m for _, m in layouts])), layout))
-    return result
-
-
-def shape_batches(shapes, index, batch):
-    """The windows `index` (K, 2) in batches of at most `batch`, each within one swarm shape and
-    in the order of `index`: yields (graph, rows)."""
-    for shape in shapes:
-        rows = index[np.isin(index[:, 0], shape.members)]
-        for i in range(0, len(rows), batch):
-            yield shape.graph(rows[i:i + batch]), rows[i:i + batch]
-
-
-def node_kinds(data):
-    """Every episode's node kinds, (E, N), whichever of the two forms the file gave."""
-    E, _, N, _ = data["states"].shape
-    return np.broadcast_to(data["node_kind"], (E, N))
-
-
-def _agent_mask(data):
-    return node_kinds(data) == ep.AGENT
-
-
-def measure_scales(data, episodes, dtype=np.float32):
-    """Scales from the (training) episodes given, or lists of them, one per file."""
-    if not isinstance(data, (list, tuple)):
-        data, episodes = [data], [episodes]
-    flats, changes = [], []
-    for one, chosen in zip(data, episodes):
-        states = one["states"][chosen].astype(np.float64)          # (E', T, N, 4)
-        agents = _agent_mask(one)[chosen]                          # (E', N)
-        changes.append(np.diff(states, axis=1).transpose(0, 2, 1, 3)[agents].reshape(-1, 4))   # (agent-steps, 4)
-        flats.append(states.reshape(-1, 4))
-    flat, change = np.concatenate(flats), np.concatenate(changes)
-    floor = 1e-6
-    return Scales(flat.mean(0).astype(dtype), np.maximum(flat.std(0), floor).astype(dtype),
-                  np.maximum(np.sqrt((change ** 2).mean(0)), floor).astype(dtype),
-                  float(max((change ** 2).mean(), floor)), float(data[0]["dt"]))
 
 
 # ---- 8. Training ---------------------------------------------------------------------------------
@@ -1094,12 +913,6 @@ def _batches(parts, config, horizon, batch, rng):
     return [batches[i] for i in order]
 
 
-def clock(seconds):
-    """Seconds as minutes and seconds, e.g. 4m07s (progress lines, logs)."""
-    minutes, seconds = divmod(int(seconds), 60)
-    return f"{minutes}m{seconds:02d}s"
-
-
 def _stages(config, epoch_scale, steps):
     """The curriculum as [(horizon, epochs, batch, lr)]: stages whose horizon fits in `steps`."""
     return [(h, max(1, round(n * epoch_scale)), b, lr) for h, n, b, lr in
@@ -1112,11 +925,6 @@ class Part:
     states: np.ndarray                 # (E, T, N, 4)
     split: dict                        # "train", "val", "test" -> episode indices
     shapes: list                       # shape_groups(data)
-
-
-def _as_files(data):
-    """One episode dict, or a list of them (files of different swarm sizes): always a list."""
-    return list(data) if isinstance(data, (list, tuple)) else [data]
 
 
 def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, max_minutes=None,
@@ -1134,18 +942,7 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     """
     files = _as_files(data)
     config = config.for_data(files).check()
-    steps = [one["states"].shape[1] for one in files]
-    T = min(steps)
-    if T < config.window + 1:
-        raise ValueError(f"episodes of {T} steps: expected at least {config.window + 1} "
-                         f"(a window of {config.window} and one step to predict)")
-    if not _stages(config, epoch_scale, T):
-        raise ValueError(f"horizons {' '.join(map(str, config.horizons))}: none fits in episodes of {T} steps "
-                         f"(a window of {config.window} and the horizon); expected at most {T - config.window}")
-    dts = sorted({float(one["dt"]) for one in files})
-    if config.readout == "kinematic" and len(dts) > 1:
-        raise ValueError(f"readout 'kinematic' moves positions by dt x velocity: expected files of one dt, "
-                         f"not {', '.join(map(str, dts))} (or train with --readout change)")
+    dts = _check_files(files, config, epoch_scale)
     rng = np.random.default_rng(seed)
     splits = [split_episodes(len(one["states"]), split_seed) for one in files]
     known = [{"data": fingerprint(one), "data_meta": one.get("meta", {}),
@@ -1161,23 +958,9 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
         info["more_files"] = known[1:]
     model = Model({k: v.copy() for k, v in params.items()}, config, scales, info)
     state = TrainingState(params, {}, rng, best_params=model.params)   # the best so far: the start
-    dropped = [h for h in config.horizons if h > T - config.window]
-    if dropped:
-        log(f"note: episodes of {T} steps fit horizons up to {T - config.window}; the stages at horizon "
-            f"{', '.join(map(str, dropped))} are left out")
-    count = lambda key: sum(len(split[key]) for split in splits)
-    counts = ", ".join(f"{n} agents" for n in _agent_counts(files))
-    sizes = f" in {len(files)} files ({counts})" if len(files) > 1 else ""
-    log(f"training {sum(p.size for p in model.params.values()):,} weights on {count('train')} episodes{sizes} "
-        f"({count('val')} validation, {count('test')} test held out), "
-        f"{len(_stages(config, epoch_scale, T))} stages, seed {seed}, split seed {split_seed}")
+    for line in _start_lines(model, files, splits):
+        log(line)
     return _run_curriculum(files, model, state, out, max_minutes, log)
-
-
-def _agent_counts(files):
-    """The number of agents in each file's first episode."""
-    first_kinds = [np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])[0] for one in files]
-    return [int((kinds == ep.AGENT).sum()) for kinds in first_kinds]
 
 
 def _validation_score(model, parts, val_indices, horizon):
@@ -1191,18 +974,6 @@ def _validation_score(model, parts, val_indices, horizon):
     if len(scores) == 1:
         return scores[0]
     return float(np.dot(scores, weights) / max(sum(weights), 1e-300))
-
-
-def _epoch_batches(parts, config, horizon, batch, state):
-    """This epoch's shuffled batches; an epoch a stop cut part-way gets the same batches again
-    (the generator's state at the epoch's start is kept), so that resuming continues it exactly."""
-    if state.batch == 0:
-        state.epoch_rng = state.rng.bit_generator.state
-        return _batches(parts, config, horizon, batch, state.rng)
-    now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
-    batches = _batches(parts, config, horizon, batch, state.rng)
-    state.rng.bit_generator.state = now
-    return batches
 
 
 def training_step(model, state, states, graph, index, horizon, lr, out):
@@ -1313,6 +1084,215 @@ def _non_finite(what, state, horizon, lr, out):
                         f"Try a smaller learning rate for that stage (--lr).")
 
 
+# ---- 9. What the loop reads: files, scales, swarm shapes and the graph of a batch ----------------
+
+def measure_scales(data, episodes, dtype=np.float32):
+    """Scales from the (training) episodes given, or lists of them, one per file."""
+    if not isinstance(data, (list, tuple)):
+        data, episodes = [data], [episodes]
+    flats, changes = [], []
+    for one, chosen in zip(data, episodes):
+        states = one["states"][chosen].astype(np.float64)          # (E', T, N, 4)
+        agents = _agent_mask(one)[chosen]                          # (E', N)
+        changes.append(np.diff(states, axis=1).transpose(0, 2, 1, 3)[agents].reshape(-1, 4))   # (agent-steps, 4)
+        flats.append(states.reshape(-1, 4))
+    flat, change = np.concatenate(flats), np.concatenate(changes)
+    floor = 1e-6
+    return Scales(flat.mean(0).astype(dtype), np.maximum(flat.std(0), floor).astype(dtype),
+                  np.maximum(np.sqrt((change ** 2).mean(0)), floor).astype(dtype),
+                  float(max((change ** 2).mean(), floor)), float(data[0]["dt"]))
+
+
+def clock(seconds):
+    """Seconds as minutes and seconds, e.g. 4m07s (progress lines, logs)."""
+    minutes, seconds = divmod(int(seconds), 60)
+    return f"{minutes}m{seconds:02d}s"
+
+
+def _as_files(data):
+    """One episode dict, or a list of them (files of different swarm sizes): always a list."""
+    return list(data) if isinstance(data, (list, tuple)) else [data]
+
+
+def _check_files(files, config, epoch_scale):
+    """Raise ValueError if the files' episodes cannot train `config`; else their dts, sorted."""
+    T = min(one["states"].shape[1] for one in files)
+    if T < config.window + 1:
+        raise ValueError(f"episodes of {T} steps: expected at least {config.window + 1} "
+                         f"(a window of {config.window} and one step to predict)")
+    if not _stages(config, epoch_scale, T):
+        raise ValueError(f"horizons {' '.join(map(str, config.horizons))}: none fits in episodes of {T} steps "
+                         f"(a window of {config.window} and the horizon); expected at most {T - config.window}")
+    dts = sorted({float(one["dt"]) for one in files})
+    if config.readout == "kinematic" and len(dts) > 1:
+        raise ValueError(f"readout 'kinematic' moves positions by dt x velocity: expected files of one dt, "
+                         f"not {', '.join(map(str, dts))} (or train with --readout change)")
+    return dts
+
+
+def _start_lines(model, files, splits):
+    """What a training says first: a note on the stages that do not fit the episodes, if any, and
+    the weights, episodes, stages and seeds."""
+    config, info = model.config, model.info
+    T = min(one["states"].shape[1] for one in files)
+    dropped = [h for h in config.horizons if h > T - config.window]
+    note = [f"note: episodes of {T} steps fit horizons up to {T - config.window}; the stages at horizon "
+            f"{', '.join(map(str, dropped))} are left out"] if dropped else []
+    count = lambda key: sum(len(split[key]) for split in splits)
+    counts = ", ".join(f"{n} agents" for n in _agent_counts(files))
+    sizes = f" in {len(files)} files ({counts})" if len(files) > 1 else ""
+    return note + [f"training {sum(p.size for p in model.params.values()):,} weights on {count('train')} "
+                   f"episodes{sizes} ({count('val')} validation, {count('test')} test held out), "
+                   f"{len(_stages(config, info['epoch_scale'], T))} stages, seed {info['seed']}, "
+                   f"split seed {info['split_seed']}"]
+
+
+def _agent_counts(files):
+    """The number of agents in each file's first episode."""
+    first_kinds = [np.asarray(one["node_kind"]).reshape(-1, one["states"].shape[2])[0] for one in files]
+    return [int((kinds == ep.AGENT).sum()) for kinds in first_kinds]
+
+
+def graph_groups(data):
+    """Episodes grouped by node layout (node kinds and edges): [(Graph, episode indices)]."""
+    E, _, N, _ = data["states"].shape
+    kinds = node_kinds(data)
+    edges = np.broadcast_to(data["edge_type"], (E, N, N)).reshape(E, N * N)
+    layouts, which = np.unique(np.concatenate([kinds, edges], axis=1), axis=0, return_inverse=True)
+    return [(Graph.build(layout[:N], layout[N:].reshape(N, N)), np.flatnonzero(which.ravel() == g))
+            for g, layout in enumerate(layouts)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Shape:
+    """The episodes of one swarm shape (the same nodes and node kinds), whatever their edges:
+    windows of these episodes can share a batch."""
+    graphs: list              # one Graph per edge layout among them
+    edges: np.ndarray         # (L, N, N) the edge types of each layout
+    members: np.ndarray       # episode indices
+    layout: np.ndarray        # (E,) each episode's place in `graphs`, -1 if not of this shape
+
+    def graph(self, rows):
+        """The graph of a batch of windows `rows` (B, 2) of these episodes: their layout's Graph
+        when they share one, else a BatchGraph of each window's edges."""
+        which = self.layout[rows[:, 0]]
+        if (which == which[0]).all():
+            return self.graphs[which[0]]
+        return BatchGraph.from_edge_types(self.graphs[0].node_kind, self.edges[which])
+
+
+def shape_groups(data):
+    """A file's episodes by swarm shape: [Shape], the graph_groups() of one shape in each."""
+    shapes = {}
+    for graph, members in graph_groups(data):
+        shapes.setdefault(graph.node_kind.tobytes(), []).append((graph, members))
+    result = []
+    for layouts in shapes.values():
+        layout = np.full(len(data["states"]), -1)
+        for i, (_, members) in enumerate(layouts):
+            layout[members] = i
+        result.append(Shape([g for g, _ in layouts], np.stack([g.edge_type for g, _ in layouts]),
+                            np.sort(np.concatenate([m for _, m in layouts])), layout))
+    return result
+
+
+def shape_batches(shapes, index, batch):
+    """The windows `index` (K, 2) in batches of at most `batch`, each within one swarm shape and
+    in the order of `index`: yields (graph, rows)."""
+    for shape in shapes:
+        rows = index[np.isin(index[:, 0], shape.members)]
+        for i in range(0, len(rows), batch):
+            yield shape.graph(rows[i:i + batch]), rows[i:i + batch]
+
+
+def node_kinds(data):
+    """Every episode's node kinds, (E, N), whichever of the two forms the file gave."""
+    E, _, N, _ = data["states"].shape
+    return np.broadcast_to(data["node_kind"], (E, N))
+
+
+def _agent_mask(data):
+    return node_kinds(data) == ep.AGENT
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchGraph:
+    """The edges of a batch whose windows share their nodes but not their edges (the chaser's
+    chase graphs, who sees whom among robots): every edge in one flat list, from node flat_src[t][e]
+    of the batch's B*N nodes to agent flat_dst[t][e] of its B*A agents, window by window, with
+    sparse matrices that sum along them. It answers the graph step's questions as Graph does.
+    """
+    node_kind: np.ndarray     # (N,)
+    edge_type: np.ndarray     # (B, N, N), each window's edge_type[src, dst]
+    agents: np.ndarray
+    context: np.ndarray
+    obstacles: np.ndarray
+    flat_src: dict            # t -> (E,)
+    flat_dst: dict            # t -> (E,)
+    into_agents: dict         # t -> (B*A, E) sparse one-hot
+    mean_into: dict           # t -> (B*A, E) sparse, one-hot / in-degree
+    from_nodes: dict          # t -> (B*N, E) sparse one-hot
+
+    @classmethod
+    def from_edge_types(cls, node_kind, edge_type, dtype=np.float32):
+        """The batch graph of windows that share node_kind (N,) but each have their own edges,
+        edge_type (B, N, N)."""
+        from scipy import sparse
+        node_kind, edge_type = np.asarray(node_kind), np.asarray(edge_type)
+        (B, N, _), (agents, context, obstacles, position) = edge_type.shape, _nodes(node_kind)
+        A = len(agents)
+        flat_src, flat_dst, into_agents, mean_into, from_nodes = {}, {}, {}, {}, {}
+        for t in EDGE_TYPES:
+            window, src, dst = np.nonzero(edge_type == t)                                  # (E,) each
+            flat_src[t], flat_dst[t] = window * N + src, window * A + position[dst]
+            edges, ones = np.arange(len(src)), np.ones(len(src), dtype=dtype)
+            into_agents[t] = sparse.csr_matrix((ones, (flat_dst[t], edges)), shape=(B * A, len(edges)))
+            degree = np.maximum(np.bincount(flat_dst[t], minlength=B * A), 1)
+            mean_into[t] = sparse.csr_matrix(((1 / degree[flat_dst[t]]).astype(dtype), (flat_dst[t], edges)),
+                                             shape=(B * A, len(edges)))
+            from_nodes[t] = sparse.csr_matrix((ones, (flat_src[t], edges)), shape=(B * N, len(edges)))
+        return cls(node_kind, edge_type, agents, context, obstacles, flat_src, flat_dst, into_agents, mean_into,
+                   from_nodes)
+
+    @property
+    def windows(self):
+        return len(self.edge_type)
+
+    def has(self, t):
+        return len(self.flat_src[t]) > 0
+
+    def part(self, start, stop):
+        """The batch graph of windows start .. stop - 1 alone (a micro-batch of this batch)."""
+        return BatchGraph.from_edge_types(self.node_kind, self.edge_type[start:stop],
+                                          self.into_agents[EDGE_TYPES[0]].dtype)
+
+    def from_sources(self, x, t):                                  # (B, N, H) -> (E, H)
+        return np.take(x.reshape(-1, x.shape[-1]), self.flat_src[t], axis=0)
+
+    def from_destinations(self, x_agents, t):                      # (B, A, H) -> (E, H)
+        return np.take(x_agents.reshape(-1, x_agents.shape[-1]), self.flat_dst[t], axis=0)
+
+    def _collect(self, t, aggregation):
+        return self.into_agents[t] if aggregation == "sum" else self.mean_into[t]
+
+    def into_destinations(self, messages, t, aggregation):         # (E, H) -> (B, A, H)
+        return np.asarray(self._collect(t, aggregation) @ messages).reshape(self.windows, len(self.agents), -1)
+
+    def sources_backward(self, d_edges, t):                        # (E, H) -> (B, N, H)
+        return np.asarray(self.from_nodes[t] @ d_edges).reshape(self.windows, -1, d_edges.shape[-1])
+
+    def destinations_backward(self, d_edges, t):                   # (E, H) -> (B, A, H)
+        return np.asarray(self.into_agents[t] @ d_edges).reshape(self.windows, len(self.agents), -1)
+
+    def into_destinations_backward(self, d_summed, t, aggregation):   # (B, A, H) -> (E, H)
+        return np.asarray(self._collect(t, aggregation).T @ d_summed.reshape(-1, d_summed.shape[-1]))
+
+    def max_into(self, values, t):                                 # (E,) -> (B, A)
+        top = np.full(self.windows * len(self.agents), -np.inf, dtype=values.dtype)
+        np.maximum.at(top, self.flat_dst[t], values)
+        return top.reshape(self.windows, len(self.agents))
+
+
 def evaluate_windows(model, states, index, horizon, shapes, batch=512):
     """Normalised MSE of the model's `horizon`-step rollouts on the windows `index` (K, 2) of
     episodes of these shapes (shape_groups)."""
@@ -1326,7 +1306,7 @@ def evaluate_windows(model, states, index, horizon, shapes, batch=512):
     return total / max(count, 1) / model.scales.skip
 
 
-# ---- 9. Resuming, fine-tuning and checkpoint files ---------------------------------------------
+# ---- 10. Resuming, fine-tuning and checkpoint files ----------------------------------------------
 
 def resume(path, data, max_minutes=None, log=print, kinds=None):
     """Go on with the training whose checkpoint is `path`, on the file(s) it was trained on, in the
@@ -1346,6 +1326,18 @@ def resume(path, data, max_minutes=None, log=print, kinds=None):
         + (f", batch {state.batch + 1}" if state.batch else "")
         + f" ({state.done:,} window-steps done, best validation score {state.best:.4f})")
     return _run_curriculum(files, model, state, path, max_minutes, log)
+
+
+def _epoch_batches(parts, config, horizon, batch, state):
+    """This epoch's shuffled batches; an epoch a stop cut part-way gets the same batches again
+    (the generator's state at the epoch's start is kept), so that resuming continues it exactly."""
+    if state.batch == 0:
+        state.epoch_rng = state.rng.bit_generator.state
+        return _batches(parts, config, horizon, batch, state.rng)
+    now, state.rng.bit_generator.state = state.rng.bit_generator.state, state.epoch_rng
+    batches = _batches(parts, config, horizon, batch, state.rng)
+    state.rng.bit_generator.state = now
+    return batches
 
 
 def _fine_tuning_start(init, config, dts):
@@ -1512,6 +1504,32 @@ def load_training_state(path, kinds=None):
     has_own_best = any(key.startswith("resume/best/") for key in arrays)
     state.best_params = _weights(path, arrays, "resume/best/", expected) if has_own_best else model.params
     return model, state
+
+
+# ---- 11. Checking configuration values -----------------------------------------------------------
+
+def check_fields(config, rules):
+    """Raise ConfigError for the first field of `config` that breaks its rule, in the order of
+    `rules`, [(field, holds (a predicate on its value), expected)]; else return config."""
+    for field, holds, expected in rules:
+        if not holds(getattr(config, field)):
+            raise ConfigError(field, getattr(config, field), expected)
+    return config
+
+
+def whole(value):
+    """Whether a configuration value is a whole number (and not a bool)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def number(value):
+    """Whether a configuration value is a finite number (and not a bool)."""
+    return isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and bool(np.isfinite(value))
+
+
+def widths(value, least):
+    """Whether a configuration value is a tuple of at least `least` layer widths, each >= 1."""
+    return isinstance(value, tuple) and len(value) >= least and all(whole(w) and w >= 1 for w in value)
 
 
 if __name__ == "__main__":

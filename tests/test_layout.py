@@ -80,3 +80,28 @@ def test_the_checks_refuse_what_they_are_for():
     assert reaches_in(source, {"swarmnet", "cli"}) == [("swarmnet", "_batches"), ("cli", "main")]
     upwards = ast.parse("import experiments\nif __name__ == '__main__':\n    import cli\n")
     assert imported(upwards, set(ORDER)) == {"experiments": "experiments"}
+
+
+READING_PATH = 1100
+# What a reader of swarmnet.py came for, all within its first READING_PATH lines, in this order.
+THE_MODEL = ("dense_forward", "dense_backward", "conv_time_backward", "Config", "Graph", "step_forward", "step_backward",
+             "rollout_forward", "rollout_backward", "mse_forward", "adam_update", "window_index", "train",
+             "training_step", "_run_curriculum")
+
+
+def reading_path(source):
+    """(lines before the first section after the training loop, [top-level names in them])."""
+    lines = source.split("\n")
+    end = next(i for i, line in enumerate(lines) if re.match(r"# ---- 9\. ", line))
+    names = [node.name for node in ast.parse(source).body if hasattr(node, "name") and node.lineno <= end]
+    return end, names
+
+
+def test_the_model_reads_in_one_sitting_from_the_layers_to_the_training_loop():
+    with open(os.path.join(ROOT, "swarmnet.py"), encoding="utf-8") as f:
+        length, names = reading_path(f.read())
+    assert length <= READING_PATH
+    assert [name for name in names if name in THE_MODEL] == list(THE_MODEL)
+    assert not {"save_checkpoint", "resume", "BatchGraph", "evaluate_windows"} & set(names)   # after the loop
+    padded = "def train():\n    pass\n" + "\n" * READING_PATH + "# ---- 9. After\ndef resume():\n    pass\n"
+    assert reading_path(padded) == (READING_PATH + 2, ["train"])       # the negative control: too long
