@@ -66,6 +66,9 @@ SCALES = {
                   about="seconds; for the tests only (its numbers mean nothing)"),
     "small": Scale(episodes=1000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(1000, 2000, 4000, 8000),
                    test_episodes=500, about="each experiment within about two hours on two cores with --seeds 1"),
+    "hour": Scale(episodes=20000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(4000, 8000, 16000),
+                  test_episodes=2000, about="20 times the small scale's data: about an hour of one thread for each "
+                                            "SwarmNet on 5 agents (like-for-like)"),
     "paper": Scale(episodes=50000, epochs=sn.Config.epochs, horizons=sn.Config.horizons,
                    samples=(1000, 2000, 5000, 10000, 20000, 50000, 100000), test_episodes=5000,
                    size_episodes=1000, tune_episodes=5000, tune_horizons=sn.Config.horizons, tune_epochs=(2, 1, 1, 1),
@@ -491,6 +494,25 @@ def chaser_steps(work, scale, seeds):
     return steps, plan
 
 
+LIKE_ROWS = {"boids": "Boids", "social": "Helbing", "chaser-chase": "Chaser, given the chase graph (the paper's)",
+             "chaser-all-pairs": "Chaser, given every agent pair"}
+
+
+def like_steps(work, scale, seeds):
+    """Table I's SwarmNet (Context) like for like on the authors' variant: Boids, Helbing, and the
+    chaser given each episode's chase graph as the paper's was, beside it given every agent pair."""
+    steps, plan = [], {}
+    for row in LIKE_ROWS:
+        simulator, _, graph = row.partition("-")
+        data = data_step(work, simulator, "authors", scale.episodes, 0, graph="chase" if graph == "chase" else "all")
+        steps.append(data)
+        for seed in range(seeds):
+            train = train_step(work, "swarmnet", data.out, scale.episodes, seed, scale)
+            steps += [train, eval_step(train.out, data.out, HORIZONS)]
+            plan.setdefault(row, []).append(steps[-1].out)
+    return steps, plan
+
+
 # What might hold SwarmNet back on Helbing, each one change to Table I's training (a row of `helbing`):
 # (the row, what it changes, times the scale's episodes, times its epochs at horizon 1, Config changes).
 HELBING_ROWS = (("default", "Table I's SwarmNet (Context)", 1, 1, ()),
@@ -657,6 +679,25 @@ def helbing_report(plan, results):
     return {"rows": rows, "labels": labels}, lines
 
 
+def like_report(plan, results):
+    rows = {row: rows_from_tables({"swarmnet": [results[p] for p in paths]}, HORIZONS) for row, paths in plan.items()}
+    reference = paper.TABLE1["swarmnet"]
+    lines = ["# Table I like for like: SwarmNet (Context) on the authors' variant, against the paper", ""]
+    for convention in ("authors", "ours"):
+        cells = []
+        for row, label in LIKE_ROWS.items():
+            simulator = row.partition("-")[0]
+            paper_cells = reference[simulator] if convention == "authors" and row != "chaser-all-pairs" else {}
+            cells += [[f"{label}: {NAMES[method]}" if method != "swarmnet" else label]
+                      + [_cell(rows[row][method][convention][h], paper_cells.get(h) if method == "swarmnet" else None)
+                         for h in HORIZONS]
+                      for method in ("swarmnet",) + (BASELINE_ROWS if row != "chaser-all-pairs" else ())]
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}"
+                             + (" (the paper's SwarmNet (Context) in brackets)" if convention == "authors" else ""),
+                             ["swarm"] + [f"{h} steps" for h in HORIZONS], cells)
+    return {"rows": rows, "paper": {"swarmnet": reference}}, lines
+
+
 SIZE_ROWS = {"single": "trained on 5 agents", "mix": "trained on the mix of 3-20",
              "single_tuned": "5 agents, fine-tuned on that size", "mix_tuned": "the mix, fine-tuned on that size",
              "constant_velocity": "constant velocity"}
@@ -700,6 +741,8 @@ EXPERIMENTS = {
                                             "(Context), and NRI, on the authors' Boids"),
     "chaser": (chaser_steps, chaser_report, "the chaser's SwarmNet (Context) given each episode's true chase "
                                             "graph, as the paper's was, and given every agent pair, both variants"),
+    "like-for-like": (like_steps, like_report, "Table I's SwarmNet (Context) like for like on the authors' variant: "
+                                               "Boids, Helbing, the chaser given its chase graph and given every pair"),
     "helbing": (helbing_steps, helbing_report, "what holds SwarmNet (Context) back on the authors' Helbing: "
                                                "one change to its training at a time, at horizons 1 to 40"),
     "samples": (samples_steps, samples_report, "the training-set-size figure: error against training "
@@ -823,7 +866,8 @@ def main(argv=None):
                                      epilog="`python experiments.py list` says what each experiment runs.")
     parser.add_argument("name", choices=list(EXPERIMENTS) + ["list"], help="the experiment to run, or list")
     parser.add_argument("--scale", choices=list(SCALES), default="small",
-                        help="tiny (tests), small (this machine; the default) or paper (the paper's data sizes)")
+                        help="tiny (tests), small (this machine; the default), hour (20 times small's data) or paper "
+                             "(the paper's data sizes)")
     parser.add_argument("--seeds", type=int, default=1, help="training seeds 0 .. N-1 (default 1); more "
                                                              "seeds later add only the missing trainings")
     parser.add_argument("--out", default="results", help="folder of NAME.json, NAME.md and work/ (default results)")

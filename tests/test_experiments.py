@@ -53,8 +53,9 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
                 "table2": [ex.NAMES[m] for m in list(paper.TABLE2) + ["copy_last", "constant_velocity"]],
                 "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values()),
                 "chaser": list(ex.CHASER_ROWS.values()) + [ex.NAMES[m] for m in ex.BASELINE_ROWS],
-                "helbing": [what for _, what, *_ in ex.HELBING_ROWS] + [ex.NAMES[m] for m in ex.BASELINE_ROWS]}[name]
-        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2}[name]
+                "helbing": [what for _, what, *_ in ex.HELBING_ROWS] + [ex.NAMES[m] for m in ex.BASELINE_ROWS],
+                "like-for-like": list(ex.LIKE_ROWS.values()) + [f"Helbing: {ex.NAMES[m]}" for m in ex.BASELINE_ROWS]}[name]
+        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2, "like-for-like": 2}[name]
         for row in rows:
             assert page.count(f"| {row} |") == tables, (name, row)
         assert f"python experiments.py {name} --scale tiny --seeds 1" in page
@@ -91,6 +92,21 @@ def test_chaser_trains_one_swarmnet_on_the_chase_graph_and_one_on_every_pair_of_
     with open(os.path.join(tiny, "chaser.md")) as f:
         page = f.read()
     assert page.count("(0.0152 ± 0.0002)") == 1 and page.count("(3.691 ± 0.042)") == 1   # like for like only
+
+
+def test_like_for_like_trains_swarmnet_on_each_swarm_of_the_authors_variant_the_chaser_on_both_graphs(tiny):
+    with open(os.path.join(tiny, "like-for-like.json")) as f:
+        record = json.load(f)
+    assert set(record["rows"]) == set(ex.LIKE_ROWS) and set(record["models"]) == {"swarmnet"}
+    assert all("'authors'" in c for c in record["commands"] if c.startswith("experiments.make_data"))
+    graphs = [c for c in record["commands"] if c.startswith("experiments.make_data") and "chaser" in c]
+    assert len(graphs) == 2 and sum("graph='chase'" in c for c in graphs) == 1
+    with open(os.path.join(tiny, "like-for-like.md")) as f:
+        page = f.read()
+    assert "| Helbing | " in page and "(0.0317 ± 0.0019)" in page and "(3.691 ± 0.042)" in page   # the paper's cells
+    every_pair = next(line for line in page.splitlines() if line.startswith("| Chaser, given every agent pair |"))
+    assert "(" not in every_pair                    # the paper's chaser knew its graph: no reference beside this row
+    assert ex.SCALES["hour"].episodes == 20 * ex.SCALES["small"].episodes
 
 
 def test_helbing_changes_one_thing_per_training_and_measures_all_on_one_fresh_test_file():

@@ -499,8 +499,9 @@ RESULTS_MD = {
 # The README and docs/experiments.md quote running times and a ratio of conventions beside
 # RESULTS.md's: (page, how the paragraph begins, its numbers in order).
 QUOTED_ELSEWHERE = [
-    ("README.md", "`--scale tiny|small|paper` (small)", [
-        1, 1, 2, in_two_workers(TABLE1_SEED1_TIME), 50000, paper_scale_hours("table1")]),
+    ("README.md", "`--scale tiny|small|hour|paper` (small)", [
+        1, 1, 2, in_two_workers(TABLE1_SEED1_TIME), ex.SCALES["hour"].episodes / ex.SCALES["small"].episodes, 50000,
+        paper_scale_hours("table1")]),
     ("README.md", "W is the paper's 7 for every model", [
         7, 5, ratio(t1("boids", CONTEXT, 40), t1("boids", CONTEXT, 40, convention="ours")), 40, 5]),
     ("docs/experiments.md", "`--scale small` is what this machine runs", [
