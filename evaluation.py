@@ -36,14 +36,16 @@ def _rollouts(model, states, shapes, episodes, horizon, batch):
     """Batch by batch, the `horizon`-step rollouts of every window of `episodes`: yields
     (graph, history (B, H, N, 4), future (B, P, N, 4), predictions (B, P, A, 4)), the history
     being the H = max(W, REFERENCE_WINDOW) states before the first predicted step, of which the
-    model reads the last W. Windows of one swarm shape share a batch whatever their edges."""
-    W = model.config.window
+    model reads the last W. Windows of one swarm shape share a batch whatever their edges. No
+    model (None): the same windows, predictions None."""
+    W = REFERENCE_WINDOW if model is None else model.config.window
     H = max(W, REFERENCE_WINDOW)
     index = sn.window_index(np.unique(episodes), states.shape[1], H, horizon)
     for graph, rows in sn.shape_batches(shapes, index, batch):
         history, future = sn.gather(states, rows, H, horizon)
-        predictions, _ = sn.rollout_forward(history[:, H - W:], model.params, model.config, graph, model.scales,
-                                            horizon, future[:, :, graph.context], keep=False)
+        predictions = None if model is None else sn.rollout_forward(
+            history[:, H - W:], model.params, model.config, graph, model.scales, horizon,
+            future[:, :, graph.context], keep=False)[0]
         yield graph, history, future, predictions
 
 
@@ -66,48 +68,57 @@ def evaluate(model, data, episodes, horizons=(5, 40), batch=256):
 
     Returns {"episodes": n, "horizons": {P: {"windows": k, "ours": {method: figure, "skip": b},
     "authors": {method: figure, "skip": b_authors}}}} with methods swarmnet, copy_last and
-    constant_velocity.
+    constant_velocity; without a model (None), only the baselines.
     """
-    if model.config.readout == "kinematic" and not np.isclose(float(data["dt"]), model.scales.dt):
+    kinematic = model is not None and model.config.readout == "kinematic"
+    if kinematic and not np.isclose(float(data["dt"]), model.scales.dt):
         raise ValueError(f"the model moves positions by dt x velocity with the dt of its training data, "
                          f"{model.scales.dt}; these episodes have dt {float(data['dt'])}")
     states = np.asarray(data["states"], dtype=np.float32)
-    T = states.shape[1]
     episodes = np.asarray(episodes)
     skip = sn.measure_scales(data, episodes).skip
     shapes = sn.shape_groups(data)
+    history = REFERENCE_WINDOW if model is None else max(model.config.window, REFERENCE_WINDOW)
     table = {"episodes": len(episodes), "horizons": {}}
-    history = max(model.config.window, REFERENCE_WINDOW)
     for horizon in horizons:
-        if T < history + horizon:
+        if states.shape[1] < history + horizon:
             raise ValueError(f"a {horizon}-step evaluation needs episodes of at least "
-                             f"{history + horizon} steps; these have {T}")
-        agent_error = {name: 0.0 for name, _ in METHODS}          # squared error summed over agents
-        node_error = {name: 0.0 for name, _ in METHODS}           # ... over every node
-        agent_count = node_count = windows = 0
-        input_change = input_count = 0.0
-        for graph, window, future, predictions in _rollouts(model, states, shapes, episodes, horizon, batch):
-            truth = future.astype(np.float64)                          # (B, P, N, 4)
-            given = future.copy()                                      # SwarmNet is given the context
-            given[:, :, graph.agents] = predictions
-            copy, constant = baseline_predictions(window, horizon, float(data["dt"]))
-            for name, guess in (("swarmnet", given), ("copy_last", copy), ("constant_velocity", constant)):
-                error = (guess - truth) ** 2                           # (B, P, N, 4)
-                agent_error[name] += float(error[:, :, graph.agents].sum())
-                node_error[name] += float(error.sum())
-            agent_count += predictions.size
-            node_count += truth.size
-            change = np.diff(window[:, -REFERENCE_WINDOW:].astype(np.float64), axis=1)   # (B, 6, N, 4)
-            input_change += float(np.vdot(change, change))
-            input_count += change.size
-            windows += len(window)
-        skip_authors = max(input_change / max(input_count, 1), 1e-12)
+                             f"{history + horizon} steps; these have {states.shape[1]}")
+        errors = _horizon_errors(model, states, shapes, episodes, horizon, batch, float(data["dt"]))
+        agent_error, node_error, agent_count, node_count, windows, skip_authors = errors
         table["horizons"][horizon] = {
             "windows": windows,
             "ours": {**{name: e / max(agent_count, 1) / skip for name, e in agent_error.items()}, "skip": skip},
             "authors": {**{name: e / max(node_count, 1) / skip_authors for name, e in node_error.items()},
                         "skip": skip_authors}}
     return table
+
+
+def _horizon_errors(model, states, shapes, episodes, horizon, batch, dt):
+    """evaluate()'s sums at one horizon: (squared errors over the agents {method: sum}, ... over
+    every node, the agents' and the nodes' value counts, windows, b_authors)."""
+    methods = [name for name, _ in METHODS if model is not None or name != "swarmnet"]
+    agent_error, node_error = dict.fromkeys(methods, 0.0), dict.fromkeys(methods, 0.0)
+    agent_count = node_count = windows = 0
+    input_change = input_count = 0.0
+    for graph, window, future, predictions in _rollouts(model, states, shapes, episodes, horizon, batch):
+        truth = future.astype(np.float64)                              # (B, P, N, 4)
+        given = future.copy()                                          # SwarmNet is given the context
+        if predictions is not None:
+            given[:, :, graph.agents] = predictions
+        guesses = dict(zip(("swarmnet", "copy_last", "constant_velocity"),
+                           (given, *baseline_predictions(window, horizon, dt))))
+        for name in methods:
+            error = (guesses[name] - truth) ** 2                       # (B, P, N, 4)
+            agent_error[name] += float(error[:, :, graph.agents].sum())
+            node_error[name] += float(error.sum())
+        agent_count += future[:, :, graph.agents].size
+        node_count += truth.size
+        change = np.diff(window[:, -REFERENCE_WINDOW:].astype(np.float64), axis=1)   # (B, 6, N, 4)
+        input_change += float(np.vdot(change, change))
+        input_count += change.size
+        windows += len(window)
+    return agent_error, node_error, agent_count, node_count, windows, max(input_change / max(input_count, 1), 1e-12)
 
 
 def combine_tables(tables):

@@ -114,11 +114,11 @@ class Step:
         return f"experiments.{MAKERS[self.kind].__name__}({self.out!r}{given})"
 
 
-def make_data(out, simulator, variant, episodes, seed, agents=5, graph="all", log=print):
+def make_data(out, simulator, variant, episodes, seed, agents=5, graph="all", dt=0.3, log=print):
     """The episode file of `simulator` with its default obstacles and steps (sims.simulate); a
     chaser's with graph "chase" has each episode's chase graph as its edges (sims.with_chase_graph)."""
     started = time.perf_counter()
-    data = sims.simulate(simulator, episodes, agents=agents, seed=seed, variant=variant)
+    data = sims.simulate(simulator, episodes, agents=agents, seed=seed, variant=variant, dt=dt)
     ep.save(out, sims.with_chase_graph(data) if graph == "chase" else data)
     log(f"  wrote {out} in {sn.clock(time.perf_counter() - started)}")
 
@@ -159,19 +159,40 @@ def evaluate_on_sizes(out, models, sizes, horizons, episodes, seed=11, log=print
                 {"models": dict(zip(models, tables)), "plot": picture})
 
 
-MAKERS = {"data": make_data, "train": train_model, "eval": evaluate_model, "sizes": evaluate_on_sizes}
+def measure_walls(out, data, log=print):
+    """How much of the authors' social-force acceleration on `data`'s agents comes from the walls
+    (which are not nodes, so no model is told of them): |a - a without walls| / |a| per agent-step."""
+    episodes = ep.load(data)
+    states = np.asarray(episodes["states"], dtype=np.float64)
+    kind = np.asarray(episodes["node_kind"])
+    E, T, _, _ = states.shape
+    agents = states[:, :, kind == ep.AGENT].reshape(E * T, -1, 4)
+    goal = states[:, :, kind == ep.GOAL][:, :, 0, :2].reshape(E * T, 2)
+    obstacles = states[:, :, kind == ep.OBSTACLE, :2].reshape(E * T, -1, 2)
+    p = sims.AuthorsSocialParams()
+    walls_away = dataclasses.replace(p, wall=1e9)                  # the same rule with the walls out of reach
+    full, without = (sims.authors_social_acceleration(agents[..., :2], agents[..., 2:], goal, obstacles, q)
+                     for q in (p, walls_away))
+    share = np.linalg.norm(full - without, axis=-1) / np.maximum(np.linalg.norm(full, axis=-1), 1e-9)
+    _write_json(out, {"agent_steps": int(share.size), "mean": float(share.mean()),
+                      "p99.9": float(np.percentile(share, 99.9)), "above_1%": float((share > 0.01).mean())})
 
 
-def data_step(work, simulator, variant, episodes, seed, agents=5, graph="all"):
+MAKERS = {"data": make_data, "train": train_model, "eval": evaluate_model, "sizes": evaluate_on_sizes,
+          "walls": measure_walls}
+
+
+def data_step(work, simulator, variant, episodes, seed, agents=5, graph="all", dt=0.3):
     """The episode file of `simulator` (its default obstacles; 5 agents unless told; every pair of
-    agents as the graph, or the chaser's chase graph)."""
+    agents as the graph, or the chaser's chase graph; a state every 0.3 s, the authors', unless told)."""
     size = "" if agents == 5 else f"-a{agents}"
-    chase = graph == "chase"
-    out = os.path.join(work, f"{simulator}-{variant}{size}{'-chase' * chase}-{episodes}-seed{seed}.npz")
+    chase, other_dt = graph == "chase", dt != 0.3
+    out = os.path.join(work, f"{simulator}-{variant}{size}{'-chase' * chase}{f'-dt{dt}' * other_dt}-{episodes}"
+                             f"-seed{seed}.npz")
     args = dict(simulator=simulator, variant=variant, episodes=episodes, seed=seed, agents=agents)
-    return Step("data", out, {**args, **({"graph": graph} if chase else {})},
+    return Step("data", out, {**args, **({"graph": graph} if chase else {}), **({"dt": dt} if other_dt else {})},
                 label=f"{episodes:,} episodes of {SIMULATORS[simulator]} ({variant}, {agents} agents"
-                      f"{', the chase graph' * chase})")
+                      f"{', the chase graph' * chase}{f', every {dt} s' * other_dt})")
 
 
 def curriculum(arch, scale):
@@ -257,7 +278,7 @@ def run_step(step, log=print):
     ran = not _made(step)
     if ran:
         MAKERS[step.kind](step.out, **step.args, log=log)
-    if step.kind in ("eval", "sizes"):
+    if step.kind in ("eval", "sizes", "walls"):
         with open(step.out) as f:
             return json.load(f), ran
     return step.out, ran
@@ -524,11 +545,19 @@ HELBING_ROWS = (("default", "Table I's SwarmNet (Context)", 1, 1, ()),
                 ("data-4x", "4 times the training episodes", 4, 1, ()))
 
 
+# Other seconds between recorded states the paper's Helbing data might have had (the authors' code: 0.3).
+HELBING_DTS = (0.1, 0.05)
+
+
 def helbing_steps(work, scale, seeds):
     """SwarmNet (Context) on the authors' Helbing with one change each (HELBING_ROWS), all measured
-    on one fresh test file at horizons 1 to 40, so that the one-step fit and the rollout are apart."""
+    on one fresh test file at horizons 1 to 40, so that the one-step fit and the rollout are apart;
+    then Table I's training on data recorded at each of HELBING_DTS, measured at that dt, and the
+    walls' share of the acceleration on the test file."""
     test = data_step(work, "social", "authors", scale.test_episodes, 1)
-    steps, plan = [test], {}
+    walls = Step("walls", os.path.splitext(test.out)[0] + "__walls.json", dict(data=test.out), (test.out,),
+                 label="the walls' share of the acceleration")
+    steps, plan = [test, walls], {"walls": walls.out}
     for row, _, times, first, changes in HELBING_ROWS:
         data = data_step(work, "social", "authors", times * scale.episodes, 0)
         steps += [] if any(s.out == data.out for s in steps) else [data]
@@ -538,6 +567,14 @@ def helbing_steps(work, scale, seeds):
                                dataclasses.replace(scale, epochs=epochs), changes)
             steps += [train, eval_step(train.out, test.out, SAMPLE_HORIZONS)]
             plan.setdefault(row, []).append(steps[-1].out)
+    for dt in HELBING_DTS:
+        data, dt_test = (data_step(work, "social", "authors", n, seed, dt=dt)
+                         for n, seed in ((scale.episodes, 0), (scale.test_episodes, 1)))
+        steps += [data, dt_test]
+        for seed in range(seeds):
+            train = train_step(work, "swarmnet", data.out, scale.episodes, seed, scale)
+            steps += [train, eval_step(train.out, dt_test.out, SAMPLE_HORIZONS)]
+            plan.setdefault(f"dt-{dt}", []).append(steps[-1].out)
     return steps, plan
 
 
@@ -668,15 +705,26 @@ def chaser_report(plan, results):
 
 def helbing_report(plan, results):
     first = results[plan["default"][0]]
-    rows = rows_from_tables({row: [results[p] for p in paths] for row, paths in plan.items()}, SAMPLE_HORIZONS)
+    tables = {row: [results[p] for p in paths] for row, paths in plan.items() if row != "walls"}
+    rows = rows_from_tables({row: t for row, t in tables.items() if not row.startswith("dt-")}, SAMPLE_HORIZONS)
     labels = {row: what for row, what, *_ in HELBING_ROWS}
+    for dt in HELBING_DTS:                                         # each with its own test file's baselines
+        at_dt = rows_from_tables({"swarmnet": tables[f"dt-{dt}"]}, SAMPLE_HORIZONS)
+        rows.update({f"{method}-dt{dt}": stats for method, stats in at_dt.items()})
+        labels.update({f"{method}-dt{dt}": f"{NAMES[method]}, a state every {dt} s" for method in at_dt})
+        labels[f"swarmnet-dt{dt}"] = f"Table I's training on data of a state every {dt} s"
     lines = ["# What holds SwarmNet back on Helbing: one change at a time (the authors' variant)", ""]
     for convention in ("authors", "ours"):
         cells = [[labels.get(row) or NAMES[row]] + [_cell(rows[row][convention][h]) for h in SAMPLE_HORIZONS]
                  for row in rows]
-        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}, on {first['episodes']} fresh test episodes",
+        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}, on {first['episodes']} fresh test episodes "
+                             "(those of another dt: made at that dt, the same seed)",
                              ["training"] + list(SAMPLE_LABELS.values()), cells)
-    return {"rows": rows, "labels": labels}, lines
+    walls = results[plan["walls"]]
+    lines += [f"The walls (not nodes) give on average {walls['mean']:.2g} of an agent's acceleration on the test "
+              f"file ({walls['p99.9']:.2g} at the 99.9th percentile; {walls['above_1%']:.0%} of the "
+              f"{walls['agent_steps']:,} agent-steps above 1%).", ""]
+    return {"rows": rows, "labels": labels, "walls": walls}, lines
 
 
 def like_report(plan, results):

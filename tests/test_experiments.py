@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 import experiments as ex
@@ -44,7 +45,8 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
         values = numbers(record["rows"])
         assert values and all(math.isfinite(v) for v in values), name
         assert all(c.split("(")[0] in ("experiments.make_data", "experiments.train_model", "experiments.evaluate_model",
-                                       "experiments.evaluate_on_sizes") for c in record["commands"])
+                                       "experiments.evaluate_on_sizes", "experiments.measure_walls")
+                   for c in record["commands"])
         assert record["environment"]["numpy"] and record["environment"]["cpus"] >= 1
         with open(os.path.join(tiny, f"{name}.md")) as f:
             page = f.read()
@@ -53,7 +55,8 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
                 "table2": [ex.NAMES[m] for m in list(paper.TABLE2) + ["copy_last", "constant_velocity"]],
                 "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values()),
                 "chaser": list(ex.CHASER_ROWS.values()) + [ex.NAMES[m] for m in ex.BASELINE_ROWS],
-                "helbing": [what for _, what, *_ in ex.HELBING_ROWS] + [ex.NAMES[m] for m in ex.BASELINE_ROWS],
+                "helbing": [what for _, what, *_ in ex.HELBING_ROWS] + [ex.NAMES[m] for m in ex.BASELINE_ROWS]
+                + [f"Table I's training on data of a state every {dt} s" for dt in ex.HELBING_DTS],
                 "like-for-like": list(ex.LIKE_ROWS.values()) + [f"Helbing: {ex.NAMES[m]}" for m in ex.BASELINE_ROWS]}[name]
         tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2, "like-for-like": 2}[name]
         for row in rows:
@@ -112,8 +115,13 @@ def test_like_for_like_trains_swarmnet_on_each_swarm_of_the_authors_variant_the_
 def test_helbing_changes_one_thing_per_training_and_measures_all_on_one_fresh_test_file():
     steps, plan = ex.helbing_steps("w", ex.SCALES["small"], 1)
     trainings = {s.out: s for s in steps if s.kind == "train"}
-    evals = [s for s in steps if s.kind == "eval"]
-    assert len({s.args["data"] for s in evals}) == 1 and len(trainings) == len(ex.HELBING_ROWS) == len(plan)
+    evals = {s.args["model"]: s.args["data"] for s in steps if s.kind == "eval"}
+    assert len(trainings) == len(ex.HELBING_ROWS) + len(ex.HELBING_DTS) == len(plan) - 1   # and the walls
+    tests = {dt: next(s.out for s in steps if s.kind == "data" and s.args.get("dt", 0.3) == dt and s.args["seed"] == 1)
+             for dt in (0.3, *ex.HELBING_DTS)}
+    for model, test in evals.items():                              # each measured on the test file of its dt
+        dt = next((d for d in ex.HELBING_DTS if f"-dt{d}-" in model), 0.3)
+        assert test == tests[dt] and (dt == 0.3) == ("-dt" not in test)
     default = next(s for s in trainings.values() if s.args["changes"] == () and s.args["epochs"] == (2, 1, 1, 2)
                    and "1000" in s.args["data"][0])
     table1, _ = ex.table1_steps("w", ex.SCALES["small"], 1)
@@ -121,6 +129,30 @@ def test_helbing_changes_one_thing_per_training_and_measures_all_on_one_fresh_te
     for s in trainings.values():                                   # each differs from it in one thing
         differences = [key for key in ("data", "epochs", "changes") if s.args[key] != default.args[key]]
         assert len(differences) == (0 if s is default else 1), (s.out, differences)
+
+
+def test_the_walls_share_of_the_acceleration_is_nothing_in_the_arena_and_much_at_a_wall(tmp_path):
+    import episodes as ep
+    import sims
+    data = sims.simulate("social", 3, agents=5, seed=1, variant="authors")
+    ex.measure_walls(str(tmp_path / "walls.json"), _saved(tmp_path, "arena.npz", data))
+    with open(tmp_path / "walls.json") as f:
+        inside = json.load(f)
+    assert inside["agent_steps"] == 3 * data["states"].shape[1] * 5 and inside["above_1%"] == 0
+    states = data["states"].copy()
+    agent = int(np.flatnonzero(np.asarray(data["node_kind"]) == ep.AGENT)[0])
+    states[:, :, agent, :2] = [99.0, 0.0]                          # the negative control: one agent at a wall
+    ex.measure_walls(str(tmp_path / "walls.json"), _saved(tmp_path, "wall.npz", {**data, "states": states}))
+    with open(tmp_path / "walls.json") as f:
+        at_wall = json.load(f)
+    assert at_wall["above_1%"] >= 0.19 and at_wall["mean"] > 100 * inside["mean"]
+
+
+def _saved(folder, name, data):
+    import episodes as ep
+    path = str(folder / name)
+    ep.save(path, data)
+    return path
 
 
 def test_samples_measures_every_size_on_one_test_file_and_draws_the_figure(tiny):

@@ -218,6 +218,17 @@ def test_baselines_on_straight_lines_are_exact():
     assert "copy last state" in text and "constant velocity" in text and "paper" in text
 
 
+def test_evaluation_without_a_model_gives_the_same_baselines_and_no_swarmnet(trained, boids):
+    test = np.array(trained[0].info["split"]["test"])
+    alone, beside = (evaluation.evaluate(model, boids, test, (1, 5)) for model in (None, trained[0]))
+    for horizon in (1, 5):
+        for convention in ("ours", "authors"):
+            row, full = alone["horizons"][horizon][convention], beside["horizons"][horizon][convention]
+            assert set(row) == {"copy_last", "constant_velocity", "skip"} and "swarmnet" in full
+            assert row == {name: full[name] for name in row}          # the same windows, the same sums
+        assert alone["horizons"][horizon]["windows"] == beside["horizons"][horizon]["windows"]
+
+
 def test_evaluation_refuses_a_horizon_longer_than_the_episodes(trained, boids):
     with pytest.raises(ValueError, match="at least 47 steps; these have 20"):
         evaluation.evaluate(trained[0], boids, np.arange(3), (40,))
