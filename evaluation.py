@@ -2,7 +2,8 @@
 
 The paper's table (`evaluate`: SwarmNet against copy-last-state and constant velocity, in our and
 the authors' metric conventions), the mean over several trainings, where the error comes from,
-the error against swarm size, and one episode's rollout with how it passes the obstacles.
+the error against swarm size, rollouts of whole episodes with how they pass the obstacles (and how
+often they go through one, beside the truth), and an episode with its obstacle moved.
 """
 import time
 
@@ -291,16 +292,31 @@ SHORT_NAMES = {"ours": "ours", "authors": "authors'"}
 
 def predict_episode(model, data, episode):
     """Roll the model out from an episode's first W states to its end: (T - W, A, 4)."""
+    predictions, _ = predict_episodes(model, data, [episode])
+    return predictions[0], next(g for g, members in sn.graph_groups(data) if episode in members)
+
+
+def predict_episodes(model, data, episodes, history=None, batch=256):
+    """Roll the model out from the first `history` states of each of `episodes` (default its window
+    W; it reads the last W of them) to their end, all as one batch of a swarm shape: (predictions
+    (len(episodes), T - history, A, 4) in the order of `episodes`, a Graph of that shape)."""
     states = np.asarray(data["states"], dtype=np.float32)
-    graph = next(g for g, members in sn.graph_groups(data) if episode in members)
     W = model.config.window
-    if states.shape[1] < W + 1:
-        raise ValueError(f"episodes of {states.shape[1]} steps: a rollout needs at least {W + 1} "
-                         f"(the model's window of {W} and one step to predict)")
-    window, future = sn.gather(states, np.array([[episode, 0]]), W, len(states[episode]) - W)
-    predictions, _ = sn.rollout_forward(window, model.params, model.config, graph, model.scales,
-                                     future.shape[1], future[:, :, graph.context], keep=False)
-    return predictions[0], graph
+    H, T = W if history is None else history, states.shape[1]
+    if T < H + 1 or H < W:
+        raise ValueError(f"episodes of {T} steps: a rollout needs at least {H + 1} (the model's window of {W}"
+                         f"{f' within {H} given states' if H > W else ''} and one step to predict)")
+    shapes = [s for s in sn.shape_groups(data) if np.isin(episodes, s.members).any()]
+    if len(shapes) != 1:
+        raise ValueError(f"episodes {list(episodes)}: expected episodes of one swarm shape, not {len(shapes)}")
+    index = np.stack([np.asarray(episodes), np.zeros(len(episodes), dtype=np.int64)], axis=1)   # (B, 2)
+    parts = []
+    for graph, rows in sn.shape_batches(shapes, index, batch):
+        window, future = sn.gather(states, rows, H, T - H)
+        predictions, _ = sn.rollout_forward(window[:, H - W:], model.params, model.config, graph, model.scales,
+                                            T - H, future[:, :, graph.context], keep=False)
+        parts.append(predictions)
+    return np.concatenate(parts), shapes[0].graphs[0]
 
 
 def obstacle_in_the_way(data, episode, step):
@@ -328,11 +344,61 @@ def route(data, episode, agents, predicted):
     radius = ep.meta_param(data["meta"], "obstacle_radius", 1.0)
     truth, predicted = states[-len(predicted):, agents, :2], np.asarray(predicted, dtype=np.float64)[..., :2]
     goal, obstacles = states[0, kind == ep.GOAL, :2], states[0, kind == ep.OBSTACLE, :2]
-    gaps = [np.linalg.norm(paths[:, :, None] - obstacles, axis=-1).min(axis=-1, initial=np.inf) - radius
-            for paths in (predicted, truth)]                      # (P, A) each: distance to the nearest surface
+    gaps = [obstacle_gaps(paths, obstacles, radius) for paths in (predicted, truth)]   # (P, A) each
     ends = [np.linalg.norm(paths[-1] - goal[0], axis=-1).mean() if len(goal) else np.nan for paths in (predicted, truth)]
     return {"goal": tuple(map(float, ends)), "clearance": tuple(float(g.min()) for g in gaps),
             "inside": tuple(float((g < 0).mean()) for g in gaps)}
+
+
+def obstacle_gaps(paths, obstacles, radius):
+    """The distance of every position of `paths` (..., A, 2) to the nearest obstacle's surface
+    (negative: inside it), obstacles (..., K, 2) with the leading axes of `paths` but A (or ones
+    that broadcast to them) -> (..., A); inf without an obstacle."""
+    centres = np.asarray(obstacles, dtype=np.float64)[..., None, :, :]                  # (..., 1, K, 2)
+    away = np.linalg.norm(np.asarray(paths, dtype=np.float64)[..., None, :] - centres, axis=-1)   # (..., A, K)
+    return away.min(axis=-1, initial=np.inf) - radius
+
+
+def obstacle_crossings(paths, obstacles, radius):
+    """How often agents of `paths` (E, P, A, 2) are inside an obstacle (closer to its centre than
+    `radius`) of `obstacles` (E, P, K, 2): {"agent_steps": how many of the E*P*A, "episodes": in
+    how many of the E any agent is, "of_agent_steps": E*P*A, "of_episodes": E}."""
+    inside = obstacle_gaps(paths, obstacles, radius) < 0                                # (E, P, A)
+    return {"agent_steps": int(inside.sum()), "episodes": int(inside.any(axis=(1, 2)).sum()),
+            "of_agent_steps": int(inside.size), "of_episodes": len(inside)}
+
+
+def obstacle_passes(model, data, episodes):
+    """obstacle_crossings of the model's rollouts from the first window of each of `episodes` to
+    their end, and of the truth over the same steps, the control: ({"predicted", "truth"},
+    predictions (E, T - W, A, 4), graph)."""
+    predictions, graph = predict_episodes(model, data, episodes)
+    future = np.asarray(data["states"])[np.asarray(episodes), model.config.window:].astype(np.float64)   # (E, P, N, 4)
+    obstacles, radius = future[:, :, graph.obstacles, :2], ep.meta_param(data["meta"], "obstacle_radius", 1.0)
+    counts = {"predicted": obstacle_crossings(predictions[..., :2], obstacles, radius),
+              "truth": obstacle_crossings(future[:, :, graph.agents, :2], obstacles, radius)}
+    return counts, predictions, graph
+
+
+def moved_obstacle(data, episode, shifts, window):
+    """Episode `episode` once for each of `shifts` (S, 2), as a file of S episodes: its first
+    `window` recorded states with every obstacle moved by the shift (the agents as recorded), then
+    the file's own simulator (sims.continuations) from the last of them, the obstacles where they
+    were moved to: the truth a prediction from that window is measured against."""
+    states = np.asarray(data["states"], dtype=np.float32)
+    E, T, N, _ = states.shape
+    kinds = sn.node_kinds(data)[episode]
+    if not (kinds == ep.OBSTACLE).any() or not 1 <= window < T:
+        raise ValueError(f"episode {episode}: expected an obstacle to move and a window of 1 to {T - 1} "
+                         f"states (found {int((kinds == ep.OBSTACLE).sum())} obstacles, window {window})")
+    shifts = np.asarray(shifts, dtype=np.float32)
+    moved = np.repeat(states[episode][None], len(shifts), axis=0)                       # (S, T, N, 4)
+    moved[:, :, kinds == ep.OBSTACLE, :2] += shifts[:, None, None]
+    one = {**data, "states": moved, "node_kind": kinds,
+           "edge_type": np.broadcast_to(data["edge_type"], (E, N, N))[episode]}
+    for s in range(len(shifts)):                                   # the simulator continues one state at a time
+        moved[s, window:] = sims.continuations(one, s, window - 1, T - window, 1)[0]
+    return one
 
 
 def held_out_episodes(model, data, log, split="test"):
