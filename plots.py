@@ -1,8 +1,12 @@
-"""plots.py: a trained model's pictures: a rollout over the truth, a learning curve, error against
-swarm size, and SwarmNet+'s sampled futures. matplotlib is imported only when a picture is drawn.
+"""plots.py: a trained model's pictures: a rollout over the truth (one, or panels of several side
+by side), a learning curve, error against swarm size, and SwarmNet+'s sampled futures. matplotlib
+is imported only when a picture is drawn.
 """
+import dataclasses
+
 import numpy as np
 
+import episodes as ep
 import sims
 
 
@@ -48,24 +52,69 @@ def plot_sizes(tables, labels, out, title=""):
     save(fig, out)
 
 
-def plot_prediction(data, episode, predictions, graph, window, out, title=""):
-    """Predicted trajectories (coloured, arrows) over the true ones (grey dashed), as in the paper."""
+@dataclasses.dataclass(frozen=True)
+class Panel:
+    """One rollout to draw: episode `episode` of `data` (its true paths, goal and obstacles), its
+    first `history` states given, and the model's predicted states (P, A, 4) of the steps after."""
+    data: dict
+    episode: int
+    predicted: np.ndarray
+    history: int
+    title: str = ""
+
+
+def draw_rollout(ax, panel, agents=None):
+    """A rollout on `ax` as in the paper: the true paths grey dashed, the given states black, each
+    predicted step an arrow in its agent's colour; `agents` (places among the agents) draws only
+    those, each in the colour it has among all."""
     plt = pyplot()
-    truth = np.asarray(data["states"][episode])[:, graph.agents, :2]               # (T, A, 2)
-    paths = np.concatenate([truth[window - 1:window], predictions[..., :2]])       # (1 + P, A, 2)
-    fig, ax = plt.subplots(figsize=(6.5, 6.5))
-    sims.draw_context(ax, data, episode)
-    colours = plt.get_cmap("tab10")
-    ax.plot(truth[..., 0], truth[..., 1], "--", color="0.55", lw=1.2)
-    for a in range(paths.shape[1]):
-        ax.plot(paths[:, a, 0], paths[:, a, 1], "-", color=colours(a % 10), lw=1.8)
-        ax.annotate("", paths[-1, a], paths[-2, a], arrowprops=dict(arrowstyle="->", color=colours(a % 10), lw=1.8))
-    ax.plot(truth[:window, :, 0], truth[:window, :, 1], "-", color="k", lw=2.5)
+    nodes = np.flatnonzero(ep.episode_kinds(panel.data, panel.episode) == ep.AGENT)
+    chosen = np.arange(len(nodes)) if agents is None else np.asarray(agents)
+    truth = np.asarray(panel.data["states"][panel.episode])[:, nodes[chosen], :2]         # (T, a, 2)
+    H = panel.history
+    paths = np.concatenate([truth[H - 1:H], np.asarray(panel.predicted)[:, chosen, :2]])   # (1 + P, a, 2)
+    sims.draw_context(ax, panel.data, panel.episode, H - 1)
+    ax.plot(truth[..., 0], truth[..., 1], "--", color="0.55", lw=1.0)
+    ax.plot(truth[:H, :, 0], truth[:H, :, 1], "-", color="k", lw=2.0)
+    start, step = paths[:-1].reshape(-1, 2), np.diff(paths, axis=0).reshape(-1, 2)     # (P * a, 2), step-major
+    colours = np.tile(plt.get_cmap("tab10")(chosen % 10), (len(paths) - 1, 1))         # agent a's colour at a
+    ax.quiver(start[:, 0], start[:, 1], step[:, 0], step[:, 1], color=colours, angles="xy", scale_units="xy",
+              scale=1, width=0.005, headwidth=4, headlength=4, headaxislength=3.5)
+    ax.update_datalim(paths.reshape(-1, 2))                        # quiver does not widen the view to its tips
+    ax.autoscale_view()
+    ax.set_title(panel.title, fontsize=9)
+
+
+def rollout_legend(ax, history, label="SwarmNet rollout"):
+    """The legend of draw_rollout's lines."""
     ax.plot([], [], "--", color="0.55", label="truth")
-    ax.plot([], [], "-", color="k", lw=2.5, label=f"given ({window} steps)")
-    ax.plot([], [], "-", color=colours(0), label="SwarmNet rollout")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(title or f"episode {episode}: {len(predictions)}-step rollout")
+    ax.plot([], [], "-", color="k", lw=2.0, label=f"given ({history} steps)")
+    ax.plot([], [], "-", color=pyplot().get_cmap("tab10")(0), label=label)
+    ax.legend(loc="best", fontsize=7)
+
+
+def plot_prediction(data, episode, predictions, graph, window, out, title=""):
+    """Predicted trajectories (coloured arrows) over the true ones (grey dashed), as in the paper."""
+    fig, ax = pyplot().subplots(figsize=(6.5, 6.5))
+    draw_rollout(ax, Panel(data, episode, predictions, window,
+                           title or f"episode {episode}: {len(predictions)}-step rollout"))
+    rollout_legend(ax, window)
+    save(fig, out)
+
+
+def plot_rollouts(panels, out, rows=(None,), title="", share=False, label="prediction"):
+    """The panels side by side, a row for each of `rows` (None: every agent, or the places of the
+    agents to draw alone, for visibility), `share` one view for all (to see what moved)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(len(rows), len(panels), figsize=(3.6 * len(panels), 3.8 * len(rows)), squeeze=False,
+                             sharex=share, sharey=share, layout="constrained")
+    for row, agents in zip(axes, rows):
+        for ax, panel in zip(row, panels):
+            shown = panel if agents is None else dataclasses.replace(
+                panel, title=f"{panel.title}: agents {', '.join(map(str, agents))}")
+            draw_rollout(ax, shown, agents)
+    rollout_legend(axes[0, 0], panels[0].history, label)
+    fig.suptitle(title, fontsize=10)
     save(fig, out)
 
 
