@@ -1,4 +1,4 @@
-"""experiments.py: the paper's tables and its figure, each rerun by one command.
+"""experiments.py: the paper's tables and figures, each rerun by one command.
 
     python experiments.py table1  [--scale tiny|small|paper] [--seeds 1] [--out results/]
     python experiments.py table2  ...      # the ladder from Kipf's decoder to SwarmNet, Boids
@@ -6,6 +6,7 @@
     python experiments.py helbing ...      # SwarmNet on Helbing with one change to its training at a time
     python experiments.py samples ...      # error against the number of training demonstrations
     python experiments.py sizes   ...      # one model on 3 to 40 agents, before and after fine-tuning
+    python experiments.py figures ...      # Figs. 6, 8 and 10: predicted paths, from the others' checkpoints
     python experiments.py table1 --jobs 2  # two trainings at a time, one core each
     python experiments.py list             # what each experiment runs at each scale
 
@@ -569,6 +570,40 @@ def sizes_steps(work, scale, seeds):
     return steps, plan
 
 
+# The paper's pictures of predicted paths (`figures`), each from other experiments' own steps.
+
+SHIFTS = (0.0, 4.0, 8.0, 12.0)      # Fig. 6: the obstacle moved right by half its radius (8) each time, arena units
+FIG8_EPISODES, FIG10_EPISODES = 4, 2                # Fig. 8's test episodes; Fig. 10's, SwarmNet's beside NRI's
+HIGHLIGHT = (0, 1)                  # the two agents drawn alone in the bottom rows (the agents' places)
+DEMONSTRATIONS = 1000               # Fig. 8's model: the samples experiment's nearest to it
+
+
+def borrowed(steps, data, arch):
+    """Another experiment's step that makes the file `data`, and its trainings of `arch` on that
+    file alone, one per seed: the same Steps, so that their files are shared."""
+    made = next(s for s in steps if s.out == data)
+    return made, [s for s in steps if s.kind == "train" and s.args.get("arch") == arch and s.args["data"] == [data]]
+
+
+def figures_steps(work, scale, seeds):
+    """Figs. 6, 8 and 10 from other experiments' steps: Table I's SwarmNet (Context) on the authors'
+    Boids; the samples experiment's model of the demonstrations nearest 1,000 and its test file;
+    Table I's NRI on the chaser (every pair) and the chaser experiment's SwarmNet given the chase graph."""
+    (table1, _), (samples, _), (chaser, _) = (make(work, scale, seeds) for make in
+                                              (table1_steps, samples_steps, chaser_steps))
+    n = min(scale.samples, key=lambda k: abs(k - DEMONSTRATIONS))
+    boids, fig6 = borrowed(table1, data_step(work, "boids", "authors", scale.episodes, 0).out, "swarmnet")
+    few, fig8 = borrowed(samples, data_step(work, "boids", "authors", math.ceil(n / 0.8), 0).out, "swarmnet")
+    test = next(s for s in samples if s.out == data_step(work, "boids", "authors", scale.test_episodes, 1).out)
+    pairs, nri = borrowed(table1, data_step(work, "chaser", "authors", scale.episodes, 0).out, "nri")
+    chase, swarmnet = borrowed(chaser, data_step(work, "chaser", "authors", scale.episodes, 0, graph="chase").out,
+                               "swarmnet")
+    paths = lambda trainings: [s.out for s in trainings]
+    plan = {"fig6": (boids.out, paths(fig6)), "fig8": (test.out, n, paths(fig8)),
+            "fig10": (chase.out, pairs.out, paths(swarmnet), paths(nri))}
+    return [boids, few, test, pairs, chase, *fig6, *fig8, *nri, *swarmnet], plan
+
+
 # ---- 5. Reports: NAME.json and NAME.md ---------------------------------------------------------
 
 def table1_report(plan, results):
@@ -734,6 +769,139 @@ def sizes_report(plan, results, out_png):
     return {"rows": rows}, lines
 
 
+FIG8_ROWS = {"predicted": "SwarmNet (Context)'s predictions", "truth": "the truth (the authors' simulator), the control"}
+FIG10_ROWS = {"swarmnet": "SwarmNet (Context), given the chase graph", "nri": "Kipf's NRI, given every pair (2 edge types)"}
+
+
+def shift_label(shift):
+    """A row of Fig. 6's table: the obstacle as recorded, or how far it was moved."""
+    return "the obstacle as recorded" if shift == 0 else f"the obstacle {shift:g} further right"
+
+
+def in_the_way_first(data, episodes, count, step):
+    """`count` of `episodes`, in order, those whose obstacle stands in the flock's way at `step`
+    first: the pictures are of going round it."""
+    blocked = [int(e) for e in episodes if evaluation.obstacle_in_the_way(data, int(e), step)]
+    return (blocked + [int(e) for e in episodes if int(e) not in blocked])[:count]
+
+
+def _distance(a, b):
+    """Distances between the positions of states (..., 4) a and b: (...)."""
+    return np.linalg.norm(np.asarray(a, dtype=np.float64)[..., :2] - np.asarray(b, dtype=np.float64)[..., :2], axis=-1)
+
+
+def _load(paths):
+    return [sn.load_checkpoint(path, bl.KINDS) for path in paths]
+
+
+def figure6(data_path, models, out):
+    """Fig. 6: a test episode of the authors' Boids whose obstacle is in the flock's way, the
+    obstacle moved right by each of SHIFTS in the given states and the truth (the simulator run on
+    from the last given state with the obstacle there): {"episode", "shifts": {shift: numbers}}."""
+    data, checkpoints = ep.load(data_path), _load(models)
+    W = checkpoints[0].config.window
+    episode = in_the_way_first(data, evaluation.held_out_episodes(checkpoints[0], data, lambda text: None), 1, W - 1)[0]
+    moved = evaluation.moved_obstacle(data, episode, np.stack([SHIFTS, np.zeros(len(SHIFTS))], axis=1), W)
+    runs, graph = zip(*[evaluation.predict_episodes(m, moved, np.arange(len(SHIFTS))) for m in checkpoints])
+    graph = graph[0]                                                                 # runs: (S, P, A, 4) each
+    truth = moved["states"][:, W:, graph.agents]                                     # (S, P, A, 4)
+    truth_moved = _distance(truth, truth[:1]).mean(axis=(1, 2))                       # from the recorded obstacle's
+    rows = {f"{shift:g}": {"obstacle_x": float(moved["states"][i, 0, graph.obstacles[0], 0]),
+                           "error": mean_std(_distance(p[i], truth[i]).mean() for p in runs),
+                           "truth_moved": float(truth_moved[i]),
+                           "prediction_moved": mean_std(_distance(p[i], p[0]).mean() for p in runs)}
+            for i, shift in enumerate(SHIFTS)}
+    panels = [plots.Panel(moved, i, runs[0][i], W, shift_label(shift)) for i, shift in enumerate(SHIFTS)]
+    plots.plot_rollouts(panels, out, share=True, label=NAMES["swarmnet"],
+                        title=f"Fig. 6: test episode {episode} of the authors' Boids, the obstacle moved right")
+    cells = [[shift_label(float(shift)), f"{row['obstacle_x']:.1f}", _cell(row["error"]), f"{row['truth_moved']:.3g}",
+              _cell(row["prediction_moved"])] for shift, row in rows.items()]
+    lines = ["## Fig. 6: the obstacle moved a little further right each time", "",
+             f"![Fig. 6]({os.path.basename(out)})", "",
+             f"Test episode {episode} of Table I's file of the authors' Boids, its first {W} states given, predicted "
+             f"to its end ({len(truth[0])} steps) by Table I's SwarmNet (Context) (training seed 0 drawn). In each "
+             "panel the obstacle is moved right in the given states and in the truth (grey dashed), the authors' "
+             "simulator run on from the last given state with the obstacle there; the agents' given states are as "
+             "recorded. Below, distances in arena units between two sets of paths, averaged over the predicted steps "
+             "and agents; \"moved\" is from the paths with the obstacle as recorded.", ""]
+    return {"episode": episode, "shifts": rows}, lines + table_lines(
+        "### Where the obstacle is, and what it changes", ["obstacle", "obstacle x", "prediction from the truth",
+                                                            "true paths moved", "predicted paths moved"], cells)
+
+
+def figure8(test_path, demonstrations, models, out):
+    """Fig. 8: the model of `demonstrations` on test episodes, every agent and two alone, and how
+    often its agents and the truth's go through an obstacle over every episode of the test file."""
+    data, checkpoints = ep.load(test_path), _load(models)
+    W, episodes = checkpoints[0].config.window, np.arange(len(data["states"]))
+    runs = [evaluation.obstacle_passes(m, data, episodes) for m in checkpoints]         # (counts, predictions, graph)
+    totals = runs[0][0]["truth"]
+    counts = {row: {key: mean_std(counts[row][key] for counts, _, _ in runs) for key in ("agent_steps", "episodes")}
+              for row in FIG8_ROWS}
+    drawn = in_the_way_first(data, episodes, FIG8_EPISODES, W - 1)
+    plots.plot_rollouts([plots.Panel(data, e, runs[0][1][e], W, f"test episode {e}") for e in drawn], out,
+                        rows=(None, HIGHLIGHT), label=NAMES["swarmnet"],
+                        title=f"Fig. 8: SwarmNet (Context) trained on {demonstrations:,} demonstrations of the "
+                              "authors' Boids, on fresh test episodes")
+    cells = [[label, f"{_cell(counts[row]['agent_steps'])} of {totals['of_agent_steps']:,}",
+              f"{_cell(counts[row]['episodes'])} of {totals['of_episodes']:,}"] for row, label in FIG8_ROWS.items()]
+    lines = ["## Fig. 8: a model trained on few demonstrations", "", f"![Fig. 8]({os.path.basename(out)})", "",
+             f"The samples experiment's SwarmNet (Context) trained on {demonstrations:,} demonstrations (training "
+             f"seed 0 drawn) on test episodes {', '.join(map(str, drawn))} of its fresh test file, from the first "
+             f"{W} states to the end; bottom row: agents {', '.join(map(str, HIGHLIGHT))} alone. Below, over all "
+             f"{totals['of_episodes']:,} test episodes: the agent-steps inside an obstacle (closer to its centre "
+             "than its radius) and the episodes with any, predicted and true over the same steps (the authors' "
+             "simulator lets agents into obstacles).", ""]
+    return {"demonstrations": demonstrations, "drawn": drawn, **counts, "of_agent_steps": totals["of_agent_steps"],
+            "of_episodes": totals["of_episodes"]}, lines + table_lines(
+        "### Through the obstacle", ["paths", "agent-steps inside an obstacle", "episodes with one"], cells)
+
+
+def figure10(chase_path, pairs_path, swarmnets, nris, out):
+    """Fig. 10: SwarmNet (Context) given the chase graph and NRI given every pair on the same chaser
+    test episodes, from the first window to the end: the mean and last-step position errors."""
+    files = {"swarmnet": ep.load(chase_path), "nri": ep.load(pairs_path)}
+    models = {"swarmnet": _load(swarmnets), "nri": _load(nris)}
+    held_out = {k: evaluation.held_out_episodes(models[k][0], files[k], lambda text: None) for k in files}
+    if not (np.array_equal(files["swarmnet"]["states"], files["nri"]["states"])
+            and np.array_equal(held_out["swarmnet"], held_out["nri"])):
+        raise ExperimentError("Fig. 10: expected the chase-graph file and the all-pairs file to hold the same "
+                              "episodes and the two models the same test split")
+    episodes, H = held_out["swarmnet"], max(m.config.window for ms in models.values() for m in ms)
+    runs = {k: [evaluation.predict_episodes(m, files[k], episodes, H) for m in ms] for k, ms in models.items()}
+    agents = runs["nri"][0][1].agents
+    runs = {k: [predictions for predictions, _ in r] for k, r in runs.items()}
+    truth = np.asarray(files["nri"]["states"])[episodes, H:][:, :, agents]           # (E, P, A, 4)
+    rows = {k: {"error": mean_std(_distance(p, truth).mean() for p in r),
+                "last_step": mean_std(_distance(p[:, -1], truth[:, -1]).mean() for p in r)} for k, r in runs.items()}
+    drawn = [(i, int(e)) for i, e in enumerate(episodes[:FIG10_EPISODES])]
+    panels = [plots.Panel(files[k], e, runs[k][0][i], H, f"test episode {e}: {NAMES[k]}")
+              for i, e in drawn for k in ("swarmnet", "nri")]
+    plots.plot_rollouts(panels, out, rows=(None, HIGHLIGHT),
+                        title="Fig. 10: the chaser (the authors' variant), SwarmNet (Context) beside Kipf's NRI")
+    cells = [[FIG10_ROWS[k], _cell(row["error"]), _cell(row["last_step"])] for k, row in rows.items()]
+    lines = ["## Fig. 10: SwarmNet beside Kipf's NRI on the chaser", "", f"![Fig. 10]({os.path.basename(out)})", "",
+             f"Test episodes {', '.join(str(e) for _, e in drawn)} of the authors' chaser, the first {H} states "
+             "given and predicted to the end by the chaser experiment's SwarmNet (Context) given each episode's "
+             "chase graph and by Table I's NRI (2 edge types) given every pair (training seed 0 drawn); bottom "
+             f"row: agents {', '.join(map(str, HIGHLIGHT))} alone. Below, over all {len(episodes)} test episodes: "
+             "the mean distance between predicted and true positions, arena units.", ""]
+    return {"drawn": [e for _, e in drawn], **rows}, lines + table_lines(
+        "### How far the predictions are from the truth", ["model", "mean over the rollout", "at its last step"],
+        cells)
+
+
+def figures_report(plan, results, out_png):
+    """Figs. 6, 8 and 10 as OUT/figures-fig6.png, -fig8.png and -fig10.png, each drawn from the first
+    seed's models, with their numbers over every seed (the plan names the files `results` holds)."""
+    stem, rows = os.path.splitext(out_png)[0], {}
+    lines = ["# The paper's pictures of predicted paths: Figs. 6, 8 and 10", ""]
+    for name, draw in (("fig6", figure6), ("fig8", figure8), ("fig10", figure10)):
+        rows[name], more = draw(*plan[name], f"{stem}-{name}.png")
+        lines += more
+    return {"rows": rows, "pictures": [f"{stem}-{name}.png" for name in rows]}, lines
+
+
 EXPERIMENTS = {
     "table1": (table1_steps, table1_report, "Table I: NRI, LSTM, SwarmNet without and with context on Boids, "
                                             "Helbing and Chaser, both data variants, 5 and 40 steps"),
@@ -749,7 +917,11 @@ EXPERIMENTS = {
                                                "demonstrations at horizons 1, 5, 10, 20, 40"),
     "sizes": (sizes_steps, sizes_report, "one model for any swarm size: trained on 5 agents or a mix, on 3 to 40 "
                                          "agents, before and after fine-tuning the node decoder and read-out"),
+    "figures": (figures_steps, figures_report, "the paper's Figs. 6, 8 and 10: the obstacle moved, a model of 1,000 "
+                                               "demonstrations (and how often it goes through the obstacle), "
+                                               "SwarmNet beside NRI on the chaser"),
 }
+PICTURED = ("samples", "sizes", "figures")          # the reports that draw: given OUT/NAME.png
 
 
 def experiment_steps(name, scale_name="small", seeds=1, out="results", jobs=1):
@@ -794,7 +966,7 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
         f"files in {work}" + (f"; {jobs} worker processes" if jobs > 1 else ""))
     started = time.perf_counter()
     results = run_steps(name, steps, log, jobs)
-    extra = (os.path.join(out, f"{name}.png"),) if name in ("samples", "sizes") else ()
+    extra = (os.path.join(out, f"{name}.png"),) if name in PICTURED else ()
     numbers, lines = report(plan, results, *extra)
     trained, seconds = {}, {}                                      # each kind of model, as trained
     for step in (s for s in steps if s.kind == "train"):

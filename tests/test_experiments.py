@@ -54,8 +54,11 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
                 "samples": [f"{n:,}" for n in ex.SCALES["tiny"].samples], "sizes": list(ex.SIZE_ROWS.values()),
                 "chaser": list(ex.CHASER_ROWS.values()) + [ex.NAMES[m] for m in ex.BASELINE_ROWS],
                 "helbing": [what for _, what, *_ in ex.HELBING_ROWS] + [ex.NAMES[m] for m in ex.BASELINE_ROWS],
-                "like-for-like": list(ex.LIKE_ROWS.values()) + [f"Helbing: {ex.NAMES[m]}" for m in ex.BASELINE_ROWS]}[name]
-        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2, "like-for-like": 2}[name]
+                "like-for-like": list(ex.LIKE_ROWS.values()) + [f"Helbing: {ex.NAMES[m]}" for m in ex.BASELINE_ROWS],
+                "figures": [ex.shift_label(s) for s in ex.SHIFTS] + list(ex.FIG8_ROWS.values())
+                + list(ex.FIG10_ROWS.values())}[name]
+        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2, "like-for-like": 2,
+                  "figures": 1}[name]
         for row in rows:
             assert page.count(f"| {row} |") == tables, (name, row)
         assert f"python experiments.py {name} --scale tiny --seeds 1" in page
@@ -153,6 +156,89 @@ def test_sizes_fine_tunes_only_the_node_decoder_and_read_out_on_each_larger_size
         for weight, value in before.params.items():
             assert (value == after.params[weight]).all() != (sn.weight_group(weight) in ("node", "out")), weight
     assert os.path.exists(os.path.join(tiny, "sizes.png"))
+
+
+FIGURES = ("figures-fig6.png", "figures-fig8.png", "figures-fig10.png")
+
+
+def test_figures_draws_each_picture_from_one_command_reading_back_the_other_experiments_checkpoints(tiny, tmp_path,
+                                                                                                      capsys):
+    copy = shutil.copytree(tiny, tmp_path / "results", copy_function=shutil.copy2)
+    for name in FIGURES:
+        os.remove(os.path.join(copy, name))
+    assert ex.main(["figures", "--scale", "tiny", "--out", str(copy)]) == 0
+    assert capsys.readouterr().out.count("already made: read back") == 4          # nothing trained again
+    for name in FIGURES:
+        with open(os.path.join(copy, name), "rb") as f:
+            picture = f.read()
+        assert picture[:8] == b"\x89PNG\r\n\x1a\n" and len(picture) > 10_000, name
+    with open(os.path.join(copy, "figures.md")) as f:
+        page = f.read()
+    assert all(f"]({name})" in page for name in FIGURES)
+
+
+def test_figures_steps_are_the_other_experiments_own_steps():
+    scale = ex.SCALES["small"]
+    steps, plan = ex.figures_steps("w", scale, 2)
+    theirs = {s.out: s for make in (ex.table1_steps, ex.samples_steps, ex.chaser_steps)
+              for s in make("w", scale, 2)[0]}
+    assert all(s.out in theirs and s.command == theirs[s.out].command for s in steps)   # shared files
+    trainings = [s for s in steps if s.kind == "train"]
+    assert len(trainings) == 4 * 2 and len(steps) == len({s.out for s in steps})
+    boids, fig6 = plan["fig6"]
+    assert boids.endswith("boids-authors-1000-seed0.npz") and len(fig6) == 2
+    test, demonstrations, fig8 = plan["fig8"]
+    assert demonstrations == 1000 and all("boids-authors-1250-seed0__swarmnet" in p for p in fig8)
+    assert test.endswith("boids-authors-500-seed1.npz")                    # the samples experiment's test file
+    chase, pairs, swarmnet, nri = plan["fig10"]
+    assert chase.endswith("chaser-authors-chase-1000-seed0.npz") and pairs.endswith("chaser-authors-1000-seed0.npz")
+    assert all(("types", 2) in theirs[p].args["changes"] and theirs[p].args["arch"] == "nri" for p in nri)
+    assert all(theirs[p].args["data"] == [chase] and theirs[p].args["arch"] == "swarmnet" for p in swarmnet)
+
+
+def test_obstacle_crossings_count_the_agent_steps_inside_a_disc_and_not_those_outside():
+    import numpy as np
+    import evaluation
+    x = np.arange(-20.0, 21.0)                                             # 41 steps
+    through = np.stack([x, np.zeros_like(x)], axis=-1)                     # along y = 0, through the centre
+    beside = np.stack([x, np.full_like(x, 9.0)], axis=-1)                  # along y = 9, outside a radius of 8
+    paths = np.stack([through, beside])[:, :, None]                        # (E=2, P=41, A=1, 2)
+    disc = np.zeros((2, 41, 1, 2))                                         # one obstacle at the origin
+    assert evaluation.obstacle_crossings(paths, disc, 8.0) == {"agent_steps": 15, "episodes": 1,
+                                                               "of_agent_steps": 82, "of_episodes": 2}   # |x| < 8
+    # the negative controls: a radius that reaches y = 9 counts the path beside it too; a disc moved away, none
+    assert evaluation.obstacle_crossings(paths, disc, 9.5)["agent_steps"] == 19 + 7
+    assert evaluation.obstacle_crossings(paths, disc + [0.0, 50.0], 8.0)["agent_steps"] == 0
+
+
+def test_figure6_moves_only_the_obstacle_in_the_models_windows_and_the_simulator_moves_the_truth(tiny, monkeypatch):
+    import numpy as np
+    import baselines as bl
+    import episodes as ep
+    import evaluation
+    _, plan = ex.figures_steps(os.path.join(tiny, "work", "tiny"), ex.SCALES["tiny"], 1)
+    data, model = ep.load(plan["fig6"][0]), sn.load_checkpoint(plan["fig6"][1][0], bl.KINDS)
+    W, states = model.config.window, data["states"]
+    episode = ex.in_the_way_first(data, range(len(states)), 1, W - 1)[0]
+    assert evaluation.obstacle_in_the_way(data, episode, W - 1)
+    shifts = np.stack([ex.SHIFTS, np.zeros(len(ex.SHIFTS))], axis=1)
+    moved = evaluation.moved_obstacle(data, episode, shifts, W)
+    seen, rollout = [], sn.rollout_forward
+    monkeypatch.setattr(sn, "rollout_forward", lambda window, *a, **k: seen.append(window) or rollout(window, *a, **k))
+    evaluation.predict_episodes(model, moved, np.arange(len(shifts)))
+    windows = np.concatenate(seen)                                         # (S, W, N, 4): what the model read
+    obstacle = sn.node_kinds(data)[episode] == ep.OBSTACLE
+    assert (windows[0] == states[episode, :W]).all()                       # the first as recorded
+    moved_by = windows - windows[:1]
+    assert (moved_by[:, :, ~obstacle] == 0).all() and (moved_by[:, :, obstacle, 1:] == 0).all()
+    assert np.allclose(moved_by[:, :, obstacle, 0], np.array(ex.SHIFTS)[:, None, None])
+    agents = sn.node_kinds(data)[episode] == ep.AGENT
+    truths = moved["states"][:, W:, agents]                                # (S, P, A, 4)
+    for i in range(len(shifts)):
+        for j in range(i):
+            assert np.abs(truths[i] - truths[j]).max() > 1.0, (i, j)       # the obstacle really moved them
+    # the control: with the obstacle as recorded the truth is the file's own, continued by its simulator
+    assert np.allclose(truths[0, :10], states[episode, W:W + 10][:, agents], atol=1e-3)
 
 
 def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_trainings(tiny, tmp_path):
