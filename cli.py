@@ -48,8 +48,8 @@ def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
     W = model.config.window
     episode = next((int(e) for e in test if evaluation.obstacle_in_the_way(data, e, W - 1)), int(test[0]))
     predictions, graph = evaluation.predict_episode(model, data, episode)
-    plots.plot_prediction(data, episode, predictions, graph, W, picture,
-                    f"Boids test episode {episode}: SwarmNet's {len(predictions)}-step rollout")
+    plots.plot_prediction(data, episode, predictions, W, picture,
+                          f"Boids test episode {episode}: SwarmNet's {len(predictions)}-step rollout")
     way = evaluation.route(data, episode, graph.agents, predictions)
     log(f"4/4 wrote {picture}: test episode {episode}, the first whose obstacle stands between the flock and the "
         f"goal; at the last step the predicted agents are {way['goal'][0]:.1f} from the goal on average (the true "
@@ -352,8 +352,8 @@ def predict_command(args, kinds, log):
     which = sn.trained_on(model, data)
     if which is not None and args.episode in sn.training_files(model.info)[which]["split"]["train"]:
         log(f"note: episode {args.episode} is one the model was trained on")
-    predictions, graph = evaluation.predict_episode(model, data, args.episode)
-    plots.plot_prediction(data, args.episode, predictions, graph, model.config.window, args.out)
+    predictions, _ = evaluation.predict_episode(model, data, args.episode)
+    plots.plot_prediction(data, args.episode, predictions, model.config.window, args.out)
     log(f"wrote {args.out}")
 
 

@@ -93,7 +93,7 @@ def rollout_legend(ax, history, label="SwarmNet rollout"):
     ax.legend(loc="best", fontsize=7)
 
 
-def plot_prediction(data, episode, predictions, graph, window, out, title=""):
+def plot_prediction(data, episode, predictions, window, out, title=""):
     """Predicted trajectories (coloured arrows) over the true ones (grey dashed), as in the paper."""
     fig, ax = pyplot().subplots(figsize=(6.5, 6.5))
     draw_rollout(ax, Panel(data, episode, predictions, window,
