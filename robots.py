@@ -145,6 +145,24 @@ def make_world(behaviour, episodes, agents, seed, params=None, variant="ours", o
     return world, first[:, kind == ep.AGENT]
 
 
+def first_robots(world, n):
+    """The same world with only its first n robots (the others taken out, the context kept). In a
+    chase, a robot that chased one taken out now chases what that one chased, through any number
+    of them: a ring of the first n stays a ring."""
+    context = int((world.node_kind != ep.AGENT).sum())             # context first, then the robots
+    if world.chase is None:
+        return dataclasses.replace(world, node_kind=world.node_kind[:context + n])
+    chases = world.chase.transpose(0, 2, 1) > 0                    # [e, i, j]: i chases j (E, A, A)
+    then = lambda a, b: np.matmul(a.astype(np.int64), b.astype(np.int64)) > 0    # relations composed
+    among_gone = chases[:, n:, n:]
+    leads = itself = np.eye(len(among_gone[0]), dtype=bool)        # where chasing one taken out leads
+    for _ in range(len(itself)):
+        leads = itself | then(among_gone, leads)
+    chase = (chases[:, :n, :n] | then(then(chases[:, :n, n:], leads), chases[:, n:, :n])) & ~np.eye(n, dtype=bool)
+    return dataclasses.replace(world, node_kind=world.node_kind[:context + n],
+                               chase=chase.transpose(0, 2, 1).astype(world.chase.dtype))
+
+
 # ---- 4. The closed loop: policies drive the robots ----------------------------------------------
 # A policy maps the window of the swarm's observed states (E, W, N, 4), context included, to every
 # robot's desired velocity for the next step (E, A, 2).
@@ -226,11 +244,25 @@ class Run:
     saturated: np.ndarray
 
 
-def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10):
+def commands(policy, window, world, driven):
+    """Every robot's desired velocity for the next step (E, A, 2): `policy`'s for the robots it drives
+    (driven (E, A) bool), the rules' for the others. Both see the same window of every node, so the
+    rules' robots take the policy's robots for ordinary neighbours, and the policy sees everybody."""
+    if driven.all():
+        return policy(window, world)
+    rules = Rules()(window[:, -1:], world)
+    if not driven.any():
+        return rules
+    return np.where(driven[..., None], policy(window, world), rules)
+
+
+def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10, driven=None):
     """Drive E swarms of robots for `steps` recorded states from `starts` (E, A, 4), the first
-    policy.window states under the original rules, then under `policy`. -> Run."""
+    policy.window states under the original rules, then the robots `driven` ((A,) or (E, A) bool,
+    default all) under `policy` and the others under the rules (commands). -> Run."""
     E, A, _ = starts.shape
     robots = world.node_kind == ep.AGENT
+    driven = np.broadcast_to(True if driven is None else np.asarray(driven, dtype=bool), (E, A))
     # Robots face along their start velocities, their look-ahead points at the starts, and move at
     # their start speed within the wheels' top speed.
     heading = np.arctan2(starts[..., 3], starts[..., 2])
@@ -244,9 +276,10 @@ def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10):
     poses[:, 0] = pose
     saturated = np.zeros((E, steps, A), dtype=bool)
     for t in range(1, steps):
-        driver = Rules() if t < policy.window else policy
-        window = nodes[:, max(0, t - driver.window):t]             # (E, W, N, 4)
-        u = driver(window, world)                                  # (E, A, 2)
+        if t < policy.window:                                      # the warm-up: everybody under the rules
+            u = Rules()(nodes[:, t - 1:t], world)                  # (E, A, 2)
+        else:
+            u = commands(policy, nodes[:, t - policy.window:t], world, driven)
         pose, velocity, saturated[:, t] = track(pose, u, world.dt, robot, substeps)
         nodes[:, t, robots] = np.concatenate([look_ahead_point(pose, robot), velocity], axis=-1)
         poses[:, t] = pose

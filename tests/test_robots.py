@@ -229,3 +229,56 @@ def test_the_two_commands_are_the_predicted_velocity_and_the_predicted_change_of
                                (prediction[:, 0, :, :2] - nodes[:, -1, 2:, :2]) / world.dt, rtol=1e-4, atol=1e-3)
     with pytest.raises(ValueError, match="command 'speed': expected one of displacement, velocity"):
         robots.Clone(model, "speed")
+
+
+# ---- Augmenting and replacing: SwarmNet's robots among the rules' robots -------------------------
+
+def lead_and_newcomer(newcomer_at):
+    """Two episodes of a robot heading for a goal far ahead, with a newcomer at newcomer_at[e] (E, 2)
+    moving alongside; Boids that see 20 units (the default sees everybody, however far)."""
+    params = sims.BoidsParams(vision=20.0)
+    world = robots.World("boids", "ours", params, 0.3, np.array([ep.GOAL, ep.OBSTACLE, ep.AGENT, ep.AGENT]),
+                         goal=np.array([[200.0, 0.0]] * 2), obstacles=np.array([[[0.0, 150.0]]] * 2))
+    starts = np.zeros((2, 2, 4))
+    starts[:, :, 2] = 3.0                                           # both moving along +x at 3
+    starts[:, 1, :2] = newcomer_at
+    return world, starts
+
+
+def test_the_originals_rules_see_the_newcomers_as_neighbours(trained):
+    model, _, _ = trained
+    W = model.config.window
+    # Episode 0: the newcomer 2 units in front of the original, inside its separation distance;
+    # episode 1: the same newcomer 300 units away, out of its sight.
+    world, starts = lead_and_newcomer(np.array([[2.0, 0.0], [0.0, 300.0]]))
+    run = robots.run_swarm(robots.Clone(model), world, starts, W + 4, driven=[False, True])
+    alone_world = robots.first_robots(world, 1)
+    alone = robots.run_swarm(robots.Rules(), alone_world, starts[:, :1], W + 4)
+    p = world.params
+    for t in range(W, W + 4):                                       # SwarmNet drives the newcomer from step W
+        # The original's command by hand: the simulator's rule on every robot's state at t - 1.
+        pos, vel = run.states[:, t - 1, :, :2], run.states[:, t - 1, :, 2:]
+        acc = sims.boids_acceleration(pos, vel, world.goal, world.obstacles, p)
+        u = sims.integrate(pos, vel, acc, world.dt, p.max_speed, p.max_acceleration)[1]
+        pose, velocity, _ = robots.track(run.poses[:, t - 1, :1], u[:, :1], world.dt, ROBOT)
+        np.testing.assert_allclose(run.poses[:, t, :1], pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(run.states[:, t, :1, 2:], velocity, rtol=0, atol=1e-12)
+    # In front, the newcomer pushes the original off its lone course; far away it changes nothing.
+    assert np.abs(run.states[0, W:, 0] - alone.states[0, W:, 0]).max() > 0.1
+    np.testing.assert_allclose(run.states[1, :, 0], alone.states[1, :, 0], rtol=0, atol=1e-12)
+    # And the newcomer is SwarmNet's: under the rules it would have gone elsewhere.
+    rules = robots.run_swarm(robots.Rules(), world, starts, W + 4)
+    np.testing.assert_array_equal(run.states[:, :W], rules.states[:, :W])
+    assert np.abs(run.states[:, W:, 1] - rules.states[:, W:, 1]).max() > 1e-3
+
+
+def test_taking_robots_out_of_a_chase_keeps_it_a_ring():
+    ring = np.zeros((1, 5, 5))
+    ring[0, [1, 2, 3, 4, 0], [0, 1, 2, 3, 4]] = 1                  # robot i chases i + 1 ([target, chaser])
+    world = robots.World("chaser", "ours", sims.ChaserParams(), 0.3, np.full(5, ep.AGENT), chase=ring)
+    three = robots.first_robots(world, 3)
+    assert three.node_kind.tolist() == [ep.AGENT] * 3
+    expected = np.zeros((1, 3, 3))
+    expected[0, [1, 2, 0], [0, 1, 2]] = 1                          # 2 chased 3, who led through 4 to 0
+    np.testing.assert_array_equal(three.chase, expected)
+    np.testing.assert_array_equal(robots.first_robots(world, 5).chase, ring)
