@@ -305,45 +305,93 @@ METRICS = (
 )
 
 
+# Each robot's own, for comparing the robots of one swarm that different policies drive; a neighbour
+# is any robot of the swarm, whoever drives it. The per robot-step ones are METRICS's.
+ROBOT_METRICS = (
+    ("goal reached", "robot", "share"),                    # the robot itself within REACH of the goal
+    ("time to goal", "robot that reached it", "time units"),
+    ("robot contacts", "robot", "robot-steps"),           # over the episode, each other robot it touches
+    ("obstacle contacts", "robot", "steps"),
+    ("distance to centre", "robot-step", "units"),         # from the centre of the whole swarm
+) + tuple(metric for metric in METRICS if metric[1] == "robot-step")
+
+
+def _touching(run, robot):
+    """Which pairs of bodies overlap, (E, T, A, A), none with itself."""
+    body = run.poses[..., :2]
+    return (_distances(body, body) < 2 * robot.body_radius) & ~np.eye(body.shape[2], dtype=bool)
+
+
+def robot_behaviour(run, world, robot=EPuck(), since=0):
+    """Every robot's behaviour metrics, robots on the last axis: {name: (E, A) per robot or (E, T', A)
+    per robot-step, as ROBOT_METRICS says; time to goal NaN where the robot never reached it}. The
+    per-step ones are taken from step `since` on (the clone's own steps)."""
+    pos, vel = run.states[..., :2], run.states[..., 2:]             # (E, T, A, 2)
+    T, A = pos.shape[1:3]
+    values = {"robot contacts": _touching(run, robot).sum(axis=(1, 3)).astype(float)}
+    if world.behaviour != "chaser":
+        near = np.linalg.norm(pos - world.goal[:, None, None], axis=-1) < REACH                # (E, T, A)
+        values["goal reached"] = near.any(axis=1).astype(float)
+        values["time to goal"] = np.where(near.any(axis=1), np.argmax(near, axis=1) * world.dt, np.nan)
+    if world.obstacles is not None and world.obstacles.shape[1]:
+        body = run.poses[..., :2]
+        inside = _distances(body, world.obstacles[:, None]) < world.obstacle_radius + robot.body_radius  # (E, T, A, K)
+        values["obstacle contacts"] = inside.sum(axis=(1, 3)).astype(float)
+    if A > 1:
+        apart = _distances(pos, pos) + np.diag(np.full(A, np.inf))  # (E, T, A, A), none from a robot to itself
+        values["nearest neighbour"] = apart.min(axis=-1)[:, since:]
+    values["distance to centre"] = np.linalg.norm(pos - pos.mean(axis=2, keepdims=True), axis=-1)[:, since:]
+    values["speed"] = np.linalg.norm(vel, axis=-1)[:, since:]
+    turn = np.diff(run.poses[..., 2], axis=1)                       # unwrapped headings: (E, T - 1, A)
+    values["turn rate"] = (np.abs(turn) / world.dt)[:, max(since - 1, 0):]
+    values["saturated"] = run.saturated[:, max(since, 1):].astype(float)
+    return values
+
+
 def behaviour(run, world, robot=EPuck(), since=0):
     """The behaviour metrics of a run as distributions: {name: 1-D array of values, one per what
     METRICS says}. The per-step ones are taken from step `since` on (the clone's own steps)."""
-    pos, vel = run.states[..., :2], run.states[..., 2:]             # (E, T, A, 2)
-    T, A = pos.shape[1:3]
-    body = run.poses[..., :2]                                       # the bodies' centres (E, T, A, 2)
-    touching = _distances(body, body) < 2 * robot.body_radius      # (E, T, A, A)
-    contacts = np.triu(touching, 1).sum(axis=(2, 3))                # each pair once: (E, T)
-    values = {"robot contacts": contacts.sum(axis=1).astype(float)}
+    own = robot_behaviour(run, world, robot, since)
+    values = {name: own[name].ravel() for name in ("nearest neighbour", "speed", "turn rate", "saturated")
+              if name in own}
+    contacts = np.triu(_touching(run, robot), 1).sum(axis=(2, 3))  # each pair once: (E, T)
+    values["robot contacts"] = contacts.sum(axis=1).astype(float)
+    if "obstacle contacts" in own:
+        values["obstacle contacts"] = own["obstacle contacts"].sum(axis=1)
     if world.behaviour != "chaser":
-        near = np.linalg.norm(pos.mean(axis=2) - world.goal[:, None], axis=-1) < REACH      # (E, T)
+        T = run.states.shape[1]
+        near = np.linalg.norm(run.states[..., :2].mean(axis=2) - world.goal[:, None], axis=-1) < REACH  # (E, T)
         reached = near.any(axis=1)
         arrival = np.where(reached, np.argmax(near, axis=1), T)     # (E,)
         values["goal reached"] = reached.astype(float)
         values["time to goal"] = arrival[reached] * world.dt
         # Boids crowd round the goal once there; the contacts on the way say more about flocking.
         values["contacts en route"] = (contacts * (np.arange(T) < arrival[:, None])).sum(axis=1).astype(float)
-    if world.obstacles is not None and world.obstacles.shape[1]:
-        inside = _distances(body, world.obstacles[:, None]) < world.obstacle_radius + robot.body_radius  # (E, T, A, K)
-        values["obstacle contacts"] = inside.sum(axis=(1, 2, 3)).astype(float)
-    speed = np.linalg.norm(vel, axis=-1)                            # (E, T, A)
-    heading = vel / np.maximum(speed, 1e-9)[..., None]
+    vel = run.states[..., 2:]
+    heading = vel / np.maximum(np.linalg.norm(vel, axis=-1), 1e-9)[..., None]
     values["polarisation"] = np.linalg.norm(heading.mean(axis=2), axis=-1)[:, since:].ravel()
-    if A > 1:
-        apart = _distances(pos, pos) + np.diag(np.full(A, np.inf))  # (E, T, A, A), none from a robot to itself
-        values["nearest neighbour"] = apart.min(axis=-1)[:, since:].ravel()
-    values["speed"] = speed[:, since:].ravel()
-    turn = np.diff(run.poses[..., 2], axis=1)                       # unwrapped headings: (E, T - 1, A)
-    values["turn rate"] = (np.abs(turn) / world.dt)[:, max(since - 1, 0):].ravel()
-    values["saturated"] = run.saturated[:, max(since, 1):].ravel().astype(float)
     return values
 
 
-def compare(original, clone):
-    """Rows (name, unit, original's mean, clone's mean, 1-Wasserstein distance) for every metric both have."""
+def by_group(values, driven):
+    """Per-robot values {name: (E, A) or (E, T', A)} split by driven (E, A) bool into (the other robots'
+    {name: 1-D values}, the driven robots'); a NaN (a goal never reached) is no value."""
+    groups = ({}, {})
+    for name, value in values.items():
+        mask = np.broadcast_to(driven.reshape(driven.shape[:1] + (1,) * (value.ndim - 2) + driven.shape[1:]),
+                               value.shape)
+        for group, pick in zip(groups, (~mask, mask)):
+            group[name] = value[pick][~np.isnan(value[pick])]
+    return groups
+
+
+def compare(original, clone, metrics=METRICS):
+    """Rows (name, unit, original's mean, clone's mean, 1-Wasserstein distance) for every metric of
+    `metrics` both have."""
     from scipy.stats import wasserstein_distance
     mean = lambda x: float(x.mean()) if len(x) else math.nan
     rows = []
-    for name, _, unit in METRICS:
+    for name, _, unit in metrics:
         if name in original and name in clone:
             a, b = original[name], clone[name]
             distance = float(wasserstein_distance(a, b)) if len(a) and len(b) else math.nan
@@ -351,16 +399,23 @@ def compare(original, clone):
     return rows
 
 
-def format_compare(rows, title):
-    lines = [title, f"{'metric':<20}{'original':>12}{'clone':>12}{'W1':>10}   unit"]
-    for name, unit, a, b, distance in rows:
-        lines.append(f"{name:<20}{a:>12.3f}{b:>12.3f}{distance:>10.3f}   {unit}")
+COLUMNS = ("original", "clone", "W1")        # the numbers of compare()'s rows
+
+
+def format_compare(rows, title, columns=COLUMNS):
+    """A table of rows (name, unit, one number for each of `columns`)."""
+    width = max(12, *(len(column) + 2 for column in columns))
+    lines = [title, f"{'metric':<20}" + "".join(f"{column:>{width}}" for column in columns) + "   unit"]
+    for name, unit, *numbers in rows:
+        lines.append(f"{name:<20}" + "".join(f"{number:>{width}.3f}" for number in numbers) + f"   {unit}")
     return "\n".join(lines)
 
 
 # ---- 6. Pictures ---------------------------------------------------------------------------------
 
-def _draw(ax, run, world, episode, upto, robot, title):
+def _draw(ax, run, world, episode, upto, robot, title, driven=None):
+    """One episode's robots up to step `upto`; with driven (A,) bool, the robots it marks (SwarmNet's)
+    red with dashed traces and the others (the rules') blue, each group in the legend."""
     plt = plots.pyplot()
     colours = plt.get_cmap("tab10")
     if world.behaviour != "chaser":
@@ -368,19 +423,28 @@ def _draw(ax, run, world, episode, upto, robot, title):
             ax.add_patch(plt.Circle(centre, world.obstacle_radius, color="0.3", alpha=0.6))
         ax.plot(*world.goal[episode], "*", color="gold", mec="k", ms=14)
     for a in range(run.states.shape[2]):
-        colour = colours(a % 10)
-        ax.plot(*run.states[episode, :upto, a, :2].T, "-", color=colour, lw=1, alpha=0.7)
+        cloned = driven is not None and driven[a]
+        colour = colours(a % 10) if driven is None else ("tab:red" if cloned else "tab:blue")
+        ax.plot(*run.states[episode, :upto, a, :2].T, "--" if cloned else "-", color=colour, lw=1, alpha=0.7)
         x, y, heading = run.poses[episode, upto - 1, a]
         ax.add_patch(plt.Circle((x, y), robot.body_radius, fc=colour, ec="k", lw=0.8, zorder=3))
         nose = 1.6 * robot.body_radius * np.array([np.cos(heading), np.sin(heading)])
         ax.plot([x, x + nose[0]], [y, y + nose[1]], "-", color="k", lw=1.2, zorder=4)
+    if driven is not None:
+        for colour, style, label, group in (("tab:blue", "-", "the rules", ~driven),
+                                            ("tab:red", "--", "SwarmNet", driven)):
+            if group.any():
+                ax.plot([], [], style, marker="o", color=colour, label=label)
+        ax.legend(loc="upper right", fontsize=8)
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=10)
 
 
-def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10):
+def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10, driven=None):
     """The robots of one episode under each run {label: Run}, side by side: bodies, headings, traces,
-    goal and obstacles; .png for the whole episode, .gif for an animation."""
+    goal and obstacles; .png for the whole episode, .gif for an animation. driven {label: (E, A) bool}
+    marks the robots SwarmNet drove in a run whose others followed the rules (_draw)."""
+    driven = driven or {}
     plt = plots.pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
     labels = list(runs)
@@ -394,7 +458,8 @@ def plot_episode(runs, world, episode, out, robot=EPuck(), fps=10):
     def frame(t):
         for ax, label in zip(axes[0], labels):
             ax.clear()
-            _draw(ax, runs[label], world, episode, t, robot, f"{label}, step {t}/{T}")
+            marked = driven[label][episode] if label in driven else None
+            _draw(ax, runs[label], world, episode, t, robot, f"{label}, step {t}/{T}", marked)
             ax.set_xlim(low[0] - pad, high[0] + pad)
             ax.set_ylim(low[1] - pad, high[1] + pad)
 
