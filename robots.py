@@ -4,10 +4,15 @@
     python robots.py --model chaser_model.npz --behaviour chaser --episodes 20
     python robots.py --model boids_model.npz --agents 3 5 10 20                  # one model, other swarm sizes
     python robots.py --model boids_model.npz --radius 80 40 20 10 --plot radius.png   # decentralised
+    python robots.py --model boids_model.npz --agents 5 --augment 2 --out augment.png   # 2 SwarmNet robots join 5
+    python robots.py --model boids_model.npz --agents 10 --replace 5                    # SwarmNet drives 5 of 10
 
 The paper's second use of SwarmNet: a model trained on Boids or chaser trajectories drives
 differential-drive robots, compared with the same robots from the same starts under the original
 rules (docs/clone_swarms.md: the units, the controller, the metrics; contacts are counted, not simulated).
+And the paper's augmented swarm (its Fig. 2): SwarmNet's robots join robots that keep the rules
+(--augment) or take some of them over (--replace), measured against the rules' robots of the same
+swarm and against the swarm without them.
 """
 import argparse
 import dataclasses
@@ -497,6 +502,19 @@ def plot_metrics(tables, xlabel, out, title):
 
 # ---- 7. Command line -----------------------------------------------------------------------------
 
+def swarm_size(model, agents=None):
+    """`agents` (--agents), or the size of the model's training swarms: its data's meta, 5 for a file
+    written by hand."""
+    meta = model.info.get("data_meta") or {}
+    if agents is not None or ep.meta_text(meta, "simulator", None) is None:
+        return 5 if agents is None else agents
+    size = meta.get("agents", 5)
+    if isinstance(size, bool) or not isinstance(size, int) or size < 2:
+        raise ValueError(f"the meta of the model's training data: 'agents' is {size!r}; expected a whole number "
+                         f">= 2, or --agents")
+    return size
+
+
 def world_like_training(model, behaviour, episodes, agents, seed):
     """make_world with the simulator settings of the model's training data (its meta)."""
     what = "the meta of the model's training data"
@@ -510,9 +528,9 @@ def world_like_training(model, behaviour, episodes, agents, seed):
         raise ValueError(f"--behaviour {behaviour}: the model was trained on {trained} data; expected "
                          f"--behaviour {trained}, or a model trained on {behaviour}")
     if trained is None:                                            # a file written by hand: the defaults
-        return make_world(behaviour, episodes, 5 if agents is None else agents, seed)
+        return make_world(behaviour, episodes, swarm_size(model, agents), seed)
     _, variant, params, _ = sims.made_by(meta, what)
-    agents = agents if agents is not None else meta.get("agents", 5)
+    agents = swarm_size(model, agents)
     try:
         return make_world(behaviour, episodes, agents, seed, params, variant, meta.get("obstacles"),
                           meta.get("dt", 0.3))
@@ -536,6 +554,61 @@ def clone_against_original(model, rules, episodes, agents, steps, seed, command=
     return world, runs, {label: compare(metrics["original"], metrics[label]) for label in list(runs)[1:]}
 
 
+def check_newcomers(augment, replace, agents):
+    """Refuse counts of SwarmNet robots that a swarm of `agents` robots cannot take; each message names its flag."""
+    if augment and replace:
+        raise ValueError(f"--augment {augment} and --replace {replace}: expected one of them, not both")
+    if augment < 0:
+        raise ValueError(f"--augment {augment}: expected a whole number >= 0 (robots that join the swarm)")
+    if not 0 <= replace <= agents:
+        raise ValueError(f"--replace {replace}: expected 0 to the swarm's {agents} robots (--agents {agents})")
+
+
+GROUP_COLUMNS = ("rules' robots", "SwarmNet's", "W1", "W1 all rules")
+ROBOTS_TABLE = "each robot, SwarmNet's against the rules'"
+SWARM_TABLE = "the swarm against the same starts without SwarmNet"
+
+
+def beside(rows, reference, columns):
+    """compare() rows with `columns` (indices) of the reference rows of the same metric appended."""
+    extra = {row[0]: tuple(row[i] for i in columns) for row in reference}
+    return [row + extra[row[0]] for row in rows]
+
+
+def newcomers_against_originals(model, rules, episodes, agents, steps, seed, augment=0, replace=0,
+                                command="displacement", substeps=10, log=print):
+    """A swarm of N robots under the rules (`agents`, default the training data's) that `augment`
+    SwarmNet robots join, or `replace` of which SwarmNet drives, from the closed loop's first step on;
+    they are its last robots. Beside it, the N from the same starts without SwarmNet ("original") and,
+    for augment, the whole swarm under the rules ("all rules"). -> (world, {label: Run},
+    {label: which of its robots SwarmNet drives (E, A)}, {table: (columns, rows)}): ROBOTS_TABLE, each
+    robot's metrics in the two groups and W1 between them, beside W1 between the same groups of the
+    swarm under the rules (what chance alone makes); SWARM_TABLE, the swarm's against the original's."""
+    N = swarm_size(model, agents)
+    check_newcomers(augment, replace, N)
+    world, starts = world_like_training(model, rules, episodes, N + augment, seed)
+    driven = np.broadcast_to(np.arange(N + augment) >= N - replace, starts.shape[:2])
+    alone, label = first_robots(world, N), (f"{replace} replaced" if replace else f"{augment} newcomers")
+    clock = time.perf_counter()
+    runs = {"original": run_swarm(Rules(), alone, starts[:, :N], steps, substeps=substeps),
+            label: run_swarm(Clone(model, command), world, starts, steps, substeps=substeps, driven=driven)}
+    if augment:
+        runs["all rules"] = run_swarm(Rules(), world, starts, steps, substeps=substeps)
+    log(f"  {label}: {episodes} episodes of {N + augment} robots x {steps} steps, "
+        f"{time.perf_counter() - clock:.1f}s")
+    W, reference = model.config.window, runs["all rules" if augment else "original"]
+    split = lambda run: by_group(robot_behaviour(run, world, since=W), driven)
+    groups = beside(compare(*split(runs[label]), ROBOT_METRICS), compare(*split(reference), ROBOT_METRICS), [4])
+    metrics = {name: behaviour(run, alone if name == "original" else world, since=W) for name, run in runs.items()}
+    swarm = compare(metrics["original"], metrics[label])
+    if augment:
+        swarm = beside(swarm, compare(metrics["original"], metrics["all rules"]), [3, 4])
+    columns = ("original", label, "W1") + (("all rules", "W1 all rules") if augment else ())
+    driven = {name: driven if name == label else np.zeros((episodes, run.states.shape[2]), dtype=bool)
+              for name, run in runs.items()}
+    return world, runs, driven, {ROBOTS_TABLE: (GROUP_COLUMNS, groups), SWARM_TABLE: (columns, swarm)}
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="robots.py", description=__doc__.split("\n")[0])
     parser.add_argument("--model", required=True, help="a SwarmNet checkpoint trained on boids or chaser data (.npz)")
@@ -553,6 +626,13 @@ def main(argv=None):
     parser.add_argument("--episode", type=int, default=0, help="the episode --out draws (default 0)")
     parser.add_argument("--plot", help="the metrics against several --agents or --radius (.png)")
     parser.add_argument("--json", help="write every table to this file (.json)")
+    mixed = parser.add_mutually_exclusive_group()
+    mixed.add_argument("--augment", type=int, metavar="K",
+                       help="K SwarmNet robots join each swarm of --agents robots under the rules: each robot's "
+                            "metrics by group, and the swarm against the same starts without them (default: none)")
+    mixed.add_argument("--replace", type=int, metavar="K",
+                       help="SwarmNet drives K of each swarm's --agents robots, the others keep the rules: the same "
+                            "tables (default: none)")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     args.command_line = "python robots.py " + " ".join(argv)
@@ -566,8 +646,9 @@ def main(argv=None):
 def _check_flags(args):
     """Refuse, before any work, flags whose values no run can use; each message names its flag."""
     for name, value, low in (("--episodes", args.episodes, 1), ("--steps", args.steps, 2),
-                             ("--substeps", args.substeps, 1), ("--seed", args.seed, 0)):
-        if value < low:
+                             ("--substeps", args.substeps, 1), ("--seed", args.seed, 0),
+                             ("--augment", args.augment, 0), ("--replace", args.replace, 0)):
+        if value is not None and value < low:
             raise ValueError(f"{name} {value}: expected a whole number >= {low}")
     if args.agents is not None and min(args.agents) < 2:
         raise ValueError(f"--agents {' '.join(map(str, args.agents))}: expected swarms of 2 robots or more")
@@ -577,6 +658,12 @@ def _check_flags(args):
         raise ValueError(f"--episode {args.episode}: expected 0 to {args.episodes - 1} (--episodes {args.episodes})")
     if args.out is not None:
         sims.check_output(args.out, (".png", ".gif"))
+    if args.augment is not None or args.replace is not None:     # --replace against the swarm's size: in run
+        flag = "--augment" if args.augment is not None else "--replace"
+        for other, value, why in (("--radius", args.radius, "SwarmNet's robots among the rules' see everybody"),
+                                  ("--plot", args.plot, "--plot draws the whole clone against --agents or --radius")):
+            if value is not None:
+                raise ValueError(f"{other} with {flag}: expected one or the other ({why})")
     if args.plot is not None:
         sims.check_output(args.plot, (".png",))
         if len(args.agents or []) < 2 and not args.radius:
@@ -590,6 +677,13 @@ def run(args):
     if args.steps <= W:
         raise ValueError(f"--steps {args.steps}: expected more than the model's window of {W} "
                          f"(the first {W} states come from the original rules)")
+    if args.augment is not None or args.replace is not None:
+        return _mixed_command(args, model)
+    return _clone_command(args, model)
+
+
+def _clone_command(args, model):
+    """The clone swarm against the original, at each size and radius."""
     radii = [None] + sorted(args.radius or [], reverse=True)
     sizes = args.agents or [None]
     everything = {}
@@ -616,14 +710,48 @@ def run(args):
             by_radius = {"all" if r is None else f"{r:g}": rows for r, rows in zip(radii, tables.values())}
             plot_metrics(by_radius, "sensing radius", args.plot, "decentralised clone against original")
         print(f"wrote {args.plot}")
-    if args.json is not None:
-        with open(args.json, "w") as f:
-            json.dump({"command": args.command_line, "model": args.model, "seed": args.seed,
-                       "tables": {str(A): {label: [dict(zip(("metric", "unit", "original", "clone", "W1"), row))
-                                                   for row in rows] for label, rows in tables.items()}
-                                  for A, tables in everything.items()}}, f, indent=1)
-        print(f"wrote {args.json}")
+    _write_json(args, {A: {label: (COLUMNS, rows) for label, rows in tables.items()}
+                       for A, tables in everything.items()})
     return 0
+
+
+def _mixed_command(args, model):
+    """--augment or --replace: SwarmNet's robots among the rules' robots, at each size."""
+    augment, replace = args.augment or 0, args.replace or 0
+    sizes = [swarm_size(model, agents) for agents in args.agents or [None]]
+    for N in sizes:                                                # before any work
+        check_newcomers(augment, replace, N)
+    everything = {}
+    for N in sizes:
+        world, runs, driven, everything[N] = newcomers_against_originals(
+            model, args.behaviour, args.episodes, N, args.steps, args.seed, augment, replace, args.command,
+            args.substeps)
+        swarm = f"{N} robots, {replace} driven by SwarmNet" if replace else f"{N} robots + {augment} SwarmNet newcomers"
+        for name, (columns, rows) in everything[N].items():
+            print(format_compare(rows, f"{world.behaviour}, {swarm}, {args.episodes} episodes x {args.steps} "
+                                       f"steps (seed {args.seed}): {name}", columns) + "\n")
+        if args.out is not None and N == sizes[0]:
+            shown = list(runs)[:2]                                 # the original and SwarmNet's robots among it
+            plot_episode({label: runs[label] for label in shown}, world, args.episode, args.out,
+                         driven={label: driven[label] for label in shown})
+            print(f"wrote {args.out} (episode {args.episode}; SwarmNet's robots red, dashed)")
+    print("W1: the 1-Wasserstein distance between two distributions of a metric (0: the same); W1 all rules: the "
+          "same between the same robots with the rules driving everybody, what chance alone gives; per-step "
+          "metrics from SwarmNet's first own step on")
+    _write_json(args, everything)
+    return 0
+
+
+def _write_json(args, everything):
+    """--json: every table {swarm size: {table: (columns, rows)}}, each row a dict by column, with the command."""
+    if args.json is None:
+        return
+    tables = {str(A): {name: [dict(zip(("metric", "unit") + tuple(columns), row)) for row in rows]
+                       for name, (columns, rows) in named.items()} for A, named in everything.items()}
+    with open(args.json, "w") as f:
+        json.dump({"command": args.command_line, "model": args.model, "seed": args.seed, "tables": tables}, f,
+                  indent=1)
+    print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":

@@ -233,6 +233,29 @@ def test_the_two_commands_are_the_predicted_velocity_and_the_predicted_change_of
 
 # ---- Augmenting and replacing: SwarmNet's robots among the rules' robots -------------------------
 
+def test_augment_and_replace_with_none_are_the_plain_original_swarm_to_the_bit(trained):
+    model, _, _ = trained
+    world, starts = robots.make_world("boids", 4, 5, seed=1)       # robots.py's starts: seed 1
+    plain = robots.run_swarm(robots.Rules(), world, starts, 15)
+    for flags in ({"augment": 0}, {"replace": 0}):
+        _, runs, _, _ = robots.newcomers_against_originals(model, None, 4, 5, 15, 1, log=lambda text: None, **flags)
+        for run in runs.values():
+            for got, want in ((run.states, plain.states), (run.poses, plain.poses), (run.saturated, plain.saturated)):
+                np.testing.assert_array_equal(got, want)
+    nobody = robots.run_swarm(robots.Clone(model), world, starts, 15, driven=np.zeros(5, dtype=bool))
+    np.testing.assert_array_equal(nobody.states, plain.states)
+
+
+def test_replacing_every_robot_is_the_clone_swarm(trained):
+    model, _, _ = trained
+    _, runs, driven, _ = robots.newcomers_against_originals(model, None, 3, 5, 15, 1, replace=5,
+                                                            log=lambda text: None)
+    _, clone_runs, _ = robots.clone_against_original(model, None, 3, 5, 15, 1, log=lambda text: None)
+    assert driven["5 replaced"].all()
+    np.testing.assert_array_equal(runs["5 replaced"].states, clone_runs["clone"].states)
+    np.testing.assert_array_equal(runs["original"].states, clone_runs["original"].states)
+
+
 def lead_and_newcomer(newcomer_at):
     """Two episodes of a robot heading for a goal far ahead, with a newcomer at newcomer_at[e] (E, 2)
     moving alongside; Boids that see 20 units (the default sees everybody, however far)."""
@@ -282,3 +305,59 @@ def test_taking_robots_out_of_a_chase_keeps_it_a_ring():
     expected[0, [1, 2, 0], [0, 1, 2]] = 1                          # 2 chased 3, who led through 4 to 0
     np.testing.assert_array_equal(three.chase, expected)
     np.testing.assert_array_equal(robots.first_robots(world, 5).chase, ring)
+
+
+def test_the_newcomers_tables_have_every_metric_for_both_groups_and_the_picture_marks_them(trained, capsys):
+    _, model_path, folder = trained
+    out, table = folder / "augment.png", folder / "augment.json"
+    assert robots.main(["--model", model_path, "--episodes", "3", "--steps", "12", "--agents", "4", "--augment", "2",
+                        "--out", str(out), "--json", str(table)]) == 0
+    printed = capsys.readouterr().out
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "4 robots + 2 SwarmNet newcomers" in printed
+    saved = json.loads(table.read_text())["tables"]["4"]
+    groups = saved[robots.ROBOTS_TABLE]
+    assert [row["metric"] for row in groups] == [name for name, _, _ in robots.ROBOT_METRICS]
+    for row in groups:
+        if row["metric"] != "time to goal":                        # 12 steps are too few to arrive
+            assert np.isfinite([row[column] for column in robots.GROUP_COLUMNS]).all(), row
+    swarm = saved[robots.SWARM_TABLE]
+    assert [row["metric"] for row in swarm] == [name for name, _, _ in robots.METRICS]
+    assert set(swarm[0]) == {"metric", "unit", "original", "2 newcomers", "W1", "all rules", "W1 all rules"}
+
+
+def test_the_groups_are_split_by_the_mask_and_the_picture_draws_them_apart(trained, boids_world, monkeypatch):
+    _, model_path, folder = trained
+    world, starts = boids_world
+    run = robots.run_swarm(robots.Rules(), world, starts, 12)
+    values = robots.robot_behaviour(run, world, since=7)
+    driven = np.broadcast_to(np.arange(5) >= 3, (len(starts), 5))
+    rules, swarmnet = robots.by_group(values, driven)
+    np.testing.assert_array_equal(swarmnet["speed"], values["speed"][:, :, 3:].ravel())
+    np.testing.assert_array_equal(rules["robot contacts"], values["robot contacts"][:, :3].ravel())
+    assert values["robot contacts"].sum() == 2 * robots.behaviour(run, world)["robot contacts"].sum()
+    drawn = []
+    monkeypatch.setattr(robots, "plot_episode", lambda runs, *args, driven=None, **kwargs: drawn.append(
+        (list(runs), {label: mask[0].tolist() for label, mask in driven.items()})))
+    assert robots.main(["--model", model_path, "--episodes", "2", "--steps", "10", "--agents", "5", "--replace", "2",
+                        "--out", str(folder / "replace.png")]) == 0
+    assert drawn == [(["original", "2 replaced"], {"original": [False] * 5, "2 replaced": [False] * 3 + [True] * 2})]
+
+
+def test_bad_counts_of_swarmnet_robots_are_refused_before_any_work(trained, capsys):
+    _, model_path, folder = trained
+    for extra, message in ((["--augment", "-1"], "--augment -1: expected a whole number >= 0"),
+                           (["--replace", "-2"], "--replace -2: expected a whole number >= 0"),
+                           (["--replace", "6"], "--replace 6: expected 0 to the swarm's 5 robots"),
+                           (["--agents", "5", "3", "--replace", "4"],
+                            "--replace 4: expected 0 to the swarm's 3 robots"),
+                           (["--augment", "1", "--radius", "10"], "--radius with --augment: expected one or the other"),
+                           (["--replace", "1", "--agents", "3", "5", "--plot", str(folder / "x.png")],
+                            "--plot with --replace: expected one or the other")):
+        assert robots.main(["--model", model_path, "--episodes", "2", "--steps", "10"] + extra) == 2, extra
+        assert message in capsys.readouterr().err, extra
+    with pytest.raises(SystemExit):                                 # argparse: one of the two
+        robots.main(["--model", model_path, "--augment", "1", "--replace", "1"])
+    assert "not allowed with argument" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="--augment 1 and --replace 1: expected one of them, not both"):
+        robots.check_newcomers(1, 1, 5)
