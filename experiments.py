@@ -1050,7 +1050,7 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
 
 def measured_rates(out):
     """{arch: window-steps per second} of the small-scale trainings recorded in OUT/*.json (or {})."""
-    totals = {}
+    totals, seen = {}, set()                                       # a training two experiments share counts once
     for name, (make_steps, _, _) in EXPERIMENTS.items():
         path = os.path.join(out, f"{name}.json")
         if not os.path.exists(path):
@@ -1063,7 +1063,8 @@ def measured_rates(out):
         by_file = {os.path.basename(s.out): s for s in steps if s.kind == "train"}
         for file, seconds in record["training_seconds"].items():
             step = by_file.get(file)
-            if step is not None and seconds > 0:
+            if step is not None and seconds > 0 and file not in seen:
+                seen.add(file)
                 arch = step.args.get("arch", "swarmnet")                   # a fine-tuning: SwarmNet's rate
                 work, spent = totals.get(arch, (0.0, 0.0))
                 totals[arch] = (work + step.work, spent + seconds)
