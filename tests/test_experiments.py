@@ -425,3 +425,7 @@ def test_list_expects_the_time_of_each_scale_from_the_rates_the_small_runs_measu
     assert ex.expected_seconds(paper, rates) == pytest.approx(100.0 * len(trainings) * ratio)
     assert ex.main(["list", "--out", out]) == 0
     assert "h of training here" in capsys.readouterr().out
+    swarmnet = next(s for s in trainings if s.args["arch"] == "swarmnet")   # Table I's own step too
+    with open(os.path.join(out, "table1.json"), "w") as f:                 # ... which says it took 4 times longer
+        json.dump({**record, "training_seconds": {os.path.basename(swarmnet.out): 400.0}}, f)
+    assert ex.measured_rates(out)["swarmnet"] == pytest.approx(swarmnet.work / 400.0)   # counted once: table1's
