@@ -464,8 +464,8 @@ def test_the_readmes_demo_timings_and_kernel_spread_are_the_measured_ones():
     with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as f:
         readme = " ".join(f.read().split())
     idle = runs["idle_wall_seconds"]
-    assert f"an idle run took {min(idle):.0f}-{max(idle):.0f} s" in readme
-    assert f"one beside two busy loops {sn.clock(runs['busy_wall_seconds'])}" in readme and runs["busy_table_identical_to_idle"]
+    assert f"idle {min(idle):.0f}-{max(idle):.0f} s" in readme
+    assert f"beside two busy loops {sn.clock(runs['busy_wall_seconds'])}" in readme and runs["busy_table_identical_to_idle"]
     spread = max(abs(other[h][c] - demo["horizons"][h][c]["swarmnet"]) / demo["horizons"][h][c]["swarmnet"]
                  for other in runs["swarmnet_under_other_kernels"].values() for h in ("5", "40") for c in ("ours", "authors"))
     assert f"its figures moved by up to {spread:.1%}" in readme and spread < DEMO_TOLERANCE
