@@ -48,8 +48,11 @@ def measured_cell(readme, begins):
 
 
 def lookup(tree, path):
-    for key in path.split("."):
-        tree = tree[key]
+    """tree's value at the dotted `path`; a key may hold dots itself ("swarmnet-dt0.1", "p99.9")."""
+    keys = path.split(".")
+    while keys:
+        n = next((n for n in range(len(keys), 0, -1) if ".".join(keys[:n]) in tree), 1)   # the longest key there
+        tree, keys = tree[".".join(keys[:n])], keys[n:]
     return tree
 
 
@@ -148,6 +151,11 @@ def paper2(model, steps, stat=0):
 
 def ratio(a, b):
     return Figure(f"({a.what}) / ({b.what})", lambda files: a(files) / b(files))
+
+
+def per(figure, whole):
+    """`figure` as parts in `whole` (a billion: 1e9)."""
+    return Figure(f"({figure.what}) in parts per {whole:g}", lambda files: figure(files) * whole)
 
 
 def fall(before, after):
@@ -399,7 +407,8 @@ RESULTS_MD = {
     ],
     "## Helbing: what holds SwarmNet back": [
         ("SwarmNet (Context) on the authors' Helbing", [
-            4, 1, 8, 1, 1, 2, 4, 4000, 3200, 500, 1, 1, 40, 0, 1, trainings("helbing"), trained("helbing")]),
+            4, 1, 8, 1, 1, 2, 4, 4000, 3200, 500, 1, 1, 40, *ex.HELBING_DTS, 0.3, 1000, 500, 0, 1,
+            trainings("helbing"), trained("helbing")]),
         ("| training | 1 step |", [1, 5, 10, 20, 40]),
         ("| Table I's SwarmNet (Context) |", helbing_row("default")),
         ("| 4 times the epochs at horizon 1 |", [4, 1, *helbing_row("epochs-at-1")]),
@@ -408,14 +417,25 @@ RESULTS_MD = {
         ("| the paper's edge widths 256, 256, 128 |", [256, 256, 128, *helbing_row("wider")]),
         ("| **4 times the episodes** |", [4, *helbing_row("data-4x")]),
         ("| constant velocity |", helbing_row("constant_velocity", spread=False)),
+        *[(f"| a state every {dt} s |", [dt, *helbing_row(f"swarmnet-dt{dt}")]) for dt in ex.HELBING_DTS],
         ("**What it shows.**", [
             4, ratio(helbing("default", 5), helbing("data-4x", 5)), 5,
             ratio(helbing("default", 40), helbing("data-4x", 40)), 40, helbing("data-4x", 5), helbing("data-4x", 40),
             paper1(CONTEXT, "social", 5), paper1(CONTEXT, "social", 40),
             ratio(helbing("data-4x", 5), paper1(CONTEXT, "social", 5)), 5, 40, 3200, 50000,
             helbing("wider", 5), helbing("wider", 40),
-            ratio(trained("helbing", match="swarmnetedge256"), trained("helbing", match="1000-seed0__swarmnet__e2")),
+            ratio(trained("helbing", match="swarmnetedge256"), trained("helbing", match="authors-1000-seed0__swarmnet__e2")),
             1, 5, 40, fall(helbing("default", 1), helbing("no-input-noise", 1)), 4, 1, 800]),
+        ("**Another dt, and the walls.**", [
+            ratio(helbing("default", 1), helbing("swarmnet-dt0.1", 1)), 0.1,
+            ratio(helbing("default", 1), helbing("swarmnet-dt0.05", 1)), 0.05, 5,
+            ratio(helbing("default", 5), helbing("swarmnet-dt0.1", 5)),
+            ratio(helbing("default", 5), helbing("swarmnet-dt0.05", 5)), 40,
+            ratio(helbing("swarmnet-dt0.1", 40), helbing("default", 40)),
+            ratio(helbing("swarmnet-dt0.05", 40), helbing("default", 40)),
+            paper1(CONTEXT, "social", 5), paper1(CONTEXT, "social", 40), 4,
+            per(at("helbing", "walls.mean"), 1e9), per(at("helbing", "walls.p99.9"), 1e6), 99.9,
+            at("helbing", "walls.agent_steps"), 1]),
     ],
     "## Table II:": [
         ("1,000 episodes of the authors' Boids", [
@@ -630,7 +650,8 @@ WRONG = [
     ("RESULTS.md", "\n\n![error against swarm size", "\n\nAn unlisted 0.25.\n\n![error against swarm size"),
     ("RESULTS.md", "**0.0563 ± 0.0017** (0.0152)", "**0.0564 ± 0.0017** (0.0152)"),
     ("RESULTS.md", "lowers the error 4.1 times at 5 steps", "lowers the error 4.2 times at 5 steps"),
-    ("RESULTS.md", "The 12 trainings took 87m43s", "The 12 trainings took 87m44s"),
+    ("RESULTS.md", "The 16 trainings took 2h12m", "The 16 trainings took 2h11m"),
+    ("RESULTS.md", "but higher at 40 (2.8 and 1.7 times)", "but higher at 40 (2.9 and 1.7 times)"),
     ("docs/experiments.md", "Table II's 6 about 11", "Table II's 6 about 12"),
     ("docs/experiments.md", "took 2.8 and 2.4\ntimes longer", "took 2.8 and 2.2\ntimes longer"),
     ("README.md", "Table\nI in about 46 minutes", "Table\nI in about 45 minutes"),
@@ -724,3 +745,7 @@ def test_the_helbing_diagnosis_says_in_words_what_its_file_holds():
         assert mean("wider", steps) < mean("default", steps)
     for row in ("epochs-at-1", "readout-change", "no-input-noise"):
         assert all(mean(row, steps) > mean("default", steps) for steps in (5, 10, 20, 40)), row
+    for dt in ex.HELBING_DTS:                          # a smaller dt: lower at 1 and 5 steps, higher at 40
+        row = f"swarmnet-dt{dt}"
+        assert mean(row, 1) < mean("default", 1)
+        assert mean(row, 5) < mean("default", 5) and mean(row, 40) > mean("default", 40) > mean("data-4x", 40)
