@@ -891,8 +891,9 @@ def figure8(test_path, demonstrations, models, out):
                         rows=(None, HIGHLIGHT), label=NAMES["swarmnet"],
                         title=f"Fig. 8: SwarmNet (Context) trained on {demonstrations:,} demonstrations of the "
                               "authors' Boids, on fresh test episodes")
-    cells = [[label, f"{_cell(counts[row]['agent_steps'])} of {totals['of_agent_steps']:,}",
-              f"{_cell(counts[row]['episodes'])} of {totals['of_episodes']:,}"] for row, label in FIG8_ROWS.items()]
+    count = lambda stat: f"{stat['mean']:,.0f}" + (f" ± {stat['std']:,.0f}" if stat["std"] is not None else "")
+    cells = [[label, f"{count(counts[row]['agent_steps'])} of {totals['of_agent_steps']:,}",
+              f"{count(counts[row]['episodes'])} of {totals['of_episodes']:,}"] for row, label in FIG8_ROWS.items()]
     lines = ["## Fig. 8: a model trained on few demonstrations", "", f"![Fig. 8]({os.path.basename(out)})", "",
              f"The samples experiment's SwarmNet (Context) trained on {demonstrations:,} demonstrations (training "
              f"seed 0 drawn) on test episodes {', '.join(map(str, drawn))} of its fresh test file, from the first "

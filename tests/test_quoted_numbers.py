@@ -51,6 +51,9 @@ def lookup(tree, path):
     """tree's value at the dotted `path`; a key may hold dots itself ("swarmnet-dt0.1", "p99.9")."""
     keys = path.split(".")
     while keys:
+        if isinstance(tree, list):
+            tree, keys = tree[int(keys[0])], keys[1:]
+            continue
         n = next((n for n in range(len(keys), 0, -1) if ".".join(keys[:n]) in tree), 1)   # the longest key there
         tree, keys = tree[".".join(keys[:n])], keys[n:]
     return tree
@@ -82,7 +85,7 @@ def test_a_figure_off_by_one_in_its_last_digit_is_caught():
 
 # ---- RESULTS.md, number by number ----------------------------------------------------------------
 
-RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing")
+RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures")
 
 
 @functools.lru_cache(maxsize=None)
@@ -484,6 +487,21 @@ RESULTS_MD = {
             4000, 8000, 6, 21, 1000, 100000, paper_scale_hours("samples"), 8000, 40, samples(8000, 40),
             paper1(CONTEXT, "boids", 40), 50000, 4000, 40, 4000]),
     ],
+    "## The paper's pictures": [
+        ("Drawn from the other experiments' own checkpoints", [0, 1000, 500, 2]),
+        ("*Fig. 6, the paper's caption", [
+            6, at("figures", "rows.fig6.episode"), 4, 8, 12,
+            *[at("figures", f"rows.fig6.shifts.{d}.prediction_moved.mean") for d in (4, 8, 12)],
+            *[at("figures", f"rows.fig6.shifts.{d}.truth_moved") for d in (4, 8, 12)]]),
+        ("*Fig. 8:", [
+            8, 1000, at("figures", "rows.fig8.of_episodes"), at("figures", "rows.fig8.predicted.agent_steps.mean"),
+            at("figures", "rows.fig8.of_agent_steps"), at("figures", "rows.fig8.predicted.episodes.mean"),
+            at("figures", "rows.fig8.truth.agent_steps.mean"), at("figures", "rows.fig8.truth.episodes.mean"), 1000]),
+        ("*Fig. 10:", [
+            10, 5, 7, *[at("figures", f"rows.fig10.drawn.{i}") for i in (0, 1)], 100,
+            at("figures", "rows.fig10.swarmnet.error.mean"), at("figures", "rows.fig10.swarmnet.last_step.mean"),
+            at("figures", "rows.fig10.nri.error.mean"), at("figures", "rows.fig10.nri.last_step.mean")]),
+    ],
     "## One model for any swarm size": [
         ("Our Boids variant", [
             0, *CURRICULUM, 1000, 5, 800, 200, 3, 5, 7, 10, 20, 800, 100, *SIZES, 100, 5, 80, 1, 3, 2, 1,
@@ -652,6 +670,7 @@ WRONG = [
     ("RESULTS.md", "lowers the error 4.1 times at 5 steps", "lowers the error 4.2 times at 5 steps"),
     ("RESULTS.md", "The 16 trainings took 2h12m", "The 16 trainings took 2h11m"),
     ("RESULTS.md", "but higher at 40 (2.8 and 1.7 times)", "but higher at 40 (2.9 and 1.7 times)"),
+    ("RESULTS.md", "here, 13,526 of the 132,500 predicted", "here, 13,527 of the 132,500 predicted"),
     ("docs/experiments.md", "Table II's 6 about 11", "Table II's 6 about 12"),
     ("docs/experiments.md", "took 2.8 and 2.4\ntimes longer", "took 2.8 and 2.2\ntimes longer"),
     ("README.md", "Table\nI in about 46 minutes", "Table\nI in about 45 minutes"),
@@ -749,3 +768,17 @@ def test_the_helbing_diagnosis_says_in_words_what_its_file_holds():
         row = f"swarmnet-dt{dt}"
         assert mean(row, 1) < mean("default", 1)
         assert mean(row, 5) < mean("default", 5) and mean(row, 40) > mean("default", 40) > mean("data-4x", 40)
+
+
+def test_the_figures_say_in_words_what_their_file_holds():
+    """RESULTS.md: the predictions move with the obstacle by half to three quarters of the truth's
+    move; the 1,000-demonstration model is inside obstacles about twice as often as the truth; on
+    the chaser SwarmNet is nearer the truth than NRI, on average and at the last step."""
+    rows = results_files()["figures"]["rows"]
+    for shift, moved in rows["fig6"]["shifts"].items():
+        if shift != "0":
+            assert 0.5 <= moved["prediction_moved"]["mean"] / moved["truth_moved"] <= 0.75, shift
+    fig8 = rows["fig8"]
+    assert 1.8 < fig8["predicted"]["agent_steps"]["mean"] / fig8["truth"]["agent_steps"]["mean"] < 2.3
+    for key in ("error", "last_step"):
+        assert rows["fig10"]["swarmnet"][key]["mean"] < rows["fig10"]["nri"][key]["mean"]
