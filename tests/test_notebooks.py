@@ -8,6 +8,7 @@ import pytest
 
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
+from notebooks import run  # noqa: E402  (needs nbclient)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NOTEBOOKS = sorted(glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
@@ -30,15 +31,15 @@ def test_the_committed_notebook_has_its_outputs_and_a_quick_switch(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)
-def test_the_notebook_runs_top_to_bottom_in_its_quick_mode(path, tmp_path, monkeypatch):
+def test_the_notebook_runs_top_to_bottom_in_its_quick_mode(path, tmp_path):
     committed = open(path, "rb").read()
-    notebook = nbformat.read(path, as_version=4)
-    for cell in notebook.cells:
-        if "parameters" in cell.metadata.get("tags", []):
-            cell.source = cell.source.replace("QUICK = False", "QUICK = True")
-    monkeypatch.setenv("PYTHONPATH", ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    monkeypatch.setenv("MPLBACKEND", "Agg")
-    # Executes the copy in memory, in a scratch folder: nothing is written next to the committed file.
-    nbclient.NotebookClient(notebook, timeout=300, kernel_name="python3",
-                            resources={"metadata": {"path": str(tmp_path)}}).execute()
+    run.execute(path, quick=True, folder=str(tmp_path))          # in a scratch folder: nothing written beside it
     assert open(path, "rb").read() == committed
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)
+def test_the_notebook_runs_top_to_bottom_in_its_full_mode(path, tmp_path):
+    """The committed mode, with every assert in it (notebook 4's "SwarmNet beats copying the last
+    state" holds only here); minutes each."""
+    run.execute(path, quick=False, folder=str(tmp_path))

@@ -1,0 +1,206 @@
+"""The notebooks' exercises and their checkers.
+
+Each exercise is a function the student writes in a notebook (`my_dense_backward`, ...). Its
+checker runs it on fresh random inputs and compares it with an independent truth: central
+differences for a gradient, the formula by hand for a value, the module's own function where the
+answer is a structure. A checker never raises: it returns a Verdict whose text says what is right,
+what is wrong and what was expected, or "not written yet" for a stub, so a notebook left with its
+stubs shows no error output.
+"""
+import dataclasses
+
+import numpy as np
+
+import episodes as ep
+import gradcheck
+import swarmnet as sn
+
+GOOD = 1e-6          # a right backward's relative error is far below it; a wrong one is far above
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    passed: bool
+    written: bool
+    message: str
+
+    def __repr__(self):                    # what a notebook cell shows
+        return self.message
+
+
+def not_written():
+    return Verdict(False, False, "not written yet: replace the `raise NotImplementedError` with your code")
+
+
+def attempt(function, *args):
+    """(the student's answer, None) or (None, the Verdict that explains why there is none)."""
+    try:
+        answer = function(*args)
+    except NotImplementedError:
+        return None, not_written()
+    except Exception as error:             # a student's bug is a message, never a traceback
+        return None, Verdict(False, True, f"your function raised {type(error).__name__}: {error}")
+    if answer is None:
+        return None, not_written()
+    return answer, None
+
+
+def compare(names, answers, truths):
+    """One Verdict for arrays compared by shape, then by relative error against their truths."""
+    if not isinstance(answers, (tuple, list)) or len(answers) != len(names):
+        return Verdict(False, True, f"return {len(names)} arrays, ({', '.join(names)}); got {type(answers).__name__}")
+    for name, answer, truth in zip(names, answers, truths):
+        if np.shape(answer) != truth.shape:
+            return Verdict(False, True, f"{name} has shape {np.shape(answer)}, expected {truth.shape}")
+    errors = {name: gradcheck.relative_error(a, t) for name, a, t in zip(names, answers, truths)}
+    wrong = [f"{name} is off by a relative error of {e:.2g}" for name, e in errors.items() if not e < GOOD]
+    if wrong:
+        more = f"; and {len(wrong) - 3} more" if len(wrong) > 3 else ""
+        return Verdict(False, True, "; ".join(wrong[:3]) + more + f" (a right answer is below {GOOD:g})")
+    listed = ", ".join(names) if len(names) <= 3 else f"all {len(names)} gradients"
+    return Verdict(True, True, f"correct: {listed} match the truth to a relative error of {max(errors.values()):.1e}")
+
+
+def numerical_gradients(loss, arrays):
+    return [gradcheck.numerical_gradient(loss, x) for x in arrays]
+
+
+# ---- Notebook 2: the layers' backwards -----------------------------------------------------------
+
+def check_dense_backward(my_dense_backward, seed=0):
+    """my_dense_backward(dout, x, W) -> (dx, dW, db) for out = x W + b, x (M, C_in)."""
+    rng = np.random.default_rng(seed)
+    x, W, b = rng.standard_normal((5, 3)), rng.standard_normal((3, 4)), rng.standard_normal(4)
+    dout = rng.standard_normal((5, 4))
+    answers, verdict = attempt(my_dense_backward, dout, x.copy(), W.copy())
+    if verdict:
+        return verdict
+    loss = lambda: np.sum(sn.dense_forward(x, W, b)[0] * dout)
+    return compare(("dx", "dW", "db"), answers, numerical_gradients(loss, (x, W, b)))
+
+
+def check_conv_time_backward(my_conv_time_backward, seed=0):
+    """my_conv_time_backward(dout, x, W) -> (dx, dW, db) for out[m, t] = sum_k x[m, t+k] W[k] + b."""
+    rng = np.random.default_rng(seed)
+    x, W, b = rng.standard_normal((3, 6, 2)), rng.standard_normal((3, 2, 4)), rng.standard_normal(4)
+    dout = rng.standard_normal((3, 4, 4))
+    answers, verdict = attempt(my_conv_time_backward, dout, x.copy(), W.copy())
+    if verdict:
+        return verdict
+    loss = lambda: np.sum(sn.conv_time_forward(x, W, b)[0] * dout)
+    return compare(("dx", "dW", "db"), answers, numerical_gradients(loss, (x, W, b)))
+
+
+# ---- Notebook 3: the graph ----------------------------------------------------------------------
+
+def check_agent_edges(my_agent_edges):
+    """my_agent_edges(node_kind) -> (sources, destinations) of every agent -> agent edge: sources as
+    node indices, destinations as positions among the agents (the order of the edges is free)."""
+    node_kind = np.array([ep.AGENT, ep.GOAL, ep.AGENT, ep.OBSTACLE, ep.AGENT, ep.AGENT])
+    answers, verdict = attempt(my_agent_edges, node_kind.copy())
+    if verdict:
+        return verdict
+    graph = sn.Graph.build(node_kind, ep.edge_types(node_kind))
+    t = ep.AGENT_EDGE
+    try:
+        pairs = sorted(zip(np.asarray(answers[0]).tolist(), np.asarray(answers[1]).tolist()))
+    except (TypeError, IndexError, ValueError):
+        return Verdict(False, True, "return two sequences of the same length, (sources, destinations)")
+    truth = sorted(zip(graph.src[t].tolist(), graph.dst[t].tolist()))
+    if pairs == truth:
+        return Verdict(True, True, f"correct: the {len(truth)} agent -> agent edges of {node_kind.tolist()}")
+    missing, extra = sorted(set(truth) - set(pairs)), sorted(set(pairs) - set(truth))
+    return Verdict(False, True, f"for node kinds {node_kind.tolist()} (agents at nodes "
+                   f"{graph.agents.tolist()}): missing (source, destination) {missing[:4]}, not edges {extra[:4]}")
+
+
+def check_mean_gather_backward(my_mean_gather_backward, seed=0):
+    """my_mean_gather_backward(d_gathered, destinations, agents) -> d_messages (B, E, H), for
+    gathered[b, a] = the mean of messages[b, e] over the edges e whose destination is agent a."""
+    rng = np.random.default_rng(seed)
+    node_kind = np.array([ep.AGENT] * 4)
+    edge_type = np.where(rng.random((4, 4)) < 0.6, ep.AGENT_EDGE, ep.NO_EDGE)   # agents of unequal in-degree
+    np.fill_diagonal(edge_type, ep.NO_EDGE)
+    edge_type[0, 1] = edge_type[2, 1] = edge_type[3, 1] = ep.AGENT_EDGE
+    graph = sn.Graph.build(node_kind, edge_type, dtype=np.float64)
+    t = ep.AGENT_EDGE
+    messages = rng.standard_normal((2, len(graph.src[t]), 3))
+    d_gathered = rng.standard_normal((2, 4, 3))
+    answer, verdict = attempt(my_mean_gather_backward, d_gathered.copy(), graph.dst[t].copy(), 4)
+    if verdict:
+        return verdict
+    loss = lambda: np.sum(graph.into_destinations(messages, t, "mean") * d_gathered)
+    return compare(("d_messages",), (answer,), numerical_gradients(loss, (messages,)))
+
+
+# ---- Notebook 4: the loss and backpropagation through time ----------------------------------------
+
+def check_normalised_mse(my_normalised_mse, seed=0):
+    """my_normalised_mse(predictions, targets, b) -> the mean squared error divided by b (a float)."""
+    rng = np.random.default_rng(seed)
+    predictions, targets = rng.standard_normal((2, 3, 2, 5, 4))
+    b = 0.7
+    answer, verdict = attempt(my_normalised_mse, predictions.copy(), targets.copy(), b)
+    if verdict:
+        return verdict
+    B, P, A, D = predictions.shape
+    truth = sum((predictions[i, s, a, c] - targets[i, s, a, c]) ** 2
+                for i in range(B) for s in range(P) for a in range(A) for c in range(D)) / (B * P * A * D) / b
+    if np.ndim(answer) != 0:
+        return Verdict(False, True, f"return one number, got an array of shape {np.shape(answer)}")
+    if not abs(float(answer) - truth) <= 1e-12 * truth:
+        return Verdict(False, True, f"got {float(answer):.6f}, expected {truth:.6f} on {B} windows of {P} steps "
+                       f"of {A} agents")
+    return Verdict(True, True, f"correct: {truth:.6f}")
+
+
+def two_step_problem(seed):
+    """A tiny float64 SwarmNet, a window and the caches of its two-step rollout (the second step's
+    window: the first's, moved on one step, its newest agent states the first prediction)."""
+    rng = np.random.default_rng(seed)
+    config = sn.Config(conv=(2, 2, 2), edge=(3, 3), node=(3,), aggregation="mean")
+    params = {k: rng.standard_normal(v.shape) * 0.5 for k, v in sn.init_params(config, rng, np.float64).items()}
+    node_kind = np.array([ep.GOAL, ep.OBSTACLE, ep.AGENT, ep.AGENT, ep.AGENT])
+    graph = sn.Graph.build(node_kind, ep.edge_types(node_kind), dtype=np.float64)
+    scales = sn.Scales(mean=np.zeros(4), std=np.ones(4) * 3, delta=np.ones(4), skip=1.0, dt=0.3)
+    window = rng.standard_normal((2, config.window, len(node_kind), 4)) * 3      # (B, W, N, 4)
+    context = rng.standard_normal((2, len(graph.context), 4)) * 3               # the next true context
+
+    def rollout():
+        first, cache1 = sn.step_forward(window, params, config, graph, scales)  # (B, A, 4)
+        newest = np.empty_like(window[:, -1:])
+        newest[:, 0, graph.agents], newest[:, 0, graph.context] = first, context
+        second, cache2 = sn.step_forward(np.concatenate([window[:, 1:], newest], axis=1), params, config, graph, scales)
+        return np.stack([first, second], axis=1), (cache1, cache2)          # (B, 2, A, 4)
+
+    return window, params, graph, rollout
+
+
+def check_two_step_backward(my_two_step_backward, seed=0):
+    """my_two_step_backward(d_predictions, caches, graph) -> (d_window, grads): the gradient of
+    sum(d_predictions * predictions) of a two-step rollout with respect to its first window and to
+    every weight (a dict by name, summed over both steps)."""
+    window, params, graph, rollout = two_step_problem(seed)
+    predictions, caches = rollout()
+    d_predictions = np.random.default_rng(seed + 1).standard_normal(predictions.shape)
+    answers, verdict = attempt(my_two_step_backward, d_predictions.copy(), caches, graph)
+    if verdict:
+        return verdict
+    if not (isinstance(answers, tuple) and len(answers) == 2 and isinstance(answers[1], dict)):
+        return Verdict(False, True, "return (d_window, grads) with grads a dict of every weight's gradient")
+    d_window, grads = answers
+    if sorted(grads) != sorted(params):
+        return Verdict(False, True, f"grads has the keys {sorted(grads)}, expected {sorted(params)}")
+    loss = lambda: np.sum(rollout()[0] * d_predictions)
+    names = ["d_window"] + sorted(params)
+    truths = numerical_gradients(loss, [window] + [params[name] for name in sorted(params)])
+    return compare(names, [d_window] + [grads[name] for name in sorted(params)], truths)
+
+
+# ---- Notebook 1: the swarms' rules ---------------------------------------------------------------
+
+
+# ---- Notebook 5: SwarmNet+'s intervals -----------------------------------------------------------
+
+
+# ---- Notebook 6: the clone's controller ----------------------------------------------------------

@@ -1,0 +1,124 @@
+"""The notebooks' exercise checkers: each passes the module's own solution, fails a deliberately
+wrong one with a message that says what is wrong, and calls a stub "not written yet" without
+raising."""
+import numpy as np
+import pytest
+
+import episodes as ep
+import swarmnet as sn
+from notebooks import exercises as ex
+
+
+def stub(*args):
+    raise NotImplementedError
+
+
+def test_a_stub_is_not_written_yet_and_a_crash_is_a_message():
+    verdict = ex.check_dense_backward(stub)
+    assert not verdict.passed and not verdict.written and "not written yet" in repr(verdict)
+    verdict = ex.check_dense_backward(lambda dout, x, W: x[10])
+    assert not verdict.passed and verdict.written and "IndexError" in verdict.message
+    verdict = ex.check_dense_backward(lambda dout, x, W: (x, W))
+    assert not verdict.passed and "return 3 arrays" in verdict.message
+
+
+# ---- Notebook 2 ------------------------------------------------------------------------------------
+
+def dense_solution(dout, x, W):
+    return sn.dense_backward(dout, (x, W))
+
+
+def conv_solution(dout, x, W):
+    return sn.conv_time_backward(dout, sn.conv_time_forward(x, W, np.zeros(W.shape[2]))[1])
+
+
+def conv_shifted(dout, x, W):
+    dx, dW, db = conv_solution(dout, x, W)
+    return np.roll(dx, 1, axis=1), dW, db
+
+
+NOTEBOOK_2 = [
+    (ex.check_dense_backward, dense_solution, lambda dout, x, W: (dout @ W.T, x.T @ dout, dout[0]), "db"),
+    (ex.check_dense_backward, dense_solution, lambda dout, x, W: ((dout @ W.T).T, x.T @ dout, dout.sum(0)), "dx has shape"),
+    (ex.check_conv_time_backward, conv_solution, conv_shifted, "dx is off"),
+]
+
+
+# ---- Notebook 3 ------------------------------------------------------------------------------------
+
+def edges_solution(node_kind):
+    graph = sn.Graph.build(node_kind, ep.edge_types(node_kind))
+    return graph.src[ep.AGENT_EDGE], graph.dst[ep.AGENT_EDGE]
+
+
+def edges_as_nodes(node_kind):
+    sources, destinations = np.nonzero(ep.edge_types(node_kind) == ep.AGENT_EDGE)
+    return sources, destinations                                   # destinations as node indices: wrong
+
+
+def mean_gather_solution(d_gathered, destinations, agents):
+    degree = np.bincount(destinations, minlength=agents)
+    return d_gathered[:, destinations] / degree[destinations][None, :, None]
+
+
+NOTEBOOK_3 = [
+    (ex.check_agent_edges, edges_solution, edges_as_nodes, "missing (source, destination)"),
+    (ex.check_mean_gather_backward, mean_gather_solution,
+     lambda d_gathered, destinations, agents: d_gathered[:, destinations], "d_messages is off"),
+]
+
+
+# ---- Notebook 4 ------------------------------------------------------------------------------------
+
+def two_step_solution(d_predictions, caches, graph):
+    d_second, grads_second = sn.step_backward(d_predictions[:, 1], caches[1])
+    d_window, grads = sn.step_backward(d_predictions[:, 0] + d_second[:, -1, graph.agents], caches[0])
+    d_window[:, 1:] += d_second[:, :-1]
+    return d_window, {name: grads[name] + grads_second[name] for name in grads}
+
+
+def two_step_truncated(d_predictions, caches, graph):
+    d_second, grads_second = sn.step_backward(d_predictions[:, 1], caches[1])
+    d_window, grads = sn.step_backward(d_predictions[:, 0], caches[0])   # the feedback forgotten
+    d_window[:, 1:] += d_second[:, :-1]
+    return d_window, {name: grads[name] + grads_second[name] for name in grads}
+
+
+NOTEBOOK_4 = [
+    (ex.check_normalised_mse, lambda p, t, b: sn.mse_forward(p, t, b)[0],
+     lambda p, t, b: float(np.mean((p - t) ** 2)), "expected"),
+    (ex.check_two_step_backward, two_step_solution, two_step_truncated, "is off by a relative error"),
+]
+
+
+# ---- Notebook 1 ------------------------------------------------------------------------------------
+
+NOTEBOOK_1 = []
+
+
+# ---- Notebook 5 ------------------------------------------------------------------------------------
+
+NOTEBOOK_5 = []
+
+
+# ---- Notebook 6 ------------------------------------------------------------------------------------
+
+NOTEBOOK_6 = []
+
+
+CASES = NOTEBOOK_1 + NOTEBOOK_2 + NOTEBOOK_3 + NOTEBOOK_4 + NOTEBOOK_5 + NOTEBOOK_6
+
+
+@pytest.mark.parametrize("checker, solution, wrong, says", CASES, ids=lambda case: getattr(case, "__name__", ""))
+def test_the_checker_passes_the_solution_and_fails_a_wrong_one_with_a_message(checker, solution, wrong, says):
+    verdict = checker(solution)
+    assert verdict.passed and verdict.message.startswith("correct"), verdict.message
+    verdict = checker(wrong)
+    assert not verdict.passed and verdict.written and says in verdict.message, verdict.message
+    verdict = checker(stub)
+    assert not verdict.passed and not verdict.written, verdict.message
+
+
+def test_every_checker_has_a_case():
+    checkers = {name for name in dir(ex) if name.startswith("check_")}
+    assert checkers == {case[0].__name__ for case in CASES}
