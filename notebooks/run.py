@@ -27,7 +27,6 @@ def execute(path, quick=False, folder=HERE, timeout=900):
             cell.source = cell.source.replace("QUICK = False", f"QUICK = {quick}")
     if ROOT not in os.environ.get("PYTHONPATH", "").split(os.pathsep):    # the kernel imports the modules
         os.environ["PYTHONPATH"] = ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")
-    os.environ.setdefault("MPLBACKEND", "Agg")
     nbclient.NotebookClient(notebook, timeout=timeout, kernel_name="python3",
                             resources={"metadata": {"path": folder}}).execute()
     return notebook
