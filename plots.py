@@ -52,6 +52,68 @@ def plot_sizes(tables, labels, out, title=""):
     save(fig, out)
 
 
+
+EDGE_STYLE = {ep.GOAL_EDGE: ("C2", "goal -> agent"), ep.OBSTACLE_EDGE: ("C3", "obstacle -> agent"),
+              ep.AGENT_EDGE: ("0.65", "agent -> agent")}
+
+
+def plot_graph(data, episode, step, out):
+    """One episode's graph at one step: every node where it is, numbered by its index, and an arrow
+    from source to destination along every edge, coloured by the edge's type."""
+    plt = pyplot()
+    kinds = ep.episode_kinds(data, episode)
+    edge_type = np.asarray(data["edge_type"])
+    edge_type = edge_type if edge_type.ndim == 2 else edge_type[episode]           # (N, N)
+    xy = np.asarray(data["states"][episode, step, :, :2], dtype=np.float64)          # (N, 2)
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    sims.draw_context(ax, data, episode, step)
+    for t, (colour, label) in EDGE_STYLE.items():
+        src, dst = np.nonzero(edge_type == t)
+        ax.quiver(xy[src, 0], xy[src, 1], *(xy[dst] - xy[src]).T, color=colour, angles="xy", scale_units="xy",
+                  scale=1, width=0.004, alpha=0.8, label=f"{label}: {len(src)} edges")
+    agents = np.flatnonzero(kinds == ep.AGENT)
+    ax.scatter(*xy[agents].T, c=plt.get_cmap("tab10")(np.arange(len(agents)) % 10), s=70, zorder=3, ec="k")
+    for node, (x, y) in enumerate(xy):
+        ax.annotate(str(node), (x, y), xytext=(6, 6), textcoords="offset points", fontsize=9)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"episode {episode}, step {step}: {len(kinds)} nodes, numbered by index", fontsize=9)
+    save(fig, out)
+
+
+def architecture_boxes(config, agents, context):
+    """SwarmNet's step as (name, the tensor it makes) boxes, with the shapes of this configuration
+    for B windows of `agents` agents and `context` goal and obstacle nodes."""
+    N, W, C, H = agents + context, config.window, config.conv[-1] if config.conv else 4, config.edge[-1]
+    steps = " -> ".join(str(W - 2 * i) for i in range(len(config.conv) + 1))
+    edges = agents * (agents - 1)
+    return [("window of states", f"(B, {W}, {N}, 4)"),
+            (f"Conv1D over time x {len(config.conv)} (steps {steps})", f"node encodings h  (B, {N}, {C})"),
+            (f"Eq. (1): edge MLPs, one per edge type, on [h_src, h_dst] ({2 * C})",
+             f"messages  (B, E_t, {H}), E_t = {edges} agent -> agent"),
+            (f"Eq. (2): the {config.aggregation} of each agent's incoming messages, summed over types", f"gathered  (B, {agents}, {H})"),
+            (f"Eq. (3): node MLP on [last state, gathered] ({4 + H})", f"(B, {agents}, {config.node[-1]})"),
+            ("dense read-out, in units of each component's typical step", f"change  (B, {agents}, 4)"),
+            ("last state + change" + (", the position then moved by dt x the new velocity"
+                                      if config.readout == "kinematic" else ""), f"next agent states  (B, {agents}, 4)")]
+
+
+def plot_architecture(config, agents, context, out):
+    """SwarmNet's step drawn top to bottom, each box the operation and the shape of what it makes."""
+    plt = pyplot()
+    boxes = architecture_boxes(config, agents, context)
+    fig, ax = plt.subplots(figsize=(7.5, 1.0 * len(boxes)))
+    for i, (operation, tensor) in enumerate(boxes):
+        y = len(boxes) - 1 - i
+        ax.text(0.5, y, f"{operation}\n{tensor}", ha="center", va="center", fontsize=9,
+                bbox=dict(boxstyle="round,pad=0.4", fc="C0" if i else "0.85", alpha=0.25 if i else 1))
+        if i:
+            ax.annotate("", (0.5, y + 0.32), (0.5, y + 0.68), arrowprops=dict(arrowstyle="->", color="0.3"))
+    ax.set(xlim=(0, 1), ylim=(-0.6, len(boxes) - 0.4))
+    ax.axis("off")
+    ax.set_title(f"one step of SwarmNet: {agents} agents and {context} context nodes, B windows", fontsize=10)
+    save(fig, out)
+
+
 @dataclasses.dataclass(frozen=True)
 class Panel:
     """One rollout to draw: episode `episode` of `data` (its true paths, goal and obstacles), its
