@@ -199,6 +199,96 @@ def check_two_step_backward(my_two_step_backward, seed=0):
 
 # ---- Notebook 1: the swarms' rules ---------------------------------------------------------------
 
+import sims  # noqa: E402  (the reference of notebook 1's checkers, kept in their section)
+
+
+def compare_groups(groups, names, answers, truths):
+    """compare() over everything, and where it fails, within every group {what it is: an index of the
+    arrays} in turn, so that the message names the first group that is wrong."""
+    verdict = compare(names, answers, truths)
+    if verdict.passed:
+        return Verdict(True, True, f"{verdict.message}, on {'; '.join(groups)}")
+    shaped = isinstance(answers, (tuple, list)) and len(answers) == len(names) and all(
+        np.shape(answer) == truth.shape for answer, truth in zip(answers, truths))
+    if not shaped:                         # compare() has said what is wrong with the arrays themselves
+        return verdict
+    for group, index in groups.items():
+        within = compare(names, [np.asarray(a)[index] for a in answers], [t[index] for t in truths])
+        if not within.passed:
+            return Verdict(False, True, f"for {group}: {within.message}")
+    return verdict
+
+
+def unit_vectors(rng, shape, spread=np.pi, around=None):
+    """Unit vectors (*shape, 2) at random angles, within +-spread of the directions `around` (*shape, 2)."""
+    angle = rng.uniform(-spread, spread, shape)
+    if around is not None:
+        angle = angle + np.arctan2(around[..., 1], around[..., 0])
+    return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+
+
+def check_integrate(my_integrate, seed=0):
+    """my_integrate(pos, vel, acc, dt, max_speed, max_acceleration) -> (new_pos, new_vel), each (E, A, 2):
+    one semi-implicit Euler step, the acceleration clipped to max_acceleration and the new velocity
+    to max_speed (as lengths), the position moved with the new velocity."""
+    rng = np.random.default_rng(seed)
+    E, dt, max_speed, max_acceleration = 3, 0.3, 10.0, 5.0
+    # Agent by agent: within both limits, beyond the acceleration limit, beyond the speed limit, beyond both
+    # (an acceleration along the velocity of an agent near full speed takes it past max_speed).
+    speed = np.stack([rng.uniform(1, 4, E), rng.uniform(1, 4, E), rng.uniform(9.8, 10, E), rng.uniform(9.8, 10, E)], 1)
+    vel = speed[..., None] * unit_vectors(rng, (E, 4))
+    asked = np.stack([rng.uniform(0.5, 4, E), rng.uniform(10, 30, E), rng.uniform(3, 4.5, E), rng.uniform(10, 30, E)], 1)
+    acc = asked[..., None] * unit_vectors(rng, (E, 4), np.pi / 6, around=vel)
+    pos = rng.uniform(-50, 50, (E, 4, 2))
+    answers, verdict = attempt(my_integrate, pos.copy(), vel.copy(), acc.copy(), dt, max_speed, max_acceleration)
+    if verdict:
+        return verdict
+    truths = sims.integrate(pos, vel, acc, dt, max_speed, max_acceleration)
+    groups = {"the agents within both limits": np.s_[:, 0], "the agents beyond the acceleration limit": np.s_[:, 1],
+              "the agents beyond the speed limit": np.s_[:, 2], "the agents beyond both limits": np.s_[:, 3]}
+    return compare_groups(groups, ("new_pos", "new_vel"), answers, truths)
+
+
+def check_separation(my_separation, seed=0):
+    """my_separation(pos, size) -> (E, A, 2): Boids' separation of every agent, the sum over the other
+    agents j closer than `size` of (x_i - x_j) / d_ij^2. pos (E, A, 2)."""
+    rng = np.random.default_rng(seed)
+    size, A = 3.0, 5
+    pos = np.stack([rng.uniform(-1, 1, (A, 2)),                # every pair closer than size (at most 2.83)
+                    np.stack([5.0 * np.arange(A), np.zeros(A)], 1) + rng.uniform(-0.5, 0.5, (A, 2)),  # none
+                    rng.uniform(-4, 4, (A, 2))])               # some pairs closer, some farther
+    answer, verdict = attempt(my_separation, pos.copy(), size)
+    if verdict:
+        return verdict
+    only = sims.BoidsParams(size=size, cohesion=0, separation=1, alignment=0, obstacle_avoidance=0, goal_seeking=0)
+    truth = sims.boids_acceleration(pos, np.zeros_like(pos), np.zeros((3, 2)), np.zeros((3, 0, 2)), only)
+    groups = {"the episode whose agents are all closer than size": np.s_[0],
+              "the episode whose agents are all farther apart than size": np.s_[1],
+              "the episode with pairs both closer and farther than size": np.s_[2]}
+    return compare_groups(groups, ("separation",), (answer,), (truth,))
+
+
+def check_pair_force(my_pair_force, seed=0):
+    """my_pair_force(x_i, v_i, x_j, v_j, params) -> (M, 2): the social force per unit mass that agent j
+    exerts on agent i, for M pairs (each argument (M, 2); params a sims.SocialParams): repulsion,
+    and in contact the body force and the sliding friction."""
+    rng = np.random.default_rng(seed)
+    p, M = sims.SocialParams(), 6
+    x_i = rng.uniform(-10, 10, (M, 2))
+    apart = np.concatenate([rng.uniform(3, 5.8, M // 2), rng.uniform(6.5, 14, M - M // 2)])   # 2r = 6
+    x_j = x_i + apart[:, None] * unit_vectors(rng, (M,))
+    v_i, v_j = rng.uniform(-5, 5, (2, M, 2))
+    answer, verdict = attempt(my_pair_force, x_i.copy(), v_i.copy(), x_j.copy(), v_j.copy(), p)
+    if verdict:
+        return verdict
+    # Two agents alone, far from the walls (their force is below 1e-14): the acceleration less the driving term.
+    pos, vel, goal = np.stack([x_i, x_j], 1), np.stack([v_i, v_j], 1), rng.uniform(-40, 40, (M, 2))
+    acc = sims.social_force_acceleration(pos, vel, goal, np.zeros((M, 0, 2)), p)
+    truth = (acc - sims.arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time)[:, 0]
+    groups = {"the pairs in contact (d < 2r)": np.s_[:M // 2], "the pairs apart (d > 2r)": np.s_[M // 2:]}
+    return compare_groups(groups, ("force",), (answer,), (truth,))
+
+
 
 # ---- Notebook 5: SwarmNet+'s intervals -----------------------------------------------------------
 

@@ -93,7 +93,44 @@ NOTEBOOK_4 = [
 
 # ---- Notebook 1 ------------------------------------------------------------------------------------
 
-NOTEBOOK_1 = []
+import dataclasses  # noqa: E402  (the solutions of notebook 1's exercises, kept in their section)
+import sims  # noqa: E402
+
+
+def explicit_euler(pos, vel, acc, dt, max_speed, max_acceleration):
+    new_pos, new_vel = sims.integrate(pos, vel, acc, dt, max_speed, max_acceleration)
+    return pos + vel * dt, new_vel                                 # moved with the old velocity: wrong
+
+
+def no_speed_limit(pos, vel, acc, dt, max_speed, max_acceleration):
+    return sims.integrate(pos, vel, acc, dt, np.inf, max_acceleration)
+
+
+def separation_solution(pos, size):
+    only = sims.BoidsParams(size=size, cohesion=0, separation=1, alignment=0, obstacle_avoidance=0, goal_seeking=0)
+    return sims.boids_acceleration(pos, np.zeros_like(pos), np.zeros((len(pos), 2)), np.zeros((len(pos), 0, 2)), only)
+
+
+def separation_of_everyone(pos, size):
+    return separation_solution(pos, np.inf)                        # no cut-off at size: wrong
+
+
+def pair_force_solution(x_i, v_i, x_j, v_j, p):
+    pos, vel, goal = np.stack([x_i, x_j], 1), np.stack([v_i, v_j], 1), np.zeros((len(x_i), 2))
+    acc = sims.social_force_acceleration(pos, vel, goal, np.zeros((len(x_i), 0, 2)), p)
+    return (acc - sims.arrive(pos, vel, goal, p.desired_speed, p.arrive_radius) / p.relaxation_time)[:, 0]
+
+
+def pair_force_without_friction(x_i, v_i, x_j, v_j, p):
+    return pair_force_solution(x_i, v_i, x_j, v_j, dataclasses.replace(p, friction=0.0))
+
+
+NOTEBOOK_1 = [
+    (ex.check_integrate, sims.integrate, explicit_euler, "within both limits: new_pos is off"),
+    (ex.check_integrate, sims.integrate, no_speed_limit, "beyond the speed limit: new_pos is off"),
+    (ex.check_separation, separation_solution, separation_of_everyone, "all farther apart than size"),
+    (ex.check_pair_force, pair_force_solution, pair_force_without_friction, "in contact (d < 2r): force is off"),
+]
 
 
 # ---- Notebook 5 ------------------------------------------------------------------------------------
