@@ -416,6 +416,102 @@ def format_compare(rows, title, columns=COLUMNS):
     return "\n".join(lines)
 
 
+
+# ---- 5b. Could anyone tell? A two-sample test on each robot's behaviour ------------------------
+
+TEST_FEATURES = ("speed", "turn rate", "nearest neighbour", "heading to goal")   # the last for Boids only
+TEST_WINDOW = 10                  # steps of one window: its means are one sample
+TEST_TABLE = "could anyone tell? robots' 10-step windows, SwarmNet's against the rules'"
+TEST_COLUMNS = ("energy", "p-value")
+TEST_NOTE = ("could anyone tell: the energy distance between the two groups' 10-step windows of speed, turn rate, "
+             "nearest neighbour and heading to goal (0: the same), p from 999 permutations of whole episodes' "
+             "groups; the first row is two groups under the rules alone, what chance gives")
+
+
+def window_features(run, world, since, length=TEST_WINDOW):
+    """Each robot's behaviour in consecutive windows of `length` steps from step `since` on: the mean
+    of each of TEST_FEATURES over the window, (E, K, A, F); heading to goal is the cosine of the
+    angle between the robot's velocity and the direction to the goal."""
+    pos, vel = run.states[..., :2], run.states[..., 2:]             # (E, T, A, 2)
+    A = pos.shape[2]
+    apart = _distances(pos, pos) + np.diag(np.full(A, np.inf))
+    turn = np.abs(np.diff(run.poses[..., 2], axis=1, prepend=run.poses[:, :1, :, 2])) / world.dt
+    speed = np.linalg.norm(vel, axis=-1)
+    columns = [speed, turn, apart.min(axis=-1)]                     # each (E, T, A)
+    if world.behaviour != "chaser":
+        to_goal = world.goal[:, None, None] - pos
+        columns.append((vel * to_goal).sum(-1) / np.maximum(speed * np.linalg.norm(to_goal, axis=-1), 1e-9))
+    values = np.stack(columns, axis=-1)[:, max(since, 1):]          # (E, T', A, F)
+    E, T, _, F = values.shape
+    K = T // length
+    return values[:, :K * length].reshape(E, K, length, A, F).mean(axis=2)   # (E, K, A, F)
+
+
+def episode_blocks(features, driven):
+    """Windows grouped into blocks, one per episode and group: (blocks [(n_i, F)], labels (B,) bool,
+    True for the driven robots'). features (E, K, A, F), driven (E, A) bool."""
+    blocks, labels = [], []
+    for episode, robots in zip(features, driven):
+        for label in (False, True):
+            if (robots == label).any():
+                blocks.append(episode[:, robots == label].reshape(-1, features.shape[-1]))
+                labels.append(label)
+    return blocks, np.array(labels)
+
+
+def energy_test(blocks, labels, rng, permutations=999):
+    """Do the windows of label True come from the same distribution as those of label False?
+    -> (energy distance, p-value). The energy distance 2 E|X - Y| - E|X - X'| - E|Y - Y'| (0 when
+    the two are the same) of the features scaled to unit variance; the p-value from permuting the
+    labels of whole blocks (the windows of one episode are not independent, its blocks are)."""
+    X = np.concatenate(blocks)
+    X = (X - X.mean(axis=0)) / np.maximum(X.std(axis=0), 1e-12)
+    owner = np.repeat(np.arange(len(blocks)), [len(b) for b in blocks])
+    one_hot = np.eye(len(blocks))[owner]                            # (n, B)
+    squared = (X ** 2).sum(-1)
+    distance = np.sqrt(np.maximum(squared[:, None] + squared[None] - 2 * X @ X.T, 0))    # (n, n)
+    sums = one_hot.T @ distance @ one_hot                           # (B, B): every block pair's total
+    counts = one_hot.sum(axis=0)                                    # (B,)
+
+    def energy(assigned):                                           # (P, B) 0/1 -> (P,)
+        a, b = assigned, 1 - assigned
+        na, nb = a @ counts, b @ counts
+        pair = lambda u, v: np.einsum("pi,ij,pj->p", u, sums, v)
+        return 2 * pair(a, b) / (na * nb) - pair(a, a) / na ** 2 - pair(b, b) / nb ** 2
+
+    observed = energy(labels[None].astype(float))[0]
+    shuffled = rng.permuted(np.tile(labels.astype(float), (permutations, 1)), axis=1)
+    return float(observed), float((1 + (energy(shuffled) >= observed - 1e-12).sum()) / (1 + permutations))
+
+
+def imitation_row(name, features, driven, rng):
+    """One TEST_TABLE row: the windows of the robots `driven` (E, A) against the others'."""
+    blocks, labels = episode_blocks(features, driven)
+    windows = sum(len(b) for b in blocks)
+    if not windows or labels.all() or not labels.any():           # episodes too short, or one group only
+        return (name, f"{windows} windows", math.nan, math.nan)
+    return (name, f"{windows} windows", *energy_test(blocks, labels, rng))
+
+
+def side_by_side(first, second):
+    """Two runs' features (E, K, A, F) as one swarm's, the second's robots marked driven: (features, driven)."""
+    features = np.concatenate([first, second], axis=2)
+    driven = np.arange(features.shape[2]) >= first.shape[2]
+    return features, np.broadcast_to(driven, (len(features), len(driven)))
+
+
+def clone_imitation_tests(model, rules, world, runs, episodes, agents, steps, seed, substeps=10):
+    """TEST_TABLE rows for clone_against_original's runs: first the rules on other starts (seed + 1)
+    against the original (what chance alone gives), then each clone against the original."""
+    W, rng = model.config.window, np.random.default_rng(seed)
+    other_world, other_starts = world_like_training(model, rules, episodes, agents, seed + 1)
+    again = window_features(run_swarm(Rules(), other_world, other_starts, steps, substeps=substeps), other_world, W)
+    original = window_features(runs["original"], world, W)
+    rows = [imitation_row("the rules, other starts", *side_by_side(original, again), rng)]
+    for label, run in list(runs.items())[1:]:
+        rows.append(imitation_row(label, *side_by_side(original, window_features(run, world, W)), rng))
+    return rows
+
 # ---- 6. Pictures ---------------------------------------------------------------------------------
 
 def _draw(ax, run, world, episode, upto, robot, title, driven=None):
@@ -604,9 +700,13 @@ def newcomers_against_originals(model, rules, episodes, agents, steps, seed, aug
     if augment:
         swarm = beside(swarm, compare(metrics["original"], metrics["all rules"]), [3, 4])
     columns = ("original", label, "W1") + (("all rules", "W1 all rules") if augment else ())
+    rng = np.random.default_rng(seed)
+    tests = [imitation_row("the rules alone", window_features(reference, alone if replace else world, W), driven, rng),
+             imitation_row(label, window_features(runs[label], world, W), driven, rng)]
     driven = {name: driven if name == label else np.zeros((episodes, run.states.shape[2]), dtype=bool)
               for name, run in runs.items()}
-    return world, runs, driven, {ROBOTS_TABLE: (GROUP_COLUMNS, groups), SWARM_TABLE: (columns, swarm)}
+    return world, runs, driven, {ROBOTS_TABLE: (GROUP_COLUMNS, groups), SWARM_TABLE: (columns, swarm),
+                                 TEST_TABLE: (TEST_COLUMNS, tests)}
 
 
 def main(argv=None):
@@ -686,15 +786,18 @@ def _clone_command(args, model):
     """The clone swarm against the original, at each size and radius."""
     radii = [None] + sorted(args.radius or [], reverse=True)
     sizes = args.agents or [None]
-    everything = {}
+    everything, tests = {}, {}
     for agents in sizes:
         world, runs, tables = clone_against_original(model, args.behaviour, args.episodes, agents, args.steps,
                                                      args.seed, args.command, radii, substeps=args.substeps)
         A = runs["original"].states.shape[2]
         everything[A] = tables
+        tests[A] = clone_imitation_tests(model, args.behaviour, world, runs, args.episodes, agents, args.steps,
+                                         args.seed, args.substeps)
+        swarm = f"{world.behaviour}, {A} robots, {args.episodes} episodes x {args.steps} steps (seed {args.seed})"
         for label, rows in tables.items():
-            print(format_compare(rows, f"{world.behaviour}, {A} robots, {args.episodes} episodes x {args.steps} "
-                                       f"steps (seed {args.seed}): {label} against the original") + "\n")
+            print(format_compare(rows, f"{swarm}: {label} against the original") + "\n")
+        print(format_compare(tests[A], f"{swarm}: {TEST_TABLE}, against the original's", TEST_COLUMNS) + "\n")
         if args.out is not None and agents == sizes[0]:
             # The original, the centralised clone and, with --radius, the one that sees least.
             shown = list(runs)[:2] + list(runs)[2:][-1:]
@@ -702,6 +805,7 @@ def _clone_command(args, model):
             print(f"wrote {args.out} (episode {args.episode})")
     print("W1: the 1-Wasserstein distance between the clone's and the original's distributions of each metric "
           "(0: the same); per-step metrics from the clone's first own step on")
+    print(TEST_NOTE)
     if args.plot is not None:
         if len(sizes) > 1:
             plot_metrics({A: tables["clone"] for A, tables in everything.items()}, "robots", args.plot,
@@ -710,8 +814,8 @@ def _clone_command(args, model):
             by_radius = {"all" if r is None else f"{r:g}": rows for r, rows in zip(radii, tables.values())}
             plot_metrics(by_radius, "sensing radius", args.plot, "decentralised clone against original")
         print(f"wrote {args.plot}")
-    _write_json(args, {A: {label: (COLUMNS, rows) for label, rows in tables.items()}
-                       for A, tables in everything.items()})
+    _write_json(args, {A: {**{label: (COLUMNS, rows) for label, rows in tables.items()},
+                           TEST_TABLE: (TEST_COLUMNS, tests[A])} for A, tables in everything.items()})
     return 0
 
 
@@ -738,6 +842,7 @@ def _mixed_command(args, model):
     print("W1: the 1-Wasserstein distance between two distributions of a metric (0: the same); W1 all rules: the "
           "same between the same robots with the rules driving everybody, what chance alone gives; per-step "
           "metrics from SwarmNet's first own step on")
+    print(TEST_NOTE)
     _write_json(args, everything)
     return 0
 

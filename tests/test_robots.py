@@ -137,6 +137,10 @@ def test_a_clone_swarm_runs_end_to_end_and_its_table_has_every_row(trained, caps
         assert row["metric"] in printed
         if row["metric"] != "time to goal":                        # 12 steps are too few to arrive
             assert np.isfinite([row["original"], row["clone"], row["W1"]]).all(), row
+    tests = saved["tables"]["5"][robots.TEST_TABLE]                 # 12 steps hold no 10-step window of its own
+    assert [(row["metric"], row["unit"]) for row in tests] == [("the rules, other starts", "0 windows"),
+                                                               ("clone", "0 windows")]
+    assert robots.TEST_TABLE in printed and robots.TEST_NOTE in printed
 
 
 def test_the_clone_starts_from_the_originals_first_window_and_then_follows_its_own_policy(trained, boids_world):
@@ -324,6 +328,16 @@ def test_the_newcomers_tables_have_every_metric_for_both_groups_and_the_picture_
     swarm = saved[robots.SWARM_TABLE]
     assert [row["metric"] for row in swarm] == [name for name, _, _ in robots.METRICS]
     assert set(swarm[0]) == {"metric", "unit", "original", "2 newcomers", "W1", "all rules", "W1 all rules"}
+    assert [row["metric"] for row in saved[robots.TEST_TABLE]] == ["the rules alone", "2 newcomers"]
+
+
+def test_the_newcomers_test_compares_the_groups_windows_and_the_rules_alone_calibrate_it(trained):
+    model, _, _ = trained
+    for flags, windows in (({"augment": 2}, 3 * 7 * 1), ({"replace": 2}, 3 * 5 * 1)):
+        *_, tables = robots.newcomers_against_originals(model, None, 3, 5, 20, 1, log=lambda text: None, **flags)
+        columns, rows = tables[robots.TEST_TABLE]
+        assert columns == robots.TEST_COLUMNS and [row[1] for row in rows] == [f"{windows} windows"] * 2
+        assert all(energy >= 0 and 0 < p <= 1 for _, _, energy, p in rows), rows
 
 
 def test_the_groups_are_split_by_the_mask_and_the_picture_draws_them_apart(trained, boids_world, monkeypatch):
@@ -361,3 +375,58 @@ def test_bad_counts_of_swarmnet_robots_are_refused_before_any_work(trained, caps
     assert "not allowed with argument" in capsys.readouterr().err
     with pytest.raises(ValueError, match="--augment 1 and --replace 1: expected one of them, not both"):
         robots.check_newcomers(1, 1, 5)
+
+
+# ---- Could anyone tell? ---------------------------------------------------------------------------
+
+def gaussian_blocks(rng, shift, blocks=20, windows=30):
+    """Blocks of windows with a shared offset each (windows of one episode are alike), every other
+    block labelled True and moved by `shift` in every feature."""
+    labels = np.arange(blocks) % 2 == 1
+    return [rng.normal(rng.normal(0, 0.5, 3) + shift * label, 1, (windows, 3)) for label in labels], labels
+
+
+def test_the_energy_distance_is_that_of_the_definition_and_its_p_value_is_calibrated():
+    rng = np.random.default_rng(0)
+    blocks, labels = gaussian_blocks(rng, 0.0, blocks=4, windows=5)
+    energy, _ = robots.energy_test(blocks, labels, rng, permutations=9)
+    X = np.concatenate(blocks)
+    X = (X - X.mean(0)) / X.std(0)
+    mine = np.repeat(labels, 5)
+    d = lambda a, b: np.mean(np.linalg.norm(a[:, None] - b[None], axis=-1))
+    assert energy == pytest.approx(2 * d(X[mine], X[~mine]) - d(X[mine], X[mine]) - d(X[~mine], X[~mine]))
+    # Same distribution: p spreads over (0, 1]; shifted by one standard deviation: p near 1/1000.
+    same = [robots.energy_test(*gaussian_blocks(rng, 0.0), rng, 199)[1] for _ in range(20)]
+    assert sum(p < 0.05 for p in same) <= 3 and max(same) > 0.5
+    assert all(robots.energy_test(*gaussian_blocks(rng, 1.0), rng, 199)[1] < 0.01 for _ in range(5))
+
+
+def test_permuting_whole_blocks_does_not_take_alike_windows_of_one_episode_for_a_difference():
+    # Each block's offset makes its windows alike: permuting windows one by one would reject, blocks do not.
+    rng = np.random.default_rng(1)
+    blocks, labels = gaussian_blocks(rng, 0.0)
+    blocks = [b * 0.2 + 3 * rng.normal(size=3) for b in blocks]
+    _, p_blocks = robots.energy_test(blocks, labels, rng, 199)
+    windows = [row[None] for b in blocks for row in b]
+    _, p_windows = robots.energy_test(windows, np.repeat(labels, 30), rng, 199)
+    assert p_blocks > 0.05 and p_windows < 0.01
+
+
+class HalfSpeed(robots.Rules):
+    """A deliberately wrong rule: the original's velocity, halved."""
+
+    def __call__(self, window, world):
+        return 0.5 * super().__call__(window, world)
+
+
+def test_the_test_does_not_tell_two_runs_of_the_rules_apart_and_does_tell_a_wrong_rule():
+    world, starts = robots.make_world("boids", 12, 5, seed=3)
+    other_world, other_starts = robots.make_world("boids", 12, 5, seed=4)
+    features = lambda policy, w, s: robots.window_features(robots.run_swarm(policy, w, s, 60), w, since=7)
+    original = features(robots.Rules(), world, starts)
+    rng = np.random.default_rng(0)
+    again = robots.imitation_row("again", *robots.side_by_side(original, features(robots.Rules(), other_world,
+                                                                                  other_starts)), rng)
+    wrong = robots.imitation_row("wrong", *robots.side_by_side(original, features(HalfSpeed(), world, starts)), rng)
+    assert again[1] == wrong[1] == f"{12 * 5 * 5 * 2} windows"
+    assert again[3] > 0.05 and wrong[3] < 0.01 and wrong[2] > 5 * again[2], (again, wrong)
