@@ -202,5 +202,74 @@ def check_two_step_backward(my_two_step_backward, seed=0):
 
 # ---- Notebook 5: SwarmNet+'s intervals -----------------------------------------------------------
 
+# The truths here: a hand computation and sampling.py's coverage, the CRPS over every pair, scipy's W1.
+from scipy.stats import wasserstein_distance
+
+import sampling
+
+
+def check_interval_coverage(my_interval_coverage, seed=0):
+    """my_interval_coverage(samples, truths, level) -> the share of the truths (M, ...) inside the
+    samples' (S, ...) central `level` interval, per entry (...): the interval from np.quantile's
+    (1 - level) / 2 and (1 + level) / 2 quantiles over the samples, its ends inside."""
+    # By hand: the samples 0, 1, ..., 100 have the central 90% interval [5, 95], which holds
+    # 5, 50 and 95 of these six truths.
+    samples, truths = np.arange(101.0)[:, None], np.array([[-1.0], [5.0], [50.0], [95.0], [96.0], [100.5]])
+    answer, verdict = attempt(my_interval_coverage, samples.copy(), truths.copy(), 0.9)
+    if verdict:
+        return verdict
+    if np.shape(answer) != (1,):
+        return Verdict(False, True, f"for samples (101, 1) and truths (6, 1) return one share per entry, shape (1,); "
+                       f"got shape {np.shape(answer)}")
+    if not abs(float(answer[0]) - 0.5) < 1e-12:
+        return Verdict(False, True, f"the samples 0, 1, ..., 100 have the central 90% interval [5, 95], which holds "
+                       f"3 of the truths {truths[:, 0].tolist()}: expected 0.5, got {float(answer[0]):.4g}")
+    rng = np.random.default_rng(seed)
+    samples, truths = rng.standard_normal((50, 3, 2)), rng.standard_normal((40, 3, 2)) * 1.5
+    answer, verdict = attempt(my_interval_coverage, samples.copy(), truths.copy(), 0.5)
+    if verdict:
+        return verdict
+    truth = sampling.interval_coverage(samples, truths, 0.5)
+    if np.shape(answer) != truth.shape:
+        return Verdict(False, True, f"for samples (50, 3, 2) and truths (40, 3, 2) return one share per entry, "
+                       f"shape {truth.shape}; got shape {np.shape(answer)}")
+    if not np.allclose(answer, truth, rtol=0, atol=1e-12):
+        return Verdict(False, True, f"the central 50% interval of 50 samples per entry: expected the shares "
+                       f"{truth.ravel().round(3).tolist()}, got {np.ravel(answer).round(3).tolist()}")
+    return Verdict(True, True, f"correct: 3 of 6 truths inside [5, 95], and the shares of {truth.size} entries "
+                   f"match sampling.interval_coverage")
+
+
+def pairwise_crps(samples, truths):
+    """The CRPS by its definition, E|X - y| - E|X - X'| / 2 over every pair (S^2 terms), per entry."""
+    to_truth = np.abs(samples[:, None] - truths[None]).mean(axis=(0, 1))
+    spread = np.abs(samples[:, None] - samples[None]).mean(axis=(0, 1))
+    return to_truth - spread / 2
+
+
+def check_crps(my_crps, seed=0):
+    """my_crps(samples, truths) -> the CRPS E|X - y| - E|X - X'| / 2 of the samples (S, ...) at the
+    truths (M, ...), averaged over the truths, per entry (...)."""
+    rng = np.random.default_rng(seed)
+    samples, truths = rng.standard_normal((30, 4, 2)), rng.standard_normal((20, 4, 2)) + 0.5
+    answer, verdict = attempt(my_crps, samples.copy(), truths.copy())
+    if verdict:
+        return verdict
+    return compare(("crps",), (answer,), (pairwise_crps(samples, truths),))
+
+
+def check_wasserstein(my_wasserstein, seed=0):
+    """my_wasserstein(samples, truths) -> the 1-Wasserstein distance between two equally many
+    samples (S, ...) and (S, ...) of one coordinate, per entry (...)."""
+    rng = np.random.default_rng(seed)
+    samples, truths = rng.standard_normal((25, 3, 2)), rng.standard_normal((25, 3, 2)) * 2 + 1
+    answer, verdict = attempt(my_wasserstein, samples.copy(), truths.copy())
+    if verdict:
+        return verdict
+    truth = np.array([wasserstein_distance(samples[:, i, j], truths[:, i, j])
+                      for i in range(3) for j in range(2)]).reshape(3, 2)
+    return compare(("W1",), (answer,), (truth,))
+
+
 
 # ---- Notebook 6: the clone's controller ----------------------------------------------------------

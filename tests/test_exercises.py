@@ -98,7 +98,30 @@ NOTEBOOK_1 = []
 
 # ---- Notebook 5 ------------------------------------------------------------------------------------
 
-NOTEBOOK_5 = []
+import sampling  # noqa: E402  (the solutions of this section are its functions)
+
+
+def coverage_outside_ends(samples, truths, level):
+    low, high = np.quantile(samples, [(1 - level) / 2, (1 + level) / 2], axis=0)
+    return ((truths > low) & (truths < high)).mean(axis=0)         # the ends left out: wrong
+
+
+def coverage_tails_for_ends(samples, truths, level):
+    low, high = np.quantile(samples, [level / 2, 1 - level / 2], axis=0)   # the level taken for the tails: wrong
+    return ((truths >= low) & (truths <= high)).mean(axis=0)
+
+
+def wasserstein_unsorted(samples, truths):
+    return np.abs(samples - truths).mean(axis=0)                   # pairs the draws as they come: wrong
+
+
+NOTEBOOK_5 = [
+    (ex.check_interval_coverage, sampling.interval_coverage, coverage_outside_ends, "expected 0.5, got 0.3333"),
+    (ex.check_interval_coverage, sampling.interval_coverage, coverage_tails_for_ends, "expected 0.5, got 0.1667"),
+    (ex.check_crps, sampling.crps, lambda samples, truths: np.abs(samples[:, None] - truths[None]).mean(axis=(0, 1)),
+     "crps is off by a relative error"),
+    (ex.check_wasserstein, sampling.wasserstein, wasserstein_unsorted, "W1 is off by a relative error"),
+]
 
 
 # ---- Notebook 6 ------------------------------------------------------------------------------------
