@@ -10,9 +10,12 @@ stubs shows no error output.
 import dataclasses
 
 import numpy as np
+from scipy.stats import wasserstein_distance
 
 import episodes as ep
 import gradcheck
+import sampling
+import sims
 import swarmnet as sn
 
 GOOD = 1e-6          # a right backward's relative error is far below it; a wrong one is far above
@@ -199,9 +202,6 @@ def check_two_step_backward(my_two_step_backward, seed=0):
 
 # ---- Notebook 1: the swarms' rules ---------------------------------------------------------------
 
-import sims  # noqa: E402  (the reference of notebook 1's checkers, kept in their section)
-
-
 def compare_groups(groups, names, answers, truths):
     """compare() over everything, and where it fails, within every group {what it is: an index of the
     arrays} in turn, so that the message names the first group that is wrong."""
@@ -293,9 +293,6 @@ def check_pair_force(my_pair_force, seed=0):
 # ---- Notebook 5: SwarmNet+'s intervals -----------------------------------------------------------
 
 # The truths here: a hand computation and sampling.py's coverage, the CRPS over every pair, scipy's W1.
-from scipy.stats import wasserstein_distance
-
-import sampling
 
 
 def check_interval_coverage(my_interval_coverage, seed=0):

@@ -1,10 +1,14 @@
 """The notebooks' exercise checkers: each passes the module's own solution, fails a deliberately
 wrong one with a message that says what is wrong, and calls a stub "not written yet" without
 raising."""
+import dataclasses
+
 import numpy as np
 import pytest
 
 import episodes as ep
+import sampling
+import sims
 import swarmnet as sn
 from notebooks import exercises as ex
 
@@ -93,8 +97,6 @@ NOTEBOOK_4 = [
 
 # ---- Notebook 1 ------------------------------------------------------------------------------------
 
-import dataclasses  # noqa: E402  (the solutions of notebook 1's exercises, kept in their section)
-import sims  # noqa: E402
 
 
 def explicit_euler(pos, vel, acc, dt, max_speed, max_acceleration):
@@ -135,7 +137,6 @@ NOTEBOOK_1 = [
 
 # ---- Notebook 5 ------------------------------------------------------------------------------------
 
-import sampling  # noqa: E402  (the solutions of this section are its functions)
 
 
 def coverage_outside_ends(samples, truths, level):
