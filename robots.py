@@ -91,15 +91,21 @@ def look_ahead_point(pose, robot):
     return pose[..., :2] + robot.look_ahead * along
 
 
+def look_ahead_command(pose, u, robot):
+    """The forward speed and turn rate (E, A) that move the look-ahead point at the desired velocity
+    u (E, A, 2): v = u.e, w = u.e_perp / d, since the point moves at v e + d w e_perp."""
+    along, across = _heading(pose)
+    return (u * along).sum(-1), (u * across).sum(-1) / robot.look_ahead
+
+
 def track(pose, u, duration, robot, substeps=10):
     """Hold the desired velocity u (E, A, 2) for `duration` in `substeps` control steps, each driving
-    v = u.e, w = u.e_perp / d, which move the look-ahead point at u. -> (pose, the point's velocity
+    look_ahead_command's (v, w), which move the look-ahead point at u. -> (pose, the point's velocity
     at the end, v e + d w e_perp (E, A, 2), whether a wheel saturated (E, A))."""
     h = duration / substeps
     saturated = np.zeros(pose.shape[:-1], dtype=bool)
     for _ in range(substeps):
-        along, across = _heading(pose)
-        v, w = (u * along).sum(-1), (u * across).sum(-1) / robot.look_ahead
+        v, w = look_ahead_command(pose, u, robot)
         v_wheels, w_wheels = saturate(v, w, robot)
         saturated |= np.abs(v_wheels - v) + np.abs(w_wheels - w) > 1e-12
         pose = move(pose, v_wheels, w_wheels, h)
