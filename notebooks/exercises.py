@@ -359,4 +359,94 @@ def check_wasserstein(my_wasserstein, seed=0):
 
 
 
-# ---- Notebook 6: the clone's controller ----------------------------------------------------------
+# ---- Notebook 6: the robot, its controller and W1 by the CDFs ------------------------------------
+
+import robots                                   # noqa: E402  (only this section's checkers need them)
+from scipy.stats import wasserstein_distance    # noqa: E402
+
+
+def unicycle_by_runge_kutta(pose, v, w, h, steps=1000):
+    """x' = v cos th, y' = v sin th, th' = w from pose (..., 3) for time h at constant (v, w), by
+    classical Runge-Kutta in `steps` steps: the arc's truth, computed without its formula."""
+    rate = lambda p: np.stack([v * np.cos(p[..., 2]), v * np.sin(p[..., 2]), w], axis=-1)
+    dt = h / steps
+    for _ in range(steps):
+        k1 = rate(pose)
+        k2 = rate(pose + dt / 2 * k1)
+        k3 = rate(pose + dt / 2 * k2)
+        k4 = rate(pose + dt * k3)
+        pose = pose + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return pose
+
+
+def check_move(my_move, seed=0):
+    """my_move(pose, v, w, h) -> the pose (E, A, 3) after driving for time h at constant forward
+    speed v and turn rate w (E, A), pose (x, y, th) (E, A, 3); some robots drive straight (w = 0)."""
+    rng = np.random.default_rng(seed)
+    pose = np.concatenate([rng.uniform(-20, 20, (3, 4, 2)), rng.uniform(-np.pi, np.pi, (3, 4, 1))], axis=-1)
+    v, w, h = rng.uniform(-4, 10, (3, 4)), rng.uniform(-5, 5, (3, 4)), 0.3
+    w[0, :2] = w[2, 3] = 0.0
+    answer, verdict = attempt(my_move, pose.copy(), v.copy(), w.copy(), h)
+    if verdict:
+        return verdict
+    truth = unicycle_by_runge_kutta(pose, v, w, h)
+    if np.shape(answer) != truth.shape:
+        return Verdict(False, True, f"pose has shape {np.shape(answer)}, expected {truth.shape}")
+    straight = w == 0
+    if not np.all(np.isfinite(np.asarray(answer, dtype=float)[straight])):
+        return Verdict(False, True, "a robot driving straight (w = 0) gets a pose that is not a number: "
+                       "the arc's radius v / w is infinite there, its chord is not")
+    return compare(("the pose after driving straight", "the pose after turning"),
+                   (np.asarray(answer)[straight], np.asarray(answer)[~straight]), (truth[straight], truth[~straight]))
+
+
+def check_look_ahead_command(my_look_ahead_command, seed=0):
+    """my_look_ahead_command(pose, u, robot) -> (v, w), each (E, A): the forward speed and turn rate
+    that move the look-ahead point of robots at pose (E, A, 3) at the desired velocity u (E, A, 2)."""
+    rng = np.random.default_rng(seed)
+    robot = robots.EPuck()
+    pose = np.concatenate([rng.uniform(-20, 20, (2, 5, 2)), rng.uniform(-np.pi, np.pi, (2, 5, 1))], axis=-1)
+    u = rng.uniform(-4, 4, (2, 5, 2))
+    answers, verdict = attempt(my_look_ahead_command, pose.copy(), u.copy(), robot)
+    if verdict:
+        return verdict
+    if not isinstance(answers, (tuple, list)) or len(answers) != 2:
+        return Verdict(False, True, f"return 2 arrays, (v, w); got {type(answers).__name__}")
+    for name, answer in zip("vw", answers):
+        if np.shape(answer) != u.shape[:-1]:
+            return Verdict(False, True, f"{name} has shape {np.shape(answer)}, expected {u.shape[:-1]}")
+    v, w = (np.asarray(answer, dtype=float) for answer in answers)
+    eps = 1e-5                             # the point's velocity under (v, w), by central differences
+    point = lambda h: robots.look_ahead_point(robots.move(pose, v, w, h), robot)
+    velocity = (point(eps) - point(-eps)) / (2 * eps)
+    along = np.stack([np.cos(pose[..., 2]), np.sin(pose[..., 2])], axis=-1)
+    across = np.stack([-along[..., 1], along[..., 0]], axis=-1)
+    parts = lambda a: ((a * along).sum(-1), (a * across).sum(-1))
+    verdict = compare(("the point's velocity along e (set by v)", "the point's velocity across e (set by w)"),
+                      parts(velocity), parts(u))
+    if verdict.passed:
+        return Verdict(True, True, f"correct: every look-ahead point moves at its u, to a relative error of "
+                       f"{gradcheck.relative_error(velocity, u):.1e}")
+    return verdict
+
+
+def check_w1_by_cdfs(my_w1_by_cdfs, seed=0):
+    """my_w1_by_cdfs(a, b) -> the 1-Wasserstein distance (a float) between the samples a (n,) and
+    b (m,), n and m not necessarily equal."""
+    rng = np.random.default_rng(seed)
+    cases = [(rng.normal(0, 1, 6), rng.normal(0.5, 2, 6)),
+             (rng.poisson(3, 5).astype(float), rng.poisson(6, 8).astype(float)),    # counts: ties, other sizes
+             (rng.exponential(1, 7), rng.normal(1, 0.2, 3))]
+    for a, b in cases:
+        answer, verdict = attempt(my_w1_by_cdfs, a.copy(), b.copy())
+        if verdict:
+            return verdict
+        if np.ndim(answer) != 0:
+            return Verdict(False, True, f"return one number, got an array of shape {np.shape(answer)}")
+        truth = float(wasserstein_distance(a, b))
+        if not abs(float(answer) - truth) <= 1e-9 * max(1.0, truth):
+            hint = ("" if len(a) == len(b) else
+                    "; with samples of different sizes, integrate |F_a - F_b| rather than pair sorted values")
+            return Verdict(False, True, f"for samples of {len(a)} and {len(b)} values, {np.round(a, 2).tolist()} and "
+                           f"{np.round(b, 2).tolist()}: got {float(answer):.6f}, expected {truth:.6f}{hint}")
+    return Verdict(True, True, f"correct: W1 of {len(cases)} pairs of samples, of equal and of different sizes")

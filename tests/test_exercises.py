@@ -164,7 +164,46 @@ NOTEBOOK_5 = [
 
 # ---- Notebook 6 ------------------------------------------------------------------------------------
 
-NOTEBOOK_6 = []
+import robots  # noqa: E402  (only this section's cases need it)
+
+
+def move_euler(pose, v, w, h):
+    """One Euler step: right for a robot driving straight, wrong along an arc."""
+    return pose + h * np.stack([v * np.cos(pose[..., 2]), v * np.sin(pose[..., 2]), w], axis=-1)
+
+
+def move_by_radius(pose, v, w, h):
+    """The arc through its radius v / w: right while turning, not a number when w = 0."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        th = pose[..., 2]
+        return np.stack([pose[..., 0] + v / w * (np.sin(th + w * h) - np.sin(th)),
+                         pose[..., 1] - v / w * (np.cos(th + w * h) - np.cos(th)), th + w * h], axis=-1)
+
+
+def look_ahead_without_d(pose, u, robot):
+    v, w = robots.look_ahead_command(pose, u, robot)
+    return v, w * robot.look_ahead                                 # forgot to divide by d
+
+
+def w1_solution(a, b):
+    return robots.compare({"speed": a}, {"speed": b})[0][4]
+
+
+def w1_sorted(a, b):
+    """Sorted values paired: right for samples of one size only."""
+    n = min(len(a), len(b))
+    return float(np.mean(np.abs(np.sort(a)[:n] - np.sort(b)[:n])))
+
+
+NOTEBOOK_6 = [
+    (ex.check_move, robots.move, move_euler, "the pose after turning is off"),
+    (ex.check_move, robots.move, move_by_radius, "not a number"),
+    (ex.check_look_ahead_command, robots.look_ahead_command, look_ahead_without_d, "across e (set by w) is off"),
+    (ex.check_look_ahead_command, robots.look_ahead_command, lambda pose, u, robot: (np.linalg.norm(u, axis=-1),) * 2,
+     "along e (set by v) is off"),
+    (ex.check_w1_by_cdfs, w1_solution, lambda a, b: abs(a.mean() - b.mean()), "expected"),
+    (ex.check_w1_by_cdfs, w1_solution, w1_sorted, "integrate |F_a - F_b|"),
+]
 
 
 CASES = NOTEBOOK_1 + NOTEBOOK_2 + NOTEBOOK_3 + NOTEBOOK_4 + NOTEBOOK_5 + NOTEBOOK_6
