@@ -14,6 +14,7 @@ from scipy.stats import wasserstein_distance
 
 import episodes as ep
 import gradcheck
+import robots
 import sampling
 import sims
 import swarmnet as sn
@@ -360,10 +361,6 @@ def check_wasserstein(my_wasserstein, seed=0):
 
 
 # ---- Notebook 6: the robot, its controller and W1 by the CDFs ------------------------------------
-
-import robots                                   # noqa: E402  (only this section's checkers need them)
-from scipy.stats import wasserstein_distance    # noqa: E402
-
 
 def unicycle_by_runge_kutta(pose, v, w, h, steps=1000):
     """x' = v cos th, y' = v sin th, th' = w from pose (..., 3) for time h at constant (v, w), by

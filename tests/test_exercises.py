@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import episodes as ep
+import robots
 import sampling
 import sims
 import swarmnet as sn
@@ -163,9 +164,6 @@ NOTEBOOK_5 = [
 
 
 # ---- Notebook 6 ------------------------------------------------------------------------------------
-
-import robots  # noqa: E402  (only this section's cases need it)
-
 
 def move_euler(pose, v, w, h):
     """One Euler step: right for a robot driving straight, wrong along an arc."""
