@@ -85,7 +85,10 @@ def test_a_figure_off_by_one_in_its_last_digit_is_caught():
 
 # ---- RESULTS.md, number by number ----------------------------------------------------------------
 
-RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures")
+# robots.py's tables of SwarmNet's robots among the rules' (--augment, --replace): (how, N, K).
+MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 2), (10, 1), (10, 2), (10, 5))]
+RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "robots/clone") + tuple(
+    f"robots/{how}_{N}_{K}" for how, N, K in MIXED)
 
 
 @functools.lru_cache(maxsize=None)
@@ -533,6 +536,69 @@ RESULTS_MD = {
         ("**What we do not know.**", [2000, 5, 5, 3, 40]),
     ],
 }
+
+def robot_cell(name, swarm, table, metric, column):
+    """A robots.py table's cell: the row of `metric` in `table` of the swarm of `swarm` robots."""
+    def cell(files):
+        return next(row for row in files[name]["tables"][str(swarm)][table] if row["metric"] == metric)[column]
+    return Figure(f"results/{name}.json {swarm} robots, {table}: {metric}, {column}", cell)
+
+
+ROBOTS_TABLE, SWARM_TABLE = "each robot, SwarmNet's against the rules'", "the swarm against the same starts without SwarmNet"
+TEST_TABLE = "could anyone tell? robots' 10-step windows, SwarmNet's against the rules'"
+
+
+def mixed(how, N, K, table, metric, column):
+    return robot_cell(f"robots/{how}_{N}_{K}", N, table, metric, column)
+
+
+def mixed_label(how, K):
+    return f"{K} newcomers" if how == "augment" else f"{K} replaced"
+
+
+def mixed_row(how, N, K):
+    """A row of RESULTS.md's augment table: N, K, four per-robot metrics by group, the swarm's time to
+    goal without and with SwarmNet's robots, and the test's energy under the rules alone and with them."""
+    per_robot = [mixed(how, N, K, ROBOTS_TABLE, metric, column) for metric in
+                 ("speed", "turn rate", "nearest neighbour", "robot contacts") for column in ("rules' robots", "SwarmNet's")]
+    return [N, K, *per_robot, *[mixed(how, N, K, SWARM_TABLE, "time to goal", column)
+                                for column in ("original", mixed_label(how, K))],
+            *[mixed(how, N, K, TEST_TABLE, row, "energy") for row in ("the rules alone", mixed_label(how, K))]]
+
+
+def mixed_all(row, column):
+    """The test's `row` (None: SwarmNet's robots) of every augment and replace swarm."""
+    return [mixed(how, N, K, TEST_TABLE, row or mixed_label(how, K), column) for how, N, K in MIXED]
+
+
+CONTACT_RATIOS = [ratio(mixed(how, N, K, ROBOTS_TABLE, "robot contacts", "SwarmNet's"),
+                        mixed(how, N, K, ROBOTS_TABLE, "robot contacts", "rules' robots")) for how, N, K in MIXED]
+TIME_GAPS = [Figure(f"{how} {N} {K}: |time to goal with - without|", lambda files, how=how, N=N, K=K: abs(
+    mixed(how, N, K, SWARM_TABLE, "time to goal", "original")(files)
+    - mixed(how, N, K, SWARM_TABLE, "time to goal", mixed_label(how, K))(files))) for how, N, K in MIXED]
+
+
+def clone_test(row):
+    return robot_cell("robots/clone", 5, TEST_TABLE, row, "energy")
+
+
+RESULTS_MD["## Augmenting a swarm"] = [
+    ("The paper's Fig. 2 names", [2, 16000, 0, 100, 1, 10]),
+    *[(f"| {N}, {K} {'joining' if how == 'augment' else 'taken over'} |", mixed_row(how, N, K)) for how, N, K in MIXED],
+    ("*Episode 0 of the 5 + 2 swarm", [0, 5, 2]),
+    ("**What it shows.**", [
+        least("SwarmNet's energies", mixed_all(None, "energy")),
+        most("SwarmNet's energies", mixed_all(None, "energy")),
+        least("the rules alone's energies", mixed_all("the rules alone", "energy")),
+        most("the rules alone's energies", mixed_all("the rules alone", "energy")),
+        most("SwarmNet's p-values", mixed_all(None, "p-value")), 999,
+        least("the rules alone's p-values", mixed_all("the rules alone", "p-value")),
+        most("the rules alone's p-values", mixed_all("the rules alone", "p-value")),
+        most("SwarmNet's robot contacts over the rules'", CONTACT_RATIOS), 10, 5,
+        most("the gaps in time to goal", TIME_GAPS), 5, 100,
+        clone_test("clone"), clone_test("the rules, other starts"), clone_test("clone, radius 10"), 10]),
+]
+
 
 # The README and docs/experiments.md quote running times and a ratio of conventions beside
 # RESULTS.md's: (page, how the paragraph begins, its numbers in order).
