@@ -518,6 +518,23 @@ def clone_imitation_tests(model, rules, world, runs, episodes, agents, steps, se
         rows.append(imitation_row(label, *side_by_side(original, window_features(run, world, W)), rng))
     return rows
 
+
+def contact_causes(policy, run, world, robot=EPuck()):
+    """Whose fault is an obstacle contact: of the robot-steps after the warm-up with a body inside an
+    obstacle (closer to its centre than the two radii), those where the point the policy asked for
+    at the step before (the last point plus dt x the command) was itself inside the obstacle (the
+    prediction's), and the others (the tracking's): {"contacts", "commanded inside"}."""
+    W, E, T, A = policy.window, *run.states.shape[:3]
+    nodes = np.zeros((E, T, len(world.node_kind), 4))              # (E, T, N, 4), as run_swarm kept them
+    nodes[:, :, world.node_kind != ep.AGENT] = world.context[:, None]
+    nodes[:, :, world.node_kind == ep.AGENT] = run.states
+    body = _distances(run.poses[:, W:, :, :2], world.obstacles[:, None]).min(-1)       # (E, T - W, A)
+    asked = np.stack([run.states[:, t - 1, :, :2] + world.dt * policy(nodes[:, t - W:t], world)
+                      for t in range(W, T)], axis=1)                                   # (E, T - W, A, 2)
+    inside = body < world.obstacle_radius + robot.body_radius
+    commanded = _distances(asked, world.obstacles[:, None]).min(-1) < world.obstacle_radius
+    return {"contacts": int(inside.sum()), "commanded inside": int((inside & commanded).sum())}
+
 # ---- 6. Pictures ---------------------------------------------------------------------------------
 
 def _draw(ax, run, world, episode, upto, robot, title, driven=None):
@@ -792,7 +809,7 @@ def _clone_command(args, model):
     """The clone swarm against the original, at each size and radius."""
     radii = [None] + sorted(args.radius or [], reverse=True)
     sizes = args.agents or [None]
-    everything, tests = {}, {}
+    everything, tests, causes = {}, {}, {}
     for agents in sizes:
         world, runs, tables = clone_against_original(model, args.behaviour, args.episodes, agents, args.steps,
                                                      args.seed, args.command, radii, substeps=args.substeps)
@@ -804,6 +821,10 @@ def _clone_command(args, model):
         for label, rows in tables.items():
             print(format_compare(rows, f"{swarm}: {label} against the original") + "\n")
         print(format_compare(tests[A], f"{swarm}: {TEST_TABLE}, against the original's", TEST_COLUMNS) + "\n")
+        if world.behaviour == "boids" and args.command == "displacement":
+            causes[A] = contact_causes(Clone(model, args.command), runs["clone"], world)
+            print(f"{swarm}: the clone's {causes[A]['contacts']} obstacle contacts after its warm-up (robot-steps); "
+                  f"in {causes[A]['commanded inside']} the point SwarmNet asked for was inside the obstacle\n")
         if args.out is not None and agents == sizes[0]:
             # The original, the centralised clone and, with --radius, the one that sees least.
             shown = list(runs)[:2] + list(runs)[2:][-1:]
@@ -821,7 +842,8 @@ def _clone_command(args, model):
             plot_metrics(by_radius, "sensing radius", args.plot, "decentralised clone against original")
         print(f"wrote {args.plot}")
     _write_json(args, {A: {**{label: (COLUMNS, rows) for label, rows in tables.items()},
-                           TEST_TABLE: (TEST_COLUMNS, tests[A])} for A, tables in everything.items()})
+                           TEST_TABLE: (TEST_COLUMNS, tests[A])} for A, tables in everything.items()},
+                {"obstacle contact causes": {str(A): found for A, found in causes.items()}})
     return 0
 
 
@@ -853,15 +875,16 @@ def _mixed_command(args, model):
     return 0
 
 
-def _write_json(args, everything):
-    """--json: every table {swarm size: {table: (columns, rows)}}, each row a dict by column, with the command."""
+def _write_json(args, everything, extra=None):
+    """--json: every table {swarm size: {table: (columns, rows)}}, each row a dict by column, with the
+    command, and `extra`'s keys beside them."""
     if args.json is None:
         return
     tables = {str(A): {name: [dict(zip(("metric", "unit") + tuple(columns), row)) for row in rows]
                        for name, (columns, rows) in named.items()} for A, named in everything.items()}
     with open(args.json, "w") as f:
-        json.dump({"command": args.command_line, "model": args.model, "seed": args.seed, "tables": tables}, f,
-                  indent=1)
+        json.dump({"command": args.command_line, "model": args.model, "seed": args.seed, "tables": tables,
+                   **(extra or {})}, f, indent=1)
     print(f"wrote {args.json}")
 
 

@@ -141,6 +141,8 @@ def test_a_clone_swarm_runs_end_to_end_and_its_table_has_every_row(trained, caps
     assert [(row["metric"], row["unit"]) for row in tests] == [("the rules, other starts", "0 windows"),
                                                                ("clone", "0 windows")]
     assert robots.TEST_TABLE in printed and robots.TEST_NOTE in printed
+    causes = saved["obstacle contact causes"]["5"]
+    assert 0 <= causes["commanded inside"] <= causes["contacts"] and f"clone's {causes['contacts']} obstacle" in printed
 
 
 def test_the_clone_starts_from_the_originals_first_window_and_then_follows_its_own_policy(trained, boids_world):
@@ -430,3 +432,23 @@ def test_the_test_does_not_tell_two_runs_of_the_rules_apart_and_does_tell_a_wron
     wrong = robots.imitation_row("wrong", *robots.side_by_side(original, features(HalfSpeed(), world, starts)), rng)
     assert again[1] == wrong[1] == f"{12 * 5 * 5 * 2} windows"
     assert again[3] > 0.05 and wrong[3] < 0.01 and wrong[2] > 5 * again[2], (again, wrong)
+
+
+class IntoTheObstacle(robots.Rules):
+    """A policy that asks every robot to drive through the obstacle's centre at the Boids' top speed."""
+    window = 7
+
+    def __call__(self, window, world):
+        points = window[:, -1, world.node_kind == ep.AGENT, :2]
+        towards = world.obstacles[:, :1] - points                  # (E, A, 2)
+        return 10.0 * towards / np.maximum(np.linalg.norm(towards, axis=-1, keepdims=True), 1e-9)
+
+
+def test_an_obstacle_contact_is_the_prediction_s_when_the_policy_asked_for_a_point_inside():
+    world, starts = robots.make_world("boids", 6, 5, seed=2)
+    straight = robots.contact_causes(IntoTheObstacle(), robots.run_swarm(IntoTheObstacle(), world, starts, 40), world)
+    assert straight["contacts"] > 6 * 5 and straight["commanded inside"] > 0.5 * straight["contacts"], straight
+    rules = robots.Rules()
+    rules.window = 7
+    by_rules = robots.contact_causes(rules, robots.run_swarm(rules, world, starts, 40), world)
+    assert by_rules["commanded inside"] == 0 and by_rules["contacts"] < straight["contacts"] / 10, by_rules
