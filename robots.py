@@ -422,7 +422,6 @@ def format_compare(rows, title, columns=COLUMNS):
     return "\n".join(lines)
 
 
-
 # ---- 5b. Could anyone tell? A two-sample test on each robot's behaviour ------------------------
 
 TEST_FEATURES = ("speed", "turn rate", "nearest neighbour", "heading to goal")   # the last for Boids only
@@ -524,7 +523,7 @@ def contact_causes(policy, run, world, robot=EPuck()):
     obstacle (closer to its centre than the two radii), those where the point the policy asked for
     at the step before (the last point plus dt x the command) was itself inside the obstacle (the
     prediction's), and the others (the tracking's): {"contacts", "commanded inside"}."""
-    W, E, T, A = policy.window, *run.states.shape[:3]
+    W, (E, T) = policy.window, run.states.shape[:2]
     nodes = np.zeros((E, T, len(world.node_kind), 4))              # (E, T, N, 4), as run_swarm kept them
     nodes[:, :, world.node_kind != ep.AGENT] = world.context[:, None]
     nodes[:, :, world.node_kind == ep.AGENT] = run.states
@@ -534,6 +533,7 @@ def contact_causes(policy, run, world, robot=EPuck()):
     inside = body < world.obstacle_radius + robot.body_radius
     commanded = _distances(asked, world.obstacles[:, None]).min(-1) < world.obstacle_radius
     return {"contacts": int(inside.sum()), "commanded inside": int((inside & commanded).sum())}
+
 
 # ---- 6. Pictures ---------------------------------------------------------------------------------
 
