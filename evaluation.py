@@ -196,7 +196,8 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
     Returns {"horizon", "windows", "swarmnet" (the figure evaluate() gives), "at_step" {s: the error
     at step s alone}, "by_component" {x, y, vx, vy}, "worst_tenth" (the share of the total error in
     the worst tenth of windows), "by_obstacle_approach" (a list, empty without obstacles: the
-    windows in quarters by how close an agent comes to an obstacle's centre, truth or input)}.
+    windows in quarters by how close an agent comes to an obstacle's centre, truth or input),
+    "inside_obstacles" {"predicted", "truth"}: the windows' agent-steps inside an obstacle}.
     """
     states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
     T, W = states.shape[1], max(model.config.window, REFERENCE_WINDOW)
@@ -204,6 +205,7 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
         raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
     skip = sn.measure_scales(data, episodes).skip
     at_step, by_component, per_window, approach = np.zeros(horizon), np.zeros(4), [], []
+    radius, inside = ep.meta_param(data["meta"], "obstacle_radius", 1.0), {"predicted": 0, "truth": 0}
     for graph, window, future, predictions in _rollouts(model, states, sn.shape_groups(data), episodes, horizon, batch):
         error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
         at_step += error.mean(axis=(2, 3)).sum(axis=0)
@@ -212,6 +214,9 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
         seen = np.concatenate([window, future], axis=1)[..., :2]                            # (B, W+P, N, 2)
         gaps = seen[:, :, graph.agents, None] - seen[:, :, None, graph.obstacles]           # (B, W+P, A, O, 2)
         approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
+        obstacles = future[:, :, graph.obstacles, :2]                                       # (B, P, K, 2)
+        for name, paths in (("predicted", predictions[..., :2]), ("truth", future[:, :, graph.agents, :2])):
+            inside[name] += obstacle_crossings(paths, obstacles, radius)["agent_steps"]
     per_window, approach = np.concatenate(per_window), np.concatenate(approach)
     n = len(per_window)
     worst = np.sort(per_window)[::-1][:max(1, n // 10)]
@@ -225,7 +230,7 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
             "at_step": {s: float(at_step[s - 1] / n) for s in (1, 2, 5, 10, 20, 40, horizon) if s <= horizon},
             "by_component": dict(zip(("x", "y", "vx", "vy"), (by_component / n).tolist())),
             "worst_tenth": float(worst.sum() / max(per_window.sum(), 1e-300)),
-            "by_obstacle_approach": quarters}
+            "by_obstacle_approach": quarters, "inside_obstacles": inside}
 
 
 def format_breakdown(breakdown):
@@ -240,6 +245,9 @@ def format_breakdown(breakdown):
     for q in b["by_obstacle_approach"]:
         lines.append(f"  closest approach to an obstacle's centre {q['closest'][0]:6.2f} to {q['closest'][1]:6.2f}: "
                      f"{q['windows']} windows, {q['swarmnet']:.4f}")
+    if b["by_obstacle_approach"]:
+        lines.append(f"  the windows' predicted agent-steps inside an obstacle: {b['inside_obstacles']['predicted']:,} "
+                     f"(the truth's: {b['inside_obstacles']['truth']:,})")
     return "\n".join(lines)
 
 

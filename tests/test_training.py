@@ -255,6 +255,19 @@ def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
                        for s in range(states.shape[1] - span + 1)])
     assert quarters[0]["closest"][0] == pytest.approx(closest[0], rel=1e-5)
     assert quarters[-1]["closest"][1] == pytest.approx(closest[-1], rel=1e-5)
+    # Agent-steps inside an obstacle, by hand over each window's 5 steps, where the obstacle rides on
+    # agent 0 (so the truth has some): agent 0 at every step, and any other that comes as near.
+    riding = dict(boids, states=boids["states"].copy())
+    riding["states"][:, :, obstacles[0]] = riding["states"][:, :, agents[0]]
+    b = evaluation.error_breakdown(model, riding, test, 5)
+    radius = ep.meta_param(boids["meta"], "obstacle_radius", 1.0)
+    states = riding["states"][test]
+    inside = np.linalg.norm(states[:, :, agents, None, :2] - states[:, :, None, obstacles, :2], axis=-1).min(-1) < radius
+    W = model.config.window
+    by_hand = sum(inside[e, s + W:s + W + 5].sum() for e in range(len(test)) for s in range(states.shape[1] - W - 4))
+    assert b["inside_obstacles"]["truth"] == by_hand >= len(test) * (states.shape[1] - W - 4) * 5
+    assert 0 < b["inside_obstacles"]["predicted"] <= b["windows"] * 5 * len(agents)
+    assert "predicted agent-steps inside an obstacle" in evaluation.format_breakdown(b)
 
 
 def test_error_breakdown_without_obstacles_has_no_obstacle_split(trained):
