@@ -28,6 +28,9 @@ QUOTED = {
     "Table I at `--scale small`": ("table1.json", [
         f"rows.authors.{simulator}.swarmnet.authors.{horizon}.mean"
         for simulator in ("boids", "social", "chaser") for horizon in ("5", "40")]),
+    "Table I like for like at `--scale hour`": ("like-for-like.json", [
+        *[f"rows.{row}.swarmnet.authors.{horizon}.mean" for row in ("boids", "social", "chaser-chase")
+          for horizon in ("5", "40")], 5, 6]),
     "Table II at `--scale small`": ("table2.json", [
         "rows.swarmnet.authors.40.mean", "rows.swarmnet.authors.40.std",
         "rows.decoder-conv-context.authors.40.mean", "rows.decoder-conv-context.authors.40.std"]),
@@ -87,7 +90,8 @@ def test_a_figure_off_by_one_in_its_last_digit_is_caught():
 
 # robots.py's tables of SwarmNet's robots among the rules' (--augment, --replace): (how, N, K).
 MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 2), (10, 1), (10, 2), (10, 5))]
-RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "robots/clone") + tuple(
+RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
+                "robots/clone") + tuple(
     f"robots/{how}_{N}_{K}" for how, N, K in MIXED)
 
 
@@ -134,6 +138,16 @@ def sizes(row, agents, steps, convention="authors"):
 def chase(variant, row, steps, stat="mean", convention="authors"):
     """The chaser experiment's cell: SwarmNet (Context) given the chase graph ("swarmnet-chase") or every pair."""
     return at("chaser", f"rows.{variant}.{row}.{convention}.{steps}.{stat}")
+
+
+def like(row, steps, convention="authors"):
+    """The like-for-like experiment's SwarmNet (Context) cell (one seed: its mean is its value)."""
+    return at("like-for-like", f"rows.{row}.swarmnet.{convention}.{steps}.mean")
+
+
+LIKE_SWARMS = (("boids", "boids"), ("social", "social"), ("chaser-chase", "chaser"))
+# The cells below the paper's, each checked to be so (the count is quoted).
+LIKE_BEATEN = [(row, steps) for row, _ in LIKE_SWARMS for steps in (5, 40) if (row, steps) != ("boids", 5)]
 
 
 def helbing(row, steps, stat="mean", convention="authors"):
@@ -329,7 +343,7 @@ RESULTS_MD = {
         ("Each section is one command", [50000]),
     ],
     "## Do the paper's findings hold here?": [
-        ("Every experiment has run at", [1000, 4000, 6, 21, 50000]),
+        ("Every experiment has run at", [1000, 4000, 6, 21, 20, 50000]),
         ("| SwarmNet (Context) is the best model everywhere", [2, 12, 3, 5, 40, 2, 12]),
         ("| context matters most at 40 steps", [
             40, paper1(NO_CONTEXT, "boids", 40), paper1(CONTEXT, "boids", 40), 40,
@@ -341,6 +355,9 @@ RESULTS_MD = {
             40, *[paper2(m, 40) for m in RUNGS[1:]], 3, *[t2(m, 40) for m in RUNGS[1:]], 40]),
         ("| the long-horizon error degrades only below", [
             5000, 40, *[samples(n, 40) for n in (1000, 2000, 4000, 8000)], 1000, 2000, 4000, 8000, 8000, 6, 21]),
+        ("| SwarmNet (Context) on the three swarms", [
+            5, 40, 50000, 1, ex.SCALES["hour"].episodes * 0.8, len(LIKE_BEATEN), 6, 5,
+            ratio(like("boids", 5), paper1(CONTEXT, "boids", 5)), len(LIKE_BEATEN), 6]),
         ("| SwarmNet on Boids:", [
             paper1(CONTEXT, "boids", 5), paper1(CONTEXT, "boids", 40), 5, 40, 50000,
             t1("boids", CONTEXT, 5), t1("boids", CONTEXT, 5, "std"), t1("boids", CONTEXT, 40),
@@ -536,6 +553,43 @@ RESULTS_MD = {
         ("**What we do not know.**", [2000, 5, 5, 3, 40]),
     ],
 }
+
+def like_seconds(data):
+    return at("like-for-like", f"training_seconds.{data}-20000-seed0__swarmnet__e2-1-1-2__seed0.npz")
+
+
+RESULTS_MD["## Table I like for like"] = [
+    ("SwarmNet (Context) alone, on", [
+        ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, ex.SCALES["hour"].test_episodes,
+        *ex.SCALES["hour"].epochs, *ex.SCALES["hour"].horizons, 0, 4,
+        *[like_seconds(d) for d in ("boids-authors", "social-authors", "chaser-authors-chase", "chaser-authors")]]),
+    ("Normalised MSE on the", [ex.SCALES["hour"].test_episodes]),
+    ("| swarm | 5 steps |", [5, 40, 5, 40]),
+    *[(f"| {label} |", [like(row, 5), paper1(CONTEXT, sim, 5), like(row, 40), paper1(CONTEXT, sim, 40),
+                        like(row, 5, "ours"), like(row, 40, "ours")])
+      for label, row, sim in (("Boids", "boids", "boids"), ("Helbing", "social", "social"),
+                              ("Chaser, given the chase graph", "chaser-chase", "chaser"))],
+    ("| Chaser, given every agent pair |", [like("chaser-all-pairs", h, c) for c in ("authors", "ours") for h in (5, 40)]),
+    ("**What it shows.**", [
+        ex.SCALES["hour"].episodes * 0.8, 50000,
+        fall(paper1(CONTEXT, "social", 5), like("social", 5)), fall(paper1(CONTEXT, "social", 40), like("social", 40)),
+        5, 40, fall(paper1(CONTEXT, "chaser", 5), like("chaser-chase", 5)),
+        fall(paper1(CONTEXT, "chaser", 40), like("chaser-chase", 40)),
+        fall(paper1(CONTEXT, "boids", 40), like("boids", 40)), 40, 5, ratio(like("boids", 5), paper1(CONTEXT, "boids", 5)),
+        t1("social", CONTEXT, 5), ratio(t1("social", CONTEXT, 5), paper1(CONTEXT, "social", 5)), 5,
+        ex.SCALES["hour"].episodes / ex.SCALES["small"].episodes,
+        ratio(like("chaser-all-pairs", 5), like("chaser-chase", 5)), 5,
+        ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
+    ("**What we do not know.**", [5, 8000]),
+]
+
+
+def test_the_like_for_like_cells_below_the_papers_are_those_results_md_counts():
+    files = results_files()
+    below = [(row, steps) for row, sim in LIKE_SWARMS for steps in (5, 40)
+             if like(row, steps)(files) < paper1(CONTEXT, sim, steps)(files)]
+    assert below == LIKE_BEATEN
+
 
 def robot_cell(name, swarm, table, metric, column):
     """A robots.py table's cell: the row of `metric` in `table` of the swarm of `swarm` robots."""
