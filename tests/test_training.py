@@ -843,7 +843,7 @@ def five_agents():
 
 @pytest.mark.parametrize("aggregation, generalises", [("mean", True), ("sum", False)])
 def test_a_model_trained_on_five_agents_keeps_its_error_on_twelve(five_agents, aggregation, generalises):
-    """The failure of issue 10 in small: trained on 5 agents with the paper's sum, a model's 5-step
+    """The paper's sum fails other swarm sizes, in small: trained on 5 agents with it, a model's 5-step
     error on 12 agents was 18-30x its error on 5 (three seeds, 6.2-10.7 against 0.34-0.36); with
     the mean, 1.0-1.03x (0.33-0.35 against 0.32-0.34). The bound, 1.5x and below constant velocity,
     sits between the two, and the sum is the negative control that must break it."""
