@@ -62,7 +62,8 @@ def compare(names, answers, truths):
         more = f"; and {len(wrong) - 3} more" if len(wrong) > 3 else ""
         return Verdict(False, True, "; ".join(wrong[:3]) + more + f" (a right answer is below {GOOD:g})")
     listed = ", ".join(names) if len(names) <= 3 else f"all {len(names)} gradients"
-    return Verdict(True, True, f"correct: {listed} match the truth to a relative error of {max(errors.values()):.1e}")
+    verb = "matches" if len(names) == 1 else "match"
+    return Verdict(True, True, f"correct: {listed} {verb} the truth to a relative error of {max(errors.values()):.1e}")
 
 
 def numerical_gradients(loss, arrays):
