@@ -301,7 +301,7 @@ def eval_sizes_command(args, kinds, log):
     if args.data or args.breakdown:
         raise ValueError("--sizes: give no --data or --breakdown (it makes its own data)")
     plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
-    sims.check_output(plot, (".png",))
+    sims.check_output(plot, (".png",), "--plot")
     models = [sn.load_checkpoint(path, kinds) for path in args.model]
     tables = evaluation.evaluate_sizes(models, args.sizes, tuple(args.steps), args.size_episodes, args.size_seed,
                             (lambda t: None) if args.json else log)

@@ -788,7 +788,7 @@ def _check_flags(args):
             if value is not None:
                 raise ValueError(f"{other} with {flag}: expected one or the other ({why})")
     if args.plot is not None:
-        sims.check_output(args.plot, (".png",))
+        sims.check_output(args.plot, (".png",), "--plot")
         if len(args.agents or []) < 2 and not args.radius:
             raise ValueError("--plot: expected several --agents, or --radius, to draw the metrics against")
 

@@ -882,22 +882,23 @@ def _parse_settings(model, settings, variant):
     return cls(**values)
 
 
-def check_output(path, suffixes):
-    """Fail before any work if `path` has the wrong suffix, is a folder, or cannot be written, by
-    creating (and removing) a file beside it: permissions alone miss read-only mounts, quotas, root."""
+def check_output(path, suffixes, flag="--out"):
+    """Fail before any work if `path` (the value of `flag`) has the wrong suffix, is a folder, or
+    cannot be written, by creating (and removing) a file beside it: permissions alone miss
+    read-only mounts, quotas, root."""
     if not str(path).endswith(suffixes):
-        raise ValueError(f"--out {path}: expected a file name ending in {' or '.join(suffixes)}")
+        raise ValueError(f"{flag} {path}: expected a file name ending in {' or '.join(suffixes)}")
     if os.path.isdir(path):
-        raise ValueError(f"--out {path}: is a folder; expected a file name in a folder")
+        raise ValueError(f"{flag} {path}: is a folder; expected a file name in a folder")
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise ValueError(f"--out {path}: the folder {folder} does not exist")
+        raise ValueError(f"{flag} {path}: the folder {folder} does not exist")
     probe = os.path.join(folder, f"{ep.PARTIAL}{os.getpid()}-probe-{secrets.token_hex(4)}.npz")
     try:
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
         os.unlink(probe)
     except OSError as err:
-        raise ValueError(f"--out {path}: the folder {folder} cannot be written ({err.strerror or err})") from None
+        raise ValueError(f"{flag} {path}: the folder {folder} cannot be written ({err.strerror or err})") from None
 
 
 def _add_generate_command(sub, model):

@@ -216,7 +216,8 @@ def test_bad_arguments_fail_before_any_work(trained, capsys):
                            (["--episode", "20"], "--episode 20: expected 0 to 19"),
                            (["--behaviour", "chaser"], "the model was trained on boids data"),
                            (["--plot", str(folder / "x.png")], "--plot: expected several --agents"),
-                           (["--out", str(folder / "x.txt")], "expected a file name ending in")):
+                           (["--out", str(folder / "x.txt")], "--out " + str(folder / "x.txt") + ": expected a file name"),
+                           (["--agents", "3", "5", "--plot", str(folder / "x.jpg")], "--plot " + str(folder / "x.jpg"))):
         assert robots.main(["--model", model_path] + extra) == 2, extra
         assert message in capsys.readouterr().err, extra
     assert robots.main(["--model", str(folder / "missing.npz")]) == 2
