@@ -1,4 +1,4 @@
-"""episodes.py: the episode file format that every module reads and writes (design.md §2).
+"""episodes.py: the episode file format that every module reads and writes (README, "The episode file").
 
 One .npz file, readable with numpy.load alone: states (E, T, N, 4), node_kind, edge_type, dt and
 an optional JSON meta. Reading checks every key, shape, dtype and value, and refuses hostile

@@ -1,6 +1,6 @@
 """paper.py: the numbers of the paper (Zhou et al., 2019), the one place they are written.
 
-Tables I and II, in the authors' convention on the authors' data (design.md): the normalised MSE
+Tables I and II, in the authors' convention on the authors' data: the normalised MSE
 at 5 and 40 predicted steps, mean and standard deviation over their runs.
 """
 

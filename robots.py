@@ -46,7 +46,7 @@ class EPuck:
     axle: float = 0.052 / UNIT_METRES               # 2.08, between the wheels
     max_wheel_speed: float = 6.28 * TIME_SECONDS    # 12.56 rad per time unit
     body_radius: float = 0.037 / UNIT_METRES        # 1.48
-    look_ahead: float = 0.04 / UNIT_METRES          # 1.6: the controller's d (design.md: 3-5 cm)
+    look_ahead: float = 0.04 / UNIT_METRES          # 1.6: the controller's d (docs/clone_swarms.md)
 
     @property
     def top_speed(self):

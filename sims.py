@@ -37,7 +37,7 @@ import episodes as ep
 
 @dataclasses.dataclass(frozen=True)
 class BoidsParams:
-    """Boids with a goal and obstacles; defaults are the authors' (design.md §3)."""
+    """Boids with a goal and obstacles; defaults are the authors' (docs/simulators.md)."""
     size: float = 3.0                 # separation acts between agents closer than this
     vision: float = math.inf          # neighbours are the agents closer than this (authors: all)
     max_speed: float = 10.0
@@ -276,10 +276,10 @@ def chaser_acceleration(pos, chase):
 
 
 # ---- 3b. The authors' 2019 rules (`--variant authors`) -------------------------------------------
-# As siyuzhou/Swarms ran them at commit 261d914, bugs included (design.md §3), for data like the paper's.
+# As siyuzhou/Swarms ran them at commit 261d914, bugs included (docs/simulators.md), for data like the paper's.
 
 def authors_obstacle_avoidance(pos, vel, obstacles, p=AuthorsBoidsParams()):
-    """The authors' avoidance, walls included (design.md §3): a turn from the nearest obstacle in front. (E, A, 2)"""
+    """The authors' avoidance, walls included (docs/simulators.md): a turn from the nearest obstacle in front. (E, A, 2)"""
     centre_dist, from_obstacle = _from_obstacles(pos, obstacles)   # (E, A, K), (E, A, K, 2)
     wall_dist, _, normals = _walls(pos, p.wall)                  # (E, A, 4), (E, A, 4, 2)
     # Walls first, then spheres: the authors' list order, which decides exact ties.
@@ -304,7 +304,7 @@ def authors_boids_acceleration(pos, vel, goal, obstacles, p=AuthorsBoidsParams()
 
 def authors_social_acceleration(pos, vel, goal, obstacles, p=AuthorsSocialParams()):
     """The authors' social model: the goal term and _contact with every other agent, obstacle and wall, a wall's
-    distance measured to its anchor point (their bug; design.md §3). (E, A, 2)"""
+    distance measured to its anchor point (their bug; docs/simulators.md). (E, A, 2)"""
     acc = p.goal_seeking * arrive(pos, vel, goal, p.max_speed, p.arrive_radius) + _agent_contacts(pos, vel, p)
     still = -vel[:, :, None, :]
     centre_dist, away = _from_obstacles(pos, obstacles)

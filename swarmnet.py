@@ -360,7 +360,7 @@ CONFIGS = {
     # fixed amount of work of under a minute.
     "demo": Config(conv=(16, 32, 32), edge=(48, 48), node=(48,), aggregation="mean", readout="kinematic",
                    input_noise=0.3, epochs=(1, 1, 1, 1)),
-    # The authors' sizes, training numbers and sum (design.md §4-5): 559k weights.
+    # The authors' sizes, training numbers and sum (docs/model.md): 559k weights.
     "paper": Config(conv=(32, 64, 128), edge=(256, 256, 128), node=(128, 128), weight_decay=1e-3,
                     lr=(1e-3, 1e-3, 1e-3, 1e-3)),
 }
