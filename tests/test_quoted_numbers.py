@@ -19,6 +19,7 @@ import pytest
 
 import experiments as ex
 import paper
+import robots
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -598,8 +599,7 @@ def robot_cell(name, swarm, table, metric, column):
     return Figure(f"results/{name}.json {swarm} robots, {table}: {metric}, {column}", cell)
 
 
-ROBOTS_TABLE, SWARM_TABLE = "each robot, SwarmNet's against the rules'", "the swarm against the same starts without SwarmNet"
-TEST_TABLE = "could anyone tell? robots' 10-step windows, SwarmNet's against the rules'"
+ROBOTS_TABLE, SWARM_TABLE, TEST_TABLE = robots.ROBOTS_TABLE, robots.SWARM_TABLE, robots.TEST_TABLE
 
 
 def mixed(how, N, K, table, metric, column):
