@@ -133,13 +133,17 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
     finished = _finished(out) if os.path.exists(out) else True
     if finished is False:
         log(f"  resuming {out}")
-        return sn.resume(out, files, max_minutes, log, bl.KINDS)
-    if finished is None:
-        log(f"  {out} cannot be read as a checkpoint: training it afresh")
-    start = None if init is None else sn.load_checkpoint(init, bl.KINDS)
-    config = bl.arch_config(arch) if start is None else start.config
-    config = dataclasses.replace(config, **dict(changes)).with_curriculum(horizons, epochs).check()
-    return sn.train(files, config, seed, out, max_minutes=max_minutes, log=log, init=start)
+        model = sn.resume(out, files, max_minutes, log, bl.KINDS)
+    else:
+        if finished is None:
+            log(f"  {out} cannot be read as a checkpoint: training it afresh")
+        start = None if init is None else sn.load_checkpoint(init, bl.KINDS)
+        config = bl.arch_config(arch) if start is None else start.config
+        config = dataclasses.replace(config, **dict(changes)).with_curriculum(horizons, epochs).check()
+        model = sn.train(files, config, seed, out, max_minutes=max_minutes, log=log, init=start)
+    if _finished(out):
+        training_record(out, arch, init)
+    return model
 
 
 def evaluate_model(out, model, data, horizons, log=print):
@@ -272,6 +276,41 @@ def _finished(checkpoint):
 def _made(step):
     """Whether what `step` makes is there (a training: finished)."""
     return _finished(step.out) is True if step.kind == "train" else os.path.exists(step.out)
+
+
+def _paths(plan):
+    """Every file a report reads: the strings anywhere in its plan."""
+    if isinstance(plan, str):
+        return {plan}
+    values = plan.values() if isinstance(plan, dict) else plan if isinstance(plan, (list, tuple)) else ()
+    return set().union(*map(_paths, values))
+
+
+def needed(steps, plan):
+    """The steps whose files the report reads, and those that a step still to make reads: an
+    evaluation that is made needs neither its checkpoint nor its data, so a run whose JSON files
+    are kept (they are committed; checkpoints and data are not) collects without training again."""
+    wanted, keep = _paths(plan), []
+    for step in reversed(steps):                                   # every step comes after those it reads
+        if step.out in wanted:
+            keep.append(step)
+            wanted.update(step.needs if not _made(step) else ())
+    return keep[::-1]
+
+
+def training_record(checkpoint, arch="swarmnet", init=None):
+    """{"seconds", "kind", "model"} of the finished training at `checkpoint` (of `arch`, or `init`
+    fine-tuned), kept as JSON beside it (and written from it when missing), so that a run reads it
+    without the checkpoint."""
+    path = os.path.splitext(checkpoint)[0] + ".json"
+    if not os.path.exists(path):
+        model = sn.load_checkpoint(checkpoint, bl.KINDS)
+        kind = arch if init is None else \
+            f"{model.config.ARCH}, fine-tuned (only {', '.join(model.config.trainable)} train)"
+        _write_json(path, {"seconds": round(model.info["history"][-1]["elapsed_s"], 1), "kind": kind,
+                           "model": bl.describe(model.config)})
+    with open(path) as f:
+        return json.load(f)
 
 
 def run_step(step, log=print):
@@ -993,9 +1032,9 @@ def plan_commands(name, scale_name="small", seeds=1, out="results"):
     `# stage k` line before each): the commands of a stage may all run at once, on any machines
     that share this folder, and a stage waits for the one before; `experiments.py NAME` then only
     collects what they made."""
-    _, _, steps, _ = experiment_steps(name, scale_name, seeds, out)
+    _, _, steps, plan = experiment_steps(name, scale_name, seeds, out)
     lines, here = [], shlex.quote(os.getcwd())
-    for k, wave in enumerate(waves([s for s in steps if not _made(s)]), 1):
+    for k, wave in enumerate(waves([s for s in needed(steps, plan) if not _made(s)]), 1):
         lines.append(f"# stage {k}")
         lines += [f"cd {here} && python -c {_shell_quoted('import experiments; ' + s.command)}" for s in wave]
     return lines or [f"# nothing to run: every step is made; `python experiments.py {name}` collects them"]
@@ -1014,16 +1053,14 @@ def run(name, scale_name="small", seeds=1, out="results", log=print, jobs=1):
     log(f"{name} at scale {scale_name} ({scale.about}), {seeds} training seed(s): {len(steps)} steps; "
         f"files in {work}" + (f"; {jobs} worker processes" if jobs > 1 else ""))
     started = time.perf_counter()
-    results = run_steps(name, steps, log, jobs)
+    results = run_steps(name, needed(steps, plan), log, jobs)
     extra = (os.path.join(out, f"{name}.png"),) if name in PICTURED else ()
     numbers, lines = report(plan, results, *extra)
     trained, seconds = {}, {}                                      # each kind of model, as trained
     for step in (s for s in steps if s.kind == "train"):
-        model = sn.load_checkpoint(step.out, bl.KINDS)
-        seconds[os.path.basename(step.out)] = round(model.info["history"][-1]["elapsed_s"], 1)
-        arch = step.args["arch"] if step.args.get("init") is None else \
-            f"{model.config.ARCH}, fine-tuned (only {', '.join(model.config.trainable)} train)"
-        trained.setdefault(arch, bl.describe(model.config))
+        made = training_record(step.out, step.args.get("arch", "swarmnet"), step.args.get("init"))
+        seconds[os.path.basename(step.out)] = made["seconds"]
+        trained.setdefault(made["kind"], made["model"])
     record = {"experiment": name, "what": what, "scale": scale_name, "scale_settings": dataclasses.asdict(scale),
               "seeds": list(range(seeds)), "data_seed": 0, "split_seed": 0,
               "default_config": dataclasses.asdict(sn.CONFIGS["default"]), "models": trained,

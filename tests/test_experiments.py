@@ -281,15 +281,31 @@ def test_a_second_run_reads_everything_back_and_more_seeds_add_only_the_missing_
     with open(os.path.join(tiny, "table2.json")) as f:
         first = json.load(f)["rows"]
     again = ex.run("table2", "tiny", 1, tiny, log=logs.append)
-    assert sum("already made" in line for line in logs) == 2 * len(paper.TABLE2)   # trainings and evaluations
+    assert sum("already made" in line for line in logs) == len(paper.TABLE2)   # the evaluations: no training needed
     assert json.loads(json.dumps(again["rows"])) == first
     logs.clear()
     two = ex.run("table2", "tiny", 2, tiny, log=logs.append)
-    assert sum("already made" in line for line in logs) == 2 * len(paper.TABLE2)   # seed 0's
+    assert sum("already made" in line for line in logs) == len(paper.TABLE2)   # seed 0's evaluations
     after = {f: os.path.getmtime(os.path.join(tiny, "work", "tiny", f)) for f in before}
     assert after == before
     assert two["seeds"] == [0, 1] and two["rows"]["swarmnet"]["ours"][5]["std"] is not None
     assert two["rows"]["swarmnet"]["ours"][5]["values"][0] == first["swarmnet"]["ours"]["5"]["values"][0]
+
+
+def test_a_run_whose_checkpoints_and_data_are_gone_collects_from_the_json_files_it_kept(tiny, tmp_path):
+    kept = shutil.copytree(tiny, tmp_path / "results", ignore=shutil.ignore_patterns("*.npz"))   # what git holds
+    with open(os.path.join(tiny, "like-for-like.json")) as f:
+        first = json.load(f)
+    logs = []
+    again = ex.run("like-for-like", "tiny", 1, str(kept), log=logs.append)
+    assert not [f for f in os.listdir(os.path.join(kept, "work", "tiny")) if f.endswith(".npz")]   # nothing made again
+    assert json.loads(json.dumps(again["rows"])) == first["rows"]
+    assert again["training_seconds"] == first["training_seconds"] and again["models"] == first["models"]
+    # One more seed needs its data and trains only itself.
+    commands = [line for line in ex.plan_commands("like-for-like", "tiny", 2, str(kept)) if not line.startswith("#")]
+    trainings = [line for line in commands if "train_model(" in line]
+    assert len(commands) == 3 * len(ex.LIKE_ROWS) and len(trainings) == len(ex.LIKE_ROWS)   # data, train, eval
+    assert all("seed=1," in line for line in trainings)
 
 
 def test_two_workers_give_the_same_numbers_and_run_each_step_after_the_steps_it_reads(tiny, tmp_path):
