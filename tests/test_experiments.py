@@ -306,6 +306,9 @@ def test_a_run_whose_checkpoints_and_data_are_gone_collects_from_the_json_files_
     trainings = [line for line in commands if "train_model(" in line]
     assert len(commands) == 3 * len(ex.LIKE_ROWS) and len(trainings) == len(ex.LIKE_ROWS)   # data, train, eval
     assert all("seed=1," in line for line in trainings)
+    # The figures read checkpoints themselves: theirs are trained again.
+    figures = ex.plan_commands("figures", "tiny", 1, str(kept))
+    assert any("train_model(" in line for line in figures) and any("make_data(" in line for line in figures)
 
 
 def test_two_workers_give_the_same_numbers_and_run_each_step_after_the_steps_it_reads(tiny, tmp_path):
