@@ -142,7 +142,7 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
         config = dataclasses.replace(config, **dict(changes)).with_curriculum(horizons, epochs).check()
         model = sn.train(files, config, seed, out, max_minutes=max_minutes, log=log, init=start)
     if _finished(out):
-        training_record(out, arch, init)
+        training_record(out, arch, init, rewrite=True)             # not a record of a training it replaced
     return model
 
 
@@ -282,8 +282,11 @@ def _paths(plan):
     """Every file a report reads: the strings anywhere in its plan."""
     if isinstance(plan, str):
         return {plan}
-    values = plan.values() if isinstance(plan, dict) else plan if isinstance(plan, (list, tuple)) else ()
-    return set().union(*map(_paths, values))
+    if isinstance(plan, dict):
+        plan = plan.values()
+    elif not isinstance(plan, (list, tuple)):
+        return set()                                               # a number, such as figure 8's demonstrations
+    return set().union(*map(_paths, plan))
 
 
 def needed(steps, plan):
@@ -298,12 +301,12 @@ def needed(steps, plan):
     return keep[::-1]
 
 
-def training_record(checkpoint, arch="swarmnet", init=None):
+def training_record(checkpoint, arch="swarmnet", init=None, rewrite=False):
     """{"seconds", "kind", "model"} of the finished training at `checkpoint` (of `arch`, or `init`
-    fine-tuned), kept as JSON beside it (and written from it when missing), so that a run reads it
-    without the checkpoint."""
+    fine-tuned), kept as JSON beside it (written from it when missing, or when `rewrite` after a
+    training), so that a run reads it without the checkpoint."""
     path = os.path.splitext(checkpoint)[0] + ".json"
-    if not os.path.exists(path):
+    if rewrite or not os.path.exists(path):
         model = sn.load_checkpoint(checkpoint, bl.KINDS)
         kind = arch if init is None else \
             f"{model.config.ARCH}, fine-tuned (only {', '.join(model.config.trainable)} train)"

@@ -379,10 +379,15 @@ def test_a_damaged_checkpoint_is_trained_afresh(tmp_path):
     train = ex.train_step(str(tmp_path), "swarmnet", data.out, scale.episodes, 0, scale)
     with open(train.out, "wb") as f:
         f.write(b"not a checkpoint")
+    record = os.path.splitext(train.out)[0] + ".json"
+    with open(record, "w") as f:                                   # the record of the training it replaces
+        json.dump({"seconds": -1.0, "kind": "old", "model": "old"}, f)
     logs = []
     assert ex.run_step(train, logs.append)[1] is True
     assert any("cannot be read as a checkpoint: training it afresh" in line for line in logs)
     assert ex._finished(train.out) is True
+    made = ex.training_record(train.out)
+    assert made["kind"] == "swarmnet" and made["seconds"] > 0      # the new training's, not the old record
 
 
 def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
