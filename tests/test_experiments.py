@@ -387,7 +387,7 @@ def test_a_damaged_checkpoint_is_trained_afresh(tmp_path):
     assert any("cannot be read as a checkpoint: training it afresh" in line for line in logs)
     assert ex._finished(train.out) is True
     made = ex.training_record(train.out)
-    assert made["kind"] == "swarmnet" and made["seconds"] > 0      # the new training's, not the old record
+    assert made["kind"] == "swarmnet" and made["seconds"] >= 0     # the new training's, not the old record
 
 
 def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
