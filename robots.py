@@ -297,6 +297,39 @@ def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10, driven=N
     return Run(nodes[:, :, robots], poses, saturated)
 
 
+# ---- 4b. The rules relabel the clone's own states (DAgger) ---------------------------------------
+
+def relabelled(run, world, meta, window, horizon, every=1, seed=0):
+    """DAgger's data (Ross, Gordon and Bagnell, 2011): every `every`-th window of the clone's own
+    observed states, from its first own step on, continued from its last state for `horizon` steps by
+    the simulator that made the training data (meta, sims.run_from). A model trained on them beside
+    the demonstrations sees what the rules do in the states that its own control leads to, which
+    the demonstrations seldom hold (a robot brushing the obstacle). -> an episode dict (episodes.py):
+    E x L episodes of window + horizon states, episode e's windows first."""
+    agents = run.states                                            # (E, T, A, 4)
+    E, T, A, _ = agents.shape
+    if not window < T:
+        raise ValueError(f"relabelling: {T} recorded steps; expected more than the window of {window}")
+    context = np.broadcast_to(world.context[:, None], (E, T) + world.context.shape[1:])
+    nodes = np.concatenate([context, agents], axis=2)              # (E, T, N, 4), context first as in training
+    last = np.arange(window, T, every)                             # (L,) each window's last step
+    windows = nodes[:, last[:, None] + np.arange(1 - window, 1)]   # (E, L, W, N, 4)
+    windows = windows.reshape((E * len(last),) + windows.shape[2:])   # (B, W, N, 4)
+    chase = None if world.chase is None else np.repeat(world.chase, len(last), axis=0)   # (B, A, A)
+    after = sims.run_from(meta, world.dt, windows[:, -1], world.node_kind, horizon, chase, seed)   # (B, H, N, 4)
+    kept = {key: value for key, value in meta.items() if key not in ("seed", "episodes", "steps", "obstacle_contacts")}
+    data = {"states": np.concatenate([windows.astype(np.float32), after], axis=1), "node_kind": world.node_kind,
+            "edge_type": ep.edge_types(world.node_kind), "dt": np.float64(world.dt),
+            "meta": {**kept, "episodes": len(windows), "steps": window + horizon, "agents": A,
+                     "relabelled": {"clone episodes": E, "window": window, "horizon": horizon, "every": every,
+                                    "seed": seed}}}
+    if chase is not None:
+        data["chase_graph"] = chase.astype(np.int8)
+        if meta.get("graph") == "chase":                           # edges as the model was trained on them
+            data = sims.with_chase_graph(data)
+    return data
+
+
 # ---- 5. Behaviour metrics: the clone against the original ---------------------------------------
 
 REACH = 10.0             # the goal is reached when the swarm's centre comes this close (25 cm)
@@ -749,6 +782,11 @@ def main(argv=None):
     parser.add_argument("--episode", type=int, default=0, help="the episode --out draws (default 0)")
     parser.add_argument("--plot", help="the metrics against several --agents or --radius (.png)")
     parser.add_argument("--json", help="write every table to this file (.json)")
+    parser.add_argument("--relabel", metavar="FILE",
+                        help="DAgger: write every --every-th window of the clone's own states, continued by the "
+                             "training data's simulator for the model's longest horizon, as an episode file to "
+                             "train on beside the demonstrations (.npz; use other --seed starts than the test's)")
+    parser.add_argument("--every", type=int, default=5, help="--relabel: one window in this many steps (default 5)")
     mixed = parser.add_mutually_exclusive_group()
     mixed.add_argument("--augment", type=int, metavar="K",
                        help="K SwarmNet robots join each swarm of --agents robots under the rules: each robot's "
@@ -770,7 +808,8 @@ def _check_flags(args):
     """Refuse, before any work, flags whose values no run can use; each message names its flag."""
     for name, value, low in (("--episodes", args.episodes, 1), ("--steps", args.steps, 2),
                              ("--substeps", args.substeps, 1), ("--seed", args.seed, 0),
-                             ("--augment", args.augment, 0), ("--replace", args.replace, 0)):
+                             ("--augment", args.augment, 0), ("--replace", args.replace, 0),
+                             ("--every", args.every, 1)):
         if value is not None and value < low:
             raise ValueError(f"{name} {value}: expected a whole number >= {low}")
     if args.agents is not None and min(args.agents) < 2:
@@ -781,9 +820,12 @@ def _check_flags(args):
         raise ValueError(f"--episode {args.episode}: expected 0 to {args.episodes - 1} (--episodes {args.episodes})")
     if args.out is not None:
         sims.check_output(args.out, (".png", ".gif"))
+    if args.relabel is not None:
+        sims.check_output(args.relabel, (".npz",), "--relabel")
     if args.augment is not None or args.replace is not None:     # --replace against the swarm's size: in run
         flag = "--augment" if args.augment is not None else "--replace"
         for other, value, why in (("--radius", args.radius, "SwarmNet's robots among the rules' see everybody"),
+                                  ("--relabel", args.relabel, "--relabel relabels the whole clone's states"),
                                   ("--plot", args.plot, "--plot draws the whole clone against --agents or --radius")):
             if value is not None:
                 raise ValueError(f"{other} with {flag}: expected one or the other ({why})")
@@ -825,6 +867,8 @@ def _clone_command(args, model):
             causes[A] = contact_causes(Clone(model, args.command), runs["clone"], world)
             print(f"{swarm}: the clone's {causes[A]['contacts']} obstacle contacts after its warm-up (robot-steps); "
                   f"in {causes[A]['commanded inside']} the point SwarmNet asked for was inside the obstacle\n")
+        if args.relabel is not None and agents == sizes[0]:
+            _write_relabelled(args, model, runs["clone"], world)
         if args.out is not None and agents == sizes[0]:
             # The original, the centralised clone and, with --radius, the one that sees least.
             shown = list(runs)[:2] + list(runs)[2:][-1:]
@@ -845,6 +889,15 @@ def _clone_command(args, model):
                            TEST_TABLE: (TEST_COLUMNS, tests[A])} for A, tables in everything.items()},
                 {"obstacle contact causes": {str(A): found for A, found in causes.items()}})
     return 0
+
+
+def _write_relabelled(args, model, run, world):
+    """--relabel: the centralised clone's windows continued by the training data's simulator."""
+    W, H = model.config.window, max(model.config.horizons)
+    data = relabelled(run, world, model.info.get("data_meta") or {}, W, H, args.every, args.seed)
+    ep.save(args.relabel, data)
+    print(f"wrote {args.relabel}: {len(data['states'])} windows of the clone's {W} states, each continued "
+          f"{H} steps by {world.behaviour}'s rules (seed {args.seed})\n")
 
 
 def _mixed_command(args, model):

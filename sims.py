@@ -725,34 +725,49 @@ def made_by(meta, what="meta"):
     return simulator, variant, params, noise
 
 
+def run_from(meta, dt, states, node_kind, steps, chase=None, seed=0, noise=None):
+    """The simulator that made a file (made_by(meta)) run on from each of B states (B, N, 4) of nodes
+    `node_kind` (N,), with the context where it is and, for a chaser, each start's chase graph
+    chase (B, A, A). -> the `steps` states after each start (B, steps, N, 4), float32."""
+    model, variant, params, recorded = made_by(meta, "running on needs the file's simulator: its meta")
+    noise = recorded if noise is None else noise
+    states = np.asarray(states, dtype=np.float64)
+    kinds = np.asarray(node_kind)
+    if states.ndim != 3 or states.shape[1:] != (len(kinds), 4):
+        raise ValueError(f"running on: states of shape {states.shape}; expected (B, {len(kinds)}, 4), "
+                         "a state of every node")
+    _check_whole("steps", steps, 1)
+    _check_whole("seed", seed, 0)
+    agents = np.flatnonzero(kinds == ep.AGENT)
+    if model == "chaser":
+        if chase is None or np.shape(chase) != (len(states), len(agents), len(agents)):
+            raise ValueError(f"a chaser runs on with each start's chase graph: expected chase of shape "
+                             f"({len(states)}, {len(agents)}, {len(agents)}), not {np.shape(chase)}")
+        init = {"chase": np.asarray(chase)}
+    else:
+        init = {"goal": states[:, kinds == ep.GOAL, :2][:, 0], "obstacles": states[:, kinds == ep.OBSTACLE, :2]}
+    rng = np.random.default_rng(seed)
+    # The state after the start is the first step of a run that records steps + 1 states.
+    record, _ = _run(model, params, states[:, agents, :2], states[:, agents, 2:], init, steps + 1,
+                     float(dt), variant, noise, rng.standard_normal)
+    out = np.repeat(states[:, None], steps, axis=1)                # (B, steps, N, 4): context as it is
+    out[:, :, agents] = record[:, 1:]
+    return out.astype(np.float32)
+
+
 def continuations(data, episode, start, steps, samples, seed=0, noise=None):
     """`samples` runs of the file's own simulator (made_by) from the recorded state of `episode` at
     step `start`, each with its own noise: the true distribution of that episode's futures.
     -> (samples, steps, N, 4) from the step after `start`. `noise` (Noise) overrides the file's."""
-    model, variant, params, recorded = made_by(data.get("meta") or {}, "continuations need the file's simulator: "
-                                                                        "its meta")
-    noise = recorded if noise is None else noise
     states = np.asarray(data["states"])
     E, T, N, _ = states.shape
     for name, value, low, high in (("episode", episode, 0, E - 1), ("start", start, 0, T - 1),
-                                   ("steps", steps, 1, math.inf), ("samples", samples, 1, math.inf),
-                                   ("seed", seed, 0, math.inf)):
+                                   ("samples", samples, 1, math.inf)):
         _check_whole(name, value, low, high)
-    kinds = ep.episode_kinds(data, episode)
-    agents = np.flatnonzero(kinds == ep.AGENT)
-    now = states[episode, start].astype(np.float64)                # (N, 4)
-    repeat = lambda x: np.repeat(x[None], samples, axis=0)
-    if model == "chaser":
-        init = {"chase": repeat(np.asarray(data["chase_graph"])[episode])}
-    else:
-        init = {"goal": repeat(now[kinds == ep.GOAL, :2][0]), "obstacles": repeat(now[kinds == ep.OBSTACLE, :2])}
-    rng = np.random.default_rng(seed)
-    # The state after `start` is the first step of a run that records steps + 1 states.
-    record, _ = _run(model, params, repeat(now[agents, :2]), repeat(now[agents, 2:]), init, steps + 1,
-                     float(data["dt"]), variant, noise, rng.standard_normal)
-    out = np.repeat(repeat(now)[:, None], steps, axis=1)           # (S, P, N, 4): context as it is
-    out[:, :, agents] = record[:, 1:]
-    return out.astype(np.float32)
+    repeat = lambda x: np.repeat(np.asarray(x)[None], samples, axis=0)
+    chase = repeat(data["chase_graph"][episode]) if "chase_graph" in data else None
+    return run_from(data.get("meta") or {}, data["dt"], repeat(states[episode, start]),
+                    ep.episode_kinds(data, episode), steps, chase, seed, noise)
 
 
 # ---- 6. Pictures --------------------------------------------------------------------------------

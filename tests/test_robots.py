@@ -1,5 +1,6 @@
 """robots.py: the e-puck's kinematics and wheels against independent truths, the controller, the
 original rules on robots, and a clone swarm of a small trained model, centralised and not."""
+import dataclasses
 import json
 
 import numpy as np
@@ -217,7 +218,10 @@ def test_bad_arguments_fail_before_any_work(trained, capsys):
                            (["--behaviour", "chaser"], "the model was trained on boids data"),
                            (["--plot", str(folder / "x.png")], "--plot: expected several --agents"),
                            (["--out", str(folder / "x.txt")], "--out " + str(folder / "x.txt") + ": expected a file name"),
-                           (["--agents", "3", "5", "--plot", str(folder / "x.jpg")], "--plot " + str(folder / "x.jpg"))):
+                           (["--agents", "3", "5", "--plot", str(folder / "x.jpg")], "--plot " + str(folder / "x.jpg")),
+                           (["--every", "0"], "--every 0: expected a whole number >= 1"),
+                           (["--relabel", str(folder / "x.txt")], "--relabel " + str(folder / "x.txt")),
+                           (["--relabel", str(folder / "x.npz"), "--augment", "1"], "--relabel with --augment")):
         assert robots.main(["--model", model_path] + extra) == 2, extra
         assert message in capsys.readouterr().err, extra
     assert robots.main(["--model", str(folder / "missing.npz")]) == 2
@@ -453,3 +457,63 @@ def test_an_obstacle_contact_is_the_prediction_s_when_the_policy_asked_for_a_poi
     rules.window = 7
     by_rules = robots.contact_causes(rules, robots.run_swarm(rules, world, starts, 40), world)
     assert by_rules["commanded inside"] == 0 and by_rules["contacts"] < straight["contacts"] / 10, by_rules
+
+
+def test_relabelled_windows_are_the_clone_s_own_states_continued_by_the_rules(trained, boids_world):
+    model, _, _ = trained
+    world, starts = boids_world
+    run = robots.run_swarm(robots.Clone(model), world, starts, 20)
+    W, H = model.config.window, 3
+    data = robots.relabelled(run, world, model.info["data_meta"], W, H, every=4)
+    last = [7, 11, 15, 19]                                          # from the clone's first own step on
+    states, agents = data["states"], world.node_kind == ep.AGENT
+    assert states.shape == (12 * 4, W + H, len(world.node_kind), 4) and data["meta"]["steps"] == W + H
+    ep.validate(data)
+    for e in (0, 11):
+        for l, t in enumerate(last):
+            np.testing.assert_array_equal(states[4 * e + l, :W, agents].transpose(1, 0, 2),
+                                          run.states[e, t - W + 1:t + 1].astype(np.float32))
+    np.testing.assert_array_equal(states[:, :, ~agents], np.repeat(world.context, 4, axis=0)[:, None]
+                                  .repeat(W + H, axis=1).astype(np.float32))
+    # The first step after each window is the rules' (v + a dt, then p + v dt) from its last state,
+    # where no obstacle's surface stops it, and not what the clone itself did next.
+    windows = run.states[:, np.array(last[:3])[:, None] + np.arange(1 - W, 1)].reshape(36, W, 5, 4)
+    context = np.repeat(world.context, 3, axis=0)[:, None].repeat(W, axis=1)
+    many = dataclasses.replace(world, goal=np.repeat(world.goal, 3, axis=0), obstacles=np.repeat(world.obstacles, 3, axis=0))
+    velocity = robots.Rules()(np.concatenate([context, windows], axis=2), many)          # (36, 5, 2)
+    position = windows[:, -1, :, :2] + world.dt * velocity
+    ours = states.reshape(12, 4, W + H, -1, 4)[:, :3].reshape(36, W + H, -1, 4)[:, W][:, agents]
+    free = np.linalg.norm(position[:, :, None] - many.obstacles[:, None], axis=-1).min(-1) > world.obstacle_radius
+    assert free.mean() > 0.9
+    np.testing.assert_allclose(ours[free], np.concatenate([position, velocity], -1)[free], rtol=0, atol=1e-4)
+    clone_next = run.states[:, np.array(last[:3]) + 1].reshape(36, 5, 4)
+    assert np.abs(ours - clone_next).max() > 0.1
+
+
+def test_a_chaser_s_relabelled_windows_keep_each_episode_s_chase_graph():
+    world, starts = robots.make_world("chaser", 3, 5, seed=0)
+    run = robots.run_swarm(robots.Rules(), world, starts, 12)
+    meta = {**sims.simulate("chaser", 1, steps=2)["meta"], "graph": "chase"}
+    data = robots.relabelled(run, world, meta, 7, 2, every=2)        # windows ending at 7, 9, 11
+    assert data["states"].shape == (9, 9, 5, 4)
+    np.testing.assert_array_equal(data["chase_graph"], np.repeat(world.chase, 3, axis=0))
+    np.testing.assert_array_equal(data["edge_type"], sims.with_chase_graph(data)["edge_type"])
+    assert (data["edge_type"] == ep.AGENT_EDGE).sum() == 9 * 5          # each robot chases one
+    # The first step after episode e's windows is its own chase's: the rules' velocity, then p + v dt.
+    velocity = robots.Rules()(run.states[:, 7:8], world)                # (3, 5, 2)
+    expected = np.concatenate([run.states[:, 7, :, :2] + world.dt * velocity, velocity], axis=-1)
+    np.testing.assert_allclose(data["states"][::3, 7], expected.astype(np.float32), rtol=0, atol=1e-4)
+    other = dataclasses.replace(world, chase=world.chase[::-1])
+    assert np.abs(robots.Rules()(run.states[:, 7:8], other) - velocity).max() > 0.1
+
+
+def test_relabel_writes_a_file_that_trains_beside_the_demonstrations(trained, capsys):
+    _, model_path, folder = trained
+    out = folder / "relabelled.npz"
+    assert robots.main(["--model", model_path, "--episodes", "2", "--steps", "15", "--seed", "2",
+                        "--relabel", str(out), "--every", "3"]) == 0
+    assert f"wrote {out}: 6 windows of the clone's 7 states, each continued 3 steps" in capsys.readouterr().out
+    relabelled = ep.load(str(out))
+    assert relabelled["meta"]["relabelled"] == {"clone episodes": 2, "window": 7, "horizon": 3, "every": 3, "seed": 2}
+    model = sn.train([ep.load(str(folder / "boids.npz")), relabelled], TINY, seed=0, log=lambda text: None)
+    assert len(model.info["more_files"]) == 1

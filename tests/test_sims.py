@@ -808,7 +808,34 @@ def test_noise_and_continuations_refuse_bad_arguments(tmp_path, capsys):
         with pytest.raises(ValueError, match=message):
             sims.continuations(data, **args)
     bare = {k: v for k, v in data.items() if k != "meta"}
-    with pytest.raises(ValueError, match="continuations need the file's simulator"):
+    with pytest.raises(ValueError, match="needs the file's simulator: its meta"):
         sims.continuations(bare, 0, 0, 5, 2)
     assert sims.main(["boids", "--episodes", "2", "--perception-noise", "nan", "--out", str(tmp_path / "x.npz")]) == 2
     assert "--perception-noise nan: expected a standard deviation" in capsys.readouterr().err
+
+
+def test_running_on_from_recorded_states_retraces_the_episodes_and_a_moved_state_changes_them():
+    for model, variant in (("boids", "ours"), ("social", "authors"), ("chaser", "ours")):
+        data = sims.simulate(model, 4, steps=12, seed=3, variant=variant)
+        states, kinds = np.asarray(data["states"]), data["node_kind"]
+        chase = data.get("chase_graph")
+        after = sims.run_from(data["meta"], data["dt"], states[:, 4], kinds, 7, chase)   # (B, 7, N, 4)
+        assert after.shape == (4, 7, len(kinds), 4) and after.dtype == np.float32
+        # From float32 records, not the float64 the simulator carried: close, not equal.
+        np.testing.assert_allclose(after, states[:, 5:], rtol=0, atol=1e-4, err_msg=model)
+        moved = states[:, 4].copy()
+        moved[:, kinds == ep.AGENT, 2:] += 1.0
+        assert np.abs(sims.run_from(data["meta"], data["dt"], moved, kinds, 7, chase) - states[:, 5:]).max() > 0.1
+        one = sims.continuations(data, 2, 4, 7, samples=1)[0]
+        np.testing.assert_array_equal(one, after[2])             # continuations is run_from of one state
+
+
+def test_running_on_refuses_states_of_the_wrong_shape_and_a_chaser_without_its_graph():
+    data = sims.simulate("chaser", 2, steps=5, seed=0)
+    states = np.asarray(data["states"])[:, 0]
+    with pytest.raises(ValueError, match=r"expected \(B, 5, 4\), a state of every node"):
+        sims.run_from(data["meta"], 0.3, states[:, :3], data["node_kind"], 3, data["chase_graph"])
+    with pytest.raises(ValueError, match=r"expected chase of shape \(2, 5, 5\), not \(\)"):
+        sims.run_from(data["meta"], 0.3, states, data["node_kind"], 3)
+    with pytest.raises(ValueError, match="steps = 0: expected a whole number >= 1"):
+        sims.run_from(data["meta"], 0.3, states, data["node_kind"], 0, data["chase_graph"])
