@@ -91,9 +91,12 @@ def test_a_figure_off_by_one_in_its_last_digit_is_caught():
 
 # robots.py's tables of SwarmNet's robots among the rules' (--augment, --replace): (how, N, K).
 MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 2), (10, 1), (10, 2), (10, 5))]
+# The DAgger run's models: trained on the demonstrations, the controls, the rounds.
+DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3")
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
                 "robots/clone") + tuple(
-    f"robots/{how}_{N}_{K}" for how, N, K in MIXED)
+    f"robots/{how}_{N}_{K}" for how, N, K in MIXED) + tuple(
+    f"robots/dagger/{model}{part}" for model in DAGGER for part in ("", "_eval"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -654,6 +657,51 @@ RESULTS_MD["## Augmenting a swarm"] = [
 ]
 
 
+
+def dagger(model, metric, column="clone"):
+    return robot_cell(f"robots/dagger/{model}", 5, "clone", metric, column)
+
+
+def commanded_inside(model):
+    """Per cent of the clone's obstacle contacts where the point SwarmNet asked for was inside it."""
+    def share(files):
+        causes = files[f"robots/dagger/{model}"]["obstacle contact causes"]["5"]
+        return 100 * causes["commanded inside"] / causes["contacts"]
+    return Figure(f"results/robots/dagger/{model}.json: per cent of obstacle contacts commanded inside", share)
+
+
+def dagger_error(model, steps, convention="ours"):
+    return at(f"robots/dagger/{model}_eval", f"horizons.{steps}.{convention}.swarmnet")
+
+
+def dagger_row(model):
+    """A row of the DAgger table: the clone's four figures, then 5 / 40 steps in each convention."""
+    return [dagger(model, "obstacle contacts"), commanded_inside(model), dagger(model, "goal reached"),
+            dagger(model, "robot contacts"),
+            *[dagger_error(model, steps, convention) for convention in ("ours", "authors") for steps in (5, 40)]]
+
+
+RESULTS_MD["## The clone's obstacle contacts: DAgger"] = [
+    ("Our Boids variant: 1,000 episodes", [1000, 800, 0, 300, 2, 100, 5, 1, 100, 5, 40]),
+    ("| the original rules |", [dagger("m0", metric, "original") for metric in
+                                ("obstacle contacts", "goal reached", "robot contacts")]),
+    ("| trained on the demonstrations |", dagger_row("m0")),
+    ("| + fine-tuned on them (control) |", dagger_row("c1")),
+    ("| + DAgger, round 1 |", [1, *dagger_row("m1")]),
+    ("| + fine-tuned twice (control) |", dagger_row("c2")),
+    ("| + DAgger, round 2 |", [2, *dagger_row("m2")]),
+    ("| + DAgger, round 3 |", [3, *dagger_row("m3")]),
+    ("**What it shows.**", [
+        dagger("m0", "obstacle contacts"), dagger("m3", "obstacle contacts"),
+        ratio(dagger("m3", "obstacle contacts"), dagger("m3", "obstacle contacts", "original")),
+        dagger("m3", "obstacle contacts", "original"), dagger("c2", "obstacle contacts"), dagger("m2", "obstacle contacts"),
+        commanded_inside("m3"), commanded_inside("m0"),
+        dagger_error("m0", 5), dagger_error("m3", 5), 5, dagger_error("m0", 40), dagger_error("m3", 40), 40, 40,
+        dagger("m3", "robot contacts"), dagger("m3", "robot contacts", "original")]),
+    ("**What we do not know.**", [5000]),
+]
+
+
 # The README and docs/experiments.md quote running times and a ratio of conventions beside
 # RESULTS.md's: (page, how the paragraph begins, its numbers in order).
 QUOTED_ELSEWHERE = [
@@ -794,6 +842,7 @@ WRONG = [
     ("docs/experiments.md", "Table II's 6 about 11", "Table II's 6 about 12"),
     ("docs/experiments.md", "took 2.8 and 2.4\ntimes longer", "took 2.8 and 2.2\ntimes longer"),
     ("README.md", "Table\nI in about 46 minutes", "Table\nI in about 45 minutes"),
+    ("RESULTS.md", "from 48.0 to 1.18 per", "from 48.0 to 1.17 per"),
 ]
 
 
@@ -902,3 +951,17 @@ def test_the_figures_say_in_words_what_their_file_holds():
     assert 1.8 < fig8["predicted"]["agent_steps"]["mean"] / fig8["truth"]["agent_steps"]["mean"] < 2.3
     for key in ("error", "last_step"):
         assert rows["fig10"]["swarmnet"][key]["mean"] < rows["fig10"]["nri"][key]["mean"]
+
+
+def test_dagger_says_in_words_what_its_files_hold():
+    """RESULTS.md: every DAgger clone reaches the goal in every episode; after two rounds DAgger is
+    below the control at 5 and 40 steps, after one above it at 40; the contacts fall round by round
+    and are below the control's at every round."""
+    files = results_files()
+    error = lambda model, steps: dagger_error(model, steps)(files)
+    contacts = lambda model: dagger(model, "obstacle contacts")(files)
+    assert all(dagger(model, "goal reached")(files) == 1 for model in ("m1", "m2", "m3"))
+    assert error("m2", 5) < error("c2", 5) and error("m2", 40) < error("c2", 40)
+    assert error("m1", 40) > error("c1", 40)
+    assert contacts("m0") > contacts("m1") > contacts("m2") > contacts("m3")
+    assert contacts("m1") < contacts("c1") and contacts("m2") < contacts("c2")
