@@ -397,15 +397,26 @@ def waves(steps):
     return [[s for s, n in zip(steps, level) if n == wave] for wave in range(max(level, default=-1) + 1)]
 
 
-def _wave(pool, name, wave, jobs, stop, log, report_every):
-    """Yield (step, future) of the steps of `wave` as each finishes, at most `jobs` submitted so that
-    none starts once `stop()`; logs each running step's last line when it moves on."""
-    waiting, running, reported = list(wave), {}, {}
+def ready_steps(waiting, done, made_here):
+    """The steps of `waiting` whose files made in this run (`made_here`) are all `done`, evaluations
+    first: they are short, and each one finishes a result that a stopped run would otherwise lack."""
+    ready = [s for s in waiting if all(f in done or f not in made_here for f in s.needs)]
+    return sorted(ready, key=lambda s: s.work > 0)                 # stable: otherwise in the steps' order
+
+
+def _as_they_finish(pool, name, steps, done, jobs, stop, log, report_every):
+    """Yield (step, future) of `steps` as each finishes, each started as soon as every step whose
+    file it reads is in `done` (which the caller fills), at most `jobs` at once and none once
+    `stop()`; logs each running step's last line when it moves on."""
+    made_here = {s.out for s in steps} | set(done)
+    waiting, running, reported = list(steps), {}, {}
     while running or (waiting and not stop()):
-        while waiting and len(running) < jobs and not stop():
-            step = waiting.pop(0)
+        for step in ready_steps(waiting, done, made_here)[:max(0, jobs - len(running))] if not stop() else ():
+            waiting.remove(step)
             running[pool.submit(_run_in_worker, step)] = step
             log(f"[{name}] start: {step.label}  (output: {step_log(step)})")
+        if not running:
+            raise ExperimentError("no step can start: " + ", ".join(s.label for s in waiting))
         finished, _ = cf.wait(running, timeout=report_every, return_when=cf.FIRST_COMPLETED)
         for future in finished:
             yield running.pop(future), future
@@ -417,33 +428,33 @@ def _wave(pool, name, wave, jobs, stop, log, report_every):
 
 
 def run_parallel(name, steps, jobs, log=print, report_every=60.0):
-    """run_steps over `jobs` spawned workers of one BLAS thread, a wave at a time; after a failure
-    nothing new starts, the running steps finish and ExperimentError names it."""
+    """run_steps over `jobs` spawned workers of one BLAS thread, each step as soon as the steps it
+    reads are done; after a failure nothing new starts, the running steps finish and
+    ExperimentError names it."""
     results, failed, started, done_work, spent = {}, [], time.perf_counter(), 0.0, 0.0
     # one BLAS thread per worker (each reads these at import), so that they share the cores instead of fighting
     one_blas_thread = mock.patch.dict(os.environ, dict.fromkeys(THREAD_VARIABLES, "1"))   # restored on leaving
     with one_blas_thread, cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        for wave in waves(steps):
-            for step in [s for s in wave if _made(s)]:                 # read back here: no worker needed
-                results[step.out] = run_step(step, log)[0]
-                if step.kind != "data":
-                    log(f"[{name}] already made: read back: {step.label}")
-            for step, future in _wave(pool, name, [s for s in wave if s.out not in results], jobs,
-                                      lambda: failed, log, report_every):
-                try:
-                    results[step.out], ran, seconds = future.result()
-                except Exception as err:                               # the step's own error, or a dead worker
-                    failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
-                    log(f"[{name}] FAILED: {failed[-1]}")
-                    continue
-                if ran and step.work:
-                    done_work, spent = done_work + step.work, spent + seconds
-                eta = time_left(sum(s.work for s in steps if s.out not in results), done_work, spent, jobs)
-                log(f"[{name}] done in {sn.clock(seconds)}: {step.label}  ({len(results)} of {len(steps)} steps "
-                    f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
-            if failed:
-                raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed) + f". The "
-                                      f"{len(results)} finished steps are kept: rerun the same command to go on.")
+        for step in [s for s in steps if _made(s)]:                    # read back here: no worker needed
+            results[step.out] = run_step(step, log)[0]
+            if step.kind != "data":
+                log(f"[{name}] already made: read back: {step.label}")
+        for step, future in _as_they_finish(pool, name, [s for s in steps if s.out not in results], results,
+                                            jobs, lambda: failed, log, report_every):
+            try:
+                results[step.out], ran, seconds = future.result()
+            except Exception as err:                                   # the step's own error, or a dead worker
+                failed.append(f"{step.label}: {err} (its output: {step_log(step)})")
+                log(f"[{name}] FAILED: {failed[-1]}")
+                continue
+            if ran and step.work:
+                done_work, spent = done_work + step.work, spent + seconds
+            eta = time_left(sum(s.work for s in steps if s.out not in results), done_work, spent, jobs)
+            log(f"[{name}] done in {sn.clock(seconds)}: {step.label}  ({len(results)} of {len(steps)} steps "
+                f"done, {sn.clock(time.perf_counter() - started)} elapsed{eta})")
+        if failed:
+            raise ExperimentError(f"{len(failed)} step(s) failed: " + "; ".join(failed) + f". The "
+                                  f"{len(results)} finished steps are kept: rerun the same command to go on.")
     log(all_done(name, steps, started, f" with {jobs} workers"))
     return results
 

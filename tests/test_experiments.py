@@ -332,6 +332,22 @@ def test_two_workers_give_the_same_numbers_and_run_each_step_after_the_steps_it_
     assert "with 2 worker processes" in open(os.path.join(str(tmp_path), "table2.md")).read()
 
 
+def test_an_evaluation_is_ready_once_its_own_training_is_done_and_goes_before_the_trainings(tmp_path):
+    scale = ex.SCALES["tiny"]
+    data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
+    first, second = (ex.train_step(str(tmp_path), "swarmnet", data.out, scale.episodes, seed, scale) for seed in (0, 1))
+    evals = [ex.eval_step(train.out, data.out, ex.HORIZONS) for train in (first, second)]
+    steps = [data, first, second, *evals]
+    made_here = {s.out for s in steps}
+    assert ex.ready_steps(steps, {}, made_here) == [data]
+    assert ex.ready_steps(steps[1:], {data.out: 1}, made_here) == [first, second]
+    # The first training is done and the second still runs: its evaluation starts, before any training.
+    assert ex.ready_steps([evals[0], evals[1]], {data.out: 1, first.out: 1}, made_here) == [evals[0]]
+    assert ex.ready_steps([second, *evals], {data.out: 1, first.out: 1}, made_here) == [evals[0], second]
+    # A file that no step of this run makes is there already (the committed data of a collected run).
+    assert ex.ready_steps([first], {}, {first.out}) == [first]
+
+
 def test_a_failed_step_in_a_worker_stops_new_steps_keeps_the_finished_ones_and_says_which(tmp_path):
     good = ex.data_step(str(tmp_path), "boids", "authors", 4, 0)
     bad = ex.data_step(str(tmp_path), "boids", "authors", 4, 1)
