@@ -187,6 +187,9 @@ def _eval_flags(sub):
     p.add_argument("--size-episodes", type=int, default=100, help="episodes per size with --sizes (default 100)")
     p.add_argument("--size-seed", type=int, default=11, help="simulator seed of those episodes (default 11)")
     p.add_argument("--plot", help="picture to write with --sizes (default: beside the model, <model>_sizes.png)")
+    p.add_argument("--split", choices=("test", "val"), default="test",
+                   help="on the model's training file: its test episodes, or its validation ones to choose "
+                        "settings on (default test)")
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
     p.add_argument("--breakdown", action="store_true",
                    help="also show where the longest horizon's error comes from: by step, by state component, "
@@ -298,8 +301,8 @@ def train_command(args, train_parser, configs, kinds, log):
 
 
 def eval_sizes_command(args, kinds, log):
-    if args.data or args.breakdown:
-        raise ValueError("--sizes: give no --data or --breakdown (it makes its own data)")
+    if args.data or args.breakdown or args.split != "test":
+        raise ValueError("--sizes: give no --data, --breakdown or --split (it makes its own data)")
     plot = args.plot or os.path.splitext(args.model[0])[0] + "_sizes.png"
     sims.check_output(plot, (".png",), "--plot")
     models = [sn.load_checkpoint(path, kinds) for path in args.model]
@@ -322,9 +325,10 @@ def eval_command(args, kinds, log):
         raise ValueError("eval: give --data (an episode file) or --sizes")
     models, data = [sn.load_checkpoint(path, kinds) for path in args.model], ep.load(args.data)
     quiet = (lambda t: None) if args.json else log
-    chosen = [evaluation.held_out_episodes(model, data, quiet if i == 0 else (lambda t: None)) for i, model in enumerate(models)]
+    chosen = [evaluation.held_out_episodes(model, data, quiet if i == 0 else (lambda t: None), args.split)
+              for i, model in enumerate(models)]
     if any(not np.array_equal(chosen[0], c) for c in chosen[1:]):
-        raise ValueError("--model: these checkpoints hold different test episodes of this file (other "
+        raise ValueError(f"--model: these checkpoints hold different {args.split} episodes of this file (other "
                          "split seeds); a mean over them would mix episodes. Train them with one --split-seed")
     tables = [evaluation.evaluate(model, data, chosen[0], tuple(args.steps)) for model in models]
     table = evaluation.combine_tables(tables) if len(tables) > 1 else tables[0]

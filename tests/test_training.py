@@ -701,6 +701,26 @@ def test_cli_eval_of_several_seeds_reports_mean_and_deviation(files, capsys):
     assert "different test episodes" in capsys.readouterr().err
 
 
+
+def test_cli_eval_of_the_validation_split_measures_the_validation_episodes_alone(files, capsys):
+    path, data = str(files / "seed0.npz"), str(files / "boids.npz")
+    if not os.path.exists(path):
+        assert cli.main(["train", "--data", data, "--out", path, *TINY]) == 0
+    model, episodes = sn.load_checkpoint(path), ep.load(data)
+    capsys.readouterr()
+    tables = {}
+    for split in ("test", "val"):
+        assert cli.main(["eval", "--model", path, "--data", data, "--steps", "5", "--split", split, "--json"]) == 0
+        tables[split] = json.loads(capsys.readouterr().out)["horizons"]["5"]
+        chosen = np.array(model.info["split"][split])
+        direct = evaluation.evaluate(model, episodes, chosen, (5,))["horizons"][5]
+        assert tables[split]["authors"]["swarmnet"] == pytest.approx(direct["authors"]["swarmnet"], rel=1e-6)
+    assert tables["val"]["authors"]["swarmnet"] != pytest.approx(tables["test"]["authors"]["swarmnet"], rel=1e-3)
+    assert cli.main(["eval", "--model", path, "--data", data, "--steps", "5", "--split", "val"]) == 0
+    assert "held-out validation episodes" in capsys.readouterr().out
+    assert cli.main(["eval", "--model", path, "--sizes", "3", "--split", "val"]) == 2
+    assert "give no --data, --breakdown or --split" in capsys.readouterr().err
+
 # ---- training options: input noise, gradient clipping, the kinematic read-out ----
 
 def test_clipping_scales_all_gradients_together_to_the_norm(rng=np.random.default_rng(0)):
