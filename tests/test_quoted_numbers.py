@@ -91,12 +91,17 @@ def test_a_figure_off_by_one_in_its_last_digit_is_caught():
 
 # robots.py's tables of SwarmNet's robots among the rules' (--augment, --replace): (how, N, K).
 MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 2), (10, 1), (10, 2), (10, 5))]
+# The curriculum comparison's trainings (swarm, seed) and curricula (epochs at horizons 1, 3, 5, 10).
+CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
+CURRICULA = ("2-1-1-2", "4-2-2-1")
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
 DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3")
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
                 "robots/clone") + tuple(
     f"robots/{how}_{N}_{K}" for how, N, K in MIXED) + tuple(
-    f"robots/dagger/{model}{part}" for model in DAGGER for part in ("", "_eval"))
+    f"robots/dagger/{model}{part}" for model in DAGGER for part in ("", "_eval")) + tuple(
+    f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
+    for tag in CURRICULA for split in ("val", "test"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -588,6 +593,46 @@ RESULTS_MD["## Table I like for like"] = [
 ]
 
 
+def curric(swarm, tag, seed, split, steps):
+    """The curriculum comparison's cell: authors' convention, on the validation or test episodes."""
+    return at(f"curriculum/{swarm}_e{tag}_seed{seed}_{split}", f"horizons.{steps}.authors.swarmnet")
+
+
+def curric_row(swarm, seed):
+    return [curric(swarm, tag, seed, split, h) for split in ("val", "test") for tag in CURRICULA for h in (5, 40)]
+
+
+RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
+    ("The same work in horizon-weighted epochs", [
+        sum(e * h for e, h in zip((4, 2, 2, 1), ex.SCALES["hour"].horizons)), *ex.SCALES["hour"].horizons,
+        1000, 0, 800, 100, 100, 0, 1]),
+    ("(and so for each swarm", [len(CURRICULUM_RUNS) * len(CURRICULA) * 2, 5, 40]),
+    ("| Boids, seed 0 |", [0, *curric_row("boids", 0)]),
+    ("| Boids, seed 1 |", [1, *curric_row("boids", 1)]),
+    ("| Helbing |", curric_row("social", 0)),
+    ("| Chaser, given the chase graph |", curric_row("chaser", 0)),
+    ("On Helbing and the chaser", [
+        fall(curric("social", "2-1-1-2", 0, "val", 5), curric("social", "4-2-2-1", 0, "val", 5)),
+        fall(curric("chaser", "2-1-1-2", 0, "val", 5), curric("chaser", "4-2-2-1", 0, "val", 5)), 5,
+        fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "4-2-2-1", 0, "val", 5)), 5, 0,
+        rise(curric("boids", "2-1-1-2", 1, "val", 5), curric("boids", "4-2-2-1", 1, "val", 5)), 1,
+        5, 50000, ex.SCALES["hour"].episodes * 0.8, 1000, ex.SCALES["hour"].episodes * 0.8]),
+]
+
+
+def test_the_short_horizon_curriculum_is_better_where_results_md_says_so_and_only_there():
+    files = results_files()
+    cell = lambda swarm, tag, seed, split, h: curric(swarm, tag, seed, split, h)(files)
+    for swarm in ("social", "chaser"):                              # better at both horizons, both splits
+        assert all(cell(swarm, "4-2-2-1", 0, split, h) < cell(swarm, "2-1-1-2", 0, split, h)
+                   for split in ("val", "test") for h in (5, 40)), swarm
+    assert cell("boids", "4-2-2-1", 0, "val", 5) < cell("boids", "2-1-1-2", 0, "val", 5)
+    assert cell("boids", "4-2-2-1", 1, "val", 5) > cell("boids", "2-1-1-2", 1, "val", 5)   # within the seeds' spread
+    text = read("RESULTS.md")
+    bold_lower = re.findall(r"^\| Boids, seed 1 \| \*\*", text, flags=re.M)
+    assert bold_lower, "the row of seed 1 marks the 2 1 1 2 curriculum as the lower one"
+
+
 def test_the_like_for_like_cells_below_the_papers_are_those_results_md_counts():
     files = results_files()
     below = [(row, steps) for row, sim in LIKE_SWARMS for steps in (5, 40)
@@ -825,6 +870,7 @@ def test_the_running_times_the_readme_and_docs_quote_are_the_files(page, begins,
 # makes: rounded twice, the wrong sum, a truncated second), and a figure added without its source.
 WRONG = [
     ("RESULTS.md", "Seed 0's 6 trainings took 53m43s", "Seed 0's 6 trainings took 97m35s"),
+    ("RESULTS.md", "by 46% and 35%\nat 5 steps", "by 46% and 36%\nat 5 steps"),
     ("RESULTS.md", "cell is 26 to 38 times below", "cell is 28 to 39 times below"),
     ("RESULTS.md", "(at 5 steps they are\nwithin 2%)", "(at 5 steps they are\nwithin 1%)"),
     ("RESULTS.md", "| 0.302 / 8.61 |", "| 0.303 / 8.61 |"),
