@@ -352,7 +352,7 @@ def test_a_failed_step_in_a_worker_stops_new_steps_keeps_the_finished_ones_and_s
     good = ex.data_step(str(tmp_path), "boids", "authors", 4, 0)
     bad = ex.data_step(str(tmp_path), "boids", "authors", 4, 1)
     bad.args["episodes"] = 0
-    waiting = [ex.data_step(str(tmp_path), "boids", "authors", 4000, seed) for seed in (2, 3, 4)]   # same wave
+    waiting = [ex.data_step(str(tmp_path), "boids", "authors", 4000, seed) for seed in (2, 3, 4)]   # ready at once
     after = ex.train_step(str(tmp_path), "swarmnet", bad.out, 4, 0, ex.SCALES["tiny"])
     logs = []
     with pytest.raises(ex.ExperimentError, match="1 step.s. failed: 4 episodes of Boids .* rerun the same command"):
