@@ -299,13 +299,14 @@ def run_swarm(policy, world, starts, steps, robot=EPuck(), substeps=10, driven=N
 
 # ---- 4b. The rules relabel the clone's own states (DAgger) ---------------------------------------
 
-def relabelled(run, world, meta, window, horizon, every=1, seed=0):
+def relabelled(run, world, meta, window, horizon, every=1, seed=0, source="clone"):
     """DAgger's data (Ross, Gordon and Bagnell, 2011): every `every`-th window of the clone's own
     observed states, from its first own step on, continued from its last state for `horizon` steps by
     the simulator that made the training data (meta, sims.run_from). A model trained on them beside
     the demonstrations sees what the rules do in the states that its own control leads to, which
     the demonstrations seldom hold (a robot brushing the obstacle). -> an episode dict (episodes.py):
-    E x L episodes of window + horizon states, episode e's windows first."""
+    E x L episodes of window + horizon states, episode e's windows first. `source` names whose run
+    it is ("original": the rules' own states, DAgger's control with as many windows)."""
     agents = run.states                                            # (E, T, A, 4)
     E, T, A, _ = agents.shape
     if not window < T:
@@ -321,8 +322,8 @@ def relabelled(run, world, meta, window, horizon, every=1, seed=0):
     data = {"states": np.concatenate([windows.astype(np.float32), after], axis=1), "node_kind": world.node_kind,
             "edge_type": ep.edge_types(world.node_kind), "dt": np.float64(world.dt),
             "meta": {**kept, "episodes": len(windows), "steps": window + horizon, "agents": A,
-                     "relabelled": {"clone episodes": E, "window": window, "horizon": horizon, "every": every,
-                                    "seed": seed}}}
+                     "relabelled": {"run": source, "episodes": E, "window": window, "horizon": horizon,
+                                    "every": every, "seed": seed}}}
     if chase is not None:
         data["chase_graph"] = chase.astype(np.int8)
         if meta.get("graph") == "chase":                           # edges as the model was trained on them
@@ -787,6 +788,9 @@ def main(argv=None):
                              "training data's simulator for the model's longest horizon, as an episode file to "
                              "train on beside the demonstrations (.npz; use other --seed starts than the test's)")
     parser.add_argument("--every", type=int, default=5, help="--relabel: one window in this many steps (default 5)")
+    parser.add_argument("--relabel-run", choices=("clone", "original"), default="clone",
+                        help="--relabel: whose states to continue: the clone's (DAgger, default) or the original "
+                             "rules' own (DAgger's control: as many windows, from the demonstrations' states)")
     mixed = parser.add_mutually_exclusive_group()
     mixed.add_argument("--augment", type=int, metavar="K",
                        help="K SwarmNet robots join each swarm of --agents robots under the rules: each robot's "
@@ -864,11 +868,11 @@ def _clone_command(args, model):
             print(format_compare(rows, f"{swarm}: {label} against the original") + "\n")
         print(format_compare(tests[A], f"{swarm}: {TEST_TABLE}, against the original's", TEST_COLUMNS) + "\n")
         if world.behaviour == "boids" and args.command == "displacement":
-            causes[A] = contact_causes(Clone(model, args.command), runs["clone"], world)
+            causes[A] = contact_causes(Clone(model, args.command), runs[args.relabel_run], world)
             print(f"{swarm}: the clone's {causes[A]['contacts']} obstacle contacts after its warm-up (robot-steps); "
                   f"in {causes[A]['commanded inside']} the point SwarmNet asked for was inside the obstacle\n")
         if args.relabel is not None and agents == sizes[0]:
-            _write_relabelled(args, model, runs["clone"], world)
+            _write_relabelled(args, model, runs[args.relabel_run], world)
         if args.out is not None and agents == sizes[0]:
             # The original, the centralised clone and, with --radius, the one that sees least.
             shown = list(runs)[:2] + list(runs)[2:][-1:]
@@ -892,11 +896,11 @@ def _clone_command(args, model):
 
 
 def _write_relabelled(args, model, run, world):
-    """--relabel: the centralised clone's windows continued by the training data's simulator."""
+    """--relabel: the centralised clone's (or the original's) windows continued by the training data's simulator."""
     W, H = model.config.window, max(model.config.horizons)
-    data = relabelled(run, world, model.info.get("data_meta") or {}, W, H, args.every, args.seed)
+    data = relabelled(run, world, model.info.get("data_meta") or {}, W, H, args.every, args.seed, args.relabel_run)
     ep.save(args.relabel, data)
-    print(f"wrote {args.relabel}: {len(data['states'])} windows of the clone's {W} states, each continued "
+    print(f"wrote {args.relabel}: {len(data['states'])} windows of the {args.relabel_run}'s {W} states, each continued "
           f"{H} steps by {world.behaviour}'s rules (seed {args.seed})\n")
 
 

@@ -514,6 +514,24 @@ def test_relabel_writes_a_file_that_trains_beside_the_demonstrations(trained, ca
                         "--relabel", str(out), "--every", "3"]) == 0
     assert f"wrote {out}: 6 windows of the clone's 7 states, each continued 3 steps" in capsys.readouterr().out
     relabelled = ep.load(str(out))
-    assert relabelled["meta"]["relabelled"] == {"clone episodes": 2, "window": 7, "horizon": 3, "every": 3, "seed": 2}
+    assert relabelled["meta"]["relabelled"] == {"run": "clone", "episodes": 2, "window": 7, "horizon": 3,
+                                                "every": 3, "seed": 2}
     model = sn.train([ep.load(str(folder / "boids.npz")), relabelled], TINY, seed=0, log=lambda text: None)
     assert len(model.info["more_files"]) == 1
+
+
+def test_relabel_of_the_original_run_continues_the_rules_own_windows_and_as_many_as_the_clone_s(trained, capsys):
+    model, model_path, folder = trained
+    files = {run: folder / f"relabelled_{run}.npz" for run in ("clone", "original")}
+    for run, out in files.items():
+        assert robots.main(["--model", model_path, "--episodes", "2", "--steps", "15", "--seed", "2",
+                            "--relabel", str(out), "--every", "3", "--relabel-run", run]) == 0
+    assert f"wrote {files['original']}: 6 windows of the original's 7 states" in capsys.readouterr().out
+    clone, original = (ep.load(str(files[run])) for run in ("clone", "original"))
+    assert original["meta"]["relabelled"]["run"] == "original" and original["states"].shape == clone["states"].shape
+    # The windows are the rules' own run from the same starts: the one robots.py compares the clone with.
+    world, starts = robots.world_like_training(model, None, 2, None, 2)
+    rules_run = robots.run_swarm(robots.Rules(), world, starts, 15)
+    agents = original["node_kind"] == ep.AGENT
+    np.testing.assert_array_equal(original["states"][0, :7][:, agents], rules_run.states[0, 1:8].astype(np.float32))
+    assert np.abs(original["states"][:, :7] - clone["states"][:, :7]).max() > 0.1      # not the clone's windows
