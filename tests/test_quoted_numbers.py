@@ -149,9 +149,17 @@ def chase(variant, row, steps, stat="mean", convention="authors"):
     return at("chaser", f"rows.{variant}.{row}.{convention}.{steps}.{stat}")
 
 
-def like(row, steps, convention="authors"):
-    """The like-for-like experiment's SwarmNet (Context) cell (one seed: its mean is its value)."""
-    return at("like-for-like", f"rows.{row}.swarmnet.{convention}.{steps}.mean")
+def like(row, steps, convention="authors", stat="mean"):
+    """The like-for-like experiment's SwarmNet (Context) cell over its seeds ("values.k": seed k's)."""
+    return at("like-for-like", f"rows.{row}.swarmnet.{convention}.{steps}.{stat}")
+
+
+def like_seeds(row, steps):
+    """The cell's value of each training seed, authors' convention."""
+    return [like(row, steps, stat=f"values.{k}") for k in range(len(LIKE_SEEDS))]
+
+
+LIKE_SEEDS = (0, 1, 2)
 
 
 LIKE_SWARMS = (("boids", "boids"), ("social", "social"), ("chaser-chase", "chaser"))
@@ -365,7 +373,7 @@ RESULTS_MD = {
         ("| the long-horizon error degrades only below", [
             5000, 40, *[samples(n, 40) for n in (1000, 2000, 4000, 8000)], 1000, 2000, 4000, 8000, 8000, 6, 21]),
         ("| SwarmNet (Context) on the three swarms", [
-            5, 40, 50000, 1, ex.SCALES["hour"].episodes * 0.8, len(LIKE_BEATEN), 6, 5,
+            5, 40, 50000, len(LIKE_SEEDS), ex.SCALES["hour"].episodes * 0.8, len(LIKE_BEATEN), 6, 5,
             ratio(like("boids", 5), paper1(CONTEXT, "boids", 5)), len(LIKE_BEATEN), 6]),
         ("| SwarmNet on Boids:", [
             paper1(CONTEXT, "boids", 5), paper1(CONTEXT, "boids", 40), 5, 40, 50000,
@@ -564,28 +572,36 @@ RESULTS_MD = {
 }
 
 def like_seconds(data):
-    return at("like-for-like", f"training_seconds.{data}-20000-seed0__swarmnet__e2-1-1-2__seed0.npz")
+    """The least and the most seconds that the trainings of one row's seeds took."""
+    seconds = [at("like-for-like", f"training_seconds.{data}-20000-seed0__swarmnet__e2-1-1-2__seed{seed}.npz")
+               for seed in LIKE_SEEDS]
+    return [least(f"{data}'s training seconds", seconds), most(f"{data}'s training seconds", seconds)]
 
 
+BOIDS_5_RATIOS = [ratio(seed, paper1(CONTEXT, "boids", 5)) for seed in like_seeds("boids", 5)]
 RESULTS_MD["## Table I like for like"] = [
     ("SwarmNet (Context) alone, on", [
         ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, ex.SCALES["hour"].test_episodes,
-        *ex.SCALES["hour"].epochs, *ex.SCALES["hour"].horizons, 0, 4,
-        *[like_seconds(d) for d in ("boids-authors", "social-authors", "chaser-authors-chase", "chaser-authors")]]),
+        *ex.SCALES["hour"].epochs, *ex.SCALES["hour"].horizons, *LIKE_SEEDS, 4 * len(LIKE_SEEDS),
+        *[figure for d in ("boids-authors", "social-authors", "chaser-authors-chase", "chaser-authors")
+          for figure in like_seconds(d)]]),
     ("Normalised MSE on the", [ex.SCALES["hour"].test_episodes]),
     ("| swarm | 5 steps |", [5, 40, 5, 40]),
-    *[(f"| {label} |", [like(row, 5), paper1(CONTEXT, sim, 5), like(row, 40), paper1(CONTEXT, sim, 40),
-                        like(row, 5, "ours"), like(row, 40, "ours")])
+    *[(f"| {label} |", [like(row, 5), like(row, 5, stat="std"), paper1(CONTEXT, sim, 5),
+                        like(row, 40), like(row, 40, stat="std"), paper1(CONTEXT, sim, 40),
+                        *[like(row, h, "ours", stat) for h in (5, 40) for stat in ("mean", "std")]])
       for label, row, sim in (("Boids", "boids", "boids"), ("Helbing", "social", "social"),
                               ("Chaser, given the chase graph", "chaser-chase", "chaser"))],
-    ("| Chaser, given every agent pair |", [like("chaser-all-pairs", h, c) for c in ("authors", "ours") for h in (5, 40)]),
+    ("| Chaser, given every agent pair |", [like("chaser-all-pairs", h, c, stat) for c in ("authors", "ours")
+                                            for h in (5, 40) for stat in ("mean", "std")]),
     ("**What it shows.**", [
         ex.SCALES["hour"].episodes * 0.8, 50000,
         fall(paper1(CONTEXT, "social", 5), like("social", 5)), fall(paper1(CONTEXT, "social", 40), like("social", 40)),
         5, 40, fall(paper1(CONTEXT, "chaser", 5), like("chaser-chase", 5)),
         fall(paper1(CONTEXT, "chaser", 40), like("chaser-chase", 40)),
         fall(paper1(CONTEXT, "boids", 40), like("boids", 40)), 40, 5, ratio(like("boids", 5), paper1(CONTEXT, "boids", 5)),
-        t1("social", CONTEXT, 5), ratio(t1("social", CONTEXT, 5), paper1(CONTEXT, "social", 5)), 5,
+        least("Boids' 5-step seeds over the paper's", BOIDS_5_RATIOS), most("the same", BOIDS_5_RATIOS),
+        like("boids", 5, stat="std"), paper1(CONTEXT, "boids", 5, 1), t1("social", CONTEXT, 5), ratio(t1("social", CONTEXT, 5), paper1(CONTEXT, "social", 5)), 5,
         ex.SCALES["hour"].episodes / ex.SCALES["small"].episodes,
         ratio(like("chaser-all-pairs", 5), like("chaser-chase", 5)), 5,
         ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
@@ -638,6 +654,15 @@ def test_the_like_for_like_cells_below_the_papers_are_those_results_md_counts():
     below = [(row, steps) for row, sim in LIKE_SWARMS for steps in (5, 40)
              if like(row, steps)(files) < paper1(CONTEXT, sim, steps)(files)]
     assert below == LIKE_BEATEN
+
+
+def test_each_like_for_like_seed_alone_is_below_the_paper_in_the_cells_results_md_counts():
+    files = results_files()
+    assert at("like-for-like", "seeds")(files) == list(LIKE_SEEDS)
+    for k in range(len(LIKE_SEEDS)):
+        below = [(row, steps) for row, sim in LIKE_SWARMS for steps in (5, 40)
+                 if like_seeds(row, steps)[k](files) < paper1(CONTEXT, sim, steps)(files)]
+        assert below == LIKE_BEATEN, f"seed {LIKE_SEEDS[k]}"
 
 
 def robot_cell(name, swarm, table, metric, column):
