@@ -95,7 +95,7 @@ MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 
 CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
 CURRICULA = ("2-1-1-2", "4-2-2-1")
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
-DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3")
+DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3", "o1", "o2", "o3")
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
                 "robots/clone") + tuple(
     f"robots/{how}_{N}_{K}" for how, N, K in MIXED) + tuple(
@@ -752,22 +752,26 @@ def dagger_row(model):
 
 
 RESULTS_MD["## The clone's obstacle contacts: DAgger"] = [
-    ("Our Boids variant: 1,000 episodes", [1000, 800, 0, 300, 2, 100, 5, 1, 100, 5, 40]),
+    ("Our Boids variant: 1,000 episodes", [1000, 800, 0, 300, 2, 2, 3, 4, 1, 2, 3, 100, 5, 1, 100, 5, 40]),
     ("| the original rules |", [dagger("m0", metric, "original") for metric in
                                 ("obstacle contacts", "goal reached", "robot contacts")]),
     ("| trained on the demonstrations |", dagger_row("m0")),
     ("| + fine-tuned on them (control) |", dagger_row("c1")),
+    ("| + the rules' own windows, round 1 (control) |", [1, *dagger_row("o1")]),
     ("| + DAgger, round 1 |", [1, *dagger_row("m1")]),
     ("| + fine-tuned twice (control) |", dagger_row("c2")),
+    ("| + the rules' own windows, round 2 (control) |", [2, *dagger_row("o2")]),
     ("| + DAgger, round 2 |", [2, *dagger_row("m2")]),
+    ("| + the rules' own windows, round 3 (control) |", [3, *dagger_row("o3")]),
     ("| + DAgger, round 3 |", [3, *dagger_row("m3")]),
     ("**What it shows.**", [
         dagger("m0", "obstacle contacts"), dagger("m3", "obstacle contacts"),
         ratio(dagger("m3", "obstacle contacts"), dagger("m3", "obstacle contacts", "original")),
-        dagger("m3", "obstacle contacts", "original"), dagger("c2", "obstacle contacts"), dagger("m2", "obstacle contacts"),
-        commanded_inside("m3"), commanded_inside("m0"),
-        dagger_error("m0", 5), dagger_error("m3", 5), 5, dagger_error("m0", 40), dagger_error("m3", 40), 40, 40,
-        dagger("m3", "robot contacts"), dagger("m3", "robot contacts", "original")]),
+        dagger("m3", "obstacle contacts", "original"), dagger("o3", "obstacle contacts"), dagger("c2", "obstacle contacts"),
+        dagger("m2", "obstacle contacts"), commanded_inside("m3"), commanded_inside("m0"),
+        dagger_error("m0", 5), dagger_error("m3", 5), 5, dagger_error("m0", 40), dagger_error("m3", 40), 40,
+        dagger_error("o3", 5), dagger_error("o3", 40), 40, dagger("m3", "robot contacts"),
+        dagger("m3", "robot contacts", "original")]),
     ("**What we do not know.**", [5000]),
 ]
 
@@ -1036,3 +1040,15 @@ def test_dagger_says_in_words_what_its_files_hold():
     assert error("m1", 40) > error("c1", 40)
     assert contacts("m0") > contacts("m1") > contacts("m2") > contacts("m3")
     assert contacts("m1") < contacts("c1") and contacts("m2") < contacts("c2")
+    # As many windows of the rules' own run: more contacts than DAgger at every round, better prediction.
+    assert all(contacts(f"o{k}") > 3 * contacts(f"m{k}") for k in (1, 2, 3))
+    assert all(error("o3", steps) < error("m3", steps) for steps in (5, 40))
+    assert all(dagger(f"o{k}", "goal reached")(files) == 1 for k in (1, 2, 3))
+
+
+def test_the_dagger_table_of_docs_clone_swarms_is_results_md_s():
+    """docs/clone_swarms.md shows RESULTS.md's DAgger table row for row, so the check above covers it."""
+    def table(text):
+        start = text.index("| model | obstacle contacts | commanded inside")
+        return text[start:text.index("\n\n", start)]
+    assert table(read("docs/clone_swarms.md")) == table(read("RESULTS.md"))
