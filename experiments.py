@@ -68,8 +68,8 @@ SCALES = {
     "small": Scale(episodes=1000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(1000, 2000, 4000, 8000),
                    test_episodes=500, about="each experiment within about two hours on two cores with --seeds 1"),
     "hour": Scale(episodes=20000, epochs=(2, 1, 1, 2), horizons=(1, 3, 5, 10), samples=(4000, 8000, 16000),
-                  test_episodes=2000, about="20 times the small scale's data: about an hour of one thread for each "
-                                            "SwarmNet on 5 agents (like-for-like)"),
+                  test_episodes=2000, about="20 times the small scale's data: half an hour (the chaser) to two hours "
+                                            "(Boids, Helbing) of one thread for each SwarmNet (like-for-like)"),
     "paper": Scale(episodes=50000, epochs=sn.Config.epochs, horizons=sn.Config.horizons,
                    samples=(1000, 2000, 5000, 10000, 20000, 50000, 100000), test_episodes=5000,
                    size_episodes=1000, tune_episodes=5000, tune_horizons=sn.Config.horizons, tune_epochs=(2, 1, 1, 1),
