@@ -96,12 +96,16 @@ CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
 CURRICULA = ("2-1-1-2", "4-2-2-1")
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
 DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3", "o1", "o2", "o3")
+# The same work on more episodes: (episodes, epochs) of the two trainings of each swarm and seed.
+SAME_WORK = (("1000", "2-1-1-2"), ("1600", "1-1-1-1"))
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
                 "robots/clone") + tuple(
     f"robots/{how}_{N}_{K}" for how, N, K in MIXED) + tuple(
     f"robots/dagger/{model}{part}" for model in DAGGER for part in ("", "_eval")) + tuple(
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
-    for tag in CURRICULA for split in ("val", "test"))
+    for tag in CURRICULA for split in ("val", "test")) + tuple(
+    f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
+    for n, tag in SAME_WORK)
 
 
 @functools.lru_cache(maxsize=None)
@@ -571,6 +575,30 @@ RESULTS_MD = {
     ],
 }
 
+def same_work(swarm, n, seed, steps):
+    """The validation-file score of the training on n episodes (SAME_WORK), authors' convention."""
+    tag = dict(SAME_WORK)[n]
+    return at(f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val", f"horizons.{steps}.authors.swarmnet")
+
+
+def same_work_row(swarm, seed):
+    return [*[same_work(swarm, n, seed, h) for n, _ in SAME_WORK for h in (5, 40)],
+            *[fall(same_work(swarm, "1000", seed, h), same_work(swarm, "1600", seed, h)) for h in (5, 40)]]
+
+
+def lowered(figure, per_cent):
+    return Figure(f"({figure.what}) lowered by ({per_cent.what})",
+                  lambda files: figure(files) * (1 - per_cent(files) / 100))
+
+
+BOIDS_SAME_WORK_FALLS = [fall(same_work("boids", "1000", seed, 5), same_work("boids", "1600", seed, 5)) for seed in (0, 1)]
+
+
+def window_steps(episodes, epochs):
+    """Training episodes x epochs x horizon, summed over the stages."""
+    return 0.8 * episodes * sum(e * h for e, h in zip(epochs, ex.SCALES["hour"].horizons))
+
+
 def like_seconds(data):
     """The least and the most seconds that the trainings of one row's seeds took."""
     seconds = [at("like-for-like", f"training_seconds.{data}-20000-seed0__swarmnet__e2-1-1-2__seed{seed}.npz")
@@ -605,7 +633,8 @@ RESULTS_MD["## Table I like for like"] = [
         ex.SCALES["hour"].episodes / ex.SCALES["small"].episodes,
         ratio(like("chaser-all-pairs", 5), like("chaser-chase", 5)), 5,
         ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
-    ("**What we do not know.**", [5, 8000]),
+    ("**What we do not know.**", [5, 8000, least("Boids' falls", BOIDS_SAME_WORK_FALLS),
+                                  most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
 
@@ -634,6 +663,33 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
         rise(curric("boids", "2-1-1-2", 1, "val", 5), curric("boids", "4-2-2-1", 1, "val", 5)), 1,
         5, 50000, ex.SCALES["hour"].episodes * 0.8, 1000, ex.SCALES["hour"].episodes * 0.8]),
 ]
+
+
+RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
+    ("The same work in window-steps", [
+        window_steps(1600, (1, 1, 1, 1)), window_steps(1000, (2, 1, 1, 2)), 1600, 1280, *ex.SCALES["hour"].horizons,
+        1000, 800, 0, 0, 1, 1000, 7]),
+    ("(and so for each swarm, seed and file", [len(SIMULATORS) * 2 * len(SAME_WORK), 5, 40]),
+    ("| swarm | 1,000 episodes", [1000, 1600, 5, 40]),
+    *[(f"| {label}, seed {seed} |", [seed, *same_work_row(swarm, seed)])
+      for label, swarm in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser"))
+      for seed in (0, 1)],
+    ("More episodes at the same work", [
+        5, 32000, 32000 * 0.8, window_steps(32000, (1, 1, 1, 1)),
+        window_steps(ex.SCALES["hour"].episodes, ex.SCALES["hour"].epochs),
+        least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS), 5,
+        lowered(like("boids", 5), most("Boids' falls", BOIDS_SAME_WORK_FALLS)),
+        lowered(like("boids", 5), least("Boids' falls", BOIDS_SAME_WORK_FALLS)), paper1(CONTEXT, "boids", 5)]),
+]
+
+
+def test_more_episodes_at_the_same_work_are_better_on_every_swarm_seed_and_horizon():
+    files = results_files()
+    for swarm in SIMULATORS:
+        for seed in (0, 1):
+            for steps in (5, 40):
+                assert same_work(swarm, "1600", seed, steps)(files) < same_work(swarm, "1000", seed, steps)(files)
+    assert window_steps(1600, (1, 1, 1, 1)) == 24320 and window_steps(1000, (2, 1, 1, 2)) == 24000
 
 
 def test_the_short_horizon_curriculum_is_better_where_results_md_says_so_and_only_there():
