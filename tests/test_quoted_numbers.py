@@ -95,13 +95,16 @@ MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 
 CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
 CURRICULA = ("2-1-1-2", "4-2-2-1")
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
-DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3", "o1", "o2", "o3")
+DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3", "o1", "o2", "o3") + tuple(
+    f"recipe_{model}" for model in ("r0", "c1", "r1", "c2", "r2", "r3"))
+DAGGER_SEED3 = tuple(f"recipe_{model}_seed3" for model in ("r0", "c2", "r2", "r3"))      # the clones alone
 # The same work on more episodes: (episodes, epochs) of the two trainings of each swarm and seed.
 SAME_WORK = (("1000", "2-1-1-2"), ("1600", "1-1-1-1"))
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
                 "robots/clone") + tuple(
     f"robots/{how}_{N}_{K}" for how, N, K in MIXED) + tuple(
     f"robots/dagger/{model}{part}" for model in DAGGER for part in ("", "_eval")) + tuple(
+    f"robots/dagger/{model}" for model in DAGGER_SEED3) + tuple(
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
     for tag in CURRICULA for split in ("val", "test")) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
@@ -828,8 +831,52 @@ RESULTS_MD["## The clone's obstacle contacts: DAgger"] = [
         dagger_error("m0", 5), dagger_error("m3", 5), 5, dagger_error("m0", 40), dagger_error("m3", 40), 40,
         dagger_error("o3", 5), dagger_error("o3", 40), 40, dagger("m3", "robot contacts"),
         dagger("m3", "robot contacts", "original")]),
-    ("**What we do not know.**", [5000]),
 ]
+
+
+def recipe(model):
+    return f"recipe_{model}"
+
+
+RESULTS_MD["### DAgger on the one-hour model"] = [
+    ("The one-hour model of our variant", [5000, 4000, 0, 500]),
+    ("| the original rules |", [dagger(recipe("r0"), metric, "original") for metric in
+                                ("obstacle contacts", "goal reached", "robot contacts")]),
+    ("| the one-hour model |", dagger_row(recipe("r0"))),
+    ("| + fine-tuned on the demonstrations (control) |", dagger_row(recipe("c1"))),
+    ("| + DAgger, round 1 |", [1, *dagger_row(recipe("r1"))]),
+    ("| + fine-tuned twice (control) |", dagger_row(recipe("c2"))),
+    ("| + DAgger, round 2 |", [2, *dagger_row(recipe("r2"))]),
+    ("| + DAgger, round 3 |", [3, *dagger_row(recipe("r3"))]),
+    ("**What it shows.**", [
+        dagger(recipe("r0"), "obstacle contacts"), dagger("m0", "obstacle contacts"), 1000, commanded_inside(recipe("r0")),
+        dagger(recipe("r2"), "obstacle contacts"),
+        ratio(dagger(recipe("r2"), "obstacle contacts"), dagger(recipe("r2"), "obstacle contacts", "original")),
+        dagger(recipe("r2"), "obstacle contacts", "original"), dagger(recipe("r3"), "obstacle contacts"),
+        dagger(recipe("c2"), "obstacle contacts"), dagger(recipe("r2"), "robot contacts"),
+        dagger(recipe("c2"), "robot contacts"), dagger(recipe("r0"), "robot contacts", "original"),
+        dagger(recipe("r0"), "robot contacts"), 5, dagger_error(recipe("r0"), 5), dagger_error(recipe("r3"), 5)]),
+    ("**Another 100 starts**", [100, 3, dagger(recipe("r0_seed3"), "obstacle contacts", "original"),
+                                *[dagger(recipe(f"{m}_seed3"), "obstacle contacts") for m in ("r0", "c2", "r2", "r3")], 2, 3,
+                                1000]),
+]
+
+
+def test_dagger_on_the_one_hour_model_says_in_words_what_its_files_hold():
+    """RESULTS.md: round 2 is the lowest, above twice the original's; round 3 is not lower; the
+    control after two fine-tunings is above round 2; prediction gains at every round."""
+    files = results_files()
+    contacts = lambda model: dagger(recipe(model), "obstacle contacts")(files)
+    original = dagger(recipe("r0"), "obstacle contacts", "original")(files)
+    assert min(contacts(m) for m in ("r0", "c1", "r1", "c2", "r2", "r3")) == contacts("r2") > 2 * original
+    assert contacts("r3") > contacts("r2") and contacts("c2") > contacts("r2") and contacts("c1") > contacts("r1")
+    errors = [dagger_error(recipe(m), 5)(files) for m in ("r0", "r1", "r2", "r3")]
+    assert errors == sorted(errors, reverse=True)
+    assert all(dagger(recipe(m), "goal reached")(files) == 1 for m in ("r0", "c1", "r1", "c2", "r2", "r3"))
+    # On seed 3's starts the control is below DAgger's round 2, and no model is within twice the original's.
+    seed3 = lambda model: dagger(recipe(f"{model}_seed3"), "obstacle contacts")(files)
+    assert seed3("c2") < seed3("r2") < seed3("r3") < seed3("r0")
+    assert min(seed3(m) for m in ("c2", "r2", "r3")) > 2 * dagger(recipe("r0_seed3"), "obstacle contacts", "original")(files)
 
 
 # The README and docs/experiments.md quote running times and a ratio of conventions beside
