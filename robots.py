@@ -868,7 +868,7 @@ def _clone_command(args, model):
             print(format_compare(rows, f"{swarm}: {label} against the original") + "\n")
         print(format_compare(tests[A], f"{swarm}: {TEST_TABLE}, against the original's", TEST_COLUMNS) + "\n")
         if world.behaviour == "boids" and args.command == "displacement":
-            causes[A] = contact_causes(Clone(model, args.command), runs[args.relabel_run], world)
+            causes[A] = contact_causes(Clone(model, args.command), runs["clone"], world)
             print(f"{swarm}: the clone's {causes[A]['contacts']} obstacle contacts after its warm-up (robot-steps); "
                   f"in {causes[A]['commanded inside']} the point SwarmNet asked for was inside the obstacle\n")
         if args.relabel is not None and agents == sizes[0]:

@@ -524,14 +524,19 @@ def test_relabel_of_the_original_run_continues_the_rules_own_windows_and_as_many
     model, model_path, folder = trained
     files = {run: folder / f"relabelled_{run}.npz" for run in ("clone", "original")}
     for run, out in files.items():
-        assert robots.main(["--model", model_path, "--episodes", "2", "--steps", "15", "--seed", "2",
-                            "--relabel", str(out), "--every", "3", "--relabel-run", run]) == 0
-    assert f"wrote {files['original']}: 6 windows of the original's 7 states" in capsys.readouterr().out
+        assert robots.main(["--model", model_path, "--episodes", "4", "--steps", "30", "--seed", "2",
+                            "--relabel", str(out), "--every", "3", "--relabel-run", run,
+                            "--json", str(out.with_suffix(".json"))]) == 0
+    assert f"wrote {files['original']}: 32 windows of the original's 7 states" in capsys.readouterr().out
+    tables = [json.loads(files[run].with_suffix(".json").read_text()) for run in ("clone", "original")]
+    assert tables[0]["tables"] == tables[1]["tables"]                      # only the relabelled file changes
+    causes = [table["obstacle contact causes"]["5"] for table in tables]
+    assert causes[0] == causes[1] and causes[0]["commanded inside"] > 0    # the clone's, in both
     clone, original = (ep.load(str(files[run])) for run in ("clone", "original"))
     assert original["meta"]["relabelled"]["run"] == "original" and original["states"].shape == clone["states"].shape
     # The windows are the rules' own run from the same starts: the one robots.py compares the clone with.
-    world, starts = robots.world_like_training(model, None, 2, None, 2)
-    rules_run = robots.run_swarm(robots.Rules(), world, starts, 15)
+    world, starts = robots.world_like_training(model, None, 4, None, 2)
+    rules_run = robots.run_swarm(robots.Rules(), world, starts, 30)
     agents = original["node_kind"] == ep.AGENT
     np.testing.assert_array_equal(original["states"][0, :7][:, agents], rules_run.states[0, 1:8].astype(np.float32))
     assert np.abs(original["states"][:, :7] - clone["states"][:, :7]).max() > 0.1      # not the clone's windows
