@@ -156,6 +156,9 @@ def chase(variant, row, steps, stat="mean", convention="authors"):
     return at("chaser", f"rows.{variant}.{row}.{convention}.{steps}.{stat}")
 
 
+LIKE_SEEDS = (0, 1, 2)
+
+
 def like(row, steps, convention="authors", stat="mean"):
     """The like-for-like experiment's SwarmNet (Context) cell over its seeds ("values.k": seed k's)."""
     return at("like-for-like", f"rows.{row}.swarmnet.{convention}.{steps}.{stat}")
@@ -164,9 +167,6 @@ def like(row, steps, convention="authors", stat="mean"):
 def like_seeds(row, steps):
     """The cell's value of each training seed, authors' convention."""
     return [like(row, steps, stat=f"values.{k}") for k in range(len(LIKE_SEEDS))]
-
-
-LIKE_SEEDS = (0, 1, 2)
 
 
 LIKE_SWARMS = (("boids", "boids"), ("social", "social"), ("chaser-chase", "chaser"))
@@ -632,7 +632,8 @@ RESULTS_MD["## Table I like for like"] = [
         fall(paper1(CONTEXT, "chaser", 40), like("chaser-chase", 40)),
         fall(paper1(CONTEXT, "boids", 40), like("boids", 40)), 40, 5, ratio(like("boids", 5), paper1(CONTEXT, "boids", 5)),
         least("Boids' 5-step seeds over the paper's", BOIDS_5_RATIOS), most("the same", BOIDS_5_RATIOS),
-        like("boids", 5, stat="std"), paper1(CONTEXT, "boids", 5, 1), t1("social", CONTEXT, 5), ratio(t1("social", CONTEXT, 5), paper1(CONTEXT, "social", 5)), 5,
+        like("boids", 5, stat="std"), paper1(CONTEXT, "boids", 5, 1),
+        t1("social", CONTEXT, 5), ratio(t1("social", CONTEXT, 5), paper1(CONTEXT, "social", 5)), 5,
         ex.SCALES["hour"].episodes / ex.SCALES["small"].episodes,
         ratio(like("chaser-all-pairs", 5), like("chaser-chase", 5)), 5,
         ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
