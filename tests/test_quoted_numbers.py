@@ -108,7 +108,7 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
     for tag in CURRICULA for split in ("val", "test")) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
-    for n, tag in SAME_WORK)
+    for n, tag in SAME_WORK) + tuple(f"same-work/chaser_n32000_e1-1-1-1_seed0_{split}" for split in ("test", "val"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -669,6 +669,11 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
 ]
 
 
+def chaser_32000(split, steps):
+    """The chaser's hour-scale training on 32,000 episodes, one epoch a stage: its own test or validation."""
+    return at(f"same-work/chaser_n32000_e1-1-1-1_seed0_{split}", f"horizons.{steps}.authors.swarmnet")
+
+
 RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
     ("The same work in window-steps", [
         window_steps(1600, (1, 1, 1, 1)), window_steps(1000, (2, 1, 1, 2)), 1600, 1280, *ex.SCALES["hour"].horizons,
@@ -683,8 +688,15 @@ RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
         window_steps(ex.SCALES["hour"].episodes, ex.SCALES["hour"].epochs),
         least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS), 5,
         lowered(like("boids", 5), most("Boids' falls", BOIDS_SAME_WORK_FALLS)),
-        lowered(like("boids", 5), least("Boids' falls", BOIDS_SAME_WORK_FALLS)), paper1(CONTEXT, "boids", 5)]),
+        lowered(like("boids", 5), least("Boids' falls", BOIDS_SAME_WORK_FALLS)), paper1(CONTEXT, "boids", 5),
+        10, 1]),
+    ("On the chaser it does not hold at that scale.", [
+        32000, 0, *[chaser_32000("test", h) for h in (5, 40)], 3200,
+        *[chaser_32000("val", h) for h in (5, 40)], like("chaser-chase", 5), like("chaser-chase", 5, stat="std"),
+        like("chaser-chase", 40), like("chaser-chase", 40, stat="std"), ex.SCALES["hour"].episodes]),
+    ("So at 16,000 training episodes", [ex.SCALES["hour"].episodes * 0.8]),
 ]
+
 
 
 def test_more_episodes_at_the_same_work_are_better_on_every_swarm_seed_and_horizon():
@@ -694,6 +706,8 @@ def test_more_episodes_at_the_same_work_are_better_on_every_swarm_seed_and_horiz
             for steps in (5, 40):
                 assert same_work(swarm, "1600", seed, steps)(files) < same_work(swarm, "1000", seed, steps)(files)
     assert window_steps(1600, (1, 1, 1, 1)) == 24320 and window_steps(1000, (2, 1, 1, 2)) == 24000
+    # At the hour scale the chaser gains nothing: above the three seeds' mean at both horizons.
+    assert all(chaser_32000("test", h)(files) > like("chaser-chase", h)(files) for h in (5, 40))
 
 
 def test_the_short_horizon_curriculum_is_better_where_results_md_says_so_and_only_there():
