@@ -95,9 +95,10 @@ MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 
 CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
 CURRICULA = ("2-1-1-2", "4-2-2-1")
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
-DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3", "o1", "o2", "o3") + tuple(
-    f"recipe_{model}" for model in ("r0", "c1", "r1", "c2", "r2", "r3"))
-DAGGER_SEED3 = tuple(f"recipe_{model}_seed3" for model in ("r0", "c2", "r2", "r3"))      # the clones alone
+# DAgger on the one-hour model: its rounds r1-r4 and their controls c1-c4.
+RECIPE_DAGGER = ("r0", "c1", "r1", "c2", "r2", "c3", "r3", "c4", "r4")
+DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3", "o1", "o2", "o3") + tuple(f"recipe_{m}" for m in RECIPE_DAGGER)
+DAGGER_SEED3 = tuple(f"recipe_{model}_seed3" for model in RECIPE_DAGGER)      # the clones alone, seed 3's starts
 # The same work on more episodes: (episodes, epochs) of the two trainings of each swarm and seed.
 SAME_WORK = (("1000", "2-1-1-2"), ("1600", "1-1-1-1"))
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
@@ -853,45 +854,56 @@ def recipe(model):
     return f"recipe_{model}"
 
 
+def recipe_row(model):
+    """dagger_row with the obstacle contacts on seed 1's and on seed 3's starts."""
+    return [dagger(recipe(model), "obstacle contacts"), dagger(recipe(f"{model}_seed3"), "obstacle contacts"),
+            *dagger_row(recipe(model))[1:]]
+
+
+def pooled(model, column="clone"):
+    """The obstacle contacts per episode over both seeds of starts (100 episodes each)."""
+    seeds = [dagger(recipe(model), "obstacle contacts", column), dagger(recipe(f"{model}_seed3"), "obstacle contacts", column)]
+    return Figure(f"the mean of {[f.what for f in seeds]}", lambda files: sum(f(files) for f in seeds) / 2)
+
+
+# Each row's label and the numbers it holds.
+RECIPE_LABELS = {"r0": ("the one-hour model", []), "c1": ("+ fine-tuned on the demonstrations (control)", []),
+                 "c2": ("+ fine-tuned twice (control)", []), "c3": ("+ fine-tuned 3 times (control)", [3]),
+                 "c4": ("+ fine-tuned 4 times (control)", [4]),
+                 **{f"r{k}": (f"+ DAgger, round {k}", [k]) for k in (1, 2, 3, 4)}}
 RESULTS_MD["### DAgger on the one-hour model"] = [
-    ("The one-hour model of our variant", [5000, 4000, 0, 500]),
-    ("| the original rules |", [dagger(recipe("r0"), metric, "original") for metric in
-                                ("obstacle contacts", "goal reached", "robot contacts")]),
-    ("| the one-hour model |", dagger_row(recipe("r0"))),
-    ("| + fine-tuned on the demonstrations (control) |", dagger_row(recipe("c1"))),
-    ("| + DAgger, round 1 |", [1, *dagger_row(recipe("r1"))]),
-    ("| + fine-tuned twice (control) |", dagger_row(recipe("c2"))),
-    ("| + DAgger, round 2 |", [2, *dagger_row(recipe("r2"))]),
-    ("| + DAgger, round 3 |", [3, *dagger_row(recipe("r3"))]),
+    ("The one-hour model of our variant", [5000, 4000, 0, 100, 1, 100, 3, 1, 500]),
+    ("| model | obstacle contacts, seed 1 / seed 3 |", [1, 3]),
+    ("| the original rules |", [dagger(recipe("r0"), "obstacle contacts", "original"),
+                                dagger(recipe("r0_seed3"), "obstacle contacts", "original"),
+                                *[dagger(recipe("r0"), metric, "original") for metric in ("goal reached", "robot contacts")]]),
+    *[(f"| {RECIPE_LABELS[m][0]} |", RECIPE_LABELS[m][1] + recipe_row(m)) for m in RECIPE_DAGGER],
     ("**What it shows.**", [
         dagger(recipe("r0"), "obstacle contacts"), dagger("m0", "obstacle contacts"), 1000, commanded_inside(recipe("r0")),
-        dagger(recipe("r2"), "obstacle contacts"),
-        ratio(dagger(recipe("r2"), "obstacle contacts"), dagger(recipe("r2"), "obstacle contacts", "original")),
-        dagger(recipe("r2"), "obstacle contacts", "original"), dagger(recipe("r3"), "obstacle contacts"),
-        dagger(recipe("c2"), "obstacle contacts"), dagger(recipe("r2"), "robot contacts"),
-        dagger(recipe("c2"), "robot contacts"), dagger(recipe("r0"), "robot contacts", "original"),
-        dagger(recipe("r0"), "robot contacts"), 5, dagger_error(recipe("r0"), 5), dagger_error(recipe("r3"), 5)]),
-    ("**Another 100 starts**", [100, 3, dagger(recipe("r0_seed3"), "obstacle contacts", "original"),
-                                *[dagger(recipe(f"{m}_seed3"), "obstacle contacts") for m in ("r0", "c2", "r2", "r3")], 2, 3,
-                                1000]),
+        dagger(recipe("r4"), "obstacle contacts"), dagger(recipe("r4_seed3"), "obstacle contacts"),
+        dagger(recipe("r0"), "obstacle contacts", "original"), dagger(recipe("r0_seed3"), "obstacle contacts", "original"),
+        pooled("r4"), pooled("r0", "original"), 200, dagger(recipe("r3"), "obstacle contacts"), 1,
+        dagger(recipe("c4"), "obstacle contacts"), dagger(recipe("c4_seed3"), "obstacle contacts"), pooled("c4"), 200,
+        ratio(pooled("c4"), pooled("r0", "original")), 1000, dagger(recipe("r4"), "robot contacts"),
+        dagger(recipe("c4"), "robot contacts"), dagger(recipe("r0"), "robot contacts", "original"),
+        dagger(recipe("r0"), "robot contacts"), 5, dagger_error(recipe("r0"), 5), dagger_error(recipe("r4"), 5),
+        dagger_error(recipe("c4"), 5)]),
 ]
 
 
 def test_dagger_on_the_one_hour_model_says_in_words_what_its_files_hold():
-    """RESULTS.md: round 2 is the lowest, above twice the original's; round 3 is not lower; the
-    control after two fine-tunings is above round 2; prediction gains at every round."""
+    """RESULTS.md: after four rounds DAgger is within twice the original's over both seeds of starts,
+    and below the control of as many fine-tunings; round 3 is above round 2 on seed 1's starts;
+    prediction gains with every fine-tuning; every swarm reaches the goal."""
     files = results_files()
     contacts = lambda model: dagger(recipe(model), "obstacle contacts")(files)
-    original = dagger(recipe("r0"), "obstacle contacts", "original")(files)
-    assert min(contacts(m) for m in ("r0", "c1", "r1", "c2", "r2", "r3")) == contacts("r2") > 2 * original
-    assert contacts("r3") > contacts("r2") and contacts("c2") > contacts("r2") and contacts("c1") > contacts("r1")
-    errors = [dagger_error(recipe(m), 5)(files) for m in ("r0", "r1", "r2", "r3")]
-    assert errors == sorted(errors, reverse=True)
-    assert all(dagger(recipe(m), "goal reached")(files) == 1 for m in ("r0", "c1", "r1", "c2", "r2", "r3"))
-    # On seed 3's starts the control is below DAgger's round 2, and no model is within twice the original's.
-    seed3 = lambda model: dagger(recipe(f"{model}_seed3"), "obstacle contacts")(files)
-    assert seed3("c2") < seed3("r2") < seed3("r3") < seed3("r0")
-    assert min(seed3(m) for m in ("c2", "r2", "r3")) > 2 * dagger(recipe("r0_seed3"), "obstacle contacts", "original")(files)
+    assert pooled("r4")(files) < pooled("c4")(files) < 2 * pooled("r0", "original")(files)
+    assert pooled("c3")(files) > 2 * pooled("r0", "original")(files)
+    assert contacts("r3") > contacts("r2")
+    for chain in (("r0", "r1", "r2", "r3", "r4"), ("r0", "c1", "c2", "c3", "c4")):
+        errors = [dagger_error(recipe(m), 5)(files) for m in chain]
+        assert errors == sorted(errors, reverse=True), chain
+    assert all(dagger(recipe(m), "goal reached")(files) == 1 for m in RECIPE_DAGGER)
 
 
 # The README and docs/experiments.md quote running times and a ratio of conventions beside
