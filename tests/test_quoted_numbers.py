@@ -689,8 +689,7 @@ RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
         window_steps(ex.SCALES["hour"].episodes, ex.SCALES["hour"].epochs),
         least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS), 5,
         lowered(like("boids", 5), most("Boids' falls", BOIDS_SAME_WORK_FALLS)),
-        lowered(like("boids", 5), least("Boids' falls", BOIDS_SAME_WORK_FALLS)), paper1(CONTEXT, "boids", 5),
-        10, 1]),
+        lowered(like("boids", 5), least("Boids' falls", BOIDS_SAME_WORK_FALLS)), paper1(CONTEXT, "boids", 5)]),
     ("On the chaser it does not hold at that scale.", [
         32000, 0, *[chaser_32000("test", h) for h in (5, 40)], 3200,
         *[chaser_32000("val", h) for h in (5, 40)], like("chaser-chase", 5), like("chaser-chase", 5, stat="std"),
