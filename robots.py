@@ -498,18 +498,29 @@ def episode_blocks(features, driven):
     return blocks, np.array(labels)
 
 
-def energy_test(blocks, labels, rng, permutations=999):
+def block_distance_sums(X, one_hot, rows):
+    """(B, B): the sum of |x_i - x_j| over the windows i of one block and j of another, `rows` rows
+    of the (n, n) distances at a time (all at once is 10 GB for 100 episodes of 20 robots)."""
+    squared = (X ** 2).sum(-1)
+    sums = np.zeros((one_hot.shape[1],) * 2)
+    for start in range(0, len(X), rows):
+        part = slice(start, start + rows)
+        distance = np.sqrt(np.maximum(squared[part, None] + squared[None] - 2 * X[part] @ X.T, 0))   # (rows, n)
+        sums += one_hot[part].T @ (distance @ one_hot)
+    return sums
+
+
+def energy_test(blocks, labels, rng, permutations=999, rows=1024):
     """Do the windows of label True come from the same distribution as those of label False?
     -> (energy distance, p-value). The energy distance 2 E|X - Y| - E|X - X'| - E|Y - Y'| (0 when
     the two are the same) of the features scaled to unit variance; the p-value from permuting the
-    labels of whole blocks (the windows of one episode are not independent, its blocks are)."""
+    labels of whole blocks (the windows of one episode are not independent, its blocks are).
+    `rows` windows' distances to all the others at a time bound the memory."""
     X = np.concatenate(blocks)
     X = (X - X.mean(axis=0)) / np.maximum(X.std(axis=0), 1e-12)
     owner = np.repeat(np.arange(len(blocks)), [len(b) for b in blocks])
     one_hot = np.eye(len(blocks))[owner]                            # (n, B)
-    squared = (X ** 2).sum(-1)
-    distance = np.sqrt(np.maximum(squared[:, None] + squared[None] - 2 * X @ X.T, 0))    # (n, n)
-    sums = one_hot.T @ distance @ one_hot                           # (B, B): every block pair's total
+    sums = block_distance_sums(X, one_hot, rows)                    # (B, B): every block pair's total
     counts = one_hot.sum(axis=0)                                    # (B,)
 
     def energy(assigned):                                           # (P, B) 0/1 -> (P,)

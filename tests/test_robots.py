@@ -408,6 +408,15 @@ def test_the_energy_distance_is_that_of_the_definition_and_its_p_value_is_calibr
     assert all(robots.energy_test(*gaussian_blocks(rng, 1.0), rng, 199)[1] < 0.01 for _ in range(5))
 
 
+def test_the_energy_test_in_parts_of_a_few_rows_is_the_test_in_one_part():
+    rng = np.random.default_rng(2)
+    blocks, labels = gaussian_blocks(rng, 0.3, blocks=6, windows=7)
+    whole = robots.energy_test(blocks, labels, np.random.default_rng(3), 99, rows=42)
+    parts = robots.energy_test(blocks, labels, np.random.default_rng(3), 99, rows=5)
+    assert parts[0] == pytest.approx(whole[0], rel=1e-12) and parts[1] == whole[1]
+    assert robots.energy_test(blocks, labels, np.random.default_rng(3), 99, rows=1)[0] == pytest.approx(whole[0], rel=1e-12)
+
+
 def test_permuting_whole_blocks_does_not_take_alike_windows_of_one_episode_for_a_difference():
     # Each block's offset makes its windows alike: permuting windows one by one would reject, blocks do not.
     rng = np.random.default_rng(1)
