@@ -7,6 +7,8 @@ results/*.json, to the digits shown (the README's demo block is checked in test_
   cent, a sum of training times), a figure of the paper (paper.py), or a parameter of the run
   written as a plain number;
 * the running times and ratios the README and docs/experiments.md quote beside them (QUOTED_ELSEWHERE);
+* docs/clone_swarms.md's Boids clone, its sizes and its sensing radii, number by number as
+  RESULTS.md's (DOCS_CLONE);
 * and what RESULTS.md says in words (which model is best, what never hurts, what falls) holds in
   the files, seed by seed.
 """
@@ -109,7 +111,9 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
     for tag in CURRICULA for split in ("val", "test")) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
-    for n, tag in SAME_WORK) + tuple(f"same-work/chaser_n32000_e1-1-1-1_seed0_{split}" for split in ("test", "val"))
+    for n, tag in SAME_WORK) + tuple(f"same-work/chaser_n32000_e1-1-1-1_seed0_{split}" for split in ("test", "val")) + tuple(
+    f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
+                                         "dagger_r4_radius", "model_eval", "dagger_r4_eval"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -983,20 +987,21 @@ def read(page):
         return f.read()
 
 
-def results_md_failures(page, heading):
-    """What is wrong with the section of RESULTS.md's text `page` whose heading begins `heading`:
-    a block with numbers RESULTS_MD does not list (or lists in another order), or a number that
-    is not its figure."""
+def results_md_failures(page, heading, spec=None, name="RESULTS.md"):
+    """What is wrong with the section of the text `page` (RESULTS.md's, or `name`'s with its `spec`)
+    whose heading begins `heading`: a block with numbers the spec does not list (or lists in another
+    order), or a number that is not its figure."""
+    spec = RESULTS_MD if spec is None else spec
     headings = [h for h in sections(page) if h.startswith(heading)]
     if len(headings) != 1:
-        return [f"expected one heading beginning '{heading}', found {headings}"]
-    found, expected = sections(page)[headings[0]], RESULTS_MD[heading]
+        return [f"{name}: expected one heading beginning '{heading}', found {headings}"]
+    found, expected = sections(page)[headings[0]], spec[heading]
     if len(found) != len(expected) or any(not text.startswith(begins)
                                           for (text, _), (begins, _) in zip(found, expected)):
         return [f"{heading}: its blocks with numbers begin {[text[:40] for text, _ in found]}; "
-                f"RESULTS_MD lists {[begins for begins, _ in expected]}"]
+                f"the spec lists {[begins for begins, _ in expected]}"]
     return [failure for (text, counted), (begins, figures) in zip(found, expected)
-            for failure in check_block(f"RESULTS.md, {heading} '{begins}'", counted, figures, results_files())]
+            for failure in check_block(f"{name}, {heading} '{begins}'", counted, figures, results_files())]
 
 
 def quoted_elsewhere_failures(text, page, begins, figures):
@@ -1047,6 +1052,8 @@ WRONG = [
     ("docs/experiments.md", "took 2.8 and 2.4\ntimes longer", "took 2.8 and 2.2\ntimes longer"),
     ("README.md", "Table\nI in about 46 minutes", "Table\nI in about 45 minutes"),
     ("RESULTS.md", "from 48.0 to 1.18 per", "from 48.0 to 1.17 per"),
+    ("docs/clone_swarms.md", "| 8,350 / 6,085 / 2,921 |", "| 8,350 / 6,085 / 2,922 |"),
+    ("docs/clone_swarms.md", "(the clone\nwithin 3% of it", "(the clone\nwithin 4% of it"),
 ]
 
 
@@ -1057,6 +1064,8 @@ def test_a_wrong_figure_is_caught(page, right, wrong):
     text = text.replace(right, wrong)
     if page == "RESULTS.md":
         failures = [f for heading in RESULTS_MD for f in results_md_failures(text, heading)]
+    elif page == "docs/clone_swarms.md":
+        failures = [f for heading in DOCS_CLONE for f in results_md_failures(text, heading, DOCS_CLONE, page)]
     else:
         failures = [f for p, begins, figures in QUOTED_ELSEWHERE if p == page
                     for f in quoted_elsewhere_failures(text, p, begins, figures)]
@@ -1181,3 +1190,176 @@ def test_the_dagger_table_of_docs_clone_swarms_is_results_md_s():
         start = text.index("| model | obstacle contacts | commanded inside")
         return text[start:text.index("\n\n", start)]
     assert table(read("docs/clone_swarms.md")) == table(read("RESULTS.md"))
+
+
+# ---- docs/clone_swarms.md's Boids clone, number by number -------------------------------------------
+# The one-hour model and its fourth round of DAgger: results/robots/recipe/ and dagger/recipe_r4.
+
+CLONE_METRICS = ("goal reached", "time to goal", "robot contacts", "contacts en route", "obstacle contacts",
+                 "polarisation", "nearest neighbour", "speed", "turn rate", "saturated")
+RADII = (80, 40, 20, 10, 5)
+ROBOT_SIZES = (3, 5, 10, 20)
+CLONE_RUNS = ("clone",) + tuple(f"clone, radius {r}" for r in RADII)     # the radius file's tables
+
+
+def clone_cell(name, metric, column="clone", swarm=5, table="clone"):
+    """A cell of results/robots/`name`.json's clone table (the model's, unless `table` names a radius)."""
+    return robot_cell(f"robots/{name}", swarm, table, metric, column)
+
+
+def recipe_eval(model, path):
+    return at(f"robots/recipe/{model}_eval", path)
+
+
+def percent(figure):
+    return scaled(figure, 100, "in per cent")
+
+
+def clone_row(metric):
+    """The Boids clone table's row: the original, then clone and W1 of the clone, of `--command
+    velocity` and of DAgger's fourth round (the unit 0 to 1 of polarisation is written in the row)."""
+    runs = ("recipe/clone", "recipe/clone_velocity", "dagger/recipe_r4")
+    return [0, 1] * (metric == "polarisation") + [clone_cell("recipe/clone", metric, "original")] + [
+        clone_cell(name, metric, column) for name in runs for column in ("clone", "W1")]
+
+
+def sizes_row(metric):
+    return [clone_cell(name, metric, column, swarm=n) for n in ROBOT_SIZES
+            for name, column in (("recipe/sizes", "clone"), ("recipe/dagger_r4_sizes", "clone"),
+                                 ("recipe/sizes", "original"))]
+
+
+def radius_row(metric):
+    return [clone_cell("recipe/radius", metric, "original")] + [
+        clone_cell(name, metric, table=run) for run in CLONE_RUNS for name in ("recipe/radius", "recipe/dagger_r4_radius")]
+
+
+def size_ratios(metric, name, column="clone"):
+    """`metric` of `name`'s clones over the original's, at each swarm size."""
+    return [ratio(clone_cell(name, metric, column, swarm=n), clone_cell("recipe/sizes", metric, "original", swarm=n))
+            for n in ROBOT_SIZES]
+
+
+def size_change(name):
+    """Per cent by which `name`'s clones' time to goal is off the original's, at each size."""
+    return [scaled(Figure(f"{r.what} - 1", lambda files, r=r: r(files) - 1), 100, "in per cent")
+            for r in size_ratios("time to goal", name)]
+
+
+CLONE, VELOCITY, DAGGER_R4 = "recipe/clone", "recipe/clone_velocity", "dagger/recipe_r4"
+NEAREST = "breakdown.by_obstacle_approach"
+DOCS_CLONE = {
+    "## A Boids clone": [
+        ("The one-hour model on our variant", [5000, 0, 500, recipe_eval("model", "horizons.5.ours.swarmnet"), 5,
+                                               recipe_eval("model", "horizons.40.ours.swarmnet"), 40, 100, 5, 100, 1]),
+        ("Means over the episodes", [1]),
+        ("| metric (unit) |", [4]),
+        *[(f"| {metric} (", clone_row(metric)) for metric in CLONE_METRICS],
+        ("![the Boids clone", [100]),
+        ("([animated]", [100, clone_cell(CLONE, "time to goal"), clone_cell(CLONE, "time to goal", "original"),
+                         clone_cell(CLONE, "time to goal", "W1"), clone_cell(CLONE, "speed"),
+                         clone_cell(CLONE, "speed", "original"), percent(clone_cell(CLONE, "saturated")),
+                         percent(clone_cell(CLONE, "saturated", "original"))]),
+        ("* its robots are more in line", [
+            *[clone_cell(CLONE, metric, column) for metric in ("polarisation", "turn rate", "nearest neighbour",
+                                                             "robot contacts", "contacts en route")
+              for column in ("clone", "original")],
+            clone_cell(CLONE, "obstacle contacts"), clone_cell(CLONE, "obstacle contacts", "original"),
+            40, recipe_eval("model", f"{NEAREST}.0.swarmnet"), recipe_eval("model", f"{NEAREST}.3.swarmnet"), 40,
+            recipe_eval("model", "breakdown.inside_obstacles.predicted")]),
+        ("After four rounds of DAgger", [
+            *[clone_cell(DAGGER_R4, "obstacle contacts", column) for column in ("clone", "original")],
+            3, *[clone_cell(f"{DAGGER_R4}_seed3", "obstacle contacts", column) for column in ("clone", "original")],
+            *[clone_cell(DAGGER_R4, metric, column) for metric in ("nearest neighbour", "robot contacts", "contacts en route")
+              for column in ("clone", "original")],
+            clone_cell(DAGGER_R4, "time to goal"), clone_cell(DAGGER_R4, "polarisation"),
+            clone_cell(DAGGER_R4, "turn rate"), 40, recipe_eval("dagger_r4", "breakdown.inside_obstacles.predicted"),
+            recipe_eval("model", "breakdown.inside_obstacles.predicted"),
+            recipe_eval("dagger_r4", "horizons.5.ours.swarmnet"), 5, recipe_eval("dagger_r4", "horizons.40.ours.swarmnet"),
+            40, clone_cell(CLONE, "clone", "energy", table=TEST_TABLE), clone_cell(DAGGER_R4, "clone", "energy", table=TEST_TABLE),
+            clone_cell(CLONE, "the rules, other starts", "energy", table=TEST_TABLE),
+            (clone_cell(CLONE, "clone", "p-value", table=TEST_TABLE), clone_cell(DAGGER_R4, "clone", "p-value", table=TEST_TABLE)),
+            999]),
+        ("`--command velocity` does about as well", [clone_cell(VELOCITY, "obstacle contacts"),
+                                                     percent(clone_cell(VELOCITY, "saturated"))]),
+    ],
+    "## Other swarm sizes": [
+        ("The same two models, trained on 5 agents", [5, 3, 10, 20, 100]),
+        ("| metric: clone / after DAgger / original |", list(ROBOT_SIZES)),
+        *[(f"| {metric} |", sizes_row(metric)) for metric in CLONE_METRICS],
+        ("At every size both clones", [
+            most("the clone's time off the original's", [Figure(f.what, lambda files, f=f: abs(f(files)))
+                                                         for f in size_change("recipe/sizes")]),
+            least("DAgger's time before the original's", [scaled(f, -1, "negated") for f in size_change("recipe/dagger_r4_sizes")]),
+            most("DAgger's time before the original's", [scaled(f, -1, "negated") for f in size_change("recipe/dagger_r4_sizes")]),
+            size_ratios("robot contacts", "recipe/sizes")[0], 3, size_ratios("robot contacts", "recipe/sizes")[-1], 20,
+            clone_cell("recipe/sizes", "polarisation", swarm=20), clone_cell("recipe/sizes", "polarisation", "original", swarm=20),
+            20, clone_cell("recipe/sizes", "obstacle contacts", swarm=3), clone_cell("recipe/sizes", "obstacle contacts", swarm=20),
+            clone_cell("recipe/sizes", "obstacle contacts", "original", swarm=3),
+            clone_cell("recipe/sizes", "obstacle contacts", "original", swarm=20),
+            clone_cell("recipe/dagger_r4_sizes", "obstacle contacts", swarm=3),
+            clone_cell("recipe/dagger_r4_sizes", "obstacle contacts", swarm=20),
+            most("DAgger's obstacle contacts over the original's", size_ratios("obstacle contacts", "recipe/dagger_r4_sizes")),
+            size_ratios("robot contacts", "recipe/dagger_r4_sizes")[0], 3,
+            size_ratios("robot contacts", "recipe/dagger_r4_sizes")[-1], 20,
+            clone_cell("recipe/dagger_r4_sizes", "polarisation", swarm=20),
+            clone_cell("recipe/sizes", "polarisation", "original", swarm=20), 20]),
+    ],
+    "## Decentralised, as the sensing radius shrinks": [
+        ("| metric: clone / after DAgger |", list(RADII)),
+        *[(f"| {metric} |", radius_row(metric)) for metric in CLONE_METRICS],
+        ("Seeing only its neighbourhood", [
+            5, 12.5, scaled(clone_cell("recipe/radius", "goal reached", table="clone, radius 5"), 100, "of 100"), 100,
+            5, clone_cell("recipe/radius", "time to goal", table="clone, radius 5"),
+            clone_cell("recipe/dagger_r4_radius", "time to goal", table="clone, radius 5"),
+            clone_cell("recipe/radius", "time to goal", "original"), 20,
+            *[figure for metric in ("robot contacts", "polarisation", "nearest neighbour", "turn rate") for figure in (
+                clone_cell("recipe/radius", metric), clone_cell("recipe/radius", metric, table="clone, radius 5"),
+                clone_cell("recipe/radius", metric, "original"))],
+            clone_cell("recipe/radius", "obstacle contacts", table="clone, radius 20"), 20,
+            clone_cell("recipe/radius", "obstacle contacts"),
+            clone_cell("recipe/radius", "obstacle contacts", table="clone, radius 10"), 10,
+            clone_cell("recipe/radius", "obstacle contacts", table="clone, radius 5"), 5,
+            percent(clone_cell("recipe/radius", "saturated", table="clone, radius 5")),
+            percent(clone_cell("recipe/radius", "saturated")),
+            *[figure for r in (20, 10, 5) for figure in (
+                clone_cell("recipe/dagger_r4_radius", "obstacle contacts", table=f"clone, radius {r}"), r)],
+            clone_cell("recipe/dagger_r4_radius", "obstacle contacts"), 20, 80]),
+    ],
+}
+
+
+@pytest.mark.parametrize("heading", DOCS_CLONE)
+def test_every_number_of_the_boids_clone_in_docs_clone_swarms_is_its_files_figure(heading):
+    failures = results_md_failures(read("docs/clone_swarms.md"), heading, DOCS_CLONE, "docs/clone_swarms.md")
+    assert not failures, "\n".join(failures)
+
+
+def test_the_boids_clone_page_says_in_words_what_its_files_hold():
+    """docs/clone_swarms.md: the clone brushes the obstacle six times as often as the original and
+    has nearly twice its contacts, the truth is never inside the obstacle; after DAgger it brushes
+    it less than the original, with the smaller W1 on seven of ten metrics and its turn rate
+    as before; at every size DAgger
+    lowers the obstacle contacts and both clones reach every goal; decentralised, no clone is later
+    than the original, and the obstacle contacts fall to radius 20 and then rise, at the wheels'
+    limit three times as often at radius 5."""
+    files = results_files()
+    cell = lambda name, metric, column="clone", **where: clone_cell(name, metric, column, **where)(files)
+    assert 5.5 < cell(CLONE, "obstacle contacts") / cell(CLONE, "obstacle contacts", "original") < 6.5
+    assert 1.8 < cell(CLONE, "robot contacts") / cell(CLONE, "robot contacts", "original") < 2
+    assert recipe_eval("model", "breakdown.inside_obstacles.truth")(files) == 0
+    assert cell(DAGGER_R4, "obstacle contacts") < cell(DAGGER_R4, "obstacle contacts", "original")
+    assert sum(cell(DAGGER_R4, m, "W1") < cell(CLONE, m, "W1") for m in CLONE_METRICS) == 7
+    assert abs(cell(DAGGER_R4, "turn rate") / cell(CLONE, "turn rate") - 1) < 0.05       # turns as little as before
+    assert cell(VELOCITY, "obstacle contacts") > cell(CLONE, "obstacle contacts")
+    assert cell(VELOCITY, "saturated") > cell(CLONE, "saturated")
+    for n in ROBOT_SIZES:
+        assert all(cell(name, "goal reached", swarm=n) == 1 for name in ("recipe/sizes", "recipe/dagger_r4_sizes"))
+        assert cell("recipe/dagger_r4_sizes", "obstacle contacts", swarm=n) < cell("recipe/sizes", "obstacle contacts", swarm=n)
+        assert cell("recipe/dagger_r4_sizes", "polarisation", swarm=n) > cell("recipe/sizes", "polarisation", "original", swarm=n)
+    for name in ("recipe/radius", "recipe/dagger_r4_radius"):
+        at_radius = lambda metric, r: cell(name, metric, table=f"clone, radius {r}")
+        assert all(at_radius("time to goal", r) <= cell(name, "time to goal", "original") for r in RADII)
+        assert at_radius("obstacle contacts", 20) < cell(name, "obstacle contacts") < at_radius("obstacle contacts", 10)
+        assert at_radius("obstacle contacts", 10) < at_radius("obstacle contacts", 5)
+    assert 2.5 < cell("recipe/radius", "saturated", table="clone, radius 5") / cell("recipe/radius", "saturated") < 3.5
