@@ -1234,6 +1234,10 @@ def radius_row(metric):
         clone_cell(name, metric, table=run) for run in CLONE_RUNS for name in ("recipe/radius", "recipe/dagger_r4_radius")]
 
 
+def radius_energy(name, run):
+    return clone_cell(name, run, "energy", table=TEST_TABLE)
+
+
 def size_ratios(metric, name, column="clone"):
     """`metric` of `name`'s clones over the original's, at each swarm size."""
     return [ratio(clone_cell(name, metric, column, swarm=n), clone_cell("recipe/sizes", metric, "original", swarm=n))
@@ -1325,6 +1329,12 @@ DOCS_CLONE = {
             *[figure for r in (20, 10, 5) for figure in (
                 clone_cell("recipe/dagger_r4_radius", "obstacle contacts", table=f"clone, radius {r}"), r)],
             clone_cell("recipe/dagger_r4_radius", "obstacle contacts"), 20, 80]),
+        ("The [two-sample test]", [
+            tuple(clone_cell(name, run, "p-value", table=TEST_TABLE) for name in ("recipe/radius", "recipe/dagger_r4_radius")
+                  for run in CLONE_RUNS),
+            *[radius_energy("recipe/radius", run) for run in ("clone", "clone, radius 10")], 10,
+            radius_energy("recipe/radius", "clone, radius 5"), 5, radius_energy("recipe/dagger_r4_radius", "clone"),
+            radius_energy("recipe/dagger_r4_radius", "clone, radius 20"), 20, tuple(radius_energy("recipe/dagger_r4_radius", f"clone, radius {r}") for r in (10, 5)), 10, 5]),
     ],
 }
 
@@ -1342,7 +1352,8 @@ def test_the_boids_clone_page_says_in_words_what_its_files_hold():
     as before; at every size DAgger
     lowers the obstacle contacts and both clones reach every goal; decentralised, no clone is later
     than the original, and the obstacle contacts fall to radius 20 and then rise, at the wheels'
-    limit three times as often at radius 5."""
+    limit three times as often at radius 5; the clone is least told apart at radius 10, DAgger's
+    centralised."""
     files = results_files()
     cell = lambda name, metric, column="clone", **where: clone_cell(name, metric, column, **where)(files)
     assert 5.5 < cell(CLONE, "obstacle contacts") / cell(CLONE, "obstacle contacts", "original") < 6.5
@@ -1363,3 +1374,7 @@ def test_the_boids_clone_page_says_in_words_what_its_files_hold():
         assert at_radius("obstacle contacts", 20) < cell(name, "obstacle contacts") < at_radius("obstacle contacts", 10)
         assert at_radius("obstacle contacts", 10) < at_radius("obstacle contacts", 5)
     assert 2.5 < cell("recipe/radius", "saturated", table="clone, radius 5") / cell("recipe/radius", "saturated") < 3.5
+    energies = {name: [cell(name, run, "energy", table=TEST_TABLE) for run in CLONE_RUNS]
+                for name in ("recipe/radius", "recipe/dagger_r4_radius")}
+    assert min(energies["recipe/radius"]) == energies["recipe/radius"][-2] < energies["recipe/radius"][0]   # radius 10
+    assert energies["recipe/dagger_r4_radius"][0] == min(energies["recipe/dagger_r4_radius"])           # centralised
