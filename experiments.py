@@ -571,20 +571,28 @@ def chaser_steps(work, scale, seeds):
 
 LIKE_ROWS = {"boids": "Boids", "social": "Helbing", "chaser-chase": "Chaser, given the chase graph (the paper's)",
              "chaser-all-pairs": "Chaser, given every agent pair"}
+LIKE_VARIANTS = ("authors", "ours")                 # the paper's cells are of the first; ours goes beside them
+
+
+def like_key(variant, row):
+    """A like-for-like row's key in the file: the authors' variant's as the paper's cell, ours prefixed."""
+    return row if variant == "authors" else f"{variant}-{row}"
 
 
 def like_steps(work, scale, seeds):
     """Table I's SwarmNet (Context) like for like on the authors' variant: Boids, Helbing, and the
-    chaser given each episode's chase graph as the paper's was, beside it given every agent pair."""
+    chaser given each episode's chase graph as the paper's was, beside it given every agent pair;
+    the same on our variant beside them."""
     steps, plan = [], {}
-    for row in LIKE_ROWS:
-        simulator, _, graph = row.partition("-")
-        data = data_step(work, simulator, "authors", scale.episodes, 0, graph="chase" if graph == "chase" else "all")
-        steps.append(data)
-        for seed in range(seeds):
-            train = train_step(work, "swarmnet", data.out, scale.episodes, seed, scale)
-            steps += [train, eval_step(train.out, data.out, HORIZONS)]
-            plan.setdefault(row, []).append(steps[-1].out)
+    for variant in LIKE_VARIANTS:
+        for row in LIKE_ROWS:
+            simulator, _, graph = row.partition("-")
+            data = data_step(work, simulator, variant, scale.episodes, 0, graph="chase" if graph == "chase" else "all")
+            steps.append(data)
+            for seed in range(seeds):
+                train = train_step(work, "swarmnet", data.out, scale.episodes, seed, scale)
+                steps += [train, eval_step(train.out, data.out, HORIZONS)]
+                plan.setdefault(like_key(variant, row), []).append(steps[-1].out)
     return steps, plan
 
 
@@ -816,21 +824,24 @@ def helbing_report(plan, results):
 
 
 def like_report(plan, results):
-    rows = {row: rows_from_tables({"swarmnet": [results[p] for p in paths]}, HORIZONS) for row, paths in plan.items()}
+    rows = {key: rows_from_tables({"swarmnet": [results[p] for p in paths]}, HORIZONS) for key, paths in plan.items()}
     reference = paper.TABLE1["swarmnet"]
-    lines = ["# Table I like for like: SwarmNet (Context) on the authors' variant, against the paper", ""]
-    for convention in ("authors", "ours"):
-        cells = []
-        for row, label in LIKE_ROWS.items():
-            simulator = row.partition("-")[0]
-            paper_cells = reference[simulator] if convention == "authors" and row != "chaser-all-pairs" else {}
-            cells += [[f"{label}: {NAMES[method]}" if method != "swarmnet" else label]
-                      + [_cell(rows[row][method][convention][h], paper_cells.get(h) if method == "swarmnet" else None)
-                         for h in HORIZONS]
-                      for method in ("swarmnet",) + (BASELINE_ROWS if row != "chaser-all-pairs" else ())]
-        lines += table_lines(f"## {plots.CONVENTION_NAMES[convention]}"
-                             + (" (the paper's SwarmNet (Context) in brackets)" if convention == "authors" else ""),
-                             ["swarm"] + [f"{h} steps" for h in HORIZONS], cells)
+    lines = ["# Table I like for like: SwarmNet (Context) on the authors' variant, against the paper, "
+             "and on our variant beside it", ""]
+    for variant in LIKE_VARIANTS:
+        for convention in ("authors", "ours"):
+            cells = []
+            for row, label in LIKE_ROWS.items():
+                simulator, key = row.partition("-")[0], like_key(variant, row)
+                like = variant == "authors" and convention == "authors" and row != "chaser-all-pairs"
+                paper_cells = reference[simulator] if like else {}
+                cells += [[f"{label}: {NAMES[method]}" if method != "swarmnet" else label]
+                          + [_cell(rows[key][method][convention][h], paper_cells.get(h) if method == "swarmnet" else None)
+                             for h in HORIZONS]
+                          for method in ("swarmnet",) + (BASELINE_ROWS if row != "chaser-all-pairs" else ())]
+            in_brackets = " (the paper's SwarmNet (Context) in brackets)" if variant == convention == "authors" else ""
+            lines += table_lines(f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}{in_brackets}",
+                                 ["swarm"] + [f"{h} steps" for h in HORIZONS], cells)
     return {"rows": rows, "paper": {"swarmnet": reference}}, lines
 
 
@@ -1012,7 +1023,8 @@ EXPERIMENTS = {
     "chaser": (chaser_steps, chaser_report, "the chaser's SwarmNet (Context) given each episode's true chase "
                                             "graph, as the paper's was, and given every agent pair, both variants"),
     "like-for-like": (like_steps, like_report, "Table I's SwarmNet (Context) like for like on the authors' variant: "
-                                               "Boids, Helbing, the chaser given its chase graph and given every pair"),
+                                               "Boids, Helbing, the chaser given its chase graph and given every pair; "
+                                               "the same on our variant beside it"),
     "helbing": (helbing_steps, helbing_report, "what holds SwarmNet (Context) back on the authors' Helbing: "
                                                "one change to its training at a time, at horizons 1 to 40"),
     "samples": (samples_steps, samples_report, "the training-set-size figure: error against training "

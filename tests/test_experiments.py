@@ -60,7 +60,7 @@ def test_every_experiment_writes_its_json_with_finite_numbers_and_its_markdown_w
                 "like-for-like": list(ex.LIKE_ROWS.values()) + [f"Helbing: {ex.NAMES[m]}" for m in ex.BASELINE_ROWS],
                 "figures": [ex.shift_label(s) for s in ex.SHIFTS] + list(ex.FIG8_ROWS.values())
                 + list(ex.FIG10_ROWS.values())}[name]
-        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2, "like-for-like": 2,
+        tables = {"table1": 4, "table2": 2, "samples": 2, "sizes": 2, "chaser": 4, "helbing": 2, "like-for-like": 4,
                   "figures": 1}[name]
         for row in rows:
             assert page.count(f"| {row} |") == tables, (name, row)
@@ -100,18 +100,22 @@ def test_chaser_trains_one_swarmnet_on_the_chase_graph_and_one_on_every_pair_of_
     assert page.count("(0.0152 ± 0.0002)") == 1 and page.count("(3.691 ± 0.042)") == 1   # like for like only
 
 
-def test_like_for_like_trains_swarmnet_on_each_swarm_of_the_authors_variant_the_chaser_on_both_graphs(tiny):
+def test_like_for_like_trains_swarmnet_on_each_swarm_of_both_variants_the_chaser_on_both_graphs(tiny):
     with open(os.path.join(tiny, "like-for-like.json")) as f:
         record = json.load(f)
-    assert set(record["rows"]) == set(ex.LIKE_ROWS) and set(record["models"]) == {"swarmnet"}
-    assert all("'authors'" in c for c in record["commands"] if c.startswith("experiments.make_data"))
-    graphs = [c for c in record["commands"] if c.startswith("experiments.make_data") and "chaser" in c]
-    assert len(graphs) == 2 and sum("graph='chase'" in c for c in graphs) == 1
+    assert set(record["rows"]) == {*ex.LIKE_ROWS, *[f"ours-{row}" for row in ex.LIKE_ROWS]}
+    assert set(record["models"]) == {"swarmnet"}
+    data = [c for c in record["commands"] if c.startswith("experiments.make_data")]
+    assert sorted("'authors'" in c for c in data) == [False] * 4 + [True] * 4     # each variant's four files
+    graphs = [c for c in data if "chaser" in c]
+    assert len(graphs) == 4 and sum("graph='chase'" in c for c in graphs) == 2
+    assert record["rows"]["ours-boids"] != record["rows"]["boids"]
     with open(os.path.join(tiny, "like-for-like.md")) as f:
         page = f.read()
-    assert "| Helbing | " in page and "(0.0317 ± 0.0019)" in page and "(3.691 ± 0.042)" in page   # the paper's cells
-    every_pair = next(line for line in page.splitlines() if line.startswith("| Chaser, given every agent pair |"))
-    assert "(" not in every_pair                    # the paper's chaser knew its graph: no reference beside this row
+    assert "| Helbing | " in page and "(3.691 ± 0.042)" in page                    # the paper's cells, once each
+    assert page.count("(0.0317 ± 0.0019)") == 1 and page.count("(0.2338 ± 0.0024)") == 1
+    every_pair = [line for line in page.splitlines() if line.startswith("| Chaser, given every agent pair |")]
+    assert len(every_pair) == 4 and not any("(" in line for line in every_pair)   # the paper's chaser knew its graph
     assert ex.SCALES["hour"].episodes == 20 * ex.SCALES["small"].episodes
 
 
@@ -304,7 +308,8 @@ def test_a_run_whose_checkpoints_and_data_are_gone_collects_from_the_json_files_
     # One more seed needs its data and trains only itself.
     commands = [line for line in ex.plan_commands("like-for-like", "tiny", 2, str(kept)) if not line.startswith("#")]
     trainings = [line for line in commands if "train_model(" in line]
-    assert len(commands) == 3 * len(ex.LIKE_ROWS) and len(trainings) == len(ex.LIKE_ROWS)   # data, train, eval
+    rows = len(ex.LIKE_ROWS) * len(ex.LIKE_VARIANTS)
+    assert len(commands) == 3 * rows and len(trainings) == rows                     # data, train, eval
     assert all("seed=1," in line for line in trainings)
     # The figures read checkpoints themselves: theirs are trained again.
     figures = ex.plan_commands("figures", "tiny", 1, str(kept))

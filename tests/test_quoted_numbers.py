@@ -644,7 +644,8 @@ RESULTS_MD["## Table I like for like"] = [
         ratio(like("chaser-all-pairs", 5), like("chaser-chase", 5)), 5,
         ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
     ("**What we do not know.**", [5, 8000, least("Boids' falls", BOIDS_SAME_WORK_FALLS),
-                                  most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
+                                  most("Boids' falls", BOIDS_SAME_WORK_FALLS),
+                                  len(ex.LIKE_ROWS) * len(LIKE_SEEDS)]),
 ]
 
 
