@@ -111,7 +111,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
     for tag in CURRICULA for split in ("val", "test")) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
-    for n, tag in SAME_WORK) + tuple(f"same-work/chaser_n32000_e1-1-1-1_seed0_{split}" for split in ("test", "val")) + tuple(
+    for n, tag in SAME_WORK) + tuple(
+    f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser") for split in ("test", "val")) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval"))
 
@@ -676,9 +677,9 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
 ]
 
 
-def chaser_32000(split, steps):
-    """The chaser's hour-scale training on 32,000 episodes, one epoch a stage: its own test or validation."""
-    return at(f"same-work/chaser_n32000_e1-1-1-1_seed0_{split}", f"horizons.{steps}.authors.swarmnet")
+def hour_32000(swarm, split, steps):
+    """The hour-scale training on 32,000 episodes, one epoch a stage: its own test or validation."""
+    return at(f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}", f"horizons.{steps}.authors.swarmnet")
 
 
 RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
@@ -696,11 +697,16 @@ RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
         least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS), 5,
         lowered(like("boids", 5), most("Boids' falls", BOIDS_SAME_WORK_FALLS)),
         lowered(like("boids", 5), least("Boids' falls", BOIDS_SAME_WORK_FALLS)), paper1(CONTEXT, "boids", 5)]),
-    ("On the chaser it does not hold at that scale.", [
-        32000, 0, *[chaser_32000("test", h) for h in (5, 40)], 3200,
-        *[chaser_32000("val", h) for h in (5, 40)], like("chaser-chase", 5), like("chaser-chase", 5, stat="std"),
-        like("chaser-chase", 40), like("chaser-chase", 40, stat="std"), ex.SCALES["hour"].episodes]),
-    ("So at 16,000 training episodes", [ex.SCALES["hour"].episodes * 0.8]),
+    ("At that scale it does not hold on Boids", [32000, 0, 3200, 3200, ex.SCALES["hour"].episodes, 5, 40]),
+    ("| swarm | 32,000 ×", [32000, ex.SCALES["hour"].episodes, len(LIKE_SEEDS)]),
+    *[(f"| {label} |", [*[hour_32000(swarm, split, h) for split in ("test", "val") for h in (5, 40)],
+                        *[like(row, h, stat=stat) for h in (5, 40) for stat in ("mean", "std")]])
+      for label, swarm, row in (("Boids", "boids", "boids"), ("Helbing", "social", "social"),
+                                ("Chaser, given the chase graph", "chaser", "chaser-chase"))],
+    ("So with 16,000 training episodes", [
+        ex.SCALES["hour"].episodes * 0.8, 5, hour_32000("boids", "test", 5), like("boids", 5), 40,
+        rise(like("boids", 40), hour_32000("boids", "test", 40)), fall(like("social", 5), hour_32000("social", "test", 5)),
+        fall(like("social", 40), hour_32000("social", "test", 40)), 5]),
 ]
 
 
@@ -710,8 +716,12 @@ def test_more_episodes_at_the_same_work_are_better_on_every_swarm_seed_and_horiz
         for seed in (0, 1):
             for steps in (5, 40):
                 assert same_work(swarm, "1600", seed, steps)(files) < same_work(swarm, "1000", seed, steps)(files)
-    # At the hour scale the chaser gains nothing: above the three seeds' mean at both horizons.
-    assert all(chaser_32000("test", h)(files) > like("chaser-chase", h)(files) for h in (5, 40))
+    # At the hour scale the chaser and Boids gain nothing: above the three seeds' mean (Boids at 5
+    # steps within one std of it); Helbing is below it at both horizons.
+    assert all(hour_32000("chaser", "test", h)(files) > like("chaser-chase", h)(files) for h in (5, 40))
+    assert all(hour_32000("boids", "test", h)(files) > like("boids", h)(files) for h in (5, 40))
+    assert hour_32000("boids", "test", 5)(files) - like("boids", 5)(files) < like("boids", 5, stat="std")(files)
+    assert all(hour_32000("social", split, h)(files) < like("social", h)(files) for split in ("test", "val") for h in (5, 40))
 
 
 def test_the_short_horizon_curriculum_is_better_where_results_md_says_so_and_only_there():
