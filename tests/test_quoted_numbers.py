@@ -103,6 +103,18 @@ DAGGER = ("m0", "c1", "m1", "c2", "m2", "m3", "o1", "o2", "o3") + tuple(f"recipe
 DAGGER_SEED3 = tuple(f"recipe_{model}_seed3" for model in RECIPE_DAGGER)      # the clones alone, seed 3's starts
 # The same work on more episodes: (episodes, epochs) of the two trainings of each swarm and seed.
 SAME_WORK = (("1000", "2-1-1-2"), ("1600", "1-1-1-1"))
+LIKE_SEEDS = (0, 1, 2)
+# Our variant's chaser at the hour scale: each row's data file.
+OURS_CHASER = {"chaser-chase": "chaser-ours-chase", "chaser-all-pairs": "chaser-ours"}
+
+
+def ours_like_file(row, seed, evaluation=True):
+    """results/'s file (without .json) of our variant's `row` trained with `seed`: its evaluation or its training record."""
+    data = f"{OURS_CHASER[row]}-20000-seed0"
+    model = f"work/hour/{data}__swarmnet__e2-1-1-2__seed{seed}"
+    return f"{model}__on__{data}__steps5-40" if evaluation else model
+
+
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
                 "robots/clone") + tuple(
     f"robots/{how}_{N}_{K}" for how, N, K in MIXED) + tuple(
@@ -113,6 +125,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
     for n, tag in SAME_WORK) + tuple(
     f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser") for split in ("test", "val")) + tuple(
+    ours_like_file(row, seed, evaluation) for row in OURS_CHASER for seed in LIKE_SEEDS
+    for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval"))
 
@@ -160,9 +174,6 @@ def sizes(row, agents, steps, convention="authors"):
 def chase(variant, row, steps, stat="mean", convention="authors"):
     """The chaser experiment's cell: SwarmNet (Context) given the chase graph ("swarmnet-chase") or every pair."""
     return at("chaser", f"rows.{variant}.{row}.{convention}.{steps}.{stat}")
-
-
-LIKE_SEEDS = (0, 1, 2)
 
 
 def like(row, steps, convention="authors", stat="mean"):
@@ -616,6 +627,15 @@ def like_seconds(data):
     return [least(f"{data}'s training seconds", seconds), most(f"{data}'s training seconds", seconds)]
 
 
+def ours_like(row, steps, convention="authors", stat="mean"):
+    """Our variant's like-for-like cell: the mean or std over the seeds' evaluations."""
+    def cell(files):
+        return ex.mean_std(lookup(files[ours_like_file(row, seed)], f"horizons.{steps}.{convention}.swarmnet")
+                           for seed in LIKE_SEEDS)[stat]
+    return Figure(f"our variant's {row} over seeds {LIKE_SEEDS}: {convention}, {steps} steps, {stat}", cell)
+
+
+OURS_SECONDS = [at(ours_like_file(row, seed, evaluation=False), "seconds") for row in OURS_CHASER for seed in LIKE_SEEDS]
 BOIDS_5_RATIOS = [ratio(seed, paper1(CONTEXT, "boids", 5)) for seed in like_seeds("boids", 5)]
 RESULTS_MD["## Table I like for like"] = [
     ("SwarmNet (Context) alone, on", [
@@ -644,9 +664,18 @@ RESULTS_MD["## Table I like for like"] = [
         ex.SCALES["hour"].episodes / ex.SCALES["small"].episodes,
         ratio(like("chaser-all-pairs", 5), like("chaser-chase", 5)), 5,
         ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
+    ("**Our variant's chaser.**", [ex.SCALES["hour"].test_episodes]),
+    ("| our variant | 5 steps |", [5, 40, 5, 40]),
+    *[(f"| {label} |", [ours_like(row, h, c, stat) for c in ("authors", "ours") for h in (5, 40)
+                        for stat in ("mean", "std")])
+      for label, row in (("Chaser, given the chase graph", "chaser-chase"), ("Chaser, given every agent pair", "chaser-all-pairs"))],
+    ("Knowing who chases whom lowers", [
+        *[figure for h in (5, 40) for figure in (ratio(ours_like("chaser-all-pairs", h), ours_like("chaser-chase", h)), h)],
+        *[ratio(like("chaser-all-pairs", h), like("chaser-chase", h)) for h in (5, 40)],
+        least("our variant's training seconds", OURS_SECONDS), most("our variant's training seconds", OURS_SECONDS)]),
     ("**What we do not know.**", [5, 8000, least("Boids' falls", BOIDS_SAME_WORK_FALLS),
                                   most("Boids' falls", BOIDS_SAME_WORK_FALLS),
-                                  len(ex.LIKE_ROWS) * len(LIKE_SEEDS)]),
+                                  (len(ex.LIKE_ROWS) - len(OURS_CHASER)) * len(LIKE_SEEDS)]),
 ]
 
 
@@ -1063,6 +1092,7 @@ WRONG = [
     ("docs/experiments.md", "took 2.8 and 2.4\ntimes longer", "took 2.8 and 2.2\ntimes longer"),
     ("README.md", "Table\nI in about 46 minutes", "Table\nI in about 45 minutes"),
     ("RESULTS.md", "from 48.0 to 1.18 per", "from 48.0 to 1.17 per"),
+    ("RESULTS.md", "| 0.0257 ± 0.00061 |", "| 0.0258 ± 0.00061 |"),
     ("docs/clone_swarms.md", "| 8,350 / 6,085 / 2,921 |", "| 8,350 / 6,085 / 2,922 |"),
     ("docs/clone_swarms.md", "(the clone\nwithin 3% of it", "(the clone\nwithin 4% of it"),
 ]
