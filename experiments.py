@@ -836,8 +836,8 @@ def like_report(plan, results):
                 like = variant == "authors" and convention == "authors" and row != "chaser-all-pairs"
                 paper_cells = reference[simulator] if like else {}
                 cells += [[f"{label}: {NAMES[method]}" if method != "swarmnet" else label]
-                          + [_cell(rows[key][method][convention][h], paper_cells.get(h) if method == "swarmnet" else None)
-                             for h in HORIZONS]
+                          + [_cell(rows[key][method][convention][h],
+                                   paper_cells.get(h) if method == "swarmnet" else None) for h in HORIZONS]
                           for method in ("swarmnet",) + (BASELINE_ROWS if row != "chaser-all-pairs" else ())]
             in_brackets = " (the paper's SwarmNet (Context) in brackets)" if variant == convention == "authors" else ""
             lines += table_lines(f"## {VARIANT_NAMES[variant]}, {plots.CONVENTION_NAMES[convention]}{in_brackets}",

@@ -109,7 +109,8 @@ OURS_CHASER = {"chaser-chase": "chaser-ours-chase", "chaser-all-pairs": "chaser-
 
 
 def ours_like_file(row, seed, evaluation=True):
-    """results/'s file (without .json) of our variant's `row` trained with `seed`: its evaluation or its training record."""
+    """results/'s file (without .json) of our variant's `row` trained with `seed`: its evaluation, or
+    its training record."""
     data = f"{OURS_CHASER[row]}-20000-seed0"
     model = f"work/hour/{data}__swarmnet__e2-1-1-2__seed{seed}"
     return f"{model}__on__{data}__steps5-40" if evaluation else model
@@ -124,7 +125,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for tag in CURRICULA for split in ("val", "test")) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
     for n, tag in SAME_WORK) + tuple(
-    f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser") for split in ("test", "val")) + tuple(
+    f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser")
+    for split in ("test", "val")) + tuple(
     ours_like_file(row, seed, evaluation) for row in OURS_CHASER for seed in LIKE_SEEDS
     for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
@@ -635,7 +637,8 @@ def ours_like(row, steps, convention="authors", stat="mean"):
     return Figure(f"our variant's {row} over seeds {LIKE_SEEDS}: {convention}, {steps} steps, {stat}", cell)
 
 
-OURS_SECONDS = [at(ours_like_file(row, seed, evaluation=False), "seconds") for row in OURS_CHASER for seed in LIKE_SEEDS]
+OURS_SECONDS = [at(ours_like_file(row, seed, evaluation=False), "seconds")
+                for row in OURS_CHASER for seed in LIKE_SEEDS]
 BOIDS_5_RATIOS = [ratio(seed, paper1(CONTEXT, "boids", 5)) for seed in like_seeds("boids", 5)]
 RESULTS_MD["## Table I like for like"] = [
     ("SwarmNet (Context) alone, on", [
@@ -668,9 +671,11 @@ RESULTS_MD["## Table I like for like"] = [
     ("| our variant | 5 steps |", [5, 40, 5, 40]),
     *[(f"| {label} |", [ours_like(row, h, c, stat) for c in ("authors", "ours") for h in (5, 40)
                         for stat in ("mean", "std")])
-      for label, row in (("Chaser, given the chase graph", "chaser-chase"), ("Chaser, given every agent pair", "chaser-all-pairs"))],
+      for label, row in (("Chaser, given the chase graph", "chaser-chase"),
+                         ("Chaser, given every agent pair", "chaser-all-pairs"))],
     ("Knowing who chases whom lowers", [
-        *[figure for h in (5, 40) for figure in (ratio(ours_like("chaser-all-pairs", h), ours_like("chaser-chase", h)), h)],
+        *[figure for h in (5, 40)
+          for figure in (ratio(ours_like("chaser-all-pairs", h), ours_like("chaser-chase", h)), h)],
         *[ratio(like("chaser-all-pairs", h), like("chaser-chase", h)) for h in (5, 40)],
         least("our variant's training seconds", OURS_SECONDS), most("our variant's training seconds", OURS_SECONDS)]),
     ("**What we do not know.**", [5, 8000, least("Boids' falls", BOIDS_SAME_WORK_FALLS),
@@ -734,8 +739,8 @@ RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
                                 ("Chaser, given the chase graph", "chaser", "chaser-chase"))],
     ("So with 16,000 training episodes", [
         ex.SCALES["hour"].episodes * 0.8, 5, hour_32000("boids", "test", 5), like("boids", 5), 40,
-        rise(like("boids", 40), hour_32000("boids", "test", 40)), fall(like("social", 5), hour_32000("social", "test", 5)),
-        fall(like("social", 40), hour_32000("social", "test", 40)), 5]),
+        rise(like("boids", 40), hour_32000("boids", "test", 40)),
+        *[fall(like("social", h), hour_32000("social", "test", h)) for h in (5, 40)], 5]),
 ]
 
 
@@ -750,7 +755,8 @@ def test_more_episodes_at_the_same_work_are_better_on_every_swarm_seed_and_horiz
     assert all(hour_32000("chaser", "test", h)(files) > like("chaser-chase", h)(files) for h in (5, 40))
     assert all(hour_32000("boids", "test", h)(files) > like("boids", h)(files) for h in (5, 40))
     assert hour_32000("boids", "test", 5)(files) - like("boids", 5)(files) < like("boids", 5, stat="std")(files)
-    assert all(hour_32000("social", split, h)(files) < like("social", h)(files) for split in ("test", "val") for h in (5, 40))
+    assert all(hour_32000("social", split, h)(files) < like("social", h)(files)
+               for split in ("test", "val") for h in (5, 40))
 
 
 def test_the_short_horizon_curriculum_is_better_where_results_md_says_so_and_only_there():
@@ -1272,7 +1278,8 @@ def sizes_row(metric):
 
 def radius_row(metric):
     return [clone_cell("recipe/radius", metric, "original")] + [
-        clone_cell(name, metric, table=run) for run in CLONE_RUNS for name in ("recipe/radius", "recipe/dagger_r4_radius")]
+        clone_cell(name, metric, table=run) for run in CLONE_RUNS
+        for name in ("recipe/radius", "recipe/dagger_r4_radius")]
 
 
 def radius_energy(name, run):
@@ -1292,7 +1299,29 @@ def size_change(name):
 
 
 CLONE, VELOCITY, DAGGER_R4 = "recipe/clone", "recipe/clone_velocity", "dagger/recipe_r4"
+SIZED, SIZED_R4, RADIUS, RADIUS_R4 = "recipe/sizes", "recipe/dagger_r4_sizes", "recipe/radius", "recipe/dagger_r4_radius"
 NEAREST = "breakdown.by_obstacle_approach"
+INSIDE = "breakdown.inside_obstacles"
+
+
+def imitation(name, row, column="energy", swarm=5):
+    """A cell of the two-sample test's table of results/robots/`name`.json."""
+    return clone_cell(name, row, column, swarm=swarm, table=TEST_TABLE)
+
+
+def radius(name, metric, r, column="clone"):
+    return clone_cell(name, metric, column, table=f"clone, radius {r}")
+
+
+def swarm_of(n, name, metric, column="clone"):
+    return clone_cell(name, metric, column, swarm=n)
+
+
+def abs_of(figure):
+    return Figure(f"|{figure.what}|", lambda files: abs(figure(files)))
+
+
+DAGGER_SOONER = [scaled(f, -1, "negated") for f in size_change(SIZED_R4)]
 DOCS_CLONE = {
     "## A Boids clone": [
         ("The one-hour model on our variant", [5000, 0, 500, recipe_eval("model", "horizons.5.ours.swarmnet"), 5,
@@ -1301,30 +1330,25 @@ DOCS_CLONE = {
         ("| metric (unit) |", [4]),
         *[(f"| {metric} (", clone_row(metric)) for metric in CLONE_METRICS],
         ("![the Boids clone", [100]),
-        ("([animated]", [100, clone_cell(CLONE, "time to goal"), clone_cell(CLONE, "time to goal", "original"),
-                         clone_cell(CLONE, "time to goal", "W1"), clone_cell(CLONE, "speed"),
-                         clone_cell(CLONE, "speed", "original"), percent(clone_cell(CLONE, "saturated")),
-                         percent(clone_cell(CLONE, "saturated", "original"))]),
+        ("([animated]", [100, *[clone_cell(CLONE, "time to goal", column) for column in ("clone", "original", "W1")],
+                         clone_cell(CLONE, "speed"), clone_cell(CLONE, "speed", "original"),
+                         *[percent(clone_cell(CLONE, "saturated", column)) for column in ("clone", "original")]]),
         ("* its robots are more in line", [
             *[clone_cell(CLONE, metric, column) for metric in ("polarisation", "turn rate", "nearest neighbour",
-                                                             "robot contacts", "contacts en route")
+                                                             "robot contacts", "contacts en route", "obstacle contacts")
               for column in ("clone", "original")],
-            clone_cell(CLONE, "obstacle contacts"), clone_cell(CLONE, "obstacle contacts", "original"),
             40, recipe_eval("model", f"{NEAREST}.0.swarmnet"), recipe_eval("model", f"{NEAREST}.3.swarmnet"), 40,
-            recipe_eval("model", "breakdown.inside_obstacles.predicted")]),
+            recipe_eval("model", f"{INSIDE}.predicted")]),
         ("After four rounds of DAgger", [
-            *[clone_cell(DAGGER_R4, "obstacle contacts", column) for column in ("clone", "original")],
-            3, *[clone_cell(f"{DAGGER_R4}_seed3", "obstacle contacts", column) for column in ("clone", "original")],
+            *[clone_cell(DAGGER_R4, "obstacle contacts", column) for column in ("clone", "original")], 3,
+            *[clone_cell(f"{DAGGER_R4}_seed3", "obstacle contacts", column) for column in ("clone", "original")],
             *[clone_cell(DAGGER_R4, metric, column) for metric in ("nearest neighbour", "robot contacts", "contacts en route")
               for column in ("clone", "original")],
-            clone_cell(DAGGER_R4, "time to goal"), clone_cell(DAGGER_R4, "polarisation"),
-            clone_cell(DAGGER_R4, "turn rate"), 40, recipe_eval("dagger_r4", "breakdown.inside_obstacles.predicted"),
-            recipe_eval("model", "breakdown.inside_obstacles.predicted"),
-            recipe_eval("dagger_r4", "horizons.5.ours.swarmnet"), 5, recipe_eval("dagger_r4", "horizons.40.ours.swarmnet"),
-            40, clone_cell(CLONE, "clone", "energy", table=TEST_TABLE), clone_cell(DAGGER_R4, "clone", "energy", table=TEST_TABLE),
-            clone_cell(CLONE, "the rules, other starts", "energy", table=TEST_TABLE),
-            (clone_cell(CLONE, "clone", "p-value", table=TEST_TABLE), clone_cell(DAGGER_R4, "clone", "p-value", table=TEST_TABLE)),
-            999]),
+            *[clone_cell(DAGGER_R4, metric) for metric in ("time to goal", "polarisation", "turn rate")],
+            40, recipe_eval("dagger_r4", f"{INSIDE}.predicted"), recipe_eval("model", f"{INSIDE}.predicted"),
+            *[figure for h in (5, 40) for figure in (recipe_eval("dagger_r4", f"horizons.{h}.ours.swarmnet"), h)],
+            imitation(CLONE, "clone"), imitation(DAGGER_R4, "clone"), imitation(CLONE, "the rules, other starts"),
+            (imitation(CLONE, "clone", "p-value"), imitation(DAGGER_R4, "clone", "p-value")), 999]),
         ("`--command velocity` does about as well", [clone_cell(VELOCITY, "obstacle contacts"),
                                                      percent(clone_cell(VELOCITY, "saturated"))]),
     ],
@@ -1333,49 +1357,36 @@ DOCS_CLONE = {
         ("| metric: clone / after DAgger / original |", list(ROBOT_SIZES)),
         *[(f"| {metric} |", sizes_row(metric)) for metric in CLONE_METRICS],
         ("At every size both clones", [
-            most("the clone's time off the original's", [Figure(f.what, lambda files, f=f: abs(f(files)))
-                                                         for f in size_change("recipe/sizes")]),
-            least("DAgger's time before the original's", [scaled(f, -1, "negated") for f in size_change("recipe/dagger_r4_sizes")]),
-            most("DAgger's time before the original's", [scaled(f, -1, "negated") for f in size_change("recipe/dagger_r4_sizes")]),
-            size_ratios("robot contacts", "recipe/sizes")[0], 3, size_ratios("robot contacts", "recipe/sizes")[-1], 20,
-            clone_cell("recipe/sizes", "polarisation", swarm=20), clone_cell("recipe/sizes", "polarisation", "original", swarm=20),
-            20, clone_cell("recipe/sizes", "obstacle contacts", swarm=3), clone_cell("recipe/sizes", "obstacle contacts", swarm=20),
-            clone_cell("recipe/sizes", "obstacle contacts", "original", swarm=3),
-            clone_cell("recipe/sizes", "obstacle contacts", "original", swarm=20),
-            clone_cell("recipe/dagger_r4_sizes", "obstacle contacts", swarm=3),
-            clone_cell("recipe/dagger_r4_sizes", "obstacle contacts", swarm=20),
-            most("DAgger's obstacle contacts over the original's", size_ratios("obstacle contacts", "recipe/dagger_r4_sizes")),
-            size_ratios("robot contacts", "recipe/dagger_r4_sizes")[0], 3,
-            size_ratios("robot contacts", "recipe/dagger_r4_sizes")[-1], 20,
-            clone_cell("recipe/dagger_r4_sizes", "polarisation", swarm=20),
-            clone_cell("recipe/sizes", "polarisation", "original", swarm=20), 20]),
+            most("the clone's time off the original's", [abs_of(f) for f in size_change(SIZED)]),
+            least("DAgger's time before the original's", DAGGER_SOONER),
+            most("DAgger's time before the original's", DAGGER_SOONER),
+            size_ratios("robot contacts", SIZED)[0], 3, size_ratios("robot contacts", SIZED)[-1], 20,
+            swarm_of(20, SIZED, "polarisation"), swarm_of(20, SIZED, "polarisation", "original"), 20,
+            *[swarm_of(n, SIZED, "obstacle contacts", column) for column in ("clone", "original") for n in (3, 20)],
+            *[swarm_of(n, SIZED_R4, "obstacle contacts") for n in (3, 20)],
+            most("DAgger's obstacle contacts over the original's", size_ratios("obstacle contacts", SIZED_R4)),
+            size_ratios("robot contacts", SIZED_R4)[0], 3, size_ratios("robot contacts", SIZED_R4)[-1], 20,
+            swarm_of(20, SIZED_R4, "polarisation"), swarm_of(20, SIZED, "polarisation", "original"), 20]),
     ],
     "## Decentralised, as the sensing radius shrinks": [
         ("| metric: clone / after DAgger |", list(RADII)),
         *[(f"| {metric} |", radius_row(metric)) for metric in CLONE_METRICS],
         ("Seeing only its neighbourhood", [
-            5, 12.5, scaled(clone_cell("recipe/radius", "goal reached", table="clone, radius 5"), 100, "of 100"), 100,
-            5, clone_cell("recipe/radius", "time to goal", table="clone, radius 5"),
-            clone_cell("recipe/dagger_r4_radius", "time to goal", table="clone, radius 5"),
-            clone_cell("recipe/radius", "time to goal", "original"), 20,
+            5, 12.5, scaled(radius(RADIUS, "goal reached", 5), 100, "of 100"), 100, 5,
+            radius(RADIUS, "time to goal", 5), radius(RADIUS_R4, "time to goal", 5),
+            clone_cell(RADIUS, "time to goal", "original"), 20,
             *[figure for metric in ("robot contacts", "polarisation", "nearest neighbour", "turn rate") for figure in (
-                clone_cell("recipe/radius", metric), clone_cell("recipe/radius", metric, table="clone, radius 5"),
-                clone_cell("recipe/radius", metric, "original"))],
-            clone_cell("recipe/radius", "obstacle contacts", table="clone, radius 20"), 20,
-            clone_cell("recipe/radius", "obstacle contacts"),
-            clone_cell("recipe/radius", "obstacle contacts", table="clone, radius 10"), 10,
-            clone_cell("recipe/radius", "obstacle contacts", table="clone, radius 5"), 5,
-            percent(clone_cell("recipe/radius", "saturated", table="clone, radius 5")),
-            percent(clone_cell("recipe/radius", "saturated")),
-            *[figure for r in (20, 10, 5) for figure in (
-                clone_cell("recipe/dagger_r4_radius", "obstacle contacts", table=f"clone, radius {r}"), r)],
-            clone_cell("recipe/dagger_r4_radius", "obstacle contacts"), 20, 80]),
+                clone_cell(RADIUS, metric), radius(RADIUS, metric, 5), clone_cell(RADIUS, metric, "original"))],
+            radius(RADIUS, "obstacle contacts", 20), 20, clone_cell(RADIUS, "obstacle contacts"),
+            radius(RADIUS, "obstacle contacts", 10), 10, radius(RADIUS, "obstacle contacts", 5), 5,
+            percent(radius(RADIUS, "saturated", 5)), percent(clone_cell(RADIUS, "saturated")),
+            *[figure for r in (20, 10, 5) for figure in (radius(RADIUS_R4, "obstacle contacts", r), r)],
+            clone_cell(RADIUS_R4, "obstacle contacts"), 20, 80]),
         ("The [two-sample test]", [
-            tuple(clone_cell(name, run, "p-value", table=TEST_TABLE) for name in ("recipe/radius", "recipe/dagger_r4_radius")
-                  for run in CLONE_RUNS),
-            *[radius_energy("recipe/radius", run) for run in ("clone", "clone, radius 10")], 10,
-            radius_energy("recipe/radius", "clone, radius 5"), 5, radius_energy("recipe/dagger_r4_radius", "clone"),
-            radius_energy("recipe/dagger_r4_radius", "clone, radius 20"), 20, tuple(radius_energy("recipe/dagger_r4_radius", f"clone, radius {r}") for r in (10, 5)), 10, 5]),
+            tuple(imitation(name, run, "p-value") for name in (RADIUS, RADIUS_R4) for run in CLONE_RUNS),
+            imitation(RADIUS, "clone"), imitation(RADIUS, "clone, radius 10"), 10, imitation(RADIUS, "clone, radius 5"), 5,
+            imitation(RADIUS_R4, "clone"), imitation(RADIUS_R4, "clone, radius 20"), 20,
+            tuple(imitation(RADIUS_R4, f"clone, radius {r}") for r in (10, 5)), 10, 5]),
     ],
 }
 
@@ -1389,33 +1400,31 @@ def test_every_number_of_the_boids_clone_in_docs_clone_swarms_is_its_files_figur
 def test_the_boids_clone_page_says_in_words_what_its_files_hold():
     """docs/clone_swarms.md: the clone brushes the obstacle six times as often as the original and
     has nearly twice its contacts, the truth is never inside the obstacle; after DAgger it brushes
-    it less than the original, with the smaller W1 on seven of ten metrics and its turn rate
-    as before; at every size DAgger
-    lowers the obstacle contacts and both clones reach every goal; decentralised, no clone is later
-    than the original, and the obstacle contacts fall to radius 20 and then rise, at the wheels'
-    limit three times as often at radius 5; the clone is least told apart at radius 10, DAgger's
-    centralised."""
+    it less than the original, with the smaller W1 on seven of ten metrics and its turn rate as
+    before; at every size DAgger lowers the obstacle contacts and both clones reach every goal;
+    decentralised, no clone is later than the original, and the obstacle contacts fall to radius 20
+    and then rise, at the wheels' limit three times as often at radius 5; the clone is least told
+    apart at radius 10, DAgger's centralised."""
     files = results_files()
-    cell = lambda name, metric, column="clone", **where: clone_cell(name, metric, column, **where)(files)
-    assert 5.5 < cell(CLONE, "obstacle contacts") / cell(CLONE, "obstacle contacts", "original") < 6.5
-    assert 1.8 < cell(CLONE, "robot contacts") / cell(CLONE, "robot contacts", "original") < 2
-    assert recipe_eval("model", "breakdown.inside_obstacles.truth")(files) == 0
-    assert cell(DAGGER_R4, "obstacle contacts") < cell(DAGGER_R4, "obstacle contacts", "original")
-    assert sum(cell(DAGGER_R4, m, "W1") < cell(CLONE, m, "W1") for m in CLONE_METRICS) == 7
-    assert abs(cell(DAGGER_R4, "turn rate") / cell(CLONE, "turn rate") - 1) < 0.05       # turns as little as before
-    assert cell(VELOCITY, "obstacle contacts") > cell(CLONE, "obstacle contacts")
-    assert cell(VELOCITY, "saturated") > cell(CLONE, "saturated")
+    cell = lambda figure: figure(files)
+    over_original = lambda metric: cell(ratio(clone_cell(CLONE, metric), clone_cell(CLONE, metric, "original")))
+    assert 5.5 < over_original("obstacle contacts") < 6.5 and 1.8 < over_original("robot contacts") < 2
+    assert cell(recipe_eval("model", f"{INSIDE}.truth")) == 0
+    assert cell(clone_cell(DAGGER_R4, "obstacle contacts")) < cell(clone_cell(DAGGER_R4, "obstacle contacts", "original"))
+    assert sum(cell(clone_cell(DAGGER_R4, m, "W1")) < cell(clone_cell(CLONE, m, "W1")) for m in CLONE_METRICS) == 7
+    assert abs(cell(ratio(clone_cell(DAGGER_R4, "turn rate"), clone_cell(CLONE, "turn rate"))) - 1) < 0.05
+    for metric in ("obstacle contacts", "saturated"):
+        assert cell(clone_cell(VELOCITY, metric)) > cell(clone_cell(CLONE, metric))
     for n in ROBOT_SIZES:
-        assert all(cell(name, "goal reached", swarm=n) == 1 for name in ("recipe/sizes", "recipe/dagger_r4_sizes"))
-        assert cell("recipe/dagger_r4_sizes", "obstacle contacts", swarm=n) < cell("recipe/sizes", "obstacle contacts", swarm=n)
-        assert cell("recipe/dagger_r4_sizes", "polarisation", swarm=n) > cell("recipe/sizes", "polarisation", "original", swarm=n)
-    for name in ("recipe/radius", "recipe/dagger_r4_radius"):
-        at_radius = lambda metric, r: cell(name, metric, table=f"clone, radius {r}")
-        assert all(at_radius("time to goal", r) <= cell(name, "time to goal", "original") for r in RADII)
-        assert at_radius("obstacle contacts", 20) < cell(name, "obstacle contacts") < at_radius("obstacle contacts", 10)
-        assert at_radius("obstacle contacts", 10) < at_radius("obstacle contacts", 5)
-    assert 2.5 < cell("recipe/radius", "saturated", table="clone, radius 5") / cell("recipe/radius", "saturated") < 3.5
-    energies = {name: [cell(name, run, "energy", table=TEST_TABLE) for run in CLONE_RUNS]
-                for name in ("recipe/radius", "recipe/dagger_r4_radius")}
-    assert min(energies["recipe/radius"]) == energies["recipe/radius"][-2] < energies["recipe/radius"][0]   # radius 10
-    assert energies["recipe/dagger_r4_radius"][0] == min(energies["recipe/dagger_r4_radius"])           # centralised
+        assert cell(swarm_of(n, SIZED, "goal reached")) == cell(swarm_of(n, SIZED_R4, "goal reached")) == 1
+        assert cell(swarm_of(n, SIZED_R4, "obstacle contacts")) < cell(swarm_of(n, SIZED, "obstacle contacts"))
+        assert cell(swarm_of(n, SIZED_R4, "polarisation")) > cell(swarm_of(n, SIZED, "polarisation", "original"))
+    for name in (RADIUS, RADIUS_R4):
+        contacts = lambda r: cell(radius(name, "obstacle contacts", r))
+        original_time = cell(clone_cell(name, "time to goal", "original"))
+        assert all(cell(radius(name, "time to goal", r)) <= original_time for r in RADII)
+        assert contacts(20) < cell(clone_cell(name, "obstacle contacts")) < contacts(10) < contacts(5)
+    assert 2.5 < cell(ratio(radius(RADIUS, "saturated", 5), clone_cell(RADIUS, "saturated"))) < 3.5
+    energies = {name: [cell(imitation(name, run)) for run in CLONE_RUNS] for name in (RADIUS, RADIUS_R4)}
+    assert min(energies[RADIUS]) == energies[RADIUS][-2] < energies[RADIUS][0]            # radius 10
+    assert energies[RADIUS_R4][0] == min(energies[RADIUS_R4])                            # centralised

@@ -414,7 +414,8 @@ def test_the_energy_test_in_parts_of_a_few_rows_is_the_test_in_one_part():
     whole = robots.energy_test(blocks, labels, np.random.default_rng(3), 99, rows=42)
     parts = robots.energy_test(blocks, labels, np.random.default_rng(3), 99, rows=5)
     assert parts[0] == pytest.approx(whole[0], rel=1e-12) and parts[1] == whole[1]
-    assert robots.energy_test(blocks, labels, np.random.default_rng(3), 99, rows=1)[0] == pytest.approx(whole[0], rel=1e-12)
+    one_row = robots.energy_test(blocks, labels, np.random.default_rng(3), 99, rows=1)
+    assert one_row[0] == pytest.approx(whole[0], rel=1e-12)
 
 
 def test_permuting_whole_blocks_does_not_take_alike_windows_of_one_episode_for_a_difference():
