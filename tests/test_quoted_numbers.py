@@ -1258,10 +1258,6 @@ def recipe_eval(model, path):
     return at(f"robots/recipe/{model}_eval", path)
 
 
-def percent(figure):
-    return scaled(figure, 100, "in per cent")
-
-
 def clone_row(metric):
     """The Boids clone table's row: the original, then clone and W1 of the clone, of `--command
     velocity` and of DAgger's fourth round (the unit 0 to 1 of polarisation is written in the row)."""
@@ -1282,20 +1278,17 @@ def radius_row(metric):
         for name in ("recipe/radius", "recipe/dagger_r4_radius")]
 
 
-def radius_energy(name, run):
-    return clone_cell(name, run, "energy", table=TEST_TABLE)
-
-
 def size_ratios(metric, name, column="clone"):
     """`metric` of `name`'s clones over the original's, at each swarm size."""
     return [ratio(clone_cell(name, metric, column, swarm=n), clone_cell("recipe/sizes", metric, "original", swarm=n))
             for n in ROBOT_SIZES]
 
 
-def size_change(name):
-    """Per cent by which `name`'s clones' time to goal is off the original's, at each size."""
-    return [scaled(Figure(f"{r.what} - 1", lambda files, r=r: r(files) - 1), 100, "in per cent")
-            for r in size_ratios("time to goal", name)]
+def size_change(name, change=rise):
+    """Per cent by which `name`'s clones' time to goal is above the original's (or below it, with
+    `change=fall`), at each size."""
+    return [change(swarm_of(n, SIZED, "time to goal", "original"), swarm_of(n, name, "time to goal"))
+            for n in ROBOT_SIZES]
 
 
 CLONE, VELOCITY, DAGGER_R4 = "recipe/clone", "recipe/clone_velocity", "dagger/recipe_r4"
@@ -1321,7 +1314,7 @@ def abs_of(figure):
     return Figure(f"|{figure.what}|", lambda files: abs(figure(files)))
 
 
-DAGGER_SOONER = [scaled(f, -1, "negated") for f in size_change(SIZED_R4)]
+DAGGER_SOONER = size_change(SIZED_R4, fall)
 DOCS_CLONE = {
     "## A Boids clone": [
         ("The one-hour model on our variant", [5000, 0, 500, recipe_eval("model", "horizons.5.ours.swarmnet"), 5,
@@ -1332,7 +1325,7 @@ DOCS_CLONE = {
         ("![the Boids clone", [100]),
         ("([animated]", [100, *[clone_cell(CLONE, "time to goal", column) for column in ("clone", "original", "W1")],
                          clone_cell(CLONE, "speed"), clone_cell(CLONE, "speed", "original"),
-                         *[percent(clone_cell(CLONE, "saturated", column)) for column in ("clone", "original")]]),
+                         *[per(clone_cell(CLONE, "saturated", column), 100) for column in ("clone", "original")]]),
         ("* its robots are more in line", [
             *[clone_cell(CLONE, metric, column) for metric in ("polarisation", "turn rate", "nearest neighbour",
                                                              "robot contacts", "contacts en route", "obstacle contacts")
@@ -1350,7 +1343,7 @@ DOCS_CLONE = {
             imitation(CLONE, "clone"), imitation(DAGGER_R4, "clone"), imitation(CLONE, "the rules, other starts"),
             (imitation(CLONE, "clone", "p-value"), imitation(DAGGER_R4, "clone", "p-value")), 999]),
         ("`--command velocity` does about as well", [clone_cell(VELOCITY, "obstacle contacts"),
-                                                     percent(clone_cell(VELOCITY, "saturated"))]),
+                                                     per(clone_cell(VELOCITY, "saturated"), 100)]),
     ],
     "## Other swarm sizes": [
         ("The same two models, trained on 5 agents", [5, 3, 10, 20, 100]),
@@ -1379,7 +1372,7 @@ DOCS_CLONE = {
                 clone_cell(RADIUS, metric), radius(RADIUS, metric, 5), clone_cell(RADIUS, metric, "original"))],
             radius(RADIUS, "obstacle contacts", 20), 20, clone_cell(RADIUS, "obstacle contacts"),
             radius(RADIUS, "obstacle contacts", 10), 10, radius(RADIUS, "obstacle contacts", 5), 5,
-            percent(radius(RADIUS, "saturated", 5)), percent(clone_cell(RADIUS, "saturated")),
+            per(radius(RADIUS, "saturated", 5), 100), per(clone_cell(RADIUS, "saturated"), 100),
             *[figure for r in (20, 10, 5) for figure in (radius(RADIUS_R4, "obstacle contacts", r), r)],
             clone_cell(RADIUS_R4, "obstacle contacts"), 20, 80]),
         ("The [two-sample test]", [
