@@ -502,6 +502,11 @@ RESULTS_MD = {
             paper1(CONTEXT, "social", 5), paper1(CONTEXT, "social", 40), 4,
             per(at("helbing", "walls.mean"), 1e9), per(at("helbing", "walls.p99.9"), 1e6), 99.9,
             at("helbing", "walls.agent_steps"), 1]),
+        ("**The metric's b.**", [
+            5, *[like(row, 5, c) for row in ("social", "boids") for c in ("authors", "ours")],
+            *[ratio(like(row, 5, "ours"), like(row, 5)) for row in ("social", "boids")],
+            40, 60 - 7 - 40 + 1,                                   # windows of 7 states + 40 in 60-step episodes
+            *[ratio(like(row, 40, "ours"), like(row, 40)) for row in ("social", "boids")]]),
     ],
     "## Table II:": [
         ("1,000 episodes of the authors' Boids", [
