@@ -7,8 +7,8 @@ results/*.json, to the digits shown (the README's demo block is checked in test_
   cent, a sum of training times), a figure of the paper (paper.py), or a parameter of the run
   written as a plain number;
 * the running times and ratios the README and docs/experiments.md quote beside them (QUOTED_ELSEWHERE);
-* docs/clone_swarms.md's Boids clone, its sizes and its sensing radii, number by number as
-  RESULTS.md's (DOCS_CLONE);
+* docs/clone_swarms.md's Boids clone, its sizes and its sensing radii, and its chaser clones,
+  number by number as RESULTS.md's (DOCS_CLONE);
 * and what RESULTS.md says in words (which model is best, what never hurts, what falls) holds in
   the files, seed by seed.
 """
@@ -130,7 +130,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     ours_like_file(row, seed, evaluation) for row in OURS_CHASER for seed in LIKE_SEEDS
     for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
-                                         "dagger_r4_radius", "model_eval", "dagger_r4_eval"))
+                                         "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
+    f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -1106,6 +1107,8 @@ WRONG = [
     ("RESULTS.md", "| 0.0257 ± 0.00061 |", "| 0.0258 ± 0.00061 |"),
     ("docs/clone_swarms.md", "| 8,350 / 6,085 / 2,921 |", "| 8,350 / 6,085 / 2,922 |"),
     ("docs/clone_swarms.md", "(the clone\nwithin 3% of it", "(the clone\nwithin 4% of it"),
+    ("docs/clone_swarms.md", "| 6.55 | 9.35 | 3.40 |", "| 6.55 | 9.36 | 3.40 |"),
+    ("docs/clone_swarms.md", "are within 4.4% of the", "are within 5% of the"),
 ]
 
 
@@ -1389,10 +1392,75 @@ DOCS_CLONE = {
 }
 
 
+CHASER_METRICS = ("robot contacts", "polarisation", "nearest neighbour", "speed", "turn rate", "saturated")
+CHASER_CLONE, CHASE_GRAPH, EVERY_PAIR = "chaser/clone", "chaser/chase_graph", "chaser/every_pair"
+
+
+def chaser_row(metric, runs):
+    """A chaser clone table's row: the original, then the clone and its W1 of each run."""
+    return [0, 1] * (metric == "polarisation") + [clone_cell(runs[0], metric, "original")] + [
+        clone_cell(name, metric, column) for name in runs for column in ("clone", "W1")]
+
+
+def chaser_change(metric, runs=(CHASE_GRAPH,)):
+    """Per cent by which the chase-graph clone's mean of `metric` is off the original's, unsigned."""
+    return [abs_of(rise(clone_cell(name, metric, "original"), clone_cell(name, metric))) for name in runs]
+
+
+DOCS_CLONE["## A chaser clone"] = [
+    ("Our chaser variant", [20, 1000]),
+    ("| metric (5 robots) |", [5]),
+    *[(f"| {metric} (", chaser_row(metric, (CHASER_CLONE,))) for metric in CHASER_METRICS],
+    ("![the chaser clone", [100]),
+    ("Both swarms settle", [
+        per(clone_cell(CHASER_CLONE, "saturated", "original"), 100), clone_cell(CHASER_CLONE, "speed", "original"),
+        clone_cell(CHASER_CLONE, "speed"), per(clone_cell(CHASER_CLONE, "saturated"), 100),
+        *[clone_cell(CHASER_CLONE, metric, column) for metric in ("nearest neighbour", "robot contacts")
+          for column in ("clone", "original")],
+        imitation(CHASER_CLONE, "clone"), imitation(CHASER_CLONE, "clone", "p-value"), 20,
+        imitation(CHASER_CLONE, "the rules, other starts"), imitation(CHASER_CLONE, "the rules, other starts", "p-value"),
+        at("robots/chaser/model_eval", "episodes"),
+        *[figure for h in (5, 40) for figure in (at("robots/chaser/model_eval", f"horizons.{h}.ours.swarmnet"), h)],
+        *[at("robots/chaser/model_eval", f"horizons.{h}.ours.copy_last") for h in (5, 40)], 40]),
+    ("**Given the chase graph.**", [0, 20]),
+    ("| metric (5 robots) |", [5]),
+    *[(f"| {metric} (", chaser_row(metric, (CHASE_GRAPH, EVERY_PAIR))) for metric in CHASER_METRICS],
+    ("Knowing who chases whom", [
+        most("the chase-graph clone's four means off the original's",
+             [f for m in ("polarisation", "nearest neighbour", "speed", "turn rate") for f in chaser_change(m)]),
+        rise(clone_cell(CHASE_GRAPH, "robot contacts", "original"), clone_cell(CHASE_GRAPH, "robot contacts")),
+        fall(clone_cell(CHASE_GRAPH, "saturated", "original"), clone_cell(CHASE_GRAPH, "saturated")),
+        rise(clone_cell(EVERY_PAIR, "nearest neighbour", "original"), clone_cell(EVERY_PAIR, "nearest neighbour")),
+        fall(clone_cell(EVERY_PAIR, "turn rate", "original"), clone_cell(EVERY_PAIR, "turn rate")),
+        imitation(CHASE_GRAPH, "clone"), imitation(CHASE_GRAPH, "clone", "p-value"),
+        imitation(EVERY_PAIR, "clone"), imitation(EVERY_PAIR, "clone", "p-value"),
+        imitation(EVERY_PAIR, "the rules, other starts"), imitation(EVERY_PAIR, "the rules, other starts", "p-value")]),
+]
+
+
 @pytest.mark.parametrize("heading", DOCS_CLONE)
-def test_every_number_of_the_boids_clone_in_docs_clone_swarms_is_its_files_figure(heading):
+def test_every_number_of_the_clones_in_docs_clone_swarms_is_its_files_figure(heading):
     failures = results_md_failures(read("docs/clone_swarms.md"), heading, DOCS_CLONE, "docs/clone_swarms.md")
     assert not failures, "\n".join(failures)
+
+
+def test_the_chaser_clone_page_says_in_words_what_its_files_hold():
+    """docs/clone_swarms.md: our chaser's clone is slower than the original, less saturated, on a
+    tighter ring with more contacts, told apart by the energy test; given the chase graph, the
+    clone has the smaller W1 on every metric but the saturated share and is not told apart (p above
+    0.05); given every pair, it has about a third of the contacts and is told apart less than the
+    rules from other starts."""
+    files = results_files()
+    cell = lambda figure: figure(files)
+    for metric, lower in (("speed", True), ("saturated", True), ("nearest neighbour", True), ("robot contacts", False)):
+        assert (cell(clone_cell(CHASER_CLONE, metric)) < cell(clone_cell(CHASER_CLONE, metric, "original"))) == lower
+    assert cell(imitation(CHASER_CLONE, "clone", "p-value")) < 0.05
+    smaller = [m for m in CHASER_METRICS if cell(clone_cell(CHASE_GRAPH, m, "W1")) < cell(clone_cell(EVERY_PAIR, m, "W1"))]
+    assert smaller == [m for m in CHASER_METRICS if m != "saturated"]
+    assert cell(imitation(CHASE_GRAPH, "clone", "p-value")) > 0.05
+    third = cell(ratio(clone_cell(EVERY_PAIR, "robot contacts"), clone_cell(EVERY_PAIR, "robot contacts", "original")))
+    assert 0.3 < third < 0.4
+    assert cell(imitation(EVERY_PAIR, "clone")) < cell(imitation(EVERY_PAIR, "the rules, other starts"))
 
 
 def test_the_boids_clone_page_says_in_words_what_its_files_hold():
