@@ -96,6 +96,7 @@ MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 
 # The curriculum comparison's trainings (swarm, seed) and curricula (epochs at horizons 1, 3, 5, 10).
 CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
 CURRICULA = ("2-1-1-2", "4-2-2-1")
+ANNEALED = ("boids", "social", "chaser")     # e2-1-1-1-1: the last 10-step epoch at a quarter of the rate
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
 # DAgger on the one-hour model: its rounds r1-r4 and their controls c1-c4.
 RECIPE_DAGGER = ("r0", "c1", "r1", "c2", "r2", "c3", "r3", "c4", "r4")
@@ -123,6 +124,7 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"robots/dagger/{model}" for model in DAGGER_SEED3) + tuple(
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
     for tag in CURRICULA for split in ("val", "test")) + tuple(
+    f"curriculum/{swarm}_e2-1-1-1-1_seed0_val" for swarm in ANNEALED) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
     for n, tag in SAME_WORK) + tuple(
     f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser")
@@ -714,6 +716,12 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
         fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "4-2-2-1", 0, "val", 5)), 5, 0,
         rise(curric("boids", "2-1-1-2", 1, "val", 5), curric("boids", "4-2-2-1", 1, "val", 5)), 1,
         5, 50000, ex.SCALES["hour"].episodes * 0.8, 1000, ex.SCALES["hour"].episodes * 0.8]),
+    ("**A gentler last epoch.**", [10, 0]),
+    ("It scores", [
+        *[curric(swarm, "2-1-1-1-1", 0, "val", h) for swarm in ANNEALED for h in (5, 40)],
+        *[curric(swarm, "2-1-1-2", 0, "val", h) for swarm in ANNEALED for h in (5, 40)],
+        *[rise(curric(swarm, "2-1-1-2", 0, "val", 5), curric(swarm, "2-1-1-1-1", 0, "val", 5)) for swarm in ANNEALED],
+        5, fall(curric("chaser", "2-1-1-2", 0, "val", 40), curric("chaser", "2-1-1-1-1", 0, "val", 40)), 40]),
 ]
 
 
