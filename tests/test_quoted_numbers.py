@@ -97,6 +97,7 @@ MIXED = [(how, N, K) for how in ("augment", "replace") for N, K in ((5, 1), (5, 
 CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
 CURRICULA = ("2-1-1-2", "4-2-2-1")
 ANNEALED = ("boids", "social", "chaser")     # e2-1-1-1-1: the last 10-step epoch at a quarter of the rate
+LAST_STAGE = ("2-1-1-2", "2-1-1-1-1", "2-1-1-2_lr5e-4")   # ... and the 10-step stage at 5e-4
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
 # DAgger on the one-hour model: its rounds r1-r4 and their controls c1-c4.
 RECIPE_DAGGER = ("r0", "c1", "r1", "c2", "r2", "c3", "r3", "c4", "r4")
@@ -124,7 +125,7 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"robots/dagger/{model}" for model in DAGGER_SEED3) + tuple(
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
     for tag in CURRICULA for split in ("val", "test")) + tuple(
-    f"curriculum/{swarm}_e2-1-1-1-1_seed0_val" for swarm in ANNEALED) + tuple(
+    f"curriculum/{swarm}_e{tag}_seed0_val" for swarm in ANNEALED for tag in LAST_STAGE[1:]) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
     for n, tag in SAME_WORK) + tuple(
     f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser")
@@ -716,12 +717,19 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
         fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "4-2-2-1", 0, "val", 5)), 5, 0,
         rise(curric("boids", "2-1-1-2", 1, "val", 5), curric("boids", "4-2-2-1", 1, "val", 5)), 1,
         5, 50000, ex.SCALES["hour"].episodes * 0.8, 1000, ex.SCALES["hour"].episodes * 0.8]),
-    ("**A gentler last epoch.**", [10, 0]),
-    ("It scores", [
-        *[curric(swarm, "2-1-1-1-1", 0, "val", h) for swarm in ANNEALED for h in (5, 40)],
-        *[curric(swarm, "2-1-1-2", 0, "val", h) for swarm in ANNEALED for h in (5, 40)],
-        *[rise(curric(swarm, "2-1-1-2", 0, "val", 5), curric(swarm, "2-1-1-1-1", 0, "val", 5)) for swarm in ANNEALED],
-        5, fall(curric("chaser", "2-1-1-2", 0, "val", 40), curric("chaser", "2-1-1-1-1", 0, "val", 40)), 40]),
+    ("**The last stage's learning rate.**", [10, 10, 5, 0]),
+    ("| swarm, 5 / 40 steps |", [5, 40, 10]),
+    *[(f"| {label} |", [curric(swarm, tag, 0, "val", h) for tag in LAST_STAGE for h in (5, 40)])
+      for label, swarm in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser"))],
+    ("A gentler last epoch", [
+        *[rise(curric(swarm, "2-1-1-2", 0, "val", 5), curric(swarm, "2-1-1-1-1", 0, "val", 5)) for swarm in ANNEALED], 5,
+        10, 5, *[fall(curric(swarm, "2-1-1-2", 0, "val", 5), curric(swarm, "2-1-1-2_lr5e-4", 0, "val", 5))
+                 for swarm in ("boids", "social")],
+        rise(curric("chaser", "2-1-1-2", 0, "val", 5), curric("chaser", "2-1-1-2_lr5e-4", 0, "val", 5)),
+        fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "2-1-1-2_lr5e-4", 0, "val", 5)),
+        Figure("Boids' hour-scale 5-step cell lowered as on validation, over the paper's", lambda files: (
+            like("boids", 5)(files) * curric("boids", "2-1-1-2_lr5e-4", 0, "val", 5)(files)
+            / curric("boids", "2-1-1-2", 0, "val", 5)(files) / paper1(CONTEXT, "boids", 5)(files)))]),
 ]
 
 
