@@ -127,10 +127,15 @@ def make_data(out, simulator, variant, episodes, seed, agents=5, graph="all", dt
 def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes=(), init=None, max_minutes=None,
                 log=print):
     """A checkpoint of baselines' `arch` (or `init` fine-tuned) trained on the files `data` with the
-    Config fields `changes`; an unfinished checkpoint at `out` is resumed, a damaged one trained
-    afresh, and `max_minutes` stops the training cleanly, resumable."""
+    Config fields `changes`; a finished checkpoint at `out` is kept (a plan's command run twice
+    trains once), an unfinished one resumed, a damaged one trained afresh, and `max_minutes` stops
+    the training cleanly, resumable."""
+    finished = _finished(out) if os.path.exists(out) else "absent"
+    if finished is True:
+        log(f"  {out} is trained already: kept")
+        training_record(out, arch, init)
+        return sn.load_checkpoint(out, bl.KINDS)
     files = [ep.load(path) for path in data]
-    finished = _finished(out) if os.path.exists(out) else True
     if finished is False:
         log(f"  resuming {out}")
         model = sn.resume(out, files, max_minutes, log, bl.KINDS)

@@ -393,6 +393,25 @@ def test_an_interrupted_training_is_resumed_to_its_end(tmp_path):
     assert any("resuming" in line for line in logs) and ex._finished(train.out) is True
 
 
+def test_a_plan_command_run_again_keeps_its_finished_training(tmp_path):
+    """A scheduler that runs a plan's training command twice (a retried job) trains once: the
+    second run keeps the checkpoint and its record, byte for byte, and says so."""
+    scale = ex.SCALES["tiny"]
+    data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
+    ex.run_step(data, log=quiet)
+    train = ex.train_step(str(tmp_path), "swarmnet", data.out, scale.episodes, 0, scale)
+    ex.train_model(train.out, **train.args, log=quiet)
+    record = os.path.splitext(train.out)[0] + ".json"
+    with open(train.out, "rb") as f, open(record, "rb") as g:
+        trained = f.read(), g.read()
+    logs = []
+    model = ex.train_model(train.out, **train.args, log=logs.append)
+    with open(train.out, "rb") as f, open(record, "rb") as g:
+        assert (f.read(), g.read()) == trained
+    assert logs == [f"  {train.out} is trained already: kept"]
+    assert model.info["history"] == sn.load_checkpoint(train.out).info["history"]
+
+
 def test_a_damaged_checkpoint_is_trained_afresh(tmp_path):
     scale = ex.SCALES["tiny"]
     data = ex.data_step(str(tmp_path), "boids", "authors", scale.episodes, 0)
