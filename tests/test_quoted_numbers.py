@@ -1462,7 +1462,8 @@ def test_every_number_of_the_clones_in_docs_clone_swarms_is_its_files_figure(hea
 
 def test_the_chaser_clone_page_says_in_words_what_its_files_hold():
     """docs/clone_swarms.md: our chaser's clone is slower than the original, less saturated, on a
-    tighter ring with more contacts, told apart by the energy test; given the chase graph, the
+    tighter ring with more contacts, told apart by the energy test, which also tells the rules
+    from other starts apart there (not on Boids); given the chase graph, the
     clone has the smaller W1 on every metric but the saturated share and is not told apart (p above
     0.05); given every pair, it has about a third of the contacts and is told apart less than the
     rules from other starts."""
@@ -1471,6 +1472,8 @@ def test_the_chaser_clone_page_says_in_words_what_its_files_hold():
     for metric, lower in (("speed", True), ("saturated", True), ("nearest neighbour", True), ("robot contacts", False)):
         assert (cell(clone_cell(CHASER_CLONE, metric)) < cell(clone_cell(CHASER_CLONE, metric, "original"))) == lower
     assert cell(imitation(CHASER_CLONE, "clone", "p-value")) < 0.05
+    calibration = lambda name: cell(imitation(name, "the rules, other starts", "p-value"))
+    assert calibration(CHASER_CLONE) < 0.05 < calibration(CLONE)     # a small p says less on the chaser
     smaller = [m for m in CHASER_METRICS if cell(clone_cell(CHASE_GRAPH, m, "W1")) < cell(clone_cell(EVERY_PAIR, m, "W1"))]
     assert smaller == [m for m in CHASER_METRICS if m != "saturated"]
     assert cell(imitation(CHASE_GRAPH, "clone", "p-value")) > 0.05
