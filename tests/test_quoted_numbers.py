@@ -12,16 +12,21 @@ results/*.json, to the digits shown (the README's demo block is checked in test_
 * and what RESULTS.md says in words (which model is best, what never hurts, what falls) holds in
   the files, seed by seed.
 """
+import dataclasses
 import functools
 import json
 import os
 import re
 
+import numpy as np
 import pytest
 
+import bench
+import episodes as ep
 import experiments as ex
 import paper
 import robots
+import swarmnet as sn
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -98,6 +103,16 @@ CURRICULUM_RUNS = (("boids", 0), ("boids", 1), ("social", 0), ("chaser", 0))
 CURRICULA = ("2-1-1-2", "4-2-2-1")
 ANNEALED = ("boids", "social", "chaser")     # e2-1-1-1-1: the last 10-step epoch at a quarter of the rate
 LAST_STAGE = ("2-1-1-2", "2-1-1-1-1", "2-1-1-2_lr5e-4")   # ... and the 10-step stage at 5e-4
+MORE_WORK = ("2-1-1-2", "4-2-2-4", "2-1-1-2_edge256")    # Boids, seed 0: twice the work, the paper's edge widths
+
+
+def wider_arithmetic():
+    """A step's multiply-adds with the paper's edge widths over the default's, on 5-agent Boids."""
+    kind = np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * 5)
+    graph = sn.Graph.build(kind, ep.edge_types(kind))
+    default = sn.CONFIGS["default"]
+    wider = dataclasses.replace(default, edge=(256, 256, 128))
+    return bench.forward_flops(wider, graph) / bench.forward_flops(default, graph)
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
 # DAgger on the one-hour model: its rounds r1-r4 and their controls c1-c4.
 RECIPE_DAGGER = ("r0", "c1", "r1", "c2", "r2", "c3", "r3", "c4", "r4")
@@ -128,6 +143,7 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"curriculum/{swarm}_e{tag}_seed{seed}_{split}" for swarm, seed in CURRICULUM_RUNS
     for tag in CURRICULA for split in ("val", "test")) + tuple(
     f"curriculum/{swarm}_e{tag}_seed0_val" for swarm in ANNEALED for tag in LAST_STAGE[1:]) + tuple(
+    f"curriculum/boids_e{tag}_seed0_val" for tag in MORE_WORK[1:]) + tuple(
     f"same-work/{swarm}_n{n}_e{tag}_seed{seed}_val" for swarm in ("boids", "social", "chaser") for seed in (0, 1)
     for n, tag in SAME_WORK) + tuple(
     f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser")
@@ -745,6 +761,14 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
         Figure("Boids' hour-scale 5-step cell lowered as on validation, over the paper's", lambda files: (
             like("boids", 5)(files) * curric("boids", "2-1-1-2_lr5e-4", 0, "val", 5)(files)
             / curric("boids", "2-1-1-2", 0, "val", 5)(files) / paper1(CONTEXT, "boids", 5)(files)))]),
+    ("**More work, or wider edge MLPs, on Boids.**", [wider_arithmetic(), 0]),
+    ("| Boids, 5 / 40 steps |", [5, 40, 256, 256, 128]),
+    ("| validation |", [curric("boids", tag, 0, "val", h) for tag in MORE_WORK for h in (5, 40)]),
+    ("Twice the work lowers", [
+        5, *[fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", tag, 0, "val", 5)) for tag in MORE_WORK[1:]],
+        0, fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "4-2-2-4", 0, "val", 5)), 5, Figure("Boids' hour-scale 5-step cell lowered as twice the work did on validation, over the paper's",
+                  lambda files: like("boids", 5)(files) * curric("boids", "4-2-2-4", 0, "val", 5)(files)
+                  / curric("boids", "2-1-1-2", 0, "val", 5)(files) / paper1(CONTEXT, "boids", 5)(files))]),
 ]
 
 
