@@ -113,6 +113,8 @@ def wider_arithmetic():
     default = sn.CONFIGS["default"]
     wider = dataclasses.replace(default, edge=(256, 256, 128))
     return bench.forward_flops(wider, graph) / bench.forward_flops(default, graph)
+
+
 # The DAgger run's models: trained on the demonstrations, the controls, the rounds.
 # DAgger on the one-hour model: its rounds r1-r4 and their controls c1-c4.
 RECIPE_DAGGER = ("r0", "c1", "r1", "c2", "r2", "c3", "r3", "c4", "r4")
@@ -733,6 +735,14 @@ def curric_row(swarm, seed):
     return [curric(swarm, tag, seed, split, h) for split in ("val", "test") for tag in CURRICULA for h in (5, 40)]
 
 
+def boids_hour_if(tag):
+    """Boids' hour-scale 5-step cell over the paper's, were it lowered as much as `tag` lowers the
+    validation error of `2 1 1 2` at `--scale small`."""
+    small = ratio(curric("boids", tag, 0, "val", 5), curric("boids", "2-1-1-2", 0, "val", 5))
+    return Figure(f"Boids' hour-scale 5-step cell x ({small.what}) over the paper's", lambda files: (
+        like("boids", 5)(files) * small(files) / paper1(CONTEXT, "boids", 5)(files)))
+
+
 RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
     ("The same work in horizon-weighted epochs", [
         sum(e * h for e, h in zip((4, 2, 2, 1), ex.SCALES["hour"].horizons)), *ex.SCALES["hour"].horizons,
@@ -758,17 +768,14 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
                  for swarm in ("boids", "social")],
         rise(curric("chaser", "2-1-1-2", 0, "val", 5), curric("chaser", "2-1-1-2_lr5e-4", 0, "val", 5)),
         fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "2-1-1-2_lr5e-4", 0, "val", 5)),
-        Figure("Boids' hour-scale 5-step cell lowered as on validation, over the paper's", lambda files: (
-            like("boids", 5)(files) * curric("boids", "2-1-1-2_lr5e-4", 0, "val", 5)(files)
-            / curric("boids", "2-1-1-2", 0, "val", 5)(files) / paper1(CONTEXT, "boids", 5)(files)))]),
+        boids_hour_if("2-1-1-2_lr5e-4")]),
     ("**More work, or wider edge MLPs, on Boids.**", [wider_arithmetic(), 0]),
     ("| Boids, 5 / 40 steps |", [5, 40, 256, 256, 128]),
     ("| validation |", [curric("boids", tag, 0, "val", h) for tag in MORE_WORK for h in (5, 40)]),
     ("Twice the work lowers", [
         5, *[fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", tag, 0, "val", 5)) for tag in MORE_WORK[1:]],
-        0, fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "4-2-2-4", 0, "val", 5)), 5, Figure("Boids' hour-scale 5-step cell lowered as twice the work did on validation, over the paper's",
-                  lambda files: like("boids", 5)(files) * curric("boids", "4-2-2-4", 0, "val", 5)(files)
-                  / curric("boids", "2-1-1-2", 0, "val", 5)(files) / paper1(CONTEXT, "boids", 5)(files))]),
+        0, fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "4-2-2-4", 0, "val", 5)), 5,
+        boids_hour_if("4-2-2-4")]),
 ]
 
 
@@ -1457,9 +1464,9 @@ def chaser_row(metric, runs):
         clone_cell(name, metric, column) for name in runs for column in ("clone", "W1")]
 
 
-def chaser_change(metric, runs=(CHASE_GRAPH,)):
+def chaser_change(metric):
     """Per cent by which the chase-graph clone's mean of `metric` is off the original's, unsigned."""
-    return [abs_of(rise(clone_cell(name, metric, "original"), clone_cell(name, metric))) for name in runs]
+    return abs_of(rise(clone_cell(CHASE_GRAPH, metric, "original"), clone_cell(CHASE_GRAPH, metric)))
 
 
 DOCS_CLONE["## A chaser clone"] = [
@@ -1482,7 +1489,7 @@ DOCS_CLONE["## A chaser clone"] = [
     *[(f"| {metric} (", chaser_row(metric, (CHASE_GRAPH, EVERY_PAIR))) for metric in CHASER_METRICS],
     ("Knowing who chases whom", [
         most("the chase-graph clone's four means off the original's",
-             [f for m in ("polarisation", "nearest neighbour", "speed", "turn rate") for f in chaser_change(m)]),
+             [chaser_change(m) for m in ("polarisation", "nearest neighbour", "speed", "turn rate")]),
         rise(clone_cell(CHASE_GRAPH, "robot contacts", "original"), clone_cell(CHASE_GRAPH, "robot contacts")),
         fall(clone_cell(CHASE_GRAPH, "saturated", "original"), clone_cell(CHASE_GRAPH, "saturated")),
         rise(clone_cell(EVERY_PAIR, "nearest neighbour", "original"), clone_cell(EVERY_PAIR, "nearest neighbour")),
