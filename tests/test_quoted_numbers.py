@@ -124,7 +124,7 @@ DAGGER_SEED3 = tuple(f"recipe_{model}_seed3" for model in RECIPE_DAGGER)      # 
 SAME_WORK = (("1000", "2-1-1-2"), ("1600", "1-1-1-1"))
 LIKE_SEEDS = (0, 1, 2)
 # Our variant at the hour scale: each row's data file, and the training seeds measured so far.
-OURS_LIKE = {"boids": ("boids-ours", (0,)), "social": ("social-ours", (0,)),
+OURS_LIKE = {"boids": ("boids-ours", (0, 1)), "social": ("social-ours", (0, 1)),
              "chaser-chase": ("chaser-ours-chase", LIKE_SEEDS), "chaser-all-pairs": ("chaser-ours", LIKE_SEEDS)}
 OURS_CHASER = ("chaser-chase", "chaser-all-pairs")
 
@@ -707,7 +707,7 @@ RESULTS_MD["## Table I like for like"] = [
         ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
     ("**Our variant.**", [ex.SCALES["hour"].test_episodes, *OURS_LIKE["boids"][1]]),
     ("| our variant | 5 steps |", [5, 40, 5, 40]),
-    *[(f"| {label}, seed", [*OURS_LIKE[row][1], *[ours_like(row, h, c, stat) for c in ("authors", "ours")
+    *[(f"| {label}, seeds", [*OURS_LIKE[row][1], *[ours_like(row, h, c, stat) for c in ("authors", "ours")
                                                 for h in (5, 40) for stat in OURS_STATS[row]]])
       for label, row in (("Boids", "boids"), ("Helbing", "social"))],
     *[(f"| {label} |", [ours_like(row, h, c, stat) for c in ("authors", "ours") for h in (5, 40)
@@ -719,7 +719,8 @@ RESULTS_MD["## Table I like for like"] = [
           for figure in (ratio(ours_like("chaser-all-pairs", h), ours_like("chaser-chase", h)), h)],
         *[ratio(like("chaser-all-pairs", h), like("chaser-chase", h)) for h in (5, 40)],
         least("our variant's training seconds", OURS_SECONDS), most("our variant's training seconds", OURS_SECONDS),
-        *OURS_LIKE["boids"][1], *ours_seconds(("boids", "social"))]),
+        *OURS_LIKE["boids"][1], least("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
+        most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social")))]),
     ("**What we do not know.**", [5, 8000, least("Boids' falls", BOIDS_SAME_WORK_FALLS),
                                   most("Boids' falls", BOIDS_SAME_WORK_FALLS),
                                   OURS_LEFT]),
