@@ -130,7 +130,8 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
     Config fields `changes`; a finished checkpoint at `out` is kept (a plan's command run twice
     trains once), an unfinished one resumed, a damaged one trained afresh, and `max_minutes` stops
     the training cleanly, resumable."""
-    finished = _finished(out) if os.path.exists(out) else "absent"
+    exists = os.path.exists(out)
+    finished = _finished(out) if exists else None
     if finished is True:
         log(f"  {out} is trained already: kept")
         training_record(out, arch, init)
@@ -140,7 +141,7 @@ def train_model(out, data, seed, epochs, horizons=None, arch="swarmnet", changes
         log(f"  resuming {out}")
         model = sn.resume(out, files, max_minutes, log, bl.KINDS)
     else:
-        if finished is None:
+        if exists:
             log(f"  {out} cannot be read as a checkpoint: training it afresh")
         start = None if init is None else sn.load_checkpoint(init, bl.KINDS)
         config = bl.arch_config(arch) if start is None else start.config
