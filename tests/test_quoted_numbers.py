@@ -123,16 +123,16 @@ DAGGER_SEED3 = tuple(f"recipe_{model}_seed3" for model in RECIPE_DAGGER)      # 
 # The same work on more episodes: (episodes, epochs) of the two trainings of each swarm and seed.
 SAME_WORK = (("1000", "2-1-1-2"), ("1600", "1-1-1-1"))
 LIKE_SEEDS = (0, 1, 2)
-# Our variant at the hour scale: each row's data file, and the training seeds measured so far.
-OURS_LIKE = {"boids": ("boids-ours", (0, 1)), "social": ("social-ours", (0, 1)),
-             "chaser-chase": ("chaser-ours-chase", LIKE_SEEDS), "chaser-all-pairs": ("chaser-ours", LIKE_SEEDS)}
+# Our variant at the hour scale: each row's data file (each trained with LIKE_SEEDS).
+OURS_LIKE = {"boids": "boids-ours", "social": "social-ours", "chaser-chase": "chaser-ours-chase",
+             "chaser-all-pairs": "chaser-ours"}
 OURS_CHASER = ("chaser-chase", "chaser-all-pairs")
 
 
 def ours_like_file(row, seed, evaluation=True):
     """results/'s file (without .json) of our variant's `row` trained with `seed`: its evaluation, or
     its training record."""
-    data = f"{OURS_LIKE[row][0]}-20000-seed0"
+    data = f"{OURS_LIKE[row]}-20000-seed0"
     model = f"work/hour/{data}__swarmnet__e2-1-1-2__seed{seed}"
     return f"{model}__on__{data}__steps5-40" if evaluation else model
 
@@ -150,7 +150,7 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for n, tag in SAME_WORK) + tuple(
     f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser")
     for split in ("test", "val")) + tuple(
-    ours_like_file(row, seed, evaluation) for row, (_, seeds) in OURS_LIKE.items() for seed in seeds
+    ours_like_file(row, seed, evaluation) for row in OURS_LIKE for seed in LIKE_SEEDS
     for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
@@ -660,23 +660,23 @@ def like_seconds(data):
 
 def ours_like(row, steps, convention="authors", stat="mean"):
     """Our variant's like-for-like cell: the mean or std over the seeds' evaluations."""
-    seeds = OURS_LIKE[row][1]
-
     def cell(files):
         return ex.mean_std(lookup(files[ours_like_file(row, seed)], f"horizons.{steps}.{convention}.swarmnet")
-                           for seed in seeds)[stat]
-    return Figure(f"our variant's {row} over seeds {seeds}: {convention}, {steps} steps, {stat}", cell)
+                           for seed in LIKE_SEEDS)[stat]
+    return Figure(f"our variant's {row} over seeds {LIKE_SEEDS}: {convention}, {steps} steps, {stat}", cell)
 
 
 def ours_seconds(rows):
     """The training seconds of every seed measured of our variant's `rows`."""
-    return [at(ours_like_file(row, seed, evaluation=False), "seconds") for row in rows for seed in OURS_LIKE[row][1]]
+    return [at(ours_like_file(row, seed, evaluation=False), "seconds") for row in rows for seed in LIKE_SEEDS]
+
+
+def ours_seed(row, seed, steps=40):
+    """One seed's figure of our variant's `row`, authors' convention."""
+    return at(ours_like_file(row, seed), f"horizons.{steps}.authors.swarmnet")
 
 
 OURS_SECONDS = ours_seconds(OURS_CHASER)
-# A row of one seed shows its figure alone; of more, the mean ± std.
-OURS_STATS = {row: ("mean", "std") if len(seeds) > 1 else ("mean",) for row, (_, seeds) in OURS_LIKE.items()}
-OURS_LEFT = sum(len(LIKE_SEEDS) - len(seeds) for _, seeds in OURS_LIKE.values())   # our variant's trainings to come
 BOIDS_5_RATIOS = [ratio(seed, paper1(CONTEXT, "boids", 5)) for seed in like_seeds("boids", 5)]
 RESULTS_MD["## Table I like for like"] = [
     ("SwarmNet (Context) alone, on", [
@@ -705,25 +705,22 @@ RESULTS_MD["## Table I like for like"] = [
         ex.SCALES["hour"].episodes / ex.SCALES["small"].episodes,
         ratio(like("chaser-all-pairs", 5), like("chaser-chase", 5)), 5,
         ratio(like("chaser-all-pairs", 40), like("chaser-chase", 40)), 40]),
-    ("**Our variant.**", [ex.SCALES["hour"].test_episodes, *OURS_LIKE["boids"][1]]),
+    ("**Our variant.**", [ex.SCALES["hour"].test_episodes]),
     ("| our variant | 5 steps |", [5, 40, 5, 40]),
-    *[(f"| {label}, seeds", [*OURS_LIKE[row][1], *[ours_like(row, h, c, stat) for c in ("authors", "ours")
-                                                for h in (5, 40) for stat in OURS_STATS[row]]])
-      for label, row in (("Boids", "boids"), ("Helbing", "social"))],
     *[(f"| {label} |", [ours_like(row, h, c, stat) for c in ("authors", "ours") for h in (5, 40)
                         for stat in ("mean", "std")])
-      for label, row in (("Chaser, given the chase graph", "chaser-chase"),
+      for label, row in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser-chase"),
                          ("Chaser, given every agent pair", "chaser-all-pairs"))],
     ("Knowing who chases whom lowers", [
         *[figure for h in (5, 40)
           for figure in (ratio(ours_like("chaser-all-pairs", h), ours_like("chaser-chase", h)), h)],
         *[ratio(like("chaser-all-pairs", h), like("chaser-chase", h)) for h in (5, 40)],
         least("our variant's training seconds", OURS_SECONDS), most("our variant's training seconds", OURS_SECONDS),
-        *OURS_LIKE["boids"][1], least("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
-        most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social")))]),
+        least("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
+        most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
+        40, 2, ours_seed("social", 2), 0, 1, ours_seed("social", 0), ours_seed("social", 1)]),
     ("**What we do not know.**", [5, 8000, least("Boids' falls", BOIDS_SAME_WORK_FALLS),
-                                  most("Boids' falls", BOIDS_SAME_WORK_FALLS),
-                                  OURS_LEFT]),
+                                  most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
 
