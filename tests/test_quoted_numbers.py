@@ -104,6 +104,7 @@ CURRICULA = ("2-1-1-2", "4-2-2-1")
 ANNEALED = ("boids", "social", "chaser")     # e2-1-1-1-1: the last 10-step epoch at a quarter of the rate
 LAST_STAGE = ("2-1-1-2", "2-1-1-1-1", "2-1-1-2_lr5e-4")   # ... and the 10-step stage at 5e-4
 MORE_WORK = ("2-1-1-2", "4-2-2-4", "2-1-1-2_edge256")    # Boids, seed 0: twice the work, the paper's edge widths
+MORE_WORK_HOUR_SEEDS = (0, 1)                              # Boids' `4 2 2 4` at the hour scale: the seeds trained
 
 
 def wider_arithmetic():
@@ -129,12 +130,17 @@ OURS_LIKE = {"boids": "boids-ours", "social": "social-ours", "chaser-chase": "ch
 OURS_CHASER = ("chaser-chase", "chaser-all-pairs")
 
 
-def ours_like_file(row, seed, evaluation=True):
-    """results/'s file (without .json) of our variant's `row` trained with `seed`: its evaluation, or
-    its training record."""
-    data = f"{OURS_LIKE[row]}-20000-seed0"
-    model = f"work/hour/{data}__swarmnet__e2-1-1-2__seed{seed}"
+def hour_file(data, seed, evaluation=True, epochs="2-1-1-2"):
+    """results/'s file (without .json) of an hour-scale SwarmNet trained on `data`'s 20,000 episodes
+    with `seed`: its evaluation, or its training record."""
+    data = f"{data}-20000-seed0"
+    model = f"work/hour/{data}__swarmnet__e{epochs}__seed{seed}"
     return f"{model}__on__{data}__steps5-40" if evaluation else model
+
+
+def ours_like_file(row, seed, evaluation=True):
+    """The file of our variant's like-for-like `row` trained with `seed`."""
+    return hour_file(OURS_LIKE[row], seed, evaluation)
 
 
 RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "figures", "like-for-like",
@@ -151,6 +157,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"same-work/{swarm}_n32000_e1-1-1-1_seed0_{split}" for swarm in ("boids", "social", "chaser")
     for split in ("test", "val")) + tuple(
     ours_like_file(row, seed, evaluation) for row in OURS_LIKE for seed in LIKE_SEEDS
+    for evaluation in (False, True)) + tuple(
+    hour_file("boids-authors", seed, evaluation, "4-2-2-4") for seed in MORE_WORK_HOUR_SEEDS
     for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
@@ -676,6 +684,33 @@ def ours_seed(row, seed, steps=40):
     return at(ours_like_file(row, seed), f"horizons.{steps}.authors.swarmnet")
 
 
+def boids_hour(seed, steps, epochs="2-1-1-2"):
+    """One training seed's figure of Boids (authors' variant) at the hour scale, on the like-for-like
+    run's test episodes: Table I's curriculum from the like-for-like file, another from its own."""
+    if epochs == "2-1-1-2":
+        return like("boids", steps, stat=f"values.{seed}")
+    return at(hour_file("boids-authors", seed, epochs=epochs), f"horizons.{steps}.authors.swarmnet")
+
+
+def boids_hour_mean(epochs, over_paper=False):
+    """Boids' hour-scale 5-step figure over MORE_WORK_HOUR_SEEDS, or that over the paper's."""
+    seeds = [boids_hour(seed, 5, epochs) for seed in MORE_WORK_HOUR_SEEDS]
+    paper = paper1(CONTEXT, "boids", 5)
+    return Figure(f"Boids' hour-scale 5-step mean of {epochs} over seeds {MORE_WORK_HOUR_SEEDS}"
+                  f"{' over the paper' * over_paper}", lambda files: (
+                      np.mean([seed(files) for seed in seeds]) / (paper(files) if over_paper else 1)))
+
+
+def more_work_hour_row(seed):
+    figures = [boids_hour(seed, steps, epochs) for epochs in ("2-1-1-2", "4-2-2-4") for steps in (5, 40)]
+    change = fall if seed == 0 else rise
+    return [seed, *figures, *[change(boids_hour(seed, h), boids_hour(seed, h, "4-2-2-4")) for h in (5, 40)]]
+
+
+def more_work_seconds():
+    return [at(hour_file("boids-authors", seed, False, "4-2-2-4"), "seconds") for seed in MORE_WORK_HOUR_SEEDS]
+
+
 OURS_SECONDS = ours_seconds(OURS_CHASER)
 BOIDS_5_RATIOS = [ratio(seed, paper1(CONTEXT, "boids", 5)) for seed in like_seeds("boids", 5)]
 RESULTS_MD["## Table I like for like"] = [
@@ -719,7 +754,7 @@ RESULTS_MD["## Table I like for like"] = [
         least("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
         most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
         40, 2, ours_seed("social", 2), 0, 1, ours_seed("social", 0), ours_seed("social", 1)]),
-    ("**What we do not know.**", [5, 8000, least("Boids' falls", BOIDS_SAME_WORK_FALLS),
+    ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True), least("Boids' falls", BOIDS_SAME_WORK_FALLS),
                                   most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
@@ -771,9 +806,15 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
     ("| Boids, 5 / 40 steps |", [5, 40, 256, 256, 128]),
     ("| validation |", [curric("boids", tag, 0, "val", h) for tag in MORE_WORK for h in (5, 40)]),
     ("Twice the work lowers", [
-        5, *[fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", tag, 0, "val", 5)) for tag in MORE_WORK[1:]],
-        0, fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", "4-2-2-4", 0, "val", 5)), 5,
-        boids_hour_if("4-2-2-4")]),
+        5, *[fall(curric("boids", "2-1-1-2", 0, "val", 5), curric("boids", tag, 0, "val", 5)) for tag in MORE_WORK[1:]]]),
+    ("At the hour scale it does not hold.", [ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8,
+                                             *MORE_WORK_HOUR_SEEDS, ex.SCALES["hour"].test_episodes]),
+    ("| Boids at the hour scale, test", [5, 40]),
+    *[(f"| seed {seed} |", more_work_hour_row(seed)) for seed in MORE_WORK_HOUR_SEEDS],
+    ("On seed 0 it lowers", [
+        0, 5, fall(boids_hour(0, 5), boids_hour(0, 5, "4-2-2-4")), 1, rise(boids_hour(1, 5), boids_hour(1, 5, "4-2-2-4")),
+        boids_hour_mean("4-2-2-4"), boids_hour_mean("4-2-2-4", True), boids_hour_mean("2-1-1-2", True),
+        *more_work_seconds(), 5]),
 ]
 
 
