@@ -138,6 +138,11 @@ def hour_file(data, seed, evaluation=True, epochs="2-1-1-2"):
     return f"{model}__on__{data}__steps5-40" if evaluation else model
 
 
+def hour_figure(data, seed, steps, epochs="2-1-1-2"):
+    """That file's SwarmNet figure at `steps`, authors' convention."""
+    return at(hour_file(data, seed, epochs=epochs), f"horizons.{steps}.authors.swarmnet")
+
+
 def ours_like_file(row, seed, evaluation=True):
     """The file of our variant's like-for-like `row` trained with `seed`."""
     return hour_file(OURS_LIKE[row], seed, evaluation)
@@ -679,17 +684,12 @@ def ours_seconds(rows):
     return [at(ours_like_file(row, seed, evaluation=False), "seconds") for row in rows for seed in LIKE_SEEDS]
 
 
-def ours_seed(row, seed, steps=40):
-    """One seed's figure of our variant's `row`, authors' convention."""
-    return at(ours_like_file(row, seed), f"horizons.{steps}.authors.swarmnet")
-
-
 def boids_hour(seed, steps, epochs="2-1-1-2"):
     """One training seed's figure of Boids (authors' variant) at the hour scale, on the like-for-like
     run's test episodes: Table I's curriculum from the like-for-like file, another from its own."""
     if epochs == "2-1-1-2":
         return like("boids", steps, stat=f"values.{seed}")
-    return at(hour_file("boids-authors", seed, epochs=epochs), f"horizons.{steps}.authors.swarmnet")
+    return hour_figure("boids-authors", seed, steps, epochs)
 
 
 def boids_hour_mean(epochs, over_paper=False):
@@ -703,7 +703,7 @@ def boids_hour_mean(epochs, over_paper=False):
 
 def more_work_hour_row(seed):
     figures = [boids_hour(seed, steps, epochs) for epochs in ("2-1-1-2", "4-2-2-4") for steps in (5, 40)]
-    change = fall if seed == 0 else rise
+    change = fall if seed == 0 else rise           # as the table says: seed 0's is lower, seed 1's higher
     return [seed, *figures, *[change(boids_hour(seed, h), boids_hour(seed, h, "4-2-2-4")) for h in (5, 40)]]
 
 
@@ -753,9 +753,9 @@ RESULTS_MD["## Table I like for like"] = [
         least("our variant's training seconds", OURS_SECONDS), most("our variant's training seconds", OURS_SECONDS),
         least("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
         most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
-        40, 2, ours_seed("social", 2), 0, 1, ours_seed("social", 0), ours_seed("social", 1)]),
-    ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True), least("Boids' falls", BOIDS_SAME_WORK_FALLS),
-                                  most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
+        40, 2, hour_figure("social-ours", 2, 40), 0, 1, hour_figure("social-ours", 0, 40), hour_figure("social-ours", 1, 40)]),
+    ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True),
+                                  least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
 
