@@ -753,7 +753,8 @@ RESULTS_MD["## Table I like for like"] = [
         least("our variant's training seconds", OURS_SECONDS), most("our variant's training seconds", OURS_SECONDS),
         least("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
         most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
-        40, 2, hour_figure("social-ours", 2, 40), 0, 1, hour_figure("social-ours", 0, 40), hour_figure("social-ours", 1, 40)]),
+        40, 2, hour_figure(OURS_LIKE["social"], 2, 40), 0, 1,
+        *[hour_figure(OURS_LIKE["social"], seed, 40) for seed in (0, 1)]]),
     ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True),
                                   least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
