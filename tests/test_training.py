@@ -270,6 +270,31 @@ def test_error_breakdown_adds_up_to_the_evaluation(trained, boids):
     assert "predicted agent-steps inside an obstacle" in evaluation.format_breakdown(b)
 
 
+def test_error_breakdown_by_the_truths_hardest_turn(trained, boids):
+    model = trained[0]
+    test = np.array(model.info["split"]["test"])
+    b = evaluation.error_breakdown(model, boids, test, 5)
+    quarters = b["by_turn"]
+    assert len(quarters) == 4 and sum(q["windows"] for q in quarters) == b["windows"]
+    assert sum(q["windows"] * q["swarmnet"] for q in quarters) / b["windows"] == pytest.approx(b["swarmnet"])
+    assert sum(q["share"] for q in quarters) == pytest.approx(1.0)
+    assert all(a["hardest_turn"][1] <= z["hardest_turn"][0] for a, z in zip(quarters, quarters[1:]))
+    # The hardest turns again, another way: every agent's |dv| / dt per step, then the largest of
+    # the 5 changes from each window's last input state.
+    states = boids["states"][test].astype(np.float64)                  # (E', T, N, 4)
+    agents = np.flatnonzero(boids["node_kind"] == ep.AGENT)
+    per_step = np.linalg.norm(np.diff(states[:, :, agents, 2:], axis=1), axis=-1).max(-1) / float(boids["dt"])
+    W = max(model.config.window, evaluation.REFERENCE_WINDOW)
+    hardest = np.sort([per_step[e, s + W - 1:s + W + 4].max() for e in range(len(test))
+                       for s in range(states.shape[1] - W - 4)])
+    assert len(hardest) == b["windows"]
+    assert quarters[0]["hardest_turn"][0] == pytest.approx(hardest[0], rel=1e-5)
+    assert quarters[-1]["hardest_turn"][1] == pytest.approx(hardest[-1], rel=1e-5)
+    half = sum(len(part) for part in np.array_split(np.arange(b["windows"]), 4)[:2])
+    assert quarters[1]["hardest_turn"][1] == pytest.approx(hardest[half - 1], rel=1e-5)
+    assert "the truth's hardest turn" in evaluation.format_breakdown(b)
+
+
 def test_error_breakdown_without_obstacles_has_no_obstacle_split(trained):
     data = ep.validate(sims.simulate("boids", 6, agents=3, obstacles=0, steps=20, seed=4))
     b = evaluation.error_breakdown(trained[0], data, np.arange(6), 3)
