@@ -198,8 +198,8 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
     the worst tenth of windows), "by_obstacle_approach" (a list, empty without obstacles: the
     windows in quarters by how close an agent comes to an obstacle's centre, truth or input),
     "by_turn" (the windows in quarters by the truth's hardest turn, the largest |dv| / dt of an
-    agent over the P steps from the last input state), each quarter with its windows' mean error
-    and share of the total, "inside_obstacles" {"predicted", "truth"}: the windows' agent-steps
+    agent over the P steps from the last input state), each quarter with its windows' mean error,
+    their error at step 1 alone and their share of the total, "inside_obstacles" {"predicted", "truth"}: the windows' agent-steps
     inside an obstacle}.
     """
     states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
@@ -207,13 +207,14 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
     if T < W + horizon:
         raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
     skip, dt = sn.measure_scales(data, episodes).skip, float(data["dt"])
-    at_step, by_component, per_window, approach, turn = np.zeros(horizon), np.zeros(4), [], [], []
+    at_step, by_component, per_window, first, approach, turn = np.zeros(horizon), np.zeros(4), [], [], [], []
     radius, inside = ep.meta_param(data["meta"], "obstacle_radius", 1.0), {"predicted": 0, "truth": 0}
     for graph, window, future, predictions in _rollouts(model, states, sn.shape_groups(data), episodes, horizon, batch):
         error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
         at_step += error.mean(axis=(2, 3)).sum(axis=0)
         by_component += error.mean(axis=(1, 2)).sum(axis=0)
         per_window.append(error.mean(axis=(1, 2, 3)))                                       # (B,)
+        first.append(error[:, 0].mean(axis=(1, 2)))                                         # (B,)
         seen = np.concatenate([window, future], axis=1)                                     # (B, W+P, N, 4)
         gaps = seen[:, :, graph.agents, None, :2] - seen[:, :, None, graph.obstacles, :2]   # (B, W+P, A, O, 2)
         approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
@@ -222,25 +223,26 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
         obstacles = future[:, :, graph.obstacles, :2]                                       # (B, P, K, 2)
         for name, paths in (("predicted", predictions[..., :2]), ("truth", future[:, :, graph.agents, :2])):
             inside[name] += obstacle_crossings(paths, obstacles, radius)["agent_steps"]
-    per_window, approach = np.concatenate(per_window), np.concatenate(approach)
+    per_window, first, approach = np.concatenate(per_window), np.concatenate(first), np.concatenate(approach)
     n = len(per_window)
     worst = np.sort(per_window)[::-1][:max(1, n // 10)]
-    near = _quarters(approach, per_window, "closest") if np.isfinite(approach).all() else []
+    near = _quarters(approach, per_window, first, "closest") if np.isfinite(approach).all() else []
     return {"horizon": horizon, "windows": n, "swarmnet": float(per_window.mean()),
             "at_step": {s: float(at_step[s - 1] / n) for s in (1, 2, 5, 10, 20, 40, horizon) if s <= horizon},
             "by_component": dict(zip(("x", "y", "vx", "vy"), (by_component / n).tolist())),
             "worst_tenth": float(worst.sum() / max(per_window.sum(), 1e-300)),
-            "by_obstacle_approach": near, "by_turn": _quarters(np.concatenate(turn), per_window, "hardest_turn"),
+            "by_obstacle_approach": near, "by_turn": _quarters(np.concatenate(turn), per_window, first, "hardest_turn"),
             "inside_obstacles": inside}
 
 
-def _quarters(by, per_window, name):
+def _quarters(by, per_window, first, name):
     """The windows in quarters by `by` (K,): each quarter's range of it as `name`, its windows, their
-    mean error and their share of the total error."""
+    mean error, their mean error at step 1 (`first`, (K,)) and their share of the total error."""
     total = max(per_window.sum(), 1e-300)
     parts = [part for part in np.array_split(np.argsort(by, kind="stable"), 4) if len(part)]
     return [{name: [float(by[part].min()), float(by[part].max())], "windows": len(part),
-             "swarmnet": float(per_window[part].mean()), "share": float(per_window[part].sum() / total)}
+             "swarmnet": float(per_window[part].mean()), "at_step_1": float(first[part].mean()),
+             "share": float(per_window[part].sum() / total)}
             for part in parts]
 
 
@@ -258,7 +260,8 @@ def format_breakdown(breakdown):
                      f"{q['windows']} windows, {q['swarmnet']:.4f}")
     for q in b.get("by_turn", []):
         lines.append(f"  the truth's hardest turn |dv|/dt {q['hardest_turn'][0]:7.2f} to {q['hardest_turn'][1]:7.2f}: "
-                     f"{q['windows']} windows, {q['swarmnet']:.4f} ({100 * q['share']:.1f}% of the error)")
+                     f"{q['windows']} windows, {q['swarmnet']:.4f} ({100 * q['share']:.1f}% of the error; "
+                     f"{q['at_step_1']:.4f} at step 1)")
     if b["by_obstacle_approach"]:
         lines.append(f"  the windows' predicted agent-steps inside an obstacle: {b['inside_obstacles']['predicted']:,} "
                      f"(the truth's: {b['inside_obstacles']['truth']:,})")

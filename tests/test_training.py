@@ -278,6 +278,7 @@ def test_error_breakdown_by_the_truths_hardest_turn(trained, boids):
     assert len(quarters) == 4 and sum(q["windows"] for q in quarters) == b["windows"]
     assert sum(q["windows"] * q["swarmnet"] for q in quarters) / b["windows"] == pytest.approx(b["swarmnet"])
     assert sum(q["share"] for q in quarters) == pytest.approx(1.0)
+    assert sum(q["windows"] * q["at_step_1"] for q in quarters) / b["windows"] == pytest.approx(b["at_step"][1])
     assert all(a["hardest_turn"][1] <= z["hardest_turn"][0] for a, z in zip(quarters, quarters[1:]))
     # The hardest turns again, another way: every agent's |dv| / dt per step, then the largest of
     # the 5 changes from each window's last input state.
