@@ -26,6 +26,7 @@ import episodes as ep
 import experiments as ex
 import paper
 import robots
+import sims
 import swarmnet as sn
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -105,6 +106,10 @@ ANNEALED = ("boids", "social", "chaser")     # e2-1-1-1-1: the last 10-step epoc
 LAST_STAGE = ("2-1-1-2", "2-1-1-1-1", "2-1-1-2_lr5e-4")   # ... and the 10-step stage at 5e-4
 MORE_WORK = ("2-1-1-2", "4-2-2-4", "2-1-1-2_edge256")    # Boids, seed 0: twice the work, the paper's edge widths
 MORE_WORK_HOUR_SEEDS = (0, 1)                              # Boids' `4 2 2 4` at the hour scale: the seeds trained
+# Boids' 5-step breakdowns by the truth's hardest turn (results/turns/boids_*): models on their test
+# episodes, and settings at `--scale small` on the validation ones.
+TURNS_TEST = ("hour_e4-2-2-4_seed0", "hour_e4-2-2-4_seed1", "n32000_e1-1-1-1_seed0", "small_e4-2-2-4_seed0", "ours_r0")
+TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256")
 
 
 def wider_arithmetic():
@@ -167,7 +172,9 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
-    f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval"))
+    f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
+    f"turns/boids_{name}_test" for name in TURNS_TEST) + tuple(
+    f"turns/boids_small_{name}_seed0_val" for name in TURNS_SMALL)
 
 
 @functools.lru_cache(maxsize=None)
@@ -850,6 +857,82 @@ RESULTS_MD["### More episodes, fewer epochs: the same work"] = [
         rise(like("boids", 40), hour_32000("boids", "test", 40)),
         *[fall(like("social", h), hour_32000("social", "test", h)) for h in (5, 40)], 5]),
 ]
+
+
+def turns(name, path):
+    """Boids' 5-step breakdown `name` (TURNS_TEST's, or "small_X_seed0_val"), our convention."""
+    file = f"turns/boids_{name}" if name.endswith("_val") else f"turns/boids_{name}_test"
+    return at(file, f"breakdown.{path}")
+
+
+def turn(name, quarter, key="swarmnet"):
+    """A quarter (0 the gentlest, 3 the hardest) of the windows by the truth's hardest turn."""
+    return turns(name, f"by_turn.{quarter}.{key}")
+
+
+def turns_row(name, trained):
+    return [trained, *[turn(name, q) for q in range(4)], per(turn(name, 3, "share"), 100), turn(name, 3, "at_step_1"),
+            turns(name, "swarmnet")]
+
+
+def hardest_to_fall(name):
+    """By how many per cent the hardest quarter's error would have to fall, the others as they are,
+    for `name`'s cell to be the paper's (one model's two conventions differ only by their b's)."""
+    authors = at(f"turns/boids_{name}_test", "horizons.5.authors.swarmnet")
+    def needed(files):
+        target = 4 * turns(name, "swarmnet")(files) * paper1(CONTEXT, "boids", 5)(files) / authors(files)
+        return 100 * (1 - (target - sum(turn(name, q)(files) for q in range(3))) / turn(name, 3)(files))
+    return Figure(f"per cent the hardest quarter of {name} must fall for the paper's cell", needed)
+
+
+HOUR_TURNS = TURNS_TEST[:3]
+SMALL_TURNS = {name: f"small_{name}_seed0_val" for name in TURNS_SMALL}
+RESULTS_MD["### Where Boids' 5-step error is"] = [
+    ("`eval --breakdown` puts", [5]),
+    ("Normalised MSE in our convention", [1]),
+    ("| Boids, 5 steps, test |", [5, 1]),
+    ("| `4 2 2 4`, seed 0 |", [0, *turns_row(TURNS_TEST[0], ex.SCALES["hour"].episodes * 0.8)]),
+    ("| `4 2 2 4`, seed 1 |", [1, *turns_row(TURNS_TEST[1], ex.SCALES["hour"].episodes * 0.8)]),
+    ("| 32,000 ×", [32000, *turns_row(TURNS_TEST[2], 32000 * 0.8)]),
+    ("| `4 2 2 4`, seed 0, `--scale small` |", [0, *turns_row(TURNS_TEST[3], 800)]),
+    ("| our variant, the one-hour model |", turns_row(TURNS_TEST[4], 4000)),
+    ("On the authors' Boids the hardest quarter", [
+        turn(TURNS_TEST[0], 3, "hardest_turn.0"),
+        least("the hardest quarters' starts", [turn(name, 3, "hardest_turn.0") for name in TURNS_TEST[:4]]),
+        most("the hardest quarters' starts", [turn(name, 3, "hardest_turn.0") for name in TURNS_TEST[:4]]),
+        sims.BoidsParams().max_acceleration,
+        least("the hour's hardest shares", [per(turn(name, 3, "share"), 100) for name in HOUR_TURNS]),
+        most("the hour's hardest shares", [per(turn(name, 3, "share"), 100) for name in HOUR_TURNS]), 5,
+        turn(TURNS_TEST[0], 3, "at_step_1"), turn(TURNS_TEST[0], 0, "at_step_1"),
+        ratio(turn(TURNS_TEST[0], 3, "at_step_1"), turn(TURNS_TEST[0], 0, "at_step_1")),
+        *[ratio(turn(TURNS_TEST[3], q), turn(TURNS_TEST[0], q)) for q in range(4)],
+        paper1(CONTEXT, "boids", 5), hardest_to_fall(TURNS_TEST[0]), 0, hardest_to_fall(TURNS_TEST[1]), 1]),
+    ("Four settings on the 800", [800, 0]),
+    ("| Boids, validation, 5 steps |", [5]),
+    *[(f"| {label} |", [at(f"turns/boids_{SMALL_TURNS[name]}", "horizons.5.authors.swarmnet"),
+                        turns(SMALL_TURNS[name], "swarmnet"), turn(SMALL_TURNS[name], 3)])
+      for label, name in (("`2 1 1 2`", "e2-1-1-2"), ("`--input-noise 0.15`", "noise0.15"), ("`--input-noise 0`", "noise0"),
+                          ("`--weight-decay 0`", "wd0"), ("`--node 256 256`", "node256"))],
+    ("Neither the input noise", [
+        most("the hardest quarter's rise", [rise(turn(SMALL_TURNS["e2-1-1-2"], 3), turn(SMALL_TURNS[name], 3))
+                                            for name in ("noise0.15", "noise0", "wd0")]),
+        fall(turn(SMALL_TURNS["e2-1-1-2"], 3), turn(SMALL_TURNS["node256"], 3)),
+        fall(at(f"turns/boids_{SMALL_TURNS['e2-1-1-2']}", "horizons.5.authors.swarmnet"),
+             at(f"turns/boids_{SMALL_TURNS['node256']}", "horizons.5.authors.swarmnet")), 5]),
+]
+
+
+def test_boids_error_sits_in_the_hardest_turns_where_the_authors_rules_have_no_acceleration_limit():
+    files = results_files()
+    assert sims.AuthorsBoidsParams().max_acceleration == np.inf
+    assert turn("ours_r0", 3, "hardest_turn.1")(files) <= sims.BoidsParams().max_acceleration * (1 + 1e-5)
+    for name in TURNS_TEST[:4]:       # the authors' variant: the hardest quarter holds most of the error
+        assert turn(name, 3, "share")(files) > 0.75 > 0.5 > turn("ours_r0", 3, "share")(files)
+    for name in TURNS_SMALL[1:4]:     # noise and weight decay: the hardest quarter no lower
+        assert turn(SMALL_TURNS[name], 3)(files) >= turn(SMALL_TURNS["e2-1-1-2"], 3)(files)
+    small, hour = TURNS_TEST[3], TURNS_TEST[0]     # twenty times the data: the hardest quarter gains least
+    gains = [turn(small, q)(files) / turn(hour, q)(files) for q in range(4)]
+    assert gains[3] == min(gains)
 
 
 def test_more_episodes_at_the_same_work_are_better_on_every_swarm_seed_and_horizon():
