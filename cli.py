@@ -66,8 +66,8 @@ def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
 
 
 # The Config fields that train's flags of the same name set (--weight-decay sets weight_decay).
-CONFIG_FLAGS = ("dropout", "aggregation", "readout", "weight_decay", "input_noise", "clip_norm", "conv", "edge",
-                "node", "trainable")
+CONFIG_FLAGS = ("dropout", "aggregation", "readout", "weight_decay", "input_noise", "clip_norm", "centre", "conv",
+                "edge", "node", "trainable")
 
 
 def _configure(config, args):
@@ -153,6 +153,9 @@ def _train_flags(sub):
     p.add_argument("--input-noise", type=float, default=None,
                    help="training only: Gaussian noise on the input windows, its std in units of each "
                         "component's typical one-step change (default: the config's; 0.3 in default, 0 in paper)")
+    p.add_argument("--centre", action="store_true", default=None,
+                   help="see positions about the mean node position of each window's last state, so that the "
+                        "model cannot depend on where in the arena the swarm is (default: the config's, off)")
     p.add_argument("--clip-norm", type=float, default=None,
                    help="training only: clip the gradient's L2 norm to this before each Adam step "
                         "(default: the config's, 0 = off)")

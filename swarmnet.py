@@ -250,6 +250,7 @@ class Config:
     readout: str = "change"
     input_noise: float = 0.0          # training: N(0, s^2) on the input windows, s in units of delta
     clip_norm: float = 0.0            # training: the gradient's L2 norm clipped to this before Adam (0: off)
+    centre: bool = False              # positions about the mean node position of the window's last state
     # False: the goal's and obstacles' edges are left out of the graph, so the agents must infer
     # them from how they move (Table I's "SwarmNet" without context). Their states stay in the
     # window and are carried as with context, so every metric is computed the same way.
@@ -327,6 +328,7 @@ class Config:
                  ("edge", lambda v: widths(v, 1), "one or more layer widths >= 1"),
                  ("node", lambda v: widths(v, 1), "one or more layer widths >= 1"),
                  ("context", lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
+                 ("centre", lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
                  ("aggregation", lambda v: v in AGGREGATIONS, f"one of {', '.join(AGGREGATIONS)}"),
                  ("kernel", lambda v: whole(v) and v >= 1, "a whole number >= 1"),
                  ("dropout", lambda v: number(v) and 0 <= v < 1, "a probability in [0, 1)")]
@@ -610,7 +612,11 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
     sums its incoming messages and decodes [its last state, the sum] into a change of state.
     """
     B, W, N, D = window.shape
-    x = (window - scales.mean) / scales.std                        # (B, W, N, 4)
+    seen = window
+    if config.centre:                                              # the rules do not depend on where the swarm is
+        seen = window.copy()
+        seen[..., :2] -= window[:, -1:, :, :2].mean(axis=2, keepdims=True)
+    x = (seen - scales.mean) / scales.std                          # (B, W, N, 4)
     h = x.transpose(0, 2, 1, 3).reshape(B * N, W, D)               # (B*N, W, 4): time runs along axis 1
     c_conv = []
     for i in range(len(config.conv)):
@@ -687,7 +693,10 @@ def step_backward(d_prediction, cache):
         c, c_relu = c_conv[i]
         dh, grads[f"conv{i}.W"], grads[f"conv{i}.b"] = conv_time_backward(relu_backward(dh, c_relu), c)
     dx += dh.reshape(B, N, W, D).transpose(0, 2, 1, 3)             # (B, W, N, 4)
-    d_window += dx / scales.std
+    d_seen = dx / scales.std
+    d_window += d_seen
+    if config.centre:                                              # every position moved with the last centre
+        d_window[:, -1, :, :2] -= d_seen[..., :2].sum(axis=(1, 2))[:, None] / N
     return d_window, grads
 
 

@@ -172,6 +172,38 @@ def test_a_kinematic_readout_that_predicts_no_change_is_constant_velocity(rng):
     np.testing.assert_allclose(changed, window[:, -1, graph.agents], rtol=1e-12)
 
 
+CENTRED = dataclasses.replace(KINEMATIC, centre=True)
+
+
+def test_graph_step_gradients_with_centred_positions(rng):
+    assert step_error(rng, config=CENTRED) < GOOD
+    assert rollout_error(rng, config=CENTRED) < GOOD               # the centre moves with the predictions
+
+
+def test_centred_checker_rejects_a_backward_that_forgets_the_centre_moves(rng):
+    def forgets(d, cache):
+        cache = list(cache)
+        cache[5] = dataclasses.replace(cache[5], centre=False)     # forward subtracted the centre
+        return sn.step_backward(d, tuple(cache))
+    assert step_error(rng, forgets, CENTRED) > BAD
+
+
+def test_centred_positions_make_the_change_the_same_wherever_the_swarm_is(rng):
+    """Moving every node by one offset moves a centred model's predicted positions by that offset
+    and leaves its velocities as they were; without centring the velocities change too."""
+    kind, graph = boids_layout(agents=3)
+    params, scales = random_params(CENTRED, rng), random_scales(rng)
+    window = rng.standard_normal((2, CENTRED.window, len(kind), 4))
+    offset = np.array([7.0, -3.0])
+    moved = window.copy()
+    moved[..., :2] += offset
+    here, there = (sn.step_forward(w, params, CENTRED, graph, scales)[0] for w in (window, moved))
+    np.testing.assert_allclose(there[..., 2:], here[..., 2:], rtol=1e-10)
+    np.testing.assert_allclose(there[..., :2] - here[..., :2], np.broadcast_to(offset, here[..., :2].shape), rtol=1e-10)
+    here, there = (sn.step_forward(w, params, KINEMATIC, graph, scales)[0] for w in (window, moved))
+    assert not np.allclose(there[..., 2:], here[..., 2:], rtol=1e-3)
+
+
 ATTENTION = dataclasses.replace(TINY, aggregation="attention")
 
 
@@ -496,7 +528,8 @@ def test_without_context_the_goal_and_obstacles_change_nothing(rng):
     assert np.abs(a - b).max() > 1e-3
 
 
-def test_a_config_refuses_no_edge_or_decoder_layers_and_a_context_that_is_not_a_bool():
-    for bad, message in (({"edge": ()}, "edge = ()"), ({"node": ()}, "node = ()"), ({"context": "no"}, "context = 'no'")):
+def test_a_config_refuses_no_edge_or_decoder_layers_and_a_context_or_centre_that_is_not_a_bool():
+    for bad, message in (({"edge": ()}, "edge = ()"), ({"node": ()}, "node = ()"), ({"context": "no"}, "context = 'no'"),
+                         ({"centre": 1}, "centre = 1")):
         with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
             dataclasses.replace(TINY, **bad).check()
