@@ -109,7 +109,10 @@ MORE_WORK_HOUR_SEEDS = (0, 1)                              # Boids' `4 2 2 4` at
 # Boids' 5-step breakdowns by the truth's hardest turn (results/turns/boids_*): models on their test
 # episodes, and settings at `--scale small` on the validation ones.
 TURNS_TEST = ("hour_e4-2-2-4_seed0", "hour_e4-2-2-4_seed1", "n32000_e1-1-1-1_seed0", "small_e4-2-2-4_seed0", "ours_r0")
-TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256")
+TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256", "centre")
+# --centre against Table I's curriculum, seed 0: the curriculum comparison's authors' data (validation
+# and test) and 1,000 episodes of our variant ("SWARM-ours", validation).
+CENTRE_DATA = ("boids", "social", "chaser", "boids-ours", "social-ours", "chaser-ours")
 
 
 def wider_arithmetic():
@@ -174,7 +177,9 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
     f"turns/boids_{name}_test" for name in TURNS_TEST) + tuple(
-    f"turns/boids_small_{name}_seed0_val" for name in TURNS_SMALL)
+    f"turns/boids_small_{name}_seed0_val" for name in TURNS_SMALL) + tuple(
+    f"curriculum/{data}_e{tag}_seed0_{split}" for data in CENTRE_DATA for tag in ("2-1-1-2", "2-1-1-2_centre")
+    for split in (("val", "test") if "-ours" not in data else ("val",)))
 
 
 @functools.lru_cache(maxsize=None)
@@ -907,19 +912,48 @@ RESULTS_MD["### Where Boids' 5-step error is"] = [
         ratio(turn(TURNS_TEST[0], 3, "at_step_1"), turn(TURNS_TEST[0], 0, "at_step_1")),
         *[ratio(turn(TURNS_TEST[3], q), turn(TURNS_TEST[0], q)) for q in range(4)],
         paper1(CONTEXT, "boids", 5), hardest_to_fall(TURNS_TEST[0]), 0, hardest_to_fall(TURNS_TEST[1]), 1]),
-    ("Four settings on the 800", [800, 0]),
+    ("Five settings on the 800", [800, 0]),
     ("| Boids, validation, 5 steps |", [5]),
     *[(f"| {label} |", [at(f"turns/boids_{SMALL_TURNS[name]}", "horizons.5.authors.swarmnet"),
                         turns(SMALL_TURNS[name], "swarmnet"), turn(SMALL_TURNS[name], 3)])
       for label, name in (("`2 1 1 2`", "e2-1-1-2"), ("`--input-noise 0.15`", "noise0.15"), ("`--input-noise 0`", "noise0"),
-                          ("`--weight-decay 0`", "wd0"), ("`--node 256 256`", "node256"))],
+                          ("`--weight-decay 0`", "wd0"), ("`--node 256 256`", "node256"),
+                          ("`--centre` (the next section)", "centre"))],
     ("Neither the input noise", [
         most("the hardest quarter's rise", [rise(turn(SMALL_TURNS["e2-1-1-2"], 3), turn(SMALL_TURNS[name], 3))
                                             for name in ("noise0.15", "noise0", "wd0")]),
-        fall(turn(SMALL_TURNS["e2-1-1-2"], 3), turn(SMALL_TURNS["node256"], 3)),
-        fall(at(f"turns/boids_{SMALL_TURNS['e2-1-1-2']}", "horizons.5.authors.swarmnet"),
-             at(f"turns/boids_{SMALL_TURNS['node256']}", "horizons.5.authors.swarmnet")), 5]),
+        *[figure for name in ("node256", "centre") for figure in (
+            fall(turn(SMALL_TURNS["e2-1-1-2"], 3), turn(SMALL_TURNS[name], 3)),
+            fall(at(f"turns/boids_{SMALL_TURNS['e2-1-1-2']}", "horizons.5.authors.swarmnet"),
+                 at(f"turns/boids_{SMALL_TURNS[name]}", "horizons.5.authors.swarmnet")))], 5]),
 ]
+
+
+def centre_fall(data, steps, split="val"):
+    """By how many per cent --centre lowers `data`'s error (Table I's curriculum, seed 0)."""
+    return fall(curric(data, "2-1-1-2", 0, split, steps), curric(data, "2-1-1-2_centre", 0, split, steps))
+
+
+def centre_cells(data):
+    return [*[curric(data, tag, 0, "val", h) for tag in ("2-1-1-2", "2-1-1-2_centre") for h in (5, 40)],
+            *[centre_fall(data, h) for h in (5, 40)]]
+
+
+CENTRE_FALLS = [centre_fall(data, h) for data in CENTRE_DATA for h in (5, 40)]
+RESULTS_MD["### Positions about the swarm's centre"] = [
+    ("SwarmNet reads every node's absolute", [0, 1000, 800, 100, 100]),
+    ("Normalised MSE on the validation", [5, 40]),
+    *[(f"| {label} |", centre_cells(swarm) + centre_cells(f"{swarm}-ours"))
+      for label, swarm in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser"))],
+    ("On every swarm, both variants", [least("--centre's falls", CENTRE_FALLS), most("--centre's falls", CENTRE_FALLS),
+                                        *[centre_fall(swarm, h, "test") for swarm in SIMULATORS for h in (5, 40)]]),
+]
+
+
+def test_centred_positions_lower_every_swarms_error_on_both_variants_at_both_horizons():
+    files = results_files()
+    assert all(figure(files) > 0 for figure in CENTRE_FALLS)
+    assert all(centre_fall(swarm, h, "test")(files) > 0 for swarm in SIMULATORS for h in (5, 40))
 
 
 def test_boids_error_sits_in_the_hardest_turns_where_the_authors_rules_have_no_acceleration_limit():
