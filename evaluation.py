@@ -199,8 +199,8 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
     windows in quarters by how close an agent comes to an obstacle's centre, truth or input),
     "by_turn" (the windows in quarters by the truth's hardest turn, the largest |dv| / dt of an
     agent over the P steps from the last input state), each quarter with its windows' mean error,
-    their error at step 1 alone and their share of the total, "inside_obstacles" {"predicted", "truth"}: the windows' agent-steps
-    inside an obstacle}.
+    their error at step 1 alone and their share of the total, "inside_obstacles" {"predicted",
+    "truth"}: the windows' agent-steps inside an obstacle}.
     """
     states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
     T, W = states.shape[1], max(model.config.window, REFERENCE_WINDOW)
@@ -258,7 +258,7 @@ def format_breakdown(breakdown):
     for q in b["by_obstacle_approach"]:
         lines.append(f"  closest approach to an obstacle's centre {q['closest'][0]:6.2f} to {q['closest'][1]:6.2f}: "
                      f"{q['windows']} windows, {q['swarmnet']:.4f}")
-    for q in b.get("by_turn", []):
+    for q in b["by_turn"]:
         lines.append(f"  the truth's hardest turn |dv|/dt {q['hardest_turn'][0]:7.2f} to {q['hardest_turn'][1]:7.2f}: "
                      f"{q['windows']} windows, {q['swarmnet']:.4f} ({100 * q['share']:.1f}% of the error; "
                      f"{q['at_step_1']:.4f} at step 1)")

@@ -406,11 +406,17 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
                          ({"kl_weight": -1.0}, "kl_weight = -1.0: expected a number >= 0"),
                          ({"types": 1}, "types = 1: expected a whole number of edge types >= 2"),
                          ({"aggregation": "attention"}, "aggregation = 'attention': expected sum or mean"),
+                         ({"centre": True}, "centre = True: expected False"),
                          ({"conv": (4,)}, "conv = (4,): expected none (NRI's decoder is Markovian)"),
                          ({"types": 2, "prior": (0.5, 0.4)}, "prior = (0.5, 0.4): expected 2 probabilities"),
                          ({"steps": 0}, "steps = 0: expected the encoder's window")):
         with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
             bl.NRIConfig(**bad).check()
+
+
+def test_an_lstm_config_refuses_centred_positions_it_would_ignore():
+    with pytest.raises(ValueError, match="centre = True: expected False"):
+        bl.LSTMConfig(centre=True).check()
 
 
 def test_the_edge_probe_reads_the_chase_graph_when_told_it_and_not_a_shuffled_one():
