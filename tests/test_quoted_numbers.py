@@ -179,7 +179,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"turns/boids_{name}_test" for name in TURNS_TEST) + tuple(
     f"turns/boids_small_{name}_seed0_val" for name in TURNS_SMALL) + tuple(
     f"curriculum/{data}_e{tag}_seed0_{split}" for data in CENTRE_DATA for tag in ("2-1-1-2", "2-1-1-2_centre")
-    for split in (("val", "test") if "-ours" not in data else ("val",)))
+    for split in (("val", "test") if "-ours" not in data else ("val",))) + tuple(
+    f"curriculum/boids_e2-1-1-2_centre_seed1_{split}" for split in ("val", "test"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -929,9 +930,9 @@ RESULTS_MD["### Where Boids' 5-step error is"] = [
 ]
 
 
-def centre_fall(data, steps, split="val"):
-    """By how many per cent --centre lowers `data`'s error (Table I's curriculum, seed 0)."""
-    return fall(curric(data, "2-1-1-2", 0, split, steps), curric(data, "2-1-1-2_centre", 0, split, steps))
+def centre_fall(data, steps, split="val", seed=0):
+    """By how many per cent --centre lowers `data`'s error (Table I's curriculum)."""
+    return fall(curric(data, "2-1-1-2", seed, split, steps), curric(data, "2-1-1-2_centre", seed, split, steps))
 
 
 def centre_cells(data):
@@ -946,7 +947,9 @@ RESULTS_MD["### Positions about the swarm's centre"] = [
     *[(f"| {label} |", centre_cells(swarm) + centre_cells(f"{swarm}-ours"))
       for label, swarm in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser"))],
     ("On every swarm, both variants", [least("--centre's falls", CENTRE_FALLS), most("--centre's falls", CENTRE_FALLS),
-                                        *[centre_fall(swarm, h, "test") for swarm in SIMULATORS for h in (5, 40)]]),
+                                        *[centre_fall(swarm, h, "test") for swarm in SIMULATORS for h in (5, 40)], 1,
+                                        *[centre_fall("boids", h, split, seed=1) for split in ("val", "test")
+                                          for h in (5, 40)]]),
 ]
 
 
@@ -954,6 +957,7 @@ def test_centred_positions_lower_every_swarms_error_on_both_variants_at_both_hor
     files = results_files()
     assert all(figure(files) > 0 for figure in CENTRE_FALLS)
     assert all(centre_fall(swarm, h, "test")(files) > 0 for swarm in SIMULATORS for h in (5, 40))
+    assert all(centre_fall("boids", h, split, seed=1)(files) > 0 for split in ("val", "test") for h in (5, 40))
 
 
 def test_boids_error_sits_in_the_hardest_turns_where_the_authors_rules_have_no_acceleration_limit():
