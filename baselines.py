@@ -557,6 +557,7 @@ def describe(config):
     else:
         conv = "-".join(map(str, config.conv))
         encoder = f"Conv1D {conv} over {config.window} states" if config.conv else "last state only"
+        encoder += ", positions about the swarm's centre" if config.centre else ""
         context = "goal and obstacles as context" if config.context else "no context"
     curriculum = ("curriculum (horizon:epochs) " + ", ".join(f"{h}:{e}" for h, e in zip(config.horizons, config.epochs))
                   if len(config.horizons) > 1 else f"{config.epochs[0]} epochs at horizon {config.horizons[0]}")

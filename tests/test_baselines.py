@@ -414,6 +414,12 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
             bl.NRIConfig(**bad).check()
 
 
+def test_a_training_record_says_whether_the_positions_were_centred():
+    default = sn.CONFIGS["default"]
+    assert "centre" not in bl.describe(default)
+    assert "positions about the swarm's centre" in bl.describe(dataclasses.replace(default, centre=True))
+
+
 def test_an_lstm_config_refuses_centred_positions_it_would_ignore():
     with pytest.raises(ValueError, match="centre = True: expected False"):
         bl.LSTMConfig(centre=True).check()

@@ -138,17 +138,17 @@ OURS_LIKE = {"boids": "boids-ours", "social": "social-ours", "chaser-chase": "ch
 OURS_CHASER = ("chaser-chase", "chaser-all-pairs")
 
 
-def hour_file(data, seed, evaluation=True, epochs="2-1-1-2"):
-    """results/'s file (without .json) of an hour-scale SwarmNet trained on `data`'s 20,000 episodes
-    with `seed`: its evaluation, or its training record."""
+def hour_file(data, seed, evaluation=True, epochs="2-1-1-2", model="swarmnet"):
+    """results/'s file (without .json) of an hour-scale SwarmNet (`model`: "swarmnet-centre" with
+    --centre) trained on `data`'s 20,000 episodes with `seed`: its evaluation, or its training record."""
     data = f"{data}-20000-seed0"
-    model = f"work/hour/{data}__swarmnet__e{epochs}__seed{seed}"
-    return f"{model}__on__{data}__steps5-40" if evaluation else model
+    trained = f"work/hour/{data}__{model}__e{epochs}__seed{seed}"
+    return f"{trained}__on__{data}__steps5-40" if evaluation else trained
 
 
-def hour_figure(data, seed, steps, epochs="2-1-1-2"):
+def hour_figure(data, seed, steps, epochs="2-1-1-2", model="swarmnet"):
     """That file's SwarmNet figure at `steps`, authors' convention."""
-    return at(hour_file(data, seed, epochs=epochs), f"horizons.{steps}.authors.swarmnet")
+    return at(hour_file(data, seed, epochs=epochs, model=model), f"horizons.{steps}.authors.swarmnet")
 
 
 def ours_like_file(row, seed, evaluation=True):
@@ -173,6 +173,7 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for evaluation in (False, True)) + tuple(
     hour_file("boids-authors", seed, evaluation, "4-2-2-4") for seed in MORE_WORK_HOUR_SEEDS
     for evaluation in (False, True)) + tuple(
+    hour_file("boids-authors", 0, evaluation, model="swarmnet-centre") for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
@@ -726,6 +727,12 @@ def more_work_seconds():
 
 OURS_SECONDS = ours_seconds(OURS_CHASER)
 BOIDS_5_RATIOS = [ratio(seed, paper1(CONTEXT, "boids", 5)) for seed in like_seeds("boids", 5)]
+def centre_hour(steps):
+    """Boids' hour-scale training seed 0 with --centre, authors' convention."""
+    return hour_figure("boids-authors", 0, steps, model="swarmnet-centre")
+
+
+CENTRE_HOUR_OVER_PAPER = ratio(centre_hour(5), paper1(CONTEXT, "boids", 5))
 RESULTS_MD["## Table I like for like"] = [
     ("SwarmNet (Context) alone, on", [
         ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, ex.SCALES["hour"].test_episodes,
@@ -768,7 +775,7 @@ RESULTS_MD["## Table I like for like"] = [
         most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
         40, 2, hour_figure(OURS_LIKE["social"], 2, 40), 0, 1,
         *[hour_figure(OURS_LIKE["social"], seed, 40) for seed in (0, 1)]]),
-    ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True),
+    ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True), CENTRE_HOUR_OVER_PAPER,
                                   least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
@@ -950,6 +957,12 @@ RESULTS_MD["### Positions about the swarm's centre"] = [
                                         *[centre_fall(swarm, h, "test") for swarm in SIMULATORS for h in (5, 40)], 1,
                                         *[centre_fall("boids", h, split, seed=1) for split in ("val", "test")
                                           for h in (5, 40)]]),
+    ("At the hour scale the gain shrinks.", [ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, 0,
+                                             ex.SCALES["hour"].test_episodes]),
+    ("It scores", [*[centre_hour(h) for h in (5, 40)], 5, 40, *[boids_hour(0, h) for h in (5, 40)],
+                   *[fall(boids_hour(0, h), centre_hour(h)) for h in (5, 40)], CENTRE_HOUR_OVER_PAPER,
+                   paper1(CONTEXT, "boids", 5), 5, at(hour_file("boids-authors", 0, False, model="swarmnet-centre"), "seconds"),
+                   centre_fall("boids", 5)]),
 ]
 
 
