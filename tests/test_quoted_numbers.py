@@ -105,7 +105,7 @@ CURRICULA = ("2-1-1-2", "4-2-2-1")
 ANNEALED = ("boids", "social", "chaser")     # e2-1-1-1-1: the last 10-step epoch at a quarter of the rate
 LAST_STAGE = ("2-1-1-2", "2-1-1-1-1", "2-1-1-2_lr5e-4")   # ... and the 10-step stage at 5e-4
 MORE_WORK = ("2-1-1-2", "4-2-2-4", "2-1-1-2_edge256")    # Boids, seed 0: twice the work, the paper's edge widths
-MORE_WORK_HOUR_SEEDS = (0, 1)                              # Boids' `4 2 2 4` at the hour scale: the seeds trained
+MORE_WORK_HOUR_SEEDS = (0, 1, 2)                           # Boids' `4 2 2 4` at the hour scale: the seeds trained
 # Boids' 5-step breakdowns by the truth's hardest turn (results/turns/boids_*): models on their test
 # episodes, and settings at `--scale small` on the validation ones.
 TURNS_TEST = ("hour_e4-2-2-4_seed0", "hour_e4-2-2-4_seed1", "n32000_e1-1-1-1_seed0", "small_e4-2-2-4_seed0", "ours_r0")
@@ -717,7 +717,7 @@ def boids_hour_mean(epochs, over_paper=False):
 
 def more_work_hour_row(seed):
     figures = [boids_hour(seed, steps, epochs) for epochs in ("2-1-1-2", "4-2-2-4") for steps in (5, 40)]
-    change = fall if seed == 0 else rise           # as the table says: seed 0's is lower, seed 1's higher
+    change = rise if seed == 1 else fall           # as the table says: seed 1's is higher, the others lower
     return [seed, *figures, *[change(boids_hour(seed, h), boids_hour(seed, h, "4-2-2-4")) for h in (5, 40)]]
 
 
@@ -832,10 +832,11 @@ RESULTS_MD["### The curriculum, chosen on validation episodes"] = [
                                              *MORE_WORK_HOUR_SEEDS, ex.SCALES["hour"].test_episodes]),
     ("| Boids at the hour scale, test", [5, 40]),
     *[(f"| seed {seed} |", more_work_hour_row(seed)) for seed in MORE_WORK_HOUR_SEEDS],
-    ("On seed 0 it lowers", [
-        0, 5, fall(boids_hour(0, 5), boids_hour(0, 5, "4-2-2-4")), 1, rise(boids_hour(1, 5), boids_hour(1, 5, "4-2-2-4")),
+    ("On seeds 0 and 2 it lowers", [
+        0, 2, 5, *[fall(boids_hour(seed, 5), boids_hour(seed, 5, "4-2-2-4")) for seed in (0, 2)], 1,
+        rise(boids_hour(1, 5), boids_hour(1, 5, "4-2-2-4")),
         boids_hour_mean("4-2-2-4"), boids_hour_mean("4-2-2-4", True), boids_hour_mean("2-1-1-2", True),
-        *more_work_seconds(), 5]),
+        0, 1, *more_work_seconds()[:2], 2, more_work_seconds()[2], 5]),
 ]
 
 
