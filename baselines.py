@@ -79,6 +79,10 @@ def lstm_backward(d_hs, cache):
 
 # ---- 2. Table I's LSTM: the whole swarm as one sequence ----------------------------------------
 
+# Both baselines read absolute positions: their checks refuse SwarmNet's --centre rather than ignore it.
+NOT_CENTRED = ("centre", lambda c: not c, "False (SwarmNet's option)")
+
+
 @dataclasses.dataclass(frozen=True)
 class LSTMConfig(sn.Config):
     """Table I's LSTM: stacked layers over the swarm's flattened states, SwarmNet's read-out of the last
@@ -97,7 +101,7 @@ class LSTMConfig(sn.Config):
         super().check()
         return sn.check_fields(self, [("hidden", lambda h: sn.widths(h, 1), "one or more LSTM widths >= 1"),
                                       ("steps", lambda s: sn.whole(s) and s >= 1, "a whole number of steps >= 1"),
-                                      ("centre", lambda c: not c, "False (SwarmNet's option)")])
+                                      NOT_CENTRED])
 
     @property
     def agents(self):
@@ -252,7 +256,7 @@ class NRIConfig(sn.Config):
                                       and all(sn.number(x) and x > 0 for x in p) and abs(sum(p) - 1) < 1e-6)
         return sn.check_fields(self, [
             ("aggregation", lambda a: a != "attention", "sum or mean (NRI has no attention)"),
-            ("centre", lambda c: not c, "False (SwarmNet's option)"),
+            NOT_CENTRED,
             ("types", lambda k: sn.whole(k) and k >= 2, "a whole number of edge types >= 2"),
             ("encoder", lambda e: sn.widths(e, 1), "one or more widths >= 1"),
             ("tau", lambda t: sn.number(t) and t > 0, "a temperature > 0"),

@@ -327,8 +327,7 @@ class Config:
         rules = [("conv", lambda v: widths(v, 0), "zero or more layer widths >= 1"),
                  ("edge", lambda v: widths(v, 1), "one or more layer widths >= 1"),
                  ("node", lambda v: widths(v, 1), "one or more layer widths >= 1"),
-                 ("context", lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
-                 ("centre", lambda v: isinstance(v, (bool, np.bool_)), "True or False"),
+                 *[(name, lambda v: isinstance(v, (bool, np.bool_)), "True or False") for name in ("context", "centre")],
                  ("aggregation", lambda v: v in AGGREGATIONS, f"one of {', '.join(AGGREGATIONS)}"),
                  ("kernel", lambda v: whole(v) and v >= 1, "a whole number >= 1"),
                  ("dropout", lambda v: number(v) and 0 <= v < 1, "a probability in [0, 1)")]
@@ -612,11 +611,9 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
     sums its incoming messages and decodes [its last state, the sum] into a change of state.
     """
     B, W, N, D = window.shape
-    seen = window
+    x = (window - scales.mean) / scales.std                        # (B, W, N, 4)
     if config.centre:                                              # the rules do not depend on where the swarm is
-        seen = window.copy()
-        seen[..., :2] -= window[:, -1:, :, :2].mean(axis=2, keepdims=True)
-    x = (seen - scales.mean) / scales.std                          # (B, W, N, 4)
+        x[..., :2] -= window[:, -1:, :, :2].mean(axis=2, keepdims=True) / scales.std[:2]
     h = x.transpose(0, 2, 1, 3).reshape(B * N, W, D)               # (B*N, W, 4): time runs along axis 1
     c_conv = []
     for i in range(len(config.conv)):

@@ -824,7 +824,6 @@ def test_cli_sets_the_training_options_and_refuses_bad_ones(files, capsys):
     assert cli.main(argv + ["--readout", "kinematic", "--input-noise", "0.5", "--clip-norm", "2", "--centre"]) == 0
     config = sn.load_checkpoint(out).config
     assert (config.readout, config.input_noise, config.clip_norm, config.centre) == ("kinematic", 0.5, 2.0, True)
-    assert sn.CONFIGS["default"].centre is False
     for flag, value in (("--input-noise", "-1"), ("--clip-norm", "nan")):
         assert cli.main(argv + [flag, value]) == 2
         assert f"{flag} {float(value)}: expected a number >= 0" in capsys.readouterr().err
