@@ -79,8 +79,9 @@ def lstm_backward(d_hs, cache):
 
 # ---- 2. Table I's LSTM: the whole swarm as one sequence ----------------------------------------
 
-# Both baselines read absolute positions: their checks refuse SwarmNet's --centre rather than ignore it.
-NOT_CENTRED = ("centre", lambda c: not c, "False (SwarmNet's option)")
+# Both baselines read the states as they are: their checks refuse SwarmNet's --centre and --geometry rather than
+# ignore them.
+SWARMNET_ONLY = [(name, lambda on: not on, "False (SwarmNet's option)") for name in ("centre", "geometry")]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,7 +102,7 @@ class LSTMConfig(sn.Config):
         super().check()
         return sn.check_fields(self, [("hidden", lambda h: sn.widths(h, 1), "one or more LSTM widths >= 1"),
                                       ("steps", lambda s: sn.whole(s) and s >= 1, "a whole number of steps >= 1"),
-                                      NOT_CENTRED])
+                                      *SWARMNET_ONLY])
 
     @property
     def agents(self):
@@ -256,7 +257,7 @@ class NRIConfig(sn.Config):
                                       and all(sn.number(x) and x > 0 for x in p) and abs(sum(p) - 1) < 1e-6)
         return sn.check_fields(self, [
             ("aggregation", lambda a: a != "attention", "sum or mean (NRI has no attention)"),
-            NOT_CENTRED,
+            *SWARMNET_ONLY,
             ("types", lambda k: sn.whole(k) and k >= 2, "a whole number of edge types >= 2"),
             ("encoder", lambda e: sn.widths(e, 1), "one or more widths >= 1"),
             ("tau", lambda t: sn.number(t) and t > 0, "a temperature > 0"),
@@ -354,7 +355,7 @@ def encoder_backward(d_logits, cache):
     enc4 = [(np.concatenate([dW_src, dW_dst, dW_skip]), db4)] + rest_grads
     d_gathered, enc3 = sn.mlp_backward(d_nodes2, c3)
     d_skip = d_skip + sn.gather_backward(d_gathered[:, full.agents], c_mean)[0]
-    dh, dh_agents, enc2 = sn.messages_backward(d_skip, c2)
+    dh, dh_agents, enc2, _ = sn.messages_backward(d_skip, c2)
     dh[:, full.agents] += dh_agents
     dx, enc1 = sn.mlp_backward(dh, c1)                                                     # (B, N, W*4)
     grads.update({**_named_grads("enc1", enc1), **_named_grads("enc2", enc2), **_named_grads("enc3", enc3),
@@ -400,7 +401,7 @@ class NRIDecoder:
         grads["nri.edges"] = np.zeros_like(edges)
         for k, (c, messages) in zip(config.message_types, c_types):
             grads["nri.edges"][..., k] = (d_total * messages).sum(axis=-1)
-            dh, dh_agents, layer_grads = sn.messages_backward(d_total * edges[..., k:k + 1], c)
+            dh, dh_agents, layer_grads, _ = sn.messages_backward(d_total * edges[..., k:k + 1], c)
             dh[:, full.agents] += dh_agents
             dx += dh
             grads.update(_named_grads(f"edge_type{k}", layer_grads))
@@ -562,6 +563,7 @@ def describe(config):
         conv = "-".join(map(str, config.conv))
         encoder = f"Conv1D {conv} over {config.window} states" if config.conv else "last state only"
         encoder += ", positions about the swarm's centre" if config.centre else ""
+        encoder += ", each edge's geometry" if config.geometry else ""
         context = "goal and obstacles as context" if config.context else "no context"
     curriculum = ("curriculum (horizon:epochs) " + ", ".join(f"{h}:{e}" for h, e in zip(config.horizons, config.epochs))
                   if len(config.horizons) > 1 else f"{config.epochs[0]} epochs at horizon {config.horizons[0]}")

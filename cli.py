@@ -66,8 +66,8 @@ def demo(seed=0, folder="runs/demo", episodes=800, max_minutes=None, log=print):
 
 
 # The Config fields that train's flags of the same name set (--weight-decay sets weight_decay).
-CONFIG_FLAGS = ("dropout", "aggregation", "readout", "weight_decay", "input_noise", "clip_norm", "centre", "conv",
-                "edge", "node", "trainable")
+CONFIG_FLAGS = ("dropout", "aggregation", "readout", "weight_decay", "input_noise", "clip_norm", "centre",
+                "geometry", "conv", "edge", "node", "trainable")
 
 
 def _configure(config, args):
@@ -156,6 +156,9 @@ def _train_flags(sub):
     p.add_argument("--centre", action="store_true", default=None,
                    help="see positions about the mean node position of each window's last state, so that the "
                         "model cannot depend on where in the arena the swarm is (default: the config's, off)")
+    p.add_argument("--geometry", action="store_true", default=None,
+                   help="give each edge's MLP the products of its offset with itself and with the velocities "
+                        "(r.r, r.v, r x v, r.u, r x u), which ReLUs cannot form (default: the config's, off)")
     p.add_argument("--clip-norm", type=float, default=None,
                    help="training only: clip the gradient's L2 norm to this before each Adam step "
                         "(default: the config's, 0 = off)")

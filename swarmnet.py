@@ -212,6 +212,7 @@ EDGE_TYPES = (1, 2, 3)   # goal -> agent, obstacle -> agent, agent -> agent (ep.
 CONTEXT_EDGE_TYPES = (1, 2)   # the edges from context nodes, which Config.context=False drops
 AGGREGATIONS = ("sum", "mean", "attention")
 READOUTS = ("change", "kinematic")
+GEOMETRY = 5                # numbers per edge that Config.geometry adds (edge_geometry_forward)
 
 
 class ConfigError(ValueError):
@@ -251,6 +252,7 @@ class Config:
     input_noise: float = 0.0          # training: N(0, s^2) on the input windows, s in units of delta
     clip_norm: float = 0.0            # training: the gradient's L2 norm clipped to this before Adam (0: off)
     centre: bool = False              # positions about the mean node position of the window's last state
+    geometry: bool = False            # each edge's offset times itself and the velocities (edge_geometry_forward)
     # False: the goal's and obstacles' edges are left out of the graph, so the agents must infer
     # them from how they move (Table I's "SwarmNet" without context). Their states stay in the
     # window and are carried as with context, so every metric is computed the same way.
@@ -322,26 +324,7 @@ class Config:
 
     def check(self):
         """Raise ConfigError naming the first field that no model can be built or trained with."""
-        stages = len(self.horizons) if isinstance(self.horizons, tuple) else 0
-        one_per_stage = lambda v: isinstance(v, tuple) and len(v) == stages > 0
-        rules = [("conv", lambda v: widths(v, 0), "zero or more layer widths >= 1"),
-                 ("edge", lambda v: widths(v, 1), "one or more layer widths >= 1"),
-                 ("node", lambda v: widths(v, 1), "one or more layer widths >= 1"),
-                 *[(name, lambda v: isinstance(v, (bool, np.bool_)), "True or False") for name in ("context", "centre")],
-                 ("aggregation", lambda v: v in AGGREGATIONS, f"one of {', '.join(AGGREGATIONS)}"),
-                 ("kernel", lambda v: whole(v) and v >= 1, "a whole number >= 1"),
-                 ("dropout", lambda v: number(v) and 0 <= v < 1, "a probability in [0, 1)")]
-        rules += [(name, lambda v: number(v) and v >= 0, "a number >= 0")
-                  for name in ("weight_decay", "input_noise", "clip_norm")]
-        rules += [("readout", lambda v: v in READOUTS, f"one of {', '.join(READOUTS)}"),
-                  ("trainable", lambda v: isinstance(v, tuple) and all(isinstance(g, str) for g in v),
-                   "a tuple of weight groups' names")]
-        for name in ("horizons", "epochs", "batch", "lr"):
-            good = (lambda v: number(v) and v > 0) if name == "lr" else (lambda v: whole(v) and v >= 1)
-            rules += [(name, one_per_stage, "one value per curriculum stage, as many as horizons"),
-                      (name, lambda v, good=good: all(good(x) for x in v),
-                       "numbers > 0" if name == "lr" else "whole numbers >= 1")]
-        check_fields(self, rules)
+        check_fields(self, config_rules(self))
         groups = sorted({weight_group(name) for name in self.layout()}) if self.trainable else []
         unknown = [g for g in self.trainable if g not in groups]
         if unknown:
@@ -380,7 +363,7 @@ def param_layout(config):
         layer(f"conv{i}", config.kernel * channels, (config.kernel, channels, filters))
         channels = filters
     for t in edge_types(config):
-        width = 2 * channels                                  # [h_src, h_dst]
+        width = 2 * channels + GEOMETRY * config.geometry     # [h_src, h_dst] (and the edge's geometry)
         for i, hidden in enumerate(config.edge):
             layer(f"edge{t}.{i}", width, (width, hidden))
             width = hidden
@@ -521,8 +504,8 @@ class Graph:
 
 # ---- 4. The graph step: forward and backward -----------------------------------------------------
 
-def messages_forward(h, h_agents, layers, graph, t, dropout_p=0.0, rng=None, active=False):
-    """Messages along the edges of type t: MLP_t([h_src, h_dst]) for every edge src -> dst.
+def messages_forward(h, h_agents, layers, graph, t, dropout_p=0.0, rng=None, active=False, geometry=None):
+    """Messages along the edges of type t: MLP_t([h_src, h_dst]) for every edge src -> dst ([..., g] given its geometry g).
 
     h (B, N, C) every node's encoding, h_agents (B, A, C) -> messages (B, E_t, H).
     The first layer acts on a concatenation, and [h_src, h_dst] @ W = h_src @ W[:C] + h_dst @ W[C:],
@@ -532,26 +515,66 @@ def messages_forward(h, h_agents, layers, graph, t, dropout_p=0.0, rng=None, act
     (W, b), rest = layers[0], layers[1:]
     C = h.shape[-1]
     from_src, c_src = dense_forward(h, W[:C], b)                   # (B, N, H1), the bias goes here
-    from_dst = matmul_last(h_agents, W[C:])                        # (B, A, H1)
+    from_dst = matmul_last(h_agents, W[C:2 * C])                   # (B, A, H1)
     pre = graph.from_sources(from_src, t) + graph.from_destinations(from_dst, t)   # (B, E_t, H1)
+    if geometry is not None:                                       # g's rows of W come last
+        pre += matmul_last(geometry, W[2 * C:])
     hidden, c_relu = relu_forward(pre, inplace=True)
     hidden, c_drop = dropout_forward(hidden, dropout_p, rng, active)
     messages, c_mlp = mlp_forward(hidden, rest, dropout_p, rng, active)   # (B, E_t, H)
-    return messages, (c_src, h_agents, W[C:], c_relu, c_drop, c_mlp, graph, t)
+    return messages, (c_src, h_agents, W[C:], c_relu, c_drop, c_mlp, graph, t, geometry)
 
 
 def messages_backward(d_messages, cache):
-    """d_messages (B, E_t, H) -> dh (B, N, C), dh_agents (B, A, C), [(dW, db), ...] per layer."""
-    c_src, h_agents, W_dst, c_relu, c_drop, c_mlp, graph, t = cache
+    """d_messages (B, E_t, H) -> dh (B, N, C), dh_agents (B, A, C), [(dW, db), ...] per layer, and
+    d_geometry (B, E_t, GEOMETRY) (None without geometry)."""
+    c_src, h_agents, W_rest, c_relu, c_drop, c_mlp, graph, t, geometry = cache
+    C = h_agents.shape[-1]
     d_hidden, rest_grads = mlp_backward(d_messages, c_mlp)
     # In place once d_hidden is mlp_backward's own array (it is the caller's when `rest` is empty).
     d_pre = relu_backward(dropout_backward(d_hidden, c_drop), c_relu, inplace=bool(rest_grads))  # (B, E_t, H1)
     d_from_src = graph.sources_backward(d_pre, t)                   # (B, N, H1): each edge back to its source
     d_from_dst = graph.destinations_backward(d_pre, t)              # (B, A, H1): ... and to its destination
     dh, dW_src, db = dense_backward(d_from_src, c_src)              # (B, N, C)
-    dh_agents = matmul_last(d_from_dst, W_dst.T)                    # (B, A, C)
-    dW_dst = h_agents.reshape(-1, h_agents.shape[-1]).T @ d_from_dst.reshape(-1, W_dst.shape[1])
-    return dh, dh_agents, [(np.concatenate([dW_src, dW_dst]), db)] + rest_grads
+    dh_agents = matmul_last(d_from_dst, W_rest[:C].T)               # (B, A, C)
+    dW = [dW_src, h_agents.reshape(-1, C).T @ d_from_dst.reshape(-1, W_rest.shape[1])]
+    if geometry is None:
+        return dh, dh_agents, [(np.concatenate(dW), db)] + rest_grads, None
+    dW.append(geometry.reshape(-1, GEOMETRY).T @ d_pre.reshape(-1, d_pre.shape[-1]))
+    return dh, dh_agents, [(np.concatenate(dW), db)] + rest_grads, matmul_last(d_pre, W_rest[C:].T)
+
+
+def cross(a, b):
+    """The 2-D cross product a_x b_y - a_y b_x along the last axis: the lengths times sin(angle)."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def edge_geometry_forward(last, graph, t, scales):
+    """Config.geometry's numbers for each edge src -> dst of type t, from the last states (B, N, 4):
+    the offset r = x_src - x_dst times itself, the destination's velocity v and the relative velocity
+    u = v_src - v, in units of the std: (r.r, r.v, r x v, r.u, r x u) (B, E_t, GEOMETRY). ReLUs form
+    products only piecewise, yet the side an agent turns to round an obstacle is sign(r x v)."""
+    std_x, std_v = scales.std[:2].mean(), scales.std[2:].mean()   # one unit per vector: rotations keep the products
+    agents = np.take(last, graph.agents, axis=1)                  # (B, A, 4)
+    r = (graph.from_sources(last[..., :2], t) - graph.from_destinations(agents[..., :2], t)) / std_x   # (B, E_t, 2)
+    v = graph.from_destinations(agents[..., 2:], t) / std_v
+    u = graph.from_sources(last[..., 2:], t) / std_v - v
+    products = [(r * r).sum(-1), (r * v).sum(-1), cross(r, v), (r * u).sum(-1), cross(r, u)]
+    return np.stack(products, axis=-1), (r, v, u, std_x, std_v, graph, t)   # (B, E_t, 5)
+
+
+def edge_geometry_backward(d_geometry, cache, N):
+    """d_geometry (B, E_t, GEOMETRY) -> the gradient on the window's last states (B, N, 4)."""
+    r, v, u, std_x, std_v, graph, t = cache
+    perp = lambda a: np.stack([-a[..., 1], a[..., 0]], axis=-1)   # cross(a, b) = perp(a) . b
+    d_rr, d_rv, d_rxv, d_ru, d_rxu = (d_geometry[..., k:k + 1] for k in range(GEOMETRY))
+    d_r = 2 * r * d_rr + v * d_rv - perp(v) * d_rxv + u * d_ru - perp(u) * d_rxu   # (B, E_t, 2)
+    d_u = r * d_ru + perp(r) * d_rxu
+    d_v = r * d_rv + perp(r) * d_rxv - d_u                        # u = v_src - v
+    d_last = np.concatenate([graph.sources_backward(d_r, t) / std_x, graph.sources_backward(d_u, t) / std_v], -1)
+    d_last[:, graph.agents] += np.concatenate([-graph.destinations_backward(d_r, t) / std_x,
+                                               graph.destinations_backward(d_v, t) / std_v], axis=-1)
+    return d_last                                                 # (B, N, 4)
 
 
 def edge_softmax(scores, graph, t):
@@ -622,11 +645,14 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
         c_conv.append((c, c_relu))
     h = h.reshape(B, N, -1)                                        # (B, N, C): W' is 1 now (C = 4 without conv)
     h_agents = np.take(h, graph.agents, axis=1)                    # (B, A, C)
-    summed, c_msg, c_gather = 0, {}, {}
+    summed, c_msg, c_gather, c_geometry = 0, {}, {}, {}
     for t in edge_types(config):
         if graph.has(t):
             layers = mlp_layers(params, f"edge{t}", len(config.edge))
-            messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active)
+            geometry = None
+            if config.geometry:
+                geometry, c_geometry[t] = edge_geometry_forward(window[:, -1], graph, t, scales)
+            messages, c_msg[t] = messages_forward(h, h_agents, layers, graph, t, config.dropout, rng, active, geometry)
             gathered, c_gather[t] = gather_forward(messages, graph, t, config.aggregation,
                                                    params.get(f"edge{t}.score"))
             summed = summed + gathered                             # (B, A, H)
@@ -637,7 +663,7 @@ def step_forward(window, params, config, graph, scales, rng=None, active=False):
                                  config.dropout, rng, active)      # (B, A, H_node)
     change, c_out = dense_forward(hidden, params["out.W"], params["out.b"])  # (B, A, 4), units of delta
     prediction = readout_forward(window[:, -1, graph.agents], change, config, scales)   # (B, A, 4)
-    return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather)
+    return prediction, (window.shape, c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather, c_geometry)
 
 
 def readout_forward(last, change, config, scales):
@@ -660,7 +686,7 @@ def readout_backward(d_prediction, config, scales):
 
 def step_backward(d_prediction, cache):
     """d_prediction (B, A, 4) -> d_window (B, W, N, 4), grads (dict like params)."""
-    (B, W, N, D), c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather = cache
+    (B, W, N, D), c_conv, c_msg, c_node, c_out, config, graph, scales, c_gather, c_geometry = cache
     grads = {}
     d_last, d_change = readout_backward(d_prediction, config, scales)
     d_window = np.zeros((B, W, N, D), dtype=d_prediction.dtype)
@@ -679,7 +705,9 @@ def step_backward(d_prediction, cache):
         d_messages, d_score = gather_backward(d_summed, c_gather[t])   # (B, E_t, H)
         if d_score is not None:
             grads[f"edge{t}.score"] = d_score
-        dh_t, dh_agents_t, layer_grads = messages_backward(d_messages, c)
+        dh_t, dh_agents_t, layer_grads, d_geometry = messages_backward(d_messages, c)
+        if d_geometry is not None:
+            d_window[:, -1] += edge_geometry_backward(d_geometry, c_geometry[t], N)
         dh += dh_t
         dh_agents = dh_agents + dh_agents_t
         for i, (dW, db) in enumerate(layer_grads):
@@ -969,19 +997,6 @@ def train(data, config=CONFIGS["default"], seed=0, out=None, epoch_scale=1.0, ma
     return _run_curriculum(files, model, state, out, max_minutes, log)
 
 
-def _validation_score(model, parts, val_indices, horizon):
-    """The normalised MSE over every file's validation windows: evaluate_windows per file,
-    weighted by how many values each predicted."""
-    scores, weights = [], []
-    for part, index in zip(parts, val_indices):
-        scores.append(evaluate_windows(model, part.states, index, horizon, part.shapes))
-        agents = sum(len(shape.graphs[0].agents) * len(shape.members) for shape in part.shapes)
-        weights.append(len(index) * horizon * agents / len(part.states))
-    if len(scores) == 1:
-        return scores[0]
-    return float(np.dot(scores, weights) / max(sum(weights), 1e-300))
-
-
 def training_step(model, state, states, graph, index, horizon, lr, out):
     """One Adam step on the batch `index` of `states`: the loss's gradients, the L2 penalty's,
     only the trainable groups when fine-tuning, a stop on a non-finite value, clipping."""
@@ -1083,14 +1098,27 @@ def _run_curriculum(files, model, state, out, max_minutes, log):
     return model
 
 
+# ---- 9. What the loop reads and reports: files, scales, shapes, a batch's graph -----------------
+
+def _validation_score(model, parts, val_indices, horizon):
+    """The normalised MSE over every file's validation windows: evaluate_windows per file,
+    weighted by how many values each predicted."""
+    scores, weights = [], []
+    for part, index in zip(parts, val_indices):
+        scores.append(evaluate_windows(model, part.states, index, horizon, part.shapes))
+        agents = sum(len(shape.graphs[0].agents) * len(shape.members) for shape in part.shapes)
+        weights.append(len(index) * horizon * agents / len(part.states))
+    if len(scores) == 1:
+        return scores[0]
+    return float(np.dot(scores, weights) / max(sum(weights), 1e-300))
+
+
 def _non_finite(what, state, horizon, lr, out):
     kept = f"; the checkpoint of the last good epoch is kept in {out}" if out and state.best < np.inf else ""
     raise TrainingError(f"training became non-finite ({what}) at stage {state.stage} (horizon {horizon}, "
                         f"learning rate {lr}), epoch {state.epoch}, after {state.done:,} window-steps{kept}. "
                         f"Try a smaller learning rate for that stage (--lr).")
 
-
-# ---- 9. What the loop reads: files, scales, swarm shapes and the graph of a batch ----------------
 
 def measure_scales(data, episodes, dtype=np.float32):
     """Scales from the (training) episodes given, or lists of them, one per file."""
@@ -1513,6 +1541,31 @@ def load_training_state(path, kinds=None):
 
 
 # ---- 11. Checking configuration values -----------------------------------------------------------
+
+def config_rules(config):
+    """Config.check's rules: (field, test, what is expected) for check_fields."""
+    stages = len(config.horizons) if isinstance(config.horizons, tuple) else 0
+    one_per_stage = lambda v: isinstance(v, tuple) and len(v) == stages > 0
+    rules = [("conv", lambda v: widths(v, 0), "zero or more layer widths >= 1"),
+             ("edge", lambda v: widths(v, 1), "one or more layer widths >= 1"),
+             ("node", lambda v: widths(v, 1), "one or more layer widths >= 1"),
+             *[(name, lambda v: isinstance(v, (bool, np.bool_)), "True or False")
+               for name in ("context", "centre", "geometry")],
+             ("aggregation", lambda v: v in AGGREGATIONS, f"one of {', '.join(AGGREGATIONS)}"),
+             ("kernel", lambda v: whole(v) and v >= 1, "a whole number >= 1"),
+             ("dropout", lambda v: number(v) and 0 <= v < 1, "a probability in [0, 1)")]
+    rules += [(name, lambda v: number(v) and v >= 0, "a number >= 0")
+              for name in ("weight_decay", "input_noise", "clip_norm")]
+    rules += [("readout", lambda v: v in READOUTS, f"one of {', '.join(READOUTS)}"),
+              ("trainable", lambda v: isinstance(v, tuple) and all(isinstance(g, str) for g in v),
+               "a tuple of weight groups' names")]
+    for name in ("horizons", "epochs", "batch", "lr"):
+        good = (lambda v: number(v) and v > 0) if name == "lr" else (lambda v: whole(v) and v >= 1)
+        rules += [(name, one_per_stage, "one value per curriculum stage, as many as horizons"),
+                  (name, lambda v, good=good: all(good(x) for x in v),
+                   "numbers > 0" if name == "lr" else "whole numbers >= 1")]
+    return rules
+
 
 def check_fields(config, rules):
     """Raise ConfigError for the first field of `config` that breaks its rule, in the order of

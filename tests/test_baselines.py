@@ -407,6 +407,7 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
                          ({"types": 1}, "types = 1: expected a whole number of edge types >= 2"),
                          ({"aggregation": "attention"}, "aggregation = 'attention': expected sum or mean"),
                          ({"centre": True}, "centre = True: expected False"),
+                         ({"geometry": True}, "geometry = True: expected False"),
                          ({"conv": (4,)}, "conv = (4,): expected none (NRI's decoder is Markovian)"),
                          ({"types": 2, "prior": (0.5, 0.4)}, "prior = (0.5, 0.4): expected 2 probabilities"),
                          ({"steps": 0}, "steps = 0: expected the encoder's window")):
@@ -414,15 +415,17 @@ def test_an_nri_config_refuses_what_no_nri_can_be():
             bl.NRIConfig(**bad).check()
 
 
-def test_a_training_record_says_whether_the_positions_were_centred():
+def test_a_training_record_says_whether_the_positions_were_centred_and_the_edges_geometry_given():
     default = sn.CONFIGS["default"]
-    assert "centre" not in bl.describe(default)
+    assert "centre" not in bl.describe(default) and "geometry" not in bl.describe(default)
     assert "positions about the swarm's centre" in bl.describe(dataclasses.replace(default, centre=True))
+    assert "each edge's geometry" in bl.describe(dataclasses.replace(default, geometry=True))
 
 
-def test_an_lstm_config_refuses_centred_positions_it_would_ignore():
-    with pytest.raises(ValueError, match="centre = True: expected False"):
-        bl.LSTMConfig(centre=True).check()
+@pytest.mark.parametrize("option", ["centre", "geometry"])
+def test_an_lstm_config_refuses_swarmnets_options_it_would_ignore(option):
+    with pytest.raises(ValueError, match=f"{option} = True: expected False"):
+        bl.LSTMConfig(**{option: True}).check()
 
 
 def test_the_edge_probe_reads_the_chase_graph_when_told_it_and_not_a_shuffled_one():

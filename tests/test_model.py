@@ -60,45 +60,52 @@ def test_graph_sums_messages_into_their_destination_agents(rng):
 
 # ---- the messages (edge MLP with the factorised first layer) ----
 
-def messages_case(rng):
+def messages_case(rng, geometry=False):
     kind, graph = boids_layout(agents=3)
     h = rng.standard_normal((2, len(kind), 4))
-    layers = [(rng.standard_normal((8, 5)), rng.standard_normal(5)), (rng.standard_normal((5, 6)), rng.standard_normal(6))]
-    return graph, h, layers, rng.standard_normal((2, len(graph.src[3]), 6))
+    extra = sn.GEOMETRY * geometry
+    layers = [(rng.standard_normal((8 + extra, 5)), rng.standard_normal(5)),
+              (rng.standard_normal((5, 6)), rng.standard_normal(6))]
+    g = rng.standard_normal((2, len(graph.src[3]), sn.GEOMETRY)) if geometry else None
+    return graph, h, layers, rng.standard_normal((2, len(graph.src[3]), 6)), g
 
 
-def messages_error(backward, rng):
-    graph, h, layers, G = messages_case(rng)
-    arrays = {"h": h, "W0": layers[0][0], "b0": layers[0][1], "W1": layers[1][0], "b1": layers[1][1]}
+def messages_error(backward, rng, geometry=False):
+    graph, h, layers, G, g = messages_case(rng, geometry)
+    arrays = {"h": h, "W0": layers[0][0], "b0": layers[0][1], "W1": layers[1][0], "b1": layers[1][1],
+              **({"g": g} if geometry else {})}
 
     def loss():
-        out, _ = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3)
+        out, _ = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3, geometry=g)
         return np.sum(out * G)
 
-    _, cache = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3)
-    dh, dh_agents, grads = backward(G, cache)
+    _, cache = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3, geometry=g)
+    dh, dh_agents, grads, d_geometry = backward(G, cache)
     dh = dh.copy()
     dh[:, graph.agents] += dh_agents
-    analytic = {"h": dh, "W0": grads[0][0], "b0": grads[0][1], "W1": grads[1][0], "b1": grads[1][1]}
+    analytic = {"h": dh, "W0": grads[0][0], "b0": grads[0][1], "W1": grads[1][0], "b1": grads[1][1],
+                **({"g": d_geometry} if geometry else {})}
     return worst_error(loss, arrays, analytic)
 
 
-def test_messages_gradients(rng):
-    assert messages_error(sn.messages_backward, rng) < GOOD
+@pytest.mark.parametrize("geometry", [False, True], ids=["pairs", "with-geometry"])
+def test_messages_gradients(rng, geometry):
+    assert messages_error(sn.messages_backward, rng, geometry) < GOOD
 
 
 def test_messages_checker_rejects_a_backward_that_forgets_the_destination(rng):
     def forgets_destination(d, cache):
-        dh, dh_agents, grads = sn.messages_backward(d, cache)
-        return dh, 0 * dh_agents, grads
+        dh, dh_agents, grads, d_geometry = sn.messages_backward(d, cache)
+        return dh, 0 * dh_agents, grads, d_geometry
     assert messages_error(forgets_destination, rng) > BAD
 
 
-def test_messages_match_the_unfactorised_mlp_on_concatenated_pairs(rng):
-    graph, h, layers, _ = messages_case(rng)
-    out, _ = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3)
-    pairs = np.concatenate([h[:, graph.src[3]], h[:, graph.agents][:, graph.dst[3]]], axis=-1)  # (B, E, 2C)
-    expected, _ = sn.mlp_forward(pairs, layers)
+@pytest.mark.parametrize("geometry", [False, True], ids=["pairs", "with-geometry"])
+def test_messages_match_the_unfactorised_mlp_on_concatenated_pairs(rng, geometry):
+    graph, h, layers, _, g = messages_case(rng, geometry)
+    out, _ = sn.messages_forward(h, h[:, graph.agents], layers, graph, 3, geometry=g)
+    pairs = [h[:, graph.src[3]], h[:, graph.agents][:, graph.dst[3]]] + ([g] if geometry else [])
+    expected, _ = sn.mlp_forward(np.concatenate(pairs, axis=-1), layers)   # (B, E, 2C [+ GEOMETRY])
     np.testing.assert_allclose(out, expected, rtol=1e-12)
 
 
@@ -188,6 +195,45 @@ def test_centred_checker_rejects_a_backward_that_forgets_the_centre_moves(rng):
     assert step_error(rng, forgets, CENTRED) > BAD
 
 
+GEOMETRIC = dataclasses.replace(KINEMATIC, geometry=True)
+
+
+def test_graph_step_gradients_with_the_edges_geometry(rng):
+    assert step_error(rng, config=GEOMETRIC) < GOOD
+    assert rollout_error(rng, config=GEOMETRIC) < GOOD             # the products move with the predictions
+
+
+def test_geometry_checker_rejects_a_backward_that_forgets_the_products_depend_on_the_states(rng, monkeypatch):
+    monkeypatch.setattr(sn, "edge_geometry_backward", lambda d, cache, N: 0.0)
+    assert step_error(rng, config=GEOMETRIC) > BAD
+
+
+def test_the_edges_geometry_is_the_products_worked_out_by_hand():
+    """An agent at (1, 2) moving at (3, 0) and the obstacle at (4, 6): r = (3, 4), v = (3, 0) and
+    u = -v, so r.r = 25, r.v = 9, r x v = -12, r.u = -9, r x u = 12; in units of a std of 2 and 3."""
+    kind, graph = boids_layout(agents=1)
+    last = np.zeros((1, len(kind), 4))
+    last[0, 1] = [4, 6, 0, 0]                                      # the obstacle
+    last[0, 2] = [1, 2, 3, 0]                                      # the agent
+    scales = sn.Scales(np.zeros(4), np.array([2.0, 2.0, 3.0, 3.0]), np.ones(4), 1.0)
+    g, _ = sn.edge_geometry_forward(last, graph, 2, scales)
+    np.testing.assert_allclose(g[0, 0], [25 / 4, 9 / 6, -12 / 6, -9 / 6, 12 / 6], rtol=1e-12)
+
+
+def test_the_edges_geometry_does_not_change_when_the_swarm_turns(rng):
+    """Dot and cross products of vectors turned together stay as they are; the states themselves do not."""
+    kind, graph = boids_layout(agents=3)
+    scales = sn.Scales(np.zeros(4), np.array([2.0, 2.0, 3.0, 3.0]), np.ones(4), 1.0)
+    last = rng.standard_normal((2, len(kind), 4))
+    c, s = np.cos(0.7), np.sin(0.7)
+    turn = np.array([[c, -s], [s, c]])
+    turned = np.concatenate([last[..., :2] @ turn.T, last[..., 2:] @ turn.T], axis=-1)
+    for t in sn.EDGE_TYPES:
+        here, there = (sn.edge_geometry_forward(x, graph, t, scales)[0] for x in (last, turned))
+        np.testing.assert_allclose(there, here, rtol=1e-10, atol=1e-12)
+        assert not np.allclose(last, turned)
+
+
 def test_centred_positions_make_the_change_the_same_wherever_the_swarm_is(rng):
     """Moving every node by one offset moves a centred model's predicted positions by that offset
     and leaves its velocities as they were; without centring the velocities change too."""
@@ -275,13 +321,14 @@ def chase_layouts(rng, count, agents=4, hears=1):
     return graphs
 
 
+@pytest.mark.parametrize("geometry", [False, True], ids=["pairs", "with-geometry"])
 @pytest.mark.parametrize("aggregation", ["sum", "mean", "attention"])
-def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggregation):
+def test_a_batch_graph_computes_what_each_window_computes_on_its_own(rng, aggregation, geometry):
     graphs = chase_layouts(rng, 3, hears=2)                         # two each: attention has a choice
     layout = np.array([0, 2, 1, 2, 0])
     batch_graph = sn.BatchGraph.from_edge_types(graphs[0].node_kind, np.stack([graphs[w].edge_type for w in layout]),
                                                 dtype=np.float64)
-    config = dataclasses.replace(TINY, aggregation=aggregation)
+    config = dataclasses.replace(TINY, aggregation=aggregation, geometry=geometry)
     params, scales = random_params(config, rng), random_scales(rng)
     window = rng.standard_normal((5, config.window, 4, 4))
     G = rng.standard_normal((5, 4, 4))
@@ -528,8 +575,8 @@ def test_without_context_the_goal_and_obstacles_change_nothing(rng):
     assert np.abs(a - b).max() > 1e-3
 
 
-def test_a_config_refuses_no_edge_or_decoder_layers_and_a_context_or_centre_that_is_not_a_bool():
+def test_a_config_refuses_no_edge_or_decoder_layers_and_a_context_centre_or_geometry_that_is_not_a_bool():
     for bad, message in (({"edge": ()}, "edge = ()"), ({"node": ()}, "node = ()"), ({"context": "no"}, "context = 'no'"),
-                         ({"centre": 1}, "centre = 1")):
+                         ({"centre": 1}, "centre = 1"), ({"geometry": "yes"}, "geometry = 'yes'")):
         with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
             dataclasses.replace(TINY, **bad).check()

@@ -821,9 +821,11 @@ def test_a_checkpoint_of_another_format_is_refused_saying_which_is_expected(trai
 def test_cli_sets_the_training_options_and_refuses_bad_ones(files, capsys):
     out = str(files / "options.npz")
     argv = ["train", "--data", str(files / "boids.npz"), "--out", out, *TINY]
-    assert cli.main(argv + ["--readout", "kinematic", "--input-noise", "0.5", "--clip-norm", "2", "--centre"]) == 0
+    assert cli.main(argv + ["--readout", "kinematic", "--input-noise", "0.5", "--clip-norm", "2", "--centre",
+                            "--geometry"]) == 0
     config = sn.load_checkpoint(out).config
-    assert (config.readout, config.input_noise, config.clip_norm, config.centre) == ("kinematic", 0.5, 2.0, True)
+    assert (config.readout, config.input_noise, config.clip_norm, config.centre, config.geometry) == (
+        "kinematic", 0.5, 2.0, True, True)
     for flag, value in (("--input-noise", "-1"), ("--clip-norm", "nan")):
         assert cli.main(argv + [flag, value]) == 2
         assert f"{flag} {float(value)}: expected a number >= 0" in capsys.readouterr().err
