@@ -563,7 +563,7 @@ def edge_geometry_forward(last, graph, t, scales):
     return np.stack(products, axis=-1), (r, v, u, std_x, std_v, graph, t)   # (B, E_t, 5)
 
 
-def edge_geometry_backward(d_geometry, cache, N):
+def edge_geometry_backward(d_geometry, cache):
     """d_geometry (B, E_t, GEOMETRY) -> the gradient on the window's last states (B, N, 4)."""
     r, v, u, std_x, std_v, graph, t = cache
     perp = lambda a: np.stack([-a[..., 1], a[..., 0]], axis=-1)   # cross(a, b) = perp(a) . b
@@ -707,7 +707,7 @@ def step_backward(d_prediction, cache):
             grads[f"edge{t}.score"] = d_score
         dh_t, dh_agents_t, layer_grads, d_geometry = messages_backward(d_messages, c)
         if d_geometry is not None:
-            d_window[:, -1] += edge_geometry_backward(d_geometry, c_geometry[t], N)
+            d_window[:, -1] += edge_geometry_backward(d_geometry, c_geometry[t])
         dh += dh_t
         dh_agents = dh_agents + dh_agents_t
         for i, (dW, db) in enumerate(layer_grads):

@@ -204,7 +204,7 @@ def test_graph_step_gradients_with_the_edges_geometry(rng):
 
 
 def test_geometry_checker_rejects_a_backward_that_forgets_the_products_depend_on_the_states(rng, monkeypatch):
-    monkeypatch.setattr(sn, "edge_geometry_backward", lambda d, cache, N: 0.0)
+    monkeypatch.setattr(sn, "edge_geometry_backward", lambda d, cache: 0.0)
     assert step_error(rng, config=GEOMETRIC) > BAD
 
 
