@@ -113,6 +113,9 @@ TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256", "centre")
 # --centre against Table I's curriculum, seed 0: the curriculum comparison's authors' data (validation
 # and test) and 1,000 episodes of our variant ("SWARM-ours", validation).
 CENTRE_DATA = ("boids", "social", "chaser", "boids-ours", "social-ours", "chaser-ours")
+# --centre at the hour scale, seed 0: like-for-like row -> (its data, its simulator).
+CENTRE_HOUR = {"boids": ("boids-authors", "boids"), "social": ("social-authors", "social"),
+               "chaser-chase": ("chaser-authors-chase", "chaser")}
 
 
 def wider_arithmetic():
@@ -173,7 +176,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for evaluation in (False, True)) + tuple(
     hour_file("boids-authors", seed, evaluation, "4-2-2-4") for seed in MORE_WORK_HOUR_SEEDS
     for evaluation in (False, True)) + tuple(
-    hour_file("boids-authors", 0, evaluation, model="swarmnet-centre") for evaluation in (False, True)) + tuple(
+    hour_file(data, 0, evaluation, model="swarmnet-centre") for data, _ in CENTRE_HOUR.values()
+    for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
@@ -727,9 +731,20 @@ def more_work_seconds():
 
 OURS_SECONDS = ours_seconds(OURS_CHASER)
 BOIDS_5_RATIOS = [ratio(seed, paper1(CONTEXT, "boids", 5)) for seed in like_seeds("boids", 5)]
-def centre_hour(steps):
-    """Boids' hour-scale training seed 0 with --centre, authors' convention."""
-    return hour_figure("boids-authors", 0, steps, model="swarmnet-centre")
+def centre_hour(steps, row="boids"):
+    """A like-for-like row's hour-scale training seed 0 with --centre, authors' convention."""
+    return hour_figure(CENTRE_HOUR[row][0], 0, steps, model="swarmnet-centre")
+
+
+def centre_hour_change(row, steps):
+    """By how many per cent --centre lowers the row's seed-0 cell at the hour scale (Helbing's 40 steps: rises)."""
+    base = like(row, steps, stat="values.0")
+    return rise(base, centre_hour(steps, row)) if (row, steps) == ("social", 40) else fall(base, centre_hour(steps, row))
+
+
+def centre_hour_row(row):
+    return [*[like(row, h, stat="values.0") for h in (5, 40)], *[centre_hour(h, row) for h in (5, 40)],
+            *[centre_hour_change(row, h) for h in (5, 40)], *[paper1(CONTEXT, CENTRE_HOUR[row][1], h) for h in (5, 40)]]
 
 
 CENTRE_HOUR_OVER_PAPER = ratio(centre_hour(5), paper1(CONTEXT, "boids", 5))
@@ -958,17 +973,28 @@ RESULTS_MD["### Positions about the swarm's centre"] = [
                                         *[centre_fall(swarm, h, "test") for swarm in SIMULATORS for h in (5, 40)], 1,
                                         *[centre_fall("boids", h, split, seed=1) for split in ("val", "test")
                                           for h in (5, 40)]]),
-    ("At the hour scale the gain shrinks.", [ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, 0,
-                                             ex.SCALES["hour"].test_episodes]),
-    ("It scores", [*[centre_hour(h) for h in (5, 40)], 5, 40, *[boids_hour(0, h) for h in (5, 40)],
-                   *[fall(boids_hour(0, h), centre_hour(h)) for h in (5, 40)], CENTRE_HOUR_OVER_PAPER,
-                   paper1(CONTEXT, "boids", 5), 5, at(hour_file("boids-authors", 0, False, model="swarmnet-centre"), "seconds"),
-                   centre_fall("boids", 5)]),
+    ("At the hour scale the gain shrinks", [ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, 0,
+                                            ex.SCALES["hour"].test_episodes]),
+    ("Normalised MSE, the authors' convention, 5 / 40", [5, 40]),
+    ("| swarm, hour scale, seed 0 |", [0]),
+    *[(f"| {label} |", centre_hour_row(row))
+      for label, row in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser-chase"))],
+    ("The centred Boids is", [CENTRE_HOUR_OVER_PAPER, paper1(CONTEXT, "boids", 5), 5, centre_fall("boids", 5),
+                              5, centre_fall("social", 5), centre_hour_change("social", 5), 40, 40,
+                              *[at(hour_file(data, 0, False, model="swarmnet-centre"), "seconds")
+                                for data, _ in CENTRE_HOUR.values()]]),
 ]
 
 
 def test_centred_positions_lower_every_swarms_error_on_both_variants_at_both_horizons():
     files = results_files()
+    hour = {(row, h): centre_hour_change(row, h)(files) for row in CENTRE_HOUR for h in (5, 40)}
+    assert all(change > 0 for cell, change in hour.items() if cell != ("social", 40))   # the hour scale: lower
+    assert 0 < hour["social", 40] < 1 and hour["chaser-chase", 40] > 40               # no gain; almost half
+    for data, _ in CENTRE_HOUR.values():           # the same test episodes as the like-for-like run's seed 0
+        runs = [json.loads(read(f"results/{hour_file(data, 0, model=m)}.json")) for m in ("swarmnet", "swarmnet-centre")]
+        copies = [run["horizons"][h]["authors"]["copy_last"] for run in runs for h in ("5", "40")]
+        assert copies[:2] == copies[2:]
     assert all(figure(files) > 0 for figure in CENTRE_FALLS)
     assert all(centre_fall(swarm, h, "test")(files) > 0 for swarm in SIMULATORS for h in (5, 40))
     assert all(centre_fall("boids", h, split, seed=1)(files) > 0 for split in ("val", "test") for h in (5, 40))
