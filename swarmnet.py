@@ -389,9 +389,10 @@ def edge_types(config):
 
 
 def init_params(config, rng, dtype=np.float32):
-    """He-initialised weights for ReLU layers, zero biases, and a near-zero read-out (0.01 of He's
-    scale), so that an untrained model predicts about the last state (the copy baseline) and
-    learns the change."""
+    """He-initialised weights for ReLU layers (an edge MLP's rows for the geometry at their own fan-in,
+    as if a layer of their own, so that [h_src, h_dst] does not drown them), zero biases, and a
+    near-zero read-out (0.01 of He's scale): an untrained model predicts about the last state (the
+    copy baseline) and learns the change."""
     params = {}
     for name, (shape, fan_in) in config.layout().items():
         if name.endswith((".b", ".score")):
@@ -399,6 +400,8 @@ def init_params(config, rng, dtype=np.float32):
         else:
             std = (0.01 if name == "out.W" else np.sqrt(2.0)) / np.sqrt(fan_in)
             params[name] = (rng.standard_normal(shape) * std).astype(dtype)
+            if config.geometry and name.startswith("edge") and name.endswith(".0.W"):
+                params[name][-GEOMETRY:] *= np.sqrt(fan_in / GEOMETRY)
     return params
 
 
@@ -538,15 +541,9 @@ def messages_backward(d_messages, cache):
     dh, dW_src, db = dense_backward(d_from_src, c_src)              # (B, N, C)
     dh_agents = matmul_last(d_from_dst, W_rest[:C].T)               # (B, A, C)
     dW = [dW_src, h_agents.reshape(-1, C).T @ d_from_dst.reshape(-1, W_rest.shape[1])]
-    if geometry is None:
-        return dh, dh_agents, [(np.concatenate(dW), db)] + rest_grads, None
-    dW.append(geometry.reshape(-1, GEOMETRY).T @ d_pre.reshape(-1, d_pre.shape[-1]))
-    return dh, dh_agents, [(np.concatenate(dW), db)] + rest_grads, matmul_last(d_pre, W_rest[C:].T)
-
-
-def cross(a, b):
-    """The 2-D cross product a_x b_y - a_y b_x along the last axis: the lengths times sin(angle)."""
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    d_geometry = None if geometry is None else matmul_last(d_pre, W_rest[C:].T)   # (B, E_t, GEOMETRY)
+    dW += [] if geometry is None else [geometry.reshape(-1, GEOMETRY).T @ d_pre.reshape(-1, d_pre.shape[-1])]
+    return dh, dh_agents, [(np.concatenate(dW), db)] + rest_grads, d_geometry
 
 
 def edge_geometry_forward(last, graph, t, scales):
@@ -559,6 +556,7 @@ def edge_geometry_forward(last, graph, t, scales):
     r = (graph.from_sources(last[..., :2], t) - graph.from_destinations(agents[..., :2], t)) / std_x   # (B, E_t, 2)
     v = graph.from_destinations(agents[..., 2:], t) / std_v
     u = graph.from_sources(last[..., 2:], t) / std_v - v
+    cross = lambda a, b: a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]   # the lengths times sin(angle)
     products = [(r * r).sum(-1), (r * v).sum(-1), cross(r, v), (r * u).sum(-1), cross(r, u)]
     return np.stack(products, axis=-1), (r, v, u, std_x, std_v, graph, t)   # (B, E_t, 5)
 

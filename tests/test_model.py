@@ -208,6 +208,14 @@ def test_geometry_checker_rejects_a_backward_that_forgets_the_products_depend_on
     assert step_error(rng, config=GEOMETRIC) > BAD
 
 
+def test_the_geometrys_rows_start_at_the_he_scale_of_their_own_fan_in():
+    params = sn.init_params(dataclasses.replace(sn.CONFIGS["default"], geometry=True), np.random.default_rng(0))
+    for t in sn.EDGE_TYPES:
+        W = params[f"edge{t}.0.W"]                                 # (2C + GEOMETRY, H1)
+        assert W[-sn.GEOMETRY:].std() == pytest.approx(np.sqrt(2 / sn.GEOMETRY), rel=0.1)
+        assert W[:-sn.GEOMETRY].std() == pytest.approx(np.sqrt(2 / len(W)), rel=0.1)
+
+
 def test_the_edges_geometry_is_the_products_worked_out_by_hand():
     """An agent at (1, 2) moving at (3, 0) and the obstacle at (4, 6): r = (3, 4), v = (3, 0) and
     u = -v, so r.r = 25, r.v = 9, r x v = -12, r.u = -9, r x u = 12; in units of a std of 2 and 3."""
