@@ -109,7 +109,7 @@ MORE_WORK_HOUR_SEEDS = (0, 1, 2)                           # Boids' `4 2 2 4` at
 # Boids' 5-step breakdowns by the truth's hardest turn (results/turns/boids_*): models on their test
 # episodes, and settings at `--scale small` on the validation ones.
 TURNS_TEST = ("hour_e4-2-2-4_seed0", "hour_e4-2-2-4_seed1", "n32000_e1-1-1-1_seed0", "small_e4-2-2-4_seed0", "ours_r0")
-TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256", "centre")
+TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256", "centre", "geometry")
 # --centre against Table I's curriculum, seed 0: the curriculum comparison's authors' data (validation
 # and test) and 1,000 episodes of our variant ("SWARM-ours", validation).
 CENTRE_DATA = ("boids", "social", "chaser", "boids-ours", "social-ours", "chaser-ours")
@@ -183,7 +183,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
     f"turns/boids_{name}_test" for name in TURNS_TEST) + tuple(
     f"turns/boids_small_{name}_seed0_val" for name in TURNS_SMALL) + tuple(
-    f"curriculum/{data}_e{tag}_seed0_{split}" for data in CENTRE_DATA for tag in ("2-1-1-2", "2-1-1-2_centre")
+    f"curriculum/{data}_e{tag}_seed0_{split}" for data in CENTRE_DATA
+    for tag in ("2-1-1-2", "2-1-1-2_centre", "2-1-1-2_geometry")
     for split in (("val", "test") if "-ours" not in data else ("val",))) + tuple(
     f"curriculum/boids_e2-1-1-2_centre_seed1_{split}" for split in ("val", "test"))
 
@@ -942,11 +943,11 @@ RESULTS_MD["### Where Boids' 5-step error is"] = [
                         turns(SMALL_TURNS[name], "swarmnet"), turn(SMALL_TURNS[name], 3)])
       for label, name in (("`2 1 1 2`", "e2-1-1-2"), ("`--input-noise 0.15`", "noise0.15"), ("`--input-noise 0`", "noise0"),
                           ("`--weight-decay 0`", "wd0"), ("`--node 256 256`", "node256"),
-                          ("`--centre` (the next section)", "centre"))],
+                          ("`--centre` (the next section)", "centre"), ("`--geometry` (the section after it)", "geometry"))],
     ("Neither the input noise", [
         most("the hardest quarter's rise", [rise(turn(SMALL_TURNS["e2-1-1-2"], 3), turn(SMALL_TURNS[name], 3))
                                             for name in ("noise0.15", "noise0", "wd0")]),
-        *[figure for name in ("node256", "centre") for figure in (
+        *[figure for name in ("node256", "centre", "geometry") for figure in (
             fall(turn(SMALL_TURNS["e2-1-1-2"], 3), turn(SMALL_TURNS[name], 3)),
             fall(at(f"turns/boids_{SMALL_TURNS['e2-1-1-2']}", "horizons.5.authors.swarmnet"),
                  at(f"turns/boids_{SMALL_TURNS[name]}", "horizons.5.authors.swarmnet")))], 5]),
@@ -984,6 +985,44 @@ RESULTS_MD["### Positions about the swarm's centre"] = [
                               *[at(hour_file(data, 0, False, model="swarmnet-centre"), "seconds")
                                 for data, _ in CENTRE_HOUR.values()]]),
 ]
+
+
+def geometry_fall(data, steps, split="val"):
+    """By how many per cent --geometry lowers `data`'s error (Table I's curriculum, seed 0)."""
+    return fall(curric(data, "2-1-1-2", 0, split, steps), curric(data, "2-1-1-2_geometry", 0, split, steps))
+
+
+def geometry_cells(data):
+    return [*[curric(data, tag, 0, "val", h) for tag in ("2-1-1-2", "2-1-1-2_geometry") for h in (5, 40)],
+            *[geometry_fall(data, h) for h in (5, 40)], *[curric(data, "2-1-1-2_centre", 0, "val", h) for h in (5, 40)]]
+
+
+def boids_quarter_fall(quarter):
+    return fall(turn(SMALL_TURNS["e2-1-1-2"], quarter), turn(SMALL_TURNS["geometry"], quarter))
+
+
+GEOMETRY_FALLS = [geometry_fall(data, h) for data in CENTRE_DATA for h in (5, 40)]
+GENTLER_FALLS = [boids_quarter_fall(q) for q in range(3)]
+RESULTS_MD["### The edges' geometry"] = [
+    ("Normalised MSE on the validation", [5, 40]),
+    *[(f"| {label} |", geometry_cells(swarm) + geometry_cells(f"{swarm}-ours"))
+      for label, swarm in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser"))],
+    ("Every cell is lower", [least("--geometry's falls", GEOMETRY_FALLS), most("--geometry's falls", GEOMETRY_FALLS),
+                             *[geometry_fall(swarm, h, "test") for swarm in SIMULATORS for h in (5, 40)],
+                             boids_quarter_fall(3), *[f("the gentler quarters' falls", GENTLER_FALLS)
+                                                      for f in (least, most)]]),
+]
+
+
+def test_the_edges_geometry_lowers_every_cell_more_than_centred_positions():
+    files = results_files()
+    for data in CENTRE_DATA:
+        for h in (5, 40):
+            assert curric(data, "2-1-1-2_geometry", 0, "val", h)(files) < curric(data, "2-1-1-2_centre", 0, "val", h)(files)
+    assert all(geometry_fall(swarm, h, "test")(files) > 0 for swarm in SIMULATORS for h in (5, 40))
+    falls = {swarm: geometry_fall(swarm, 5)(files) for swarm in SIMULATORS}
+    assert max(falls, key=falls.get) == "social"                   # Helbing gains most
+    assert boids_quarter_fall(3)(files) < min(boids_quarter_fall(q)(files) for q in range(3))
 
 
 def test_centred_positions_lower_every_swarms_error_on_both_variants_at_both_horizons():
