@@ -186,7 +186,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"curriculum/{data}_e{tag}_seed0_{split}" for data in CENTRE_DATA
     for tag in ("2-1-1-2", "2-1-1-2_centre", "2-1-1-2_geometry")
     for split in (("val", "test") if "-ours" not in data else ("val",))) + tuple(
-    f"curriculum/boids_e2-1-1-2_centre_seed1_{split}" for split in ("val", "test"))
+    f"curriculum/boids_e2-1-1-2_{tag}_seed1_{split}" for tag in ("centre", "geometry") for split in ("val", "test")) + tuple(
+    f"curriculum/{data}_e2-1-1-2_geometry_centre_seed0_val" for data in CENTRE_DATA)
 
 
 @functools.lru_cache(maxsize=None)
@@ -987,9 +988,22 @@ RESULTS_MD["### Positions about the swarm's centre"] = [
 ]
 
 
-def geometry_fall(data, steps, split="val"):
-    """By how many per cent --geometry lowers `data`'s error (Table I's curriculum, seed 0)."""
-    return fall(curric(data, "2-1-1-2", 0, split, steps), curric(data, "2-1-1-2_geometry", 0, split, steps))
+def geometry_fall(data, steps, split="val", seed=0):
+    """By how many per cent --geometry lowers `data`'s error (Table I's curriculum)."""
+    return fall(curric(data, "2-1-1-2", seed, split, steps), curric(data, "2-1-1-2_geometry", seed, split, steps))
+
+
+BOTH_HIGHER = ("social-ours", 40)     # the one cell where --geometry --centre is above --geometry alone
+
+
+def both_change(data, steps):
+    """By how many per cent --geometry --centre is below --geometry alone (validation, seed 0; above in BOTH_HIGHER)."""
+    alone, both = (curric(data, tag, 0, "val", steps) for tag in ("2-1-1-2_geometry", "2-1-1-2_geometry_centre"))
+    return rise(alone, both) if (data, steps) == BOTH_HIGHER else fall(alone, both)
+
+
+def both_cells(data):
+    return [*[curric(data, "2-1-1-2_geometry_centre", 0, "val", h) for h in (5, 40)], *[both_change(data, h) for h in (5, 40)]]
 
 
 def geometry_cells(data):
@@ -1003,6 +1017,7 @@ def boids_quarter_fall(quarter):
 
 GEOMETRY_FALLS = [geometry_fall(data, h) for data in CENTRE_DATA for h in (5, 40)]
 GENTLER_FALLS = [boids_quarter_fall(q) for q in range(3)]
+BOTH_FALLS = [both_change(data, h) for data in CENTRE_DATA for h in (5, 40) if (data, h) != BOTH_HIGHER]
 RESULTS_MD["### The edges' geometry"] = [
     ("Normalised MSE on the validation", [5, 40]),
     *[(f"| {label} |", geometry_cells(swarm) + geometry_cells(f"{swarm}-ours"))
@@ -1011,6 +1026,12 @@ RESULTS_MD["### The edges' geometry"] = [
                              *[geometry_fall(swarm, h, "test") for swarm in SIMULATORS for h in (5, 40)],
                              boids_quarter_fall(3), *[f("the gentler quarters' falls", GENTLER_FALLS)
                                                       for f in (least, most)]]),
+    ("A second training seed", [*[geometry_fall("boids", h, split, seed=1) for split in ("val", "test") for h in (5, 40)],
+                                1, *[curric("boids", "2-1-1-2_centre", 1, "val", h) for h in (5, 40)]]),
+    *[(f"| {label} |", both_cells(swarm) + both_cells(f"{swarm}-ours"))
+      for label, swarm in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser"))],
+    ("Together they are lower", [least("both settings' falls", BOTH_FALLS), most("both settings' falls", BOTH_FALLS),
+                                 BOTH_HIGHER[1], both_change(*BOTH_HIGHER)]),
 ]
 
 
@@ -1020,9 +1041,19 @@ def test_the_edges_geometry_lowers_every_cell_more_than_centred_positions():
         for h in (5, 40):
             assert curric(data, "2-1-1-2_geometry", 0, "val", h)(files) < curric(data, "2-1-1-2_centre", 0, "val", h)(files)
     assert all(geometry_fall(swarm, h, "test")(files) > 0 for swarm in SIMULATORS for h in (5, 40))
+    for h in (5, 40):                                               # Boids' seed 1 too
+        assert curric("boids", "2-1-1-2_geometry", 1, "val", h)(files) < curric("boids", "2-1-1-2_centre", 1, "val", h)(files)
     falls = {swarm: geometry_fall(swarm, 5)(files) for swarm in SIMULATORS}
     assert max(falls, key=falls.get) == "social"                   # Helbing gains most
     assert boids_quarter_fall(3)(files) < min(boids_quarter_fall(q)(files) for q in range(3))
+
+
+def test_both_settings_together_are_below_the_geometry_alone_but_in_one_cell():
+    files = results_files()
+    for data in CENTRE_DATA:
+        for h in (5, 40):
+            alone, both = (curric(data, tag, 0, "val", h)(files) for tag in ("2-1-1-2_geometry", "2-1-1-2_geometry_centre"))
+            assert (both > alone) == ((data, h) == BOTH_HIGHER), (data, h)
 
 
 def test_centred_positions_lower_every_swarms_error_on_both_variants_at_both_horizons():
