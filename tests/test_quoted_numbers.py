@@ -176,8 +176,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for evaluation in (False, True)) + tuple(
     hour_file("boids-authors", seed, evaluation, "4-2-2-4") for seed in MORE_WORK_HOUR_SEEDS
     for evaluation in (False, True)) + tuple(
-    hour_file(data, 0, evaluation, model="swarmnet-centre") for data, _ in CENTRE_HOUR.values()
-    for evaluation in (False, True)) + tuple(
+    hour_file(data, 0, evaluation, model=model) for model in ("swarmnet-centre", "swarmnet-geometry")
+    for data, _ in CENTRE_HOUR.values() for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
@@ -750,6 +750,28 @@ def centre_hour_row(row):
 
 
 CENTRE_HOUR_OVER_PAPER = ratio(centre_hour(5), paper1(CONTEXT, "boids", 5))
+# The cells that --geometry raises at the hour scale (seed 0, against the like-for-like run's seed 0).
+GEOMETRY_HOUR_HIGHER = {("boids", 5), ("social", 40), ("chaser-chase", 5), ("chaser-chase", 40)}
+
+
+def geometry_hour(steps, row="boids"):
+    """A like-for-like row's hour-scale training seed 0 with --geometry, authors' convention."""
+    return hour_figure(CENTRE_HOUR[row][0], 0, steps, model="swarmnet-geometry")
+
+
+def geometry_hour_change(row, steps):
+    """By how many per cent --geometry changes the row's seed-0 cell at the hour scale (up in GEOMETRY_HOUR_HIGHER)."""
+    change = rise if (row, steps) in GEOMETRY_HOUR_HIGHER else fall
+    return change(like(row, steps, stat="values.0"), geometry_hour(steps, row))
+
+
+def geometry_hour_row(row):
+    return [*[like(row, h, stat="values.0") for h in (5, 40)], *[geometry_hour(h, row) for h in (5, 40)],
+            *[geometry_hour_change(row, h) for h in (5, 40)], *[centre_hour(h, row) for h in (5, 40)],
+            *[paper1(CONTEXT, CENTRE_HOUR[row][1], h) for h in (5, 40)]]
+
+
+GEOMETRY_HOUR_OVER_PAPER = ratio(geometry_hour(5), paper1(CONTEXT, "boids", 5))
 RESULTS_MD["## Table I like for like"] = [
     ("SwarmNet (Context) alone, on", [
         ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, ex.SCALES["hour"].test_episodes,
@@ -792,7 +814,7 @@ RESULTS_MD["## Table I like for like"] = [
         most("our Boids' and Helbing's seconds", ours_seconds(("boids", "social"))),
         40, 2, hour_figure(OURS_LIKE["social"], 2, 40), 0, 1,
         *[hour_figure(OURS_LIKE["social"], seed, 40) for seed in (0, 1)]]),
-    ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True), CENTRE_HOUR_OVER_PAPER,
+    ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True), CENTRE_HOUR_OVER_PAPER, GEOMETRY_HOUR_OVER_PAPER,
                                   least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
@@ -1032,6 +1054,18 @@ RESULTS_MD["### The edges' geometry"] = [
       for label, swarm in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser"))],
     ("Together they are lower", [least("both settings' falls", BOTH_FALLS), most("both settings' falls", BOTH_FALLS),
                                  BOTH_HIGHER[1], both_change(*BOTH_HIGHER)]),
+    ("At the hour scale the geometry's gains", [ex.SCALES["hour"].episodes, 0, ex.SCALES["hour"].test_episodes]),
+    ("| swarm, hour scale, seed 0 |", [0]),
+    *[(f"| {label} |", geometry_hour_row(row))
+      for label, row in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser-chase"))],
+    ("With twenty times the data", [
+        5, *[f("--geometry's 5-step falls", GEOMETRY_FALLS[::2]) for f in (least, most)],
+        geometry_hour_change("social", 5), geometry_hour_change("chaser-chase", 5),
+        *[f("the chaser's 5-step seeds", like_seeds("chaser-chase", 5)) for f in (least, most)],
+        40, geometry_hour_change("boids", 40), *[f("Boids' 40-step seeds", like_seeds("boids", 40)) for f in (least, most)],
+        40, geometry_hour(40, "social"), *[f("Helbing's 40-step seeds", like_seeds("social", 40)) for f in (least, most)],
+        *[at(hour_file(data, 0, False, model="swarmnet-geometry"), "seconds") for data, _ in CENTRE_HOUR.values()],
+        5, GEOMETRY_HOUR_OVER_PAPER]),
 ]
 
 
@@ -1056,15 +1090,33 @@ def test_both_settings_together_are_below_the_geometry_alone_but_in_one_cell():
             assert (both > alone) == ((data, h) == BOTH_HIGHER), (data, h)
 
 
+def hour_copy_last(data, model="swarmnet"):
+    """An hour-scale seed-0 evaluation's copy-last figures at 5 and 40 steps: the like-for-like run's
+    own where the test episodes are the same."""
+    run = json.loads(read(f"results/{hour_file(data, 0, model=model)}.json"))
+    return [run["horizons"][h]["authors"]["copy_last"] for h in ("5", "40")]
+
+
+def test_the_edges_geometry_at_the_hour_scale_raises_the_chasers_error_beyond_its_seeds():
+    files = results_files()
+    for row in CENTRE_HOUR:
+        for h in (5, 40):
+            base, geometry = like(row, h, stat="values.0")(files), geometry_hour(h, row)(files)
+            assert (geometry > base) == ((row, h) in GEOMETRY_HOUR_HIGHER), (row, h)
+        assert hour_copy_last(CENTRE_HOUR[row][0], "swarmnet-geometry") == hour_copy_last(CENTRE_HOUR[row][0])
+    assert geometry_hour(5, "chaser-chase")(files) > max(seed(files) for seed in like_seeds("chaser-chase", 5))
+    assert geometry_hour(40, "boids")(files) < min(seed(files) for seed in like_seeds("boids", 40))
+    cells = [(row, h) for row in CENTRE_HOUR for h in (5, 40)]
+    assert sum(centre_hour(h, row)(files) < geometry_hour(h, row)(files) for row, h in cells) == 5
+
+
 def test_centred_positions_lower_every_swarms_error_on_both_variants_at_both_horizons():
     files = results_files()
     hour = {(row, h): centre_hour_change(row, h)(files) for row in CENTRE_HOUR for h in (5, 40)}
     assert all(change > 0 for cell, change in hour.items() if cell != ("social", 40))   # the hour scale: lower
     assert 0 < hour["social", 40] < 1 and hour["chaser-chase", 40] > 40               # no gain; almost half
-    for data, _ in CENTRE_HOUR.values():           # the same test episodes as the like-for-like run's seed 0
-        runs = [json.loads(read(f"results/{hour_file(data, 0, model=m)}.json")) for m in ("swarmnet", "swarmnet-centre")]
-        copies = [run["horizons"][h]["authors"]["copy_last"] for run in runs for h in ("5", "40")]
-        assert copies[:2] == copies[2:]
+    for data, _ in CENTRE_HOUR.values():
+        assert hour_copy_last(data, "swarmnet-centre") == hour_copy_last(data)
     assert all(figure(files) > 0 for figure in CENTRE_FALLS)
     assert all(centre_fall(swarm, h, "test")(files) > 0 for swarm in SIMULATORS for h in (5, 40))
     assert all(centre_fall("boids", h, split, seed=1)(files) > 0 for split in ("val", "test") for h in (5, 40))
