@@ -116,6 +116,7 @@ CENTRE_DATA = ("boids", "social", "chaser", "boids-ours", "social-ours", "chaser
 # --centre at the hour scale, seed 0: like-for-like row -> (its data, its simulator).
 CENTRE_HOUR = {"boids": ("boids-authors", "boids"), "social": ("social-authors", "social"),
                "chaser-chase": ("chaser-authors-chase", "chaser")}
+BOTH_HOUR = ("boids", "chaser-chase")     # the rows trained with --geometry --centre at the hour scale
 
 
 def wider_arithmetic():
@@ -178,6 +179,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for evaluation in (False, True)) + tuple(
     hour_file(data, 0, evaluation, model=model) for model in ("swarmnet-centre", "swarmnet-geometry")
     for data, _ in CENTRE_HOUR.values() for evaluation in (False, True)) + tuple(
+    hour_file(CENTRE_HOUR[row][0], 0, evaluation, model="swarmnet-geometry-centre") for row in BOTH_HOUR
+    for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
@@ -772,6 +775,15 @@ def geometry_hour_row(row):
 
 
 GEOMETRY_HOUR_OVER_PAPER = ratio(geometry_hour(5), paper1(CONTEXT, "boids", 5))
+
+
+def both_hour(steps, row="boids"):
+    return hour_figure(CENTRE_HOUR[row][0], 0, steps, model="swarmnet-geometry-centre")
+
+
+def both_hour_row(row):
+    return [*[both_hour(h, row) for h in (5, 40)], *[fall(like(row, h, stat="values.0"), both_hour(h, row)) for h in (5, 40)],
+            *[centre_hour(h, row) for h in (5, 40)], *[paper1(CONTEXT, CENTRE_HOUR[row][1], h) for h in (5, 40)]]
 RESULTS_MD["## Table I like for like"] = [
     ("SwarmNet (Context) alone, on", [
         ex.SCALES["hour"].episodes, ex.SCALES["hour"].episodes * 0.8, ex.SCALES["hour"].test_episodes,
@@ -815,6 +827,7 @@ RESULTS_MD["## Table I like for like"] = [
         40, 2, hour_figure(OURS_LIKE["social"], 2, 40), 0, 1,
         *[hour_figure(OURS_LIKE["social"], seed, 40) for seed in (0, 1)]]),
     ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True), CENTRE_HOUR_OVER_PAPER, GEOMETRY_HOUR_OVER_PAPER,
+                                  ratio(both_hour(5), paper1(CONTEXT, "boids", 5)),
                                   least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
@@ -1066,6 +1079,12 @@ RESULTS_MD["### The edges' geometry"] = [
         40, geometry_hour(40, "social"), *[f("Helbing's 40-step seeds", like_seeds("social", 40)) for f in (least, most)],
         *[at(hour_file(data, 0, False, model="swarmnet-geometry"), "seconds") for data, _ in CENTRE_HOUR.values()],
         5, GEOMETRY_HOUR_OVER_PAPER]),
+    ("| swarm, hour scale, seed 0 | `--geometry --centre`", [0]),
+    *[(f"| {label} |", both_hour_row(row)) for label, row in (("Boids", "boids"), ("Chaser, given the chase graph", "chaser-chase"))],
+    ("On Boids the pair is below", [*[f("Boids' 5-step seeds", like_seeds("boids", 5)) for f in (least, most)], 5,
+                                    ratio(both_hour(5), paper1(CONTEXT, "boids", 5)),
+                                    *[at(hour_file(CENTRE_HOUR[row][0], 0, False, model="swarmnet-geometry-centre"), "seconds")
+                                      for row in BOTH_HOUR]]),
 ]
 
 
@@ -1108,6 +1127,17 @@ def test_the_edges_geometry_at_the_hour_scale_raises_the_chasers_error_beyond_it
     assert geometry_hour(40, "boids")(files) < min(seed(files) for seed in like_seeds("boids", 40))
     cells = [(row, h) for row in CENTRE_HOUR for h in (5, 40)]
     assert sum(centre_hour(h, row)(files) < geometry_hour(h, row)(files) for row, h in cells) == 5
+
+
+def test_both_settings_at_the_hour_scale_give_boids_lowest_5_step_error_and_the_chaser_more_than_centre_alone():
+    files = results_files()
+    others = [*like_seeds("boids", 5), centre_hour(5), geometry_hour(5),
+              *[hour_figure("boids-authors", seed, 5, "4-2-2-4") for seed in MORE_WORK_HOUR_SEEDS]]
+    assert both_hour(5)(files) < min(figure(files) for figure in others)
+    assert all(both_hour(h)(files) < centre_hour(h)(files) for h in (5, 40))
+    assert all(both_hour(h, "chaser-chase")(files) > centre_hour(h, "chaser-chase")(files) for h in (5, 40))
+    for row in BOTH_HOUR:
+        assert hour_copy_last(CENTRE_HOUR[row][0], "swarmnet-geometry-centre") == hour_copy_last(CENTRE_HOUR[row][0])
 
 
 def test_centred_positions_lower_every_swarms_error_on_both_variants_at_both_horizons():
