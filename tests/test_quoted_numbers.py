@@ -1080,7 +1080,8 @@ RESULTS_MD["### The edges' geometry"] = [
         *[at(hour_file(data, 0, False, model="swarmnet-geometry"), "seconds") for data, _ in CENTRE_HOUR.values()],
         5, GEOMETRY_HOUR_OVER_PAPER]),
     ("| swarm, hour scale, seed 0 | `--geometry --centre`", [0]),
-    *[(f"| {label} |", both_hour_row(row)) for label, row in (("Boids", "boids"), ("Chaser, given the chase graph", "chaser-chase"))],
+    *[(f"| {label} |", both_hour_row(row))
+      for label, row in (("Boids", "boids"), ("Chaser, given the chase graph", "chaser-chase"))],
     ("On Boids the pair is below", [*[f("Boids' 5-step seeds", like_seeds("boids", 5)) for f in (least, most)], 5,
                                     ratio(both_hour(5), paper1(CONTEXT, "boids", 5)),
                                     *[at(hour_file(CENTRE_HOUR[row][0], 0, False, model="swarmnet-geometry-centre"), "seconds")
