@@ -1,5 +1,6 @@
 """bench.py: how fast training runs, against this machine's own matrix multiply."""
 import ctypes
+import dataclasses
 import time
 
 import numpy as np
@@ -23,6 +24,7 @@ def step_products(config, graph, batch):
         edges = len(graph.src[t])
         if edges:                                                  # the first layer acts on the nodes
             forward += [(batch * N, channels, config.edge[0]), (batch * A, channels, config.edge[0])]
+            forward += [(batch * edges, sn.GEOMETRY, config.edge[0])] * config.geometry   # the edges' products
             forward += [(batch * edges, a, b) for a, b in zip(config.edge, config.edge[1:])]
     width = 4 + config.edge[-1]
     for hidden in config.node + (4,):
@@ -91,18 +93,19 @@ def training_step_rate(config, agents=5, batch=256, seconds=2.0, seed=0):
 
 
 def bench(batch=256, seconds=2.0, threads=None, log=print):
-    """Training speed of the default and paper configurations with 5 agents at `batch`, and of the
-    default with 20 agents at batch 64, each against this machine's own float32 products of the
-    step's shapes, timed in the same run: the ratio is the time those products alone take over the
-    step's time. `threads` limits BLAS's threads (default: all)."""
-    cases = (("default", 5, batch), ("paper", 5, batch), ("default", 20, 64))   # (config, agents, batch)
+    """Training speed of the default and paper configurations and the default with --geometry with 5
+    agents at `batch`, and of the default with 20 agents at batch 64, each against this machine's own
+    float32 products of the step's shapes, timed in the same run: the ratio is the time those products
+    alone take over the step's time. `threads` limits BLAS's threads (default: all)."""
+    default, geometry = sn.CONFIGS["default"], dataclasses.replace(sn.CONFIGS["default"], geometry=True)
+    cases = (("default", default, 5, batch), ("paper", sn.CONFIGS["paper"], 5, batch),
+             ("geometry", geometry, 5, batch), ("default", default, 20, 64))   # (name, config, agents, batch)
     with threadpool_limits(threads, user_api="blas"):
         log(f"training step, 1-step horizon, goal + obstacle; BLAS threads: {threads or 'all'}; products: "
             f"the step's own matrix products, each timed alone (median of 7)")
         log(f"{'config':8} {'agents':>6} {'batch':>5} {'weights':>8} {'windows/s':>10} {'step ms':>8} "
             f"{'products ms':>11} {'GFLOP/s':>8} {'ratio':>6}")
-        for name, agents, batch in cases:
-            config = sn.CONFIGS[name]
+        for name, config, agents, batch in cases:
             rate, graph = training_step_rate(config, agents=agents, batch=batch, seconds=seconds)
             forward, backward = step_products(config, graph, batch)
             alone = product_seconds(forward + backward)

@@ -389,15 +389,15 @@ def test_bench_reports_each_case_against_its_own_products_with_the_threads_asked
         bench.bench(batch=8, seconds=0.01, threads=asked, log=lines.append)
         rows = [line.split() for line in lines[2:]]
         assert [(row[0], row[1], row[2]) for row in rows] == [("default", "5", "8"), ("paper", "5", "8"),
-                                                               ("default", "20", "64")]
+                                                               ("geometry", "5", "8"), ("default", "20", "64")]
         assert all(float(row[-1].rstrip("%")) > 0 and float(row[6]) > 0 for row in rows)
-        assert threads == [{asked}] * 3 and f"BLAS threads: {asked}" in lines[0]
+        assert threads == [{asked}] * 4 and f"BLAS threads: {asked}" in lines[0]
 
 
 def test_the_step_products_are_the_forward_flops_and_twice_them_backward():
     kind = np.array([ep.GOAL, ep.OBSTACLE] + [ep.AGENT] * 5)
     graph = sn.Graph.build(kind, ep.edge_types(kind))
-    for config in sn.CONFIGS.values():
+    for config in [*sn.CONFIGS.values(), dataclasses.replace(sn.CONFIGS["default"], geometry=True)]:
         forward, backward = bench.step_products(config, graph, batch=3)
         flops = lambda shapes: sum(2 * m * k * n for m, k, n in shapes)
         assert flops(forward) == 3 * bench.forward_flops(config, graph)
