@@ -199,7 +199,7 @@ def _eval_flags(sub):
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
     p.add_argument("--breakdown", action="store_true",
                    help="also show where the longest horizon's error comes from: by step, by state component, "
-                        "worst windows, closeness to obstacles, how hard the truth turns")
+                        "worst windows, closeness to obstacles, how hard the truth turns, how fast the agents go")
     p = sub.add_parser("predict", help="draw a rollout of one episode against the truth")
     p.add_argument("--model", required=True, help="checkpoint (.npz)")
     p.add_argument("--data", required=True, help="episode file (.npz)")

@@ -199,15 +199,16 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
     windows in quarters by how close an agent comes to an obstacle's centre, truth or input),
     "by_turn" (the windows in quarters by the truth's hardest turn, the largest |dv| / dt of an
     agent over the P steps from the last input state), each quarter with its windows' mean error,
-    their error at step 1 alone and their share of the total, "inside_obstacles" {"predicted",
-    "truth"}: the windows' agent-steps inside an obstacle}.
+    their error at step 1 alone and their share of the total, "by_speed" (every agent's first
+    predicted step in quarters by its speed in the last input state: _speed_quarters),
+    "inside_obstacles" {"predicted", "truth"}: the windows' agent-steps inside an obstacle}.
     """
     states, episodes = np.asarray(data["states"], dtype=np.float32), np.asarray(episodes)
     T, W = states.shape[1], max(model.config.window, REFERENCE_WINDOW)
     if T < W + horizon:
         raise ValueError(f"a {horizon}-step breakdown needs episodes of at least {W + horizon} steps; these have {T}")
     skip, dt = sn.measure_scales(data, episodes).skip, float(data["dt"])
-    at_step, by_component, per_window, first, approach, turn = np.zeros(horizon), np.zeros(4), [], [], [], []
+    at_step, by_component, per_window, first, approach, turn, agents = np.zeros(horizon), np.zeros(4), [], [], [], [], []
     radius, inside = ep.meta_param(data["meta"], "obstacle_radius", 1.0), {"predicted": 0, "truth": 0}
     for graph, window, future, predictions in _rollouts(model, states, sn.shape_groups(data), episodes, horizon, batch):
         error = (predictions - future[:, :, graph.agents]).astype(np.float64) ** 2 / skip   # (B, P, A, 4)
@@ -220,6 +221,9 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
         approach.append(np.sqrt((gaps ** 2).sum(-1)).min(axis=(1, 2, 3), initial=np.inf))   # (B,)
         velocities = seen[:, W - 1:, graph.agents, 2:].astype(np.float64)                   # (B, 1+P, A, 2)
         turn.append(np.sqrt((np.diff(velocities, axis=1) ** 2).sum(-1)).max(axis=(1, 2)) / dt)   # (B,)
+        changes = [velocities[:, 1] - velocities[:, 0], predictions[:, 0, :, 2:] - velocities[:, 0]]   # (B, A, 2) each
+        agents.append(np.stack([np.sqrt((v ** 2).sum(-1)) for v in [velocities[:, 0]] + changes]
+                               + [error[:, 0].mean(-1)], axis=-1).reshape(-1, 4))                   # (B*A, 4)
         obstacles = future[:, :, graph.obstacles, :2]                                       # (B, P, K, 2)
         for name, paths in (("predicted", predictions[..., :2]), ("truth", future[:, :, graph.agents, :2])):
             inside[name] += obstacle_crossings(paths, obstacles, radius)["agent_steps"]
@@ -232,7 +236,20 @@ def error_breakdown(model, data, episodes, horizon, batch=256):
             "by_component": dict(zip(("x", "y", "vx", "vy"), (by_component / n).tolist())),
             "worst_tenth": float(worst.sum() / max(per_window.sum(), 1e-300)),
             "by_obstacle_approach": near, "by_turn": _quarters(np.concatenate(turn), per_window, first, "hardest_turn"),
-            "inside_obstacles": inside}
+            "by_speed": _speed_quarters(np.concatenate(agents)), "inside_obstacles": inside}
+
+
+def _speed_quarters(agent_steps):
+    """Agents' first predicted steps (K, 4: speed in the last input state, |dv| of the truth and of
+    the prediction, error) in quarters by that speed: each quarter's range of it, its agent-steps,
+    their mean |dv|s, their mean error and their share of the step's error. A model that does not
+    know which way a slow agent turns predicts the mean of the turns, a smaller |dv| than the truth's."""
+    speed, true_change, predicted_change, error = agent_steps.T
+    total = max(error.sum(), 1e-300)
+    return [{"speed": [float(speed[part].min()), float(speed[part].max())], "agent_steps": len(part),
+             "true_change": float(true_change[part].mean()), "predicted_change": float(predicted_change[part].mean()),
+             "at_step_1": float(error[part].mean()), "share": float(error[part].sum() / total)}
+            for part in np.array_split(np.argsort(speed, kind="stable"), 4) if len(part)]
 
 
 def _quarters(by, per_window, first, name):
@@ -262,6 +279,10 @@ def format_breakdown(breakdown):
         lines.append(f"  the truth's hardest turn |dv|/dt {q['hardest_turn'][0]:7.2f} to {q['hardest_turn'][1]:7.2f}: "
                      f"{q['windows']} windows, {q['swarmnet']:.4f} ({100 * q['share']:.1f}% of the error; "
                      f"{q['at_step_1']:.4f} at step 1)")
+    for q in b["by_speed"]:
+        lines.append(f"  agents at speed {q['speed'][0]:6.2f} to {q['speed'][1]:6.2f}: {q['agent_steps']} agent-steps, "
+                     f"{q['at_step_1']:.4f} at step 1 ({100 * q['share']:.1f}% of it); their |dv| predicted "
+                     f"{q['predicted_change']:.3f}, true {q['true_change']:.3f}")
     if b["by_obstacle_approach"]:
         lines.append(f"  the windows' predicted agent-steps inside an obstacle: {b['inside_obstacles']['predicted']:,} "
                      f"(the truth's: {b['inside_obstacles']['truth']:,})")

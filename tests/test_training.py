@@ -296,6 +296,28 @@ def test_error_breakdown_by_the_truths_hardest_turn(trained, boids):
     assert "the truth's hardest turn" in evaluation.format_breakdown(b)
 
 
+def test_error_breakdown_by_the_agents_speed(trained, boids):
+    model = trained[0]
+    test = np.array(model.info["split"]["test"])
+    b = evaluation.error_breakdown(model, boids, test, 5)
+    quarters, agents = b["by_speed"], np.flatnonzero(boids["node_kind"] == ep.AGENT)
+    assert len(quarters) == 4 and sum(q["agent_steps"] for q in quarters) == b["windows"] * len(agents)
+    assert sum(q["agent_steps"] * q["at_step_1"] for q in quarters) / b["windows"] / len(agents) == pytest.approx(b["at_step"][1])
+    assert sum(q["share"] for q in quarters) == pytest.approx(1.0)
+    assert all(a["speed"][1] <= z["speed"][0] for a, z in zip(quarters, quarters[1:]))
+    # By hand: each window's last input state and the truth's first step, every agent, then sorted by speed.
+    states = boids["states"][test].astype(np.float64)                  # (E', T, N, 4)
+    W = max(model.config.window, evaluation.REFERENCE_WINDOW)
+    pairs = np.concatenate([states[:, s + W - 1:s + W + 1, agents, 2:] for s in range(states.shape[1] - W - 4)])   # (K, 2, A, 2)
+    speed = np.linalg.norm(pairs[:, 0], axis=-1).ravel()
+    change = np.linalg.norm(pairs[:, 1] - pairs[:, 0], axis=-1).ravel()[np.argsort(speed, kind="stable")]
+    assert quarters[0]["speed"][0] == pytest.approx(speed.min(), rel=1e-5)
+    assert quarters[-1]["speed"][1] == pytest.approx(speed.max(), rel=1e-5)
+    assert [q["true_change"] for q in quarters] == pytest.approx([part.mean() for part in np.array_split(change, 4)], rel=1e-4)
+    assert all(q["predicted_change"] > 0 for q in quarters)
+    assert "agents at speed" in evaluation.format_breakdown(b)
+
+
 def test_error_breakdown_without_obstacles_has_no_obstacle_split(trained):
     data = ep.validate(sims.simulate("boids", 6, agents=3, obstacles=0, steps=20, seed=4))
     b = evaluation.error_breakdown(trained[0], data, np.arange(6), 3)
