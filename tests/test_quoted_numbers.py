@@ -109,6 +109,7 @@ MORE_WORK_HOUR_SEEDS = (0, 1, 2)                           # Boids' `4 2 2 4` at
 # Boids' 5-step breakdowns by the truth's hardest turn (results/turns/boids_*): models on their test
 # episodes, and settings at `--scale small` on the validation ones.
 TURNS_TEST = ("hour_e4-2-2-4_seed0", "hour_e4-2-2-4_seed1", "n32000_e1-1-1-1_seed0", "small_e4-2-2-4_seed0", "ours_r0")
+TURNS_SPEED = ("hour_geometry_centre_seed0",)     # hour-scale Boids broken down by the agents' speed, test episodes
 TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256", "centre", "geometry")
 # --centre against Table I's curriculum, seed 0: the curriculum comparison's authors' data (validation
 # and test) and 1,000 episodes of our variant ("SWARM-ours", validation).
@@ -184,7 +185,7 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
-    f"turns/boids_{name}_test" for name in TURNS_TEST) + tuple(
+    f"turns/boids_{name}_test" for name in TURNS_TEST + TURNS_SPEED) + tuple(
     f"turns/boids_small_{name}_seed0_val" for name in TURNS_SMALL) + tuple(
     f"curriculum/{data}_e{tag}_seed0_{split}" for data in CENTRE_DATA
     for tag in ("2-1-1-2", "2-1-1-2_centre", "2-1-1-2_geometry")
@@ -1087,6 +1088,38 @@ RESULTS_MD["### The edges' geometry"] = [
                                     *[at(hour_file(CENTRE_HOUR[row][0], 0, False, model="swarmnet-geometry-centre"), "seconds")
                                       for row in BOTH_HOUR]]),
 ]
+
+
+def by_speed(name, quarter, key):
+    """A quarter (0 the slowest) of `name`'s agents' first predicted steps by their speed."""
+    return turns(name, f"by_speed.{quarter}.{key}")
+
+
+def speed_row(name, quarter):
+    return [by_speed(name, quarter, "speed.0"), by_speed(name, quarter, "speed.1"), per(by_speed(name, quarter, "share"), 100),
+            *[by_speed(name, quarter, key) for key in ("at_step_1", "true_change", "predicted_change")]]
+
+
+def predicted_share(name, quarter):
+    """The quarter's predicted |dv| in per cent of the truth's."""
+    return per(ratio(by_speed(name, quarter, "predicted_change"), by_speed(name, quarter, "true_change")), 100)
+
+
+RESULTS_MD["### The slow agents' turns"] = [
+    ("Inside Boids' windows the error", [0, ex.SCALES["hour"].test_episodes]),
+    ("| agents' speed, last input state |", [1, 1]),
+    *[(f"| {speed} to", speed_row(TURNS_SPEED[0], q)) for q, speed in enumerate(("0.0005", "1.48", "4.19", "9.29"))],
+    ("The slowest quarter", [predicted_share(TURNS_SPEED[0], 0), predicted_share(TURNS_SPEED[0], 3),
+                             sn.CONFIGS["default"].input_noise]),
+]
+
+
+def test_the_slowest_agents_carry_most_of_boids_first_step_error_and_are_predicted_to_turn_least():
+    files = results_files()
+    shares = [by_speed(TURNS_SPEED[0], q, "share")(files) for q in range(4)]
+    assert shares == sorted(shares, reverse=True) and shares[0] > 0.5
+    turned = [predicted_share(TURNS_SPEED[0], q)(files) for q in range(4)]
+    assert turned == sorted(turned) and turned[0] < 70 < 100 < turned[3]
 
 
 def test_the_edges_geometry_lowers_every_cell_more_than_centred_positions():
