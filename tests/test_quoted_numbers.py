@@ -117,7 +117,8 @@ CENTRE_DATA = ("boids", "social", "chaser", "boids-ours", "social-ours", "chaser
 # --centre at the hour scale, seed 0: like-for-like row -> (its data, its simulator).
 CENTRE_HOUR = {"boids": ("boids-authors", "boids"), "social": ("social-authors", "social"),
                "chaser-chase": ("chaser-authors-chase", "chaser")}
-BOTH_HOUR = ("boids", "chaser-chase")     # the rows trained with --geometry --centre at the hour scale
+# The rows trained with --geometry --centre at the hour scale, and their training seeds.
+BOTH_HOUR = {"boids": (0,), "chaser-chase": (0, 1, 2)}
 
 
 def wider_arithmetic():
@@ -180,8 +181,8 @@ RESULT_FILES = ("table1", "table2", "samples", "sizes", "chaser", "helbing", "fi
     for evaluation in (False, True)) + tuple(
     hour_file(data, 0, evaluation, model=model) for model in ("swarmnet-centre", "swarmnet-geometry")
     for data, _ in CENTRE_HOUR.values() for evaluation in (False, True)) + tuple(
-    hour_file(CENTRE_HOUR[row][0], 0, evaluation, model="swarmnet-geometry-centre") for row in BOTH_HOUR
-    for evaluation in (False, True)) + tuple(
+    hour_file(CENTRE_HOUR[row][0], seed, evaluation, model="swarmnet-geometry-centre") for row, seeds in BOTH_HOUR.items()
+    for seed in seeds for evaluation in (False, True)) + tuple(
     f"robots/recipe/{name}" for name in ("clone", "clone_velocity", "sizes", "dagger_r4_sizes", "radius",
                                          "dagger_r4_radius", "model_eval", "dagger_r4_eval")) + tuple(
     f"robots/chaser/{name}" for name in ("clone", "chase_graph", "every_pair", "model_eval")) + tuple(
@@ -778,8 +779,28 @@ def geometry_hour_row(row):
 GEOMETRY_HOUR_OVER_PAPER = ratio(geometry_hour(5), paper1(CONTEXT, "boids", 5))
 
 
-def both_hour(steps, row="boids"):
-    return hour_figure(CENTRE_HOUR[row][0], 0, steps, model="swarmnet-geometry-centre")
+def both_hour(steps, row="boids", seed=0):
+    return hour_figure(CENTRE_HOUR[row][0], seed, steps, model="swarmnet-geometry-centre")
+
+
+def both_hour_seeds(row, steps):
+    return [both_hour(steps, row, seed) for seed in BOTH_HOUR[row]]
+
+
+def both_hour_mean(row, steps, stat="mean"):
+    """The row's --geometry --centre cell over its seeds, authors' convention."""
+    return Figure(f"{row}'s --geometry --centre {stat} over seeds {BOTH_HOUR[row]}, {steps} steps",
+                  lambda files: ex.mean_std([seed(files) for seed in both_hour_seeds(row, steps)])[stat])
+
+
+def both_hour_spans(row, steps):
+    """The least and most over the row's --geometry --centre seeds, then over its like-for-like seeds."""
+    return [f(what, seeds) for what, seeds in (("the pair's seeds", both_hour_seeds(row, steps)),
+                                               ("like for like's seeds", like_seeds(row, steps))) for f in (least, most)]
+
+
+def both_hour_seconds(row, seeds):
+    return [at(hour_file(CENTRE_HOUR[row][0], seed, False, model="swarmnet-geometry-centre"), "seconds") for seed in seeds]
 
 
 def both_hour_row(row):
@@ -1085,8 +1106,13 @@ RESULTS_MD["### The edges' geometry"] = [
       for label, row in (("Boids", "boids"), ("Chaser, given the chase graph", "chaser-chase"))],
     ("On Boids the pair is below", [*[f("Boids' 5-step seeds", like_seeds("boids", 5)) for f in (least, most)], 5,
                                     ratio(both_hour(5), paper1(CONTEXT, "boids", 5)),
-                                    *[at(hour_file(CENTRE_HOUR[row][0], 0, False, model="swarmnet-geometry-centre"), "seconds")
-                                      for row in BOTH_HOUR]]),
+                                    *[seconds for row in BOTH_HOUR for seconds in both_hour_seconds(row, (0,))]]),
+    ("The chaser's pair with training seeds", [
+        1, 2, *both_hour_seconds("chaser-chase", (1, 2)),
+        *[both_hour_mean("chaser-chase", h, stat) for h in (5, 40) for stat in ("mean", "std")],
+        *[like("chaser-chase", h, stat=stat) for h in (5, 40) for stat in ("mean", "std")],
+        *[fall(like("chaser-chase", h), both_hour_mean("chaser-chase", h)) for h in (5, 40)],
+        5, *both_hour_spans("chaser-chase", 5), 40, *both_hour_spans("chaser-chase", 40)]),
 ]
 
 
@@ -1170,6 +1196,8 @@ def test_both_settings_at_the_hour_scale_give_boids_lowest_5_step_error_and_the_
     assert both_hour(5)(files) < min(figure(files) for figure in others)
     assert all(both_hour(h)(files) < centre_hour(h)(files) for h in (5, 40))
     assert all(both_hour(h, "chaser-chase")(files) > centre_hour(h, "chaser-chase")(files) for h in (5, 40))
+    pair, like_for_like = (seeds("chaser-chase", 5) for seeds in (both_hour_seeds, like_seeds))
+    assert max(f(files) for f in pair) < min(f(files) for f in like_for_like)
     for row in BOTH_HOUR:
         assert hour_copy_last(CENTRE_HOUR[row][0], "swarmnet-geometry-centre") == hour_copy_last(CENTRE_HOUR[row][0])
 
