@@ -1136,7 +1136,9 @@ RESULTS_MD["### The slow agents' turns"] = [
     ("| agents' speed, last input state |", [1, 1]),
     *[(f"| {speed} to", speed_row(TURNS_SPEED[0], q)) for q, speed in enumerate(("0.0005", "1.48", "4.19", "9.29"))],
     ("The slowest quarter", [predicted_share(TURNS_SPEED[0], 0), predicted_share(TURNS_SPEED[0], 3),
-                             sn.CONFIGS["default"].input_noise]),
+                             sn.CONFIGS["default"].input_noise, 0, 5,
+                             *[at(f"turns/boids_{SMALL_TURNS[name]}", "horizons.5.authors.swarmnet")
+                               for name in ("noise0", "e2-1-1-2")]]),
 ]
 
 
