@@ -116,6 +116,21 @@ def bench(batch=256, seconds=2.0, threads=None, log=print):
                 f"{1e3 * products:11.2f} {flops * rate / batch / 1e9:8.1f} {100 * products * rate / batch:5.0f}%")
 
 
+def faults_of_temporaries(repeats=10):
+    """The page faults per repeat of eight 3 MiB temporaries alive at once, like a training step's:
+    about 6,000 with glibc's defaults, about none once reuse_freed_memory() has run."""
+    import resource                                                # POSIX only: imported where it is used
+
+    def step():
+        arrays = [np.ones((1024, 768), np.float32) for _ in range(8)]
+        return sum(float(a[0, 0]) for a in arrays)
+    step()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(repeats):
+        step()
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / repeats
+
+
 def reuse_freed_memory():
     """Ask glibc's malloc to keep freed memory for the next allocation instead of handing it back
     to the operating system; True if it could (Linux with glibc), False elsewhere (nothing changes).
@@ -124,7 +139,7 @@ def reuse_freed_memory():
     for 256 windows are 2.6 MB). By default glibc returns blocks that large to the OS when they are
     freed, so the next step faults its memory in again page by page, and those faults were about
     an eighth of a step here (docs/speed.md). Blocks above 32 MiB (the data set) still come from
-    and go back to the OS. The setting is process-wide, so only the command line calls it.
+    and go back to the OS. The setting is process-wide, so only the command lines and experiments' workers call it.
     """
     try:
         mallopt = ctypes.CDLL(None).mallopt

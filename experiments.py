@@ -32,6 +32,7 @@ from unittest import mock
 import numpy as np
 
 import baselines as bl
+import bench
 import episodes as ep
 import evaluation
 import paper
@@ -433,6 +434,13 @@ def _as_they_finish(pool, name, steps, done, jobs, stop, log, report_every):
                 reported[step.out] = line
 
 
+def worker_pool(jobs):
+    """`jobs` spawned worker processes, each keeping freed memory for reuse as the command line does
+    (bench.reuse_freed_memory): a training step's temporaries would otherwise fault in every step."""
+    return cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                                  initializer=bench.reuse_freed_memory)
+
+
 def run_parallel(name, steps, jobs, log=print, report_every=60.0):
     """run_steps over `jobs` spawned workers of one BLAS thread, each step as soon as the steps it
     reads are done; after a failure nothing new starts, the running steps finish and
@@ -440,7 +448,7 @@ def run_parallel(name, steps, jobs, log=print, report_every=60.0):
     results, failed, started, done_work, spent = {}, [], time.perf_counter(), 0.0, 0.0
     # one BLAS thread per worker (each reads these at import), so that they share the cores instead of fighting
     one_blas_thread = mock.patch.dict(os.environ, dict.fromkeys(THREAD_VARIABLES, "1"))   # restored on leaving
-    with one_blas_thread, cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with one_blas_thread, worker_pool(jobs) as pool:
         for step in [s for s in steps if _made(s)]:                    # read back here: no worker needed
             results[step.out] = run_step(step, log)[0]
             if step.kind != "data":
@@ -1059,6 +1067,9 @@ def experiment_steps(name, scale_name="small", seeds=1, out="results", jobs=1):
     return (scale, work) + EXPERIMENTS[name][0](work, scale, seeds)
 
 
+PLAN_PREAMBLE = "import bench, experiments; bench.reuse_freed_memory(); "     # as the command line does
+
+
 def plan_commands(name, scale_name="small", seeds=1, out="results"):
     """Every step of experiment `name` not made yet as one shell command a line, in stages (a
     `# stage k` line before each): the commands of a stage may all run at once, on any machines
@@ -1068,7 +1079,7 @@ def plan_commands(name, scale_name="small", seeds=1, out="results"):
     lines, here = [], shlex.quote(os.getcwd())
     for k, wave in enumerate(waves([s for s in needed(steps, plan) if not _made(s)]), 1):
         lines.append(f"# stage {k}")
-        lines += [f"cd {here} && python -c {_shell_quoted('import experiments; ' + s.command)}" for s in wave]
+        lines += [f"cd {here} && python -c {_shell_quoted(PLAN_PREAMBLE + s.command)}" for s in wave]
     return lines or [f"# nothing to run: every step is made; `python experiments.py {name}` collects them"]
 
 
@@ -1188,6 +1199,7 @@ def main(argv=None):
                   f"{args.out}/*.json: " + ", ".join(f"{arch} {rate:,.0f}" for arch, rate in sorted(rates.items()))
                   + "; some ran beside other work, which made them up to 2.8 times slower than on an idle machine")
         return 0
+    bench.reuse_freed_memory()                                     # a training's temporaries: no faults each step
     try:                                                           # run checks --seeds and --jobs before any work
         if args.plan:
             print("\n".join(plan_commands(args.name, args.scale, args.seeds, args.out)))

@@ -4,6 +4,7 @@ arguments before any work. (The real runs are not tests; their numbers are in RE
 import json
 import math
 import os
+import platform
 import shutil
 import subprocess
 
@@ -447,6 +448,23 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path, capsys):
     with pytest.raises(ValueError, match=f"experiment 'x': expected one of {', '.join(ex.EXPERIMENTS)}$"):
         ex.run("x", "tiny", 1, str(tmp_path))
     assert not os.path.exists(tmp_path / "work")                  # nothing was made
+
+
+def test_workers_and_plan_commands_keep_freed_memory_as_the_command_line_does(tmp_path):
+    """Each in a fresh process, as the setting is process-wide: a training's temporaries fault in
+    again every step without it (bench.faults_of_temporaries: about 6,000 faults a repeat)."""
+    import bench
+    with ex.worker_pool(1) as pool:
+        worker = pool.submit(bench.faults_of_temporaries).result()
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    plan = subprocess.run(["python", "-c", ex.PLAN_PREAMBLE + "print(bench.faults_of_temporaries())"], cwd=root,
+                          check=True, capture_output=True, text=True).stdout
+    plain = subprocess.run(["python", "-c", "import bench; print(bench.faults_of_temporaries())"], cwd=root,
+                           check=True, capture_output=True, text=True).stdout
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("not glibc: reuse_freed_memory() does nothing here")
+    assert float(plain) > 1000                                     # the control: a process that did not ask
+    assert worker < 100 and float(plan) < 100
 
 
 def test_a_plan_run_by_a_plain_shell_loop_leaves_the_experiment_only_its_collecting(tmp_path, monkeypatch):

@@ -430,20 +430,12 @@ def test_the_step_products_are_the_forward_flops_and_twice_them_backward():
 
 
 FAULTS_OF_TEMPORARIES = """
-import resource, sys
-import numpy as np
+import sys
 import bench
 if sys.argv[1] == "reuse" and not bench.reuse_freed_memory():
     print("unsupported")
     sys.exit()
-def step():                          # eight 3 MiB temporaries alive at once, like a training step's
-    arrays = [np.ones((1024, 768), np.float32) for _ in range(8)]
-    return sum(float(a[0, 0]) for a in arrays)
-step()
-before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(10):
-    step()
-print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10)
+print(bench.faults_of_temporaries())
 """
 
 
