@@ -118,7 +118,7 @@ CENTRE_DATA = ("boids", "social", "chaser", "boids-ours", "social-ours", "chaser
 CENTRE_HOUR = {"boids": ("boids-authors", "boids"), "social": ("social-authors", "social"),
                "chaser-chase": ("chaser-authors-chase", "chaser")}
 # The rows trained with --geometry --centre at the hour scale, and their training seeds.
-BOTH_HOUR = {"boids": (0,), "chaser-chase": (0, 1, 2)}
+BOTH_HOUR = {"boids": (0, 1), "social": (0,), "chaser-chase": (0, 1, 2)}
 
 
 def wider_arithmetic():
@@ -849,7 +849,7 @@ RESULTS_MD["## Table I like for like"] = [
         40, 2, hour_figure(OURS_LIKE["social"], 2, 40), 0, 1,
         *[hour_figure(OURS_LIKE["social"], seed, 40) for seed in (0, 1)]]),
     ("**What we do not know.**", [5, 8000, boids_hour_mean("4-2-2-4", True), CENTRE_HOUR_OVER_PAPER, GEOMETRY_HOUR_OVER_PAPER,
-                                  ratio(both_hour(5), paper1(CONTEXT, "boids", 5)),
+                                  ratio(both_hour_mean("boids", 5), paper1(CONTEXT, "boids", 5)),
                                   least("Boids' falls", BOIDS_SAME_WORK_FALLS), most("Boids' falls", BOIDS_SAME_WORK_FALLS)]),
 ]
 
@@ -1103,7 +1103,7 @@ RESULTS_MD["### The edges' geometry"] = [
         5, GEOMETRY_HOUR_OVER_PAPER]),
     ("| swarm, hour scale, seed 0 | `--geometry --centre`", [0]),
     *[(f"| {label} |", both_hour_row(row))
-      for label, row in (("Boids", "boids"), ("Chaser, given the chase graph", "chaser-chase"))],
+      for label, row in (("Boids", "boids"), ("Helbing", "social"), ("Chaser, given the chase graph", "chaser-chase"))],
     ("On Boids the pair is below", [*[f("Boids' 5-step seeds", like_seeds("boids", 5)) for f in (least, most)], 5,
                                     ratio(both_hour(5), paper1(CONTEXT, "boids", 5)),
                                     *[seconds for row in BOTH_HOUR for seconds in both_hour_seconds(row, (0,))]]),
@@ -1113,6 +1113,11 @@ RESULTS_MD["### The edges' geometry"] = [
         *[like("chaser-chase", h, stat=stat) for h in (5, 40) for stat in ("mean", "std")],
         *[fall(like("chaser-chase", h), both_hour_mean("chaser-chase", h)) for h in (5, 40)],
         5, *both_hour_spans("chaser-chase", 5), 40, *both_hour_spans("chaser-chase", 40)]),
+    ("Boids' pair with training seed 1", [
+        1, *both_hour_seconds("boids", (1,)), both_hour(5, "boids", 1), both_hour(40, "boids", 1),
+        1, *[like("boids", h, stat="values.1") for h in (5, 40)],
+        *[fall(like("boids", h, stat="values.1"), both_hour(h, "boids", 1)) for h in (5, 40)],
+        5, both_hour_mean("boids", 5), ratio(both_hour_mean("boids", 5), paper1(CONTEXT, "boids", 5))]),
 ]
 
 
@@ -1198,6 +1203,9 @@ def test_both_settings_at_the_hour_scale_give_boids_lowest_5_step_error_and_the_
     assert both_hour(5)(files) < min(figure(files) for figure in others)
     assert all(both_hour(h)(files) < centre_hour(h)(files) for h in (5, 40))
     assert all(both_hour(h, "chaser-chase")(files) > centre_hour(h, "chaser-chase")(files) for h in (5, 40))
+    for h in (5, 40):                                             # Helbing: below every hour-scale model
+        helbing = [*like_seeds("social", h), centre_hour(h, "social"), geometry_hour(h, "social")]
+        assert both_hour(h, "social")(files) < min(figure(files) for figure in helbing)
     pair, like_for_like = (seeds("chaser-chase", 5) for seeds in (both_hour_seeds, like_seeds))
     assert max(f(files) for f in pair) < min(f(files) for f in like_for_like)
     for row in BOTH_HOUR:
