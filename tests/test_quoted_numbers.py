@@ -109,7 +109,7 @@ MORE_WORK_HOUR_SEEDS = (0, 1, 2)                           # Boids' `4 2 2 4` at
 # Boids' 5-step breakdowns by the truth's hardest turn (results/turns/boids_*): models on their test
 # episodes, and settings at `--scale small` on the validation ones.
 TURNS_TEST = ("hour_e4-2-2-4_seed0", "hour_e4-2-2-4_seed1", "n32000_e1-1-1-1_seed0", "small_e4-2-2-4_seed0", "ours_r0")
-TURNS_SPEED = ("hour_geometry_centre_seed0",)     # hour-scale Boids broken down by the agents' speed, test episodes
+TURNS_SPEED = ("hour_geometry_centre_seed0", "hour_geometry_centre_seed1")     # hour-scale Boids broken down by the agents' speed, test episodes
 TURNS_SMALL = ("e2-1-1-2", "noise0.15", "noise0", "wd0", "node256", "centre", "geometry")
 # --centre against Table I's curriculum, seed 0: the curriculum comparison's authors' data (validation
 # and test) and 1,000 episodes of our variant ("SWARM-ours", validation).
@@ -1140,7 +1140,9 @@ RESULTS_MD["### The slow agents' turns"] = [
     ("Inside Boids' windows the error", [0, ex.SCALES["hour"].test_episodes]),
     ("| agents' speed, last input state |", [1, 1]),
     *[(f"| {speed} to", speed_row(TURNS_SPEED[0], q)) for q, speed in enumerate(("0.0005", "1.48", "4.19", "9.29"))],
-    ("The slowest quarter", [predicted_share(TURNS_SPEED[0], 0), predicted_share(TURNS_SPEED[0], 3),
+    ("The slowest quarter", [predicted_share(TURNS_SPEED[0], 0), predicted_share(TURNS_SPEED[0], 3), 1,
+                             per(by_speed(TURNS_SPEED[1], 0, "share"), 100),
+                             predicted_share(TURNS_SPEED[1], 0), predicted_share(TURNS_SPEED[1], 3),
                              sn.CONFIGS["default"].input_noise, 0, 5,
                              *[at(f"turns/boids_{SMALL_TURNS[name]}", "horizons.5.authors.swarmnet")
                                for name in ("noise0", "e2-1-1-2")]]),
@@ -1149,10 +1151,11 @@ RESULTS_MD["### The slow agents' turns"] = [
 
 def test_the_slowest_agents_carry_most_of_boids_first_step_error_and_are_predicted_to_turn_least():
     files = results_files()
-    shares = [by_speed(TURNS_SPEED[0], q, "share")(files) for q in range(4)]
-    assert shares == sorted(shares, reverse=True) and shares[0] > 0.5
-    turned = [predicted_share(TURNS_SPEED[0], q)(files) for q in range(4)]
-    assert turned == sorted(turned) and turned[0] < 70 < 100 < turned[3]
+    for name in TURNS_SPEED:                                       # each training seed
+        shares = [by_speed(name, q, "share")(files) for q in range(4)]
+        assert shares == sorted(shares, reverse=True) and shares[0] > 0.5
+        turned = [predicted_share(name, q)(files) for q in range(4)]
+        assert turned == sorted(turned) and turned[0] < 70 < 100 < turned[3]
 
 
 def test_the_edges_geometry_lowers_every_cell_more_than_centred_positions():
